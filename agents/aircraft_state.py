@@ -1,0 +1,144 @@
+"""What one aircraft reports and what it is told, in SI units, converted once from the wire.
+
+The wire carries FlightGear's property units (deg, ft, kt, ft/s) keyed by property path, as the
+testbed's protocol files in ``protocol/xml/`` declare them. Inside agents everything is SI with
+the unit in the name. ``AircraftState.from_wire`` and ``Controls.to_wire`` are the only places
+that know both.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+FT_TO_M = 0.3048
+KT_TO_MPS = 1852.0 / 3600.0
+DEG_TO_RAD = math.pi / 180.0
+
+SEQ = "/testbed/lockstep/seq"
+EPISODE = "/testbed/lockstep/episode"
+
+
+@dataclass(frozen=True, slots=True)
+class AircraftState:
+    """One state datagram, decoded and converted to SI."""
+
+    time_s: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    agl_m: float
+    roll_rad: float
+    pitch_rad: float
+    heading_rad: float
+    alpha_rad: float
+    beta_rad: float
+    p_radps: float
+    q_radps: float
+    r_radps: float
+    v_north_mps: float
+    v_east_mps: float
+    v_down_mps: float
+    u_mps: float
+    v_mps: float
+    w_mps: float
+    airspeed_mps: float
+    groundspeed_mps: float
+    climb_mps: float
+    aileron_pos_norm: float
+    elevator_pos_norm: float
+    rudder_pos_norm: float
+    flap_pos_norm: float
+    engine_rpm: float
+    engine_running: bool
+    seq: int
+    episode: int
+
+    @classmethod
+    def from_wire(cls, values: Mapping[str, object]) -> AircraftState:
+        """Build from a decoded state datagram keyed by FlightGear property path."""
+
+        def f(path: str) -> float:
+            return float(values[path])  # type: ignore[arg-type]
+
+        left = f("/surface-positions/left-aileron-pos-norm")
+        right = f("/surface-positions/right-aileron-pos-norm")
+        return cls(
+            time_s=f("/sim/time/elapsed-sec"),
+            lat_deg=f("/position/latitude-deg"),
+            lon_deg=f("/position/longitude-deg"),
+            alt_m=f("/position/altitude-ft") * FT_TO_M,
+            agl_m=f("/position/altitude-agl-ft") * FT_TO_M,
+            roll_rad=f("/orientation/roll-deg") * DEG_TO_RAD,
+            pitch_rad=f("/orientation/pitch-deg") * DEG_TO_RAD,
+            heading_rad=f("/orientation/heading-deg") * DEG_TO_RAD,
+            alpha_rad=f("/orientation/alpha-deg") * DEG_TO_RAD,
+            beta_rad=f("/orientation/side-slip-deg") * DEG_TO_RAD,
+            p_radps=f("/orientation/p-body") * BODY_RATE_TO_RADPS,
+            q_radps=f("/orientation/q-body") * BODY_RATE_TO_RADPS,
+            r_radps=f("/orientation/r-body") * BODY_RATE_TO_RADPS,
+            v_north_mps=f("/velocities/speed-north-fps") * FT_TO_M,
+            v_east_mps=f("/velocities/speed-east-fps") * FT_TO_M,
+            v_down_mps=f("/velocities/speed-down-fps") * FT_TO_M,
+            u_mps=f("/velocities/uBody-fps") * FT_TO_M,
+            v_mps=f("/velocities/vBody-fps") * FT_TO_M,
+            w_mps=f("/velocities/wBody-fps") * FT_TO_M,
+            airspeed_mps=f("/velocities/airspeed-kt") * KT_TO_MPS,
+            groundspeed_mps=f("/velocities/groundspeed-kt") * KT_TO_MPS,
+            climb_mps=f("/velocities/vertical-speed-fps") * FT_TO_M,
+            aileron_pos_norm=0.5 * (right - left),
+            elevator_pos_norm=f("/surface-positions/elevator-pos-norm"),
+            rudder_pos_norm=f("/surface-positions/rudder-pos-norm"),
+            flap_pos_norm=f("/surface-positions/flap-pos-norm"),
+            engine_rpm=f("/engines/engine/rpm"),
+            engine_running=bool(values["/engines/engine/running"]),
+            seq=int(f(SEQ)),
+            episode=int(f(EPISODE)),
+        )
+
+
+# FlightGear publishes /orientation/p-body, q-body, r-body in deg/s (FGInterface ties them to the
+# body rates in deg/s). fdm_server/properties.py is the authority; keep the two in step.
+BODY_RATE_TO_RADPS = DEG_TO_RAD
+
+
+@dataclass(frozen=True, slots=True)
+class Controls:
+    """Commands for one aircraft, FlightGear conventions (normalised surfaces, 0..1 levers)."""
+
+    aileron: float = 0.0
+    elevator: float = 0.0
+    rudder: float = 0.0
+    throttle: float = 0.8
+    mixture: float = 1.0
+    flaps: float = 0.0
+    aileron_trim: float = 0.0
+    elevator_trim: float = 0.0
+    rudder_trim: float = 0.0
+    brake_left: float = 0.0
+    brake_right: float = 0.0
+    brake_parking: float = 0.0
+
+    def to_wire(self, seq: int = 0, episode: int = 0) -> dict[str, float]:
+        """Values keyed by property path, ready for ``Direction.encode`` of the controls file."""
+        wire = {_CONTROL_PATHS[f.name]: float(getattr(self, f.name)) for f in fields(self)}
+        wire[SEQ] = float(seq)
+        wire[EPISODE] = float(episode)
+        return wire
+
+
+_CONTROL_PATHS = {
+    "aileron": "/controls/flight/aileron",
+    "elevator": "/controls/flight/elevator",
+    "rudder": "/controls/flight/rudder",
+    "throttle": "/controls/engines/engine/throttle",
+    "mixture": "/controls/engines/engine/mixture",
+    "flaps": "/controls/flight/flaps",
+    "aileron_trim": "/controls/flight/aileron-trim",
+    "elevator_trim": "/controls/flight/elevator-trim",
+    "rudder_trim": "/controls/flight/rudder-trim",
+    "brake_left": "/controls/gear/brake-left",
+    "brake_right": "/controls/gear/brake-right",
+    "brake_parking": "/controls/gear/brake-parking",
+}

@@ -1,0 +1,17 @@
+"""One JSBSim flight-dynamics server per aircraft, over FlightGear's generic UDP protocol.
+
+Module boundaries:
+
+* ``properties``  -- the typed catalogue: every FlightGear property on the wire and every JSBSim
+                     property it maps to, declared once with unit and bounds, and the mapping
+                     FlightGear's own JSBSim interface applies (rudder sign, geodetic latitude...).
+* ``config``      -- ``ServerConfig`` and ``InitialConditions``: frozen dataclasses, built once.
+* ``sim``         -- the JSBSim wrapper: load model, set initial conditions, trim, step N frames,
+                     read the catalogue; JSBSim's ``False`` returns become exceptions.
+* ``core``        -- sans-IO server core: ``receive_datagram(data, addr, now)`` and
+                     ``datagrams_to_send(now)``; lockstep and realtime clocks; counters. No sockets,
+                     no clock of its own: tests drive it with a fake clock.
+* ``management``  -- the JSON management channel (initial conditions, seed, reset, pause, counters).
+* ``udp``         -- the thin socket adapter that owns the sockets and the wall clock.
+* ``__main__``    -- ``python -m fdm_server`` (also ``testbed fdm``).
+"""

@@ -1,0 +1,14 @@
+"""The ``testbed`` command line: scenarios, supervision, FlightGear viewing, plots.
+
+Module boundaries:
+
+* ``cli``         -- the click group; thin and lazy (torch and jsbsim imported inside commands).
+* ``scenario``    -- scenario files (TOML) -> frozen ``Scenario`` dataclasses, with clear errors.
+* ``scenarios/``  -- the built-in scenario(s).
+* ``supervisor``  -- start, watch, restart with back-off and stop every process of a run.
+* ``agent_proc``  -- the realtime agent processes (target and trackers) that ``testbed up`` starts.
+* ``runfolder``   -- flight logs (CSV), resolved scenario, process logs, ``summary.json``.
+* ``status``      -- the live status view (rich) and the quiet mode.
+* ``fg``          -- FlightGear: headless launch, command lines for viewers, protocol install.
+* ``plot``        -- PNG plots of runs and training.
+"""
