@@ -62,6 +62,8 @@ class AircraftState:
         def f(path: str) -> float:
             return float(values[path])  # type: ignore[arg-type]
 
+        # FlightGear's normalised aileron positions share one sign (c172p: both +1 at full right
+        # stick, the right one's deflection range is reversed in the FCS), so the mean is the command.
         left = f("/surface-positions/left-aileron-pos-norm")
         right = f("/surface-positions/right-aileron-pos-norm")
         return cls(
@@ -87,7 +89,7 @@ class AircraftState:
             airspeed_mps=f("/velocities/airspeed-kt") * KT_TO_MPS,
             groundspeed_mps=f("/velocities/groundspeed-kt") * KT_TO_MPS,
             climb_mps=f("/velocities/vertical-speed-fps") * FT_TO_M,
-            aileron_pos_norm=0.5 * (right - left),
+            aileron_pos_norm=0.5 * (left + right),
             elevator_pos_norm=f("/surface-positions/elevator-pos-norm"),
             rudder_pos_norm=f("/surface-positions/rudder-pos-norm"),
             flap_pos_norm=f("/surface-positions/flap-pos-norm"),
@@ -98,9 +100,11 @@ class AircraftState:
         )
 
 
-# FlightGear publishes /orientation/p-body, q-body, r-body in deg/s (FGInterface ties them to the
-# body rates in deg/s). fdm_server/properties.py is the authority; keep the two in step.
-BODY_RATE_TO_RADPS = DEG_TO_RAD
+# FlightGear publishes /orientation/p-body, q-body, r-body in rad/s: FGInterface::bind
+# (src/FDM/flight.cxx) ties them to get_P_body() & co., which JSBSim.cxx fills from
+# Propagate->GetPQR() (rad/s) unconverted; the deg/s rates are /orientation/*-rate-degps.
+# fdm_server/properties.py is the authority; keep the two in step.
+BODY_RATE_TO_RADPS = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,6 +123,14 @@ class Controls:
     brake_left: float = 0.0
     brake_right: float = 0.0
     brake_parking: float = 0.0
+
+    @classmethod
+    def from_wire(cls, values: Mapping[str, object]) -> Controls:
+        """Build from values keyed by FlightGear path (e.g. the trim result of a reset); missing
+        paths keep their defaults."""
+        kwargs = {name: float(values[path]) for name, path in _CONTROL_PATHS.items()  # type: ignore[arg-type]
+                  if path in values}
+        return cls(**kwargs)
 
     def to_wire(self, seq: int = 0, episode: int = 0) -> dict[str, float]:
         """Values keyed by property path, ready for ``Direction.encode`` of the controls file."""

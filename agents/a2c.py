@@ -1,0 +1,323 @@
+"""Synchronous advantage actor-critic (A2C) for the target aircraft. Read it top to bottom.
+
+One learner steps ``num_envs`` environments together (each ``TargetEnv`` owns its own fdm_server
+process, so the servers integrate in parallel while the learner waits), collects ``num_steps``
+steps from each into a ``RolloutStorage``, computes GAE advantages and bootstrapped returns, and
+takes one gradient step on ``actor loss + vf_coef * critic loss + ent_coef * entropy loss``.
+Truncated episodes (time limits) bootstrap from the critic's value of the final observation;
+terminated ones (crashes) do not. Checkpoints are atomic and ``resume=True`` continues a run.
+
+The maths lives in ``agents.rollout`` and ``agents.networks`` (unit-tested); this file is the loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from agents import logging_tb as tb
+from agents.checkpoints import restore, save_checkpoint
+from agents.networks import ActorCritic, NetworkConfig, clip_action
+from agents.rollout import RolloutBatch, RolloutStorage
+
+EnvFactory = Callable[[], gym.Env[Any, Any]]
+
+
+@dataclass(frozen=True)
+class Args:
+    """Every A2C hyperparameter, with the reason for its default.
+
+    References: SB3's A2C defaults (lr 7e-4, n_steps 5, RMSprop, grad clip 0.5, ent 0.0) and A3C
+    lore (pytorch-a3c: Adam 1e-4, n 20, ent 0.01, clip 40-50). Where they disagree the choice is
+    said below.
+    """
+
+    seed: int = 1
+    """Seeds torch and the environments (env ``i`` of a rollout gets ``seed + 1000 * i``)."""
+    num_envs: int = 4
+    """Environments (fdm_server processes) stepped together. 4 keeps both of this machine's 2 cores
+    busy while the learner works, and decorrelates the batch 4-fold."""
+    num_steps: int = 16
+    """Rollout length n per env (batch = num_envs * num_steps). Between SB3's 5 and A3C's 20: 1.6 s of
+    flight at 10 Hz gives GAE enough steps to look ahead, yet updates stay frequent."""
+    total_timesteps: int = 2_000_000
+    """Stop after this many env steps (summed over envs); also the horizon of the LR schedule."""
+    budget_s: float = math.inf
+    """Stop after this much wall-clock time; the LR schedule follows whichever budget runs out first."""
+    learning_rate: float = 7e-4
+    """Initial learning rate (SB3's A2C default, the rate RMSprop A2C is known to be stable at)."""
+    anneal_lr: bool = True
+    """Decay the learning rate linearly to 0 over the budget (late updates then only polish)."""
+    optimizer: str = "rmsprop"
+    """``rmsprop`` (alpha 0.99, eps 1e-5: the A2C paper's and SB3's) or ``adam`` (A3C ports')."""
+    rmsprop_alpha: float = 0.99
+    """RMSprop smoothing constant."""
+    optimizer_eps: float = 1e-5
+    """Optimiser epsilon (1e-5, not torch's 1e-8: keeps early steps from exploding on tiny gradients)."""
+    gamma: float = 0.99
+    """Discount: a 100-step (10 s) horizon, a third of the 30 s the target has to settle."""
+    gae_lambda: float = 0.95
+    """GAE lambda. Both references use 1.0 (plain n-step returns); 0.95 trades a little bias for much
+    less variance on a dense, smooth flight reward."""
+    ent_coef: float = 0.0
+    """Entropy bonus weight. SB3's 0.0 over A3C's 0.01: 0.01 suits a bounded softmax; a Gaussian's
+    entropy is unbounded and the bonus would just push the learned std up."""
+    vf_coef: float = 0.5
+    """Critic loss weight (both references agree)."""
+    max_grad_norm: float = 0.5
+    """Global gradient-norm clip. SB3's 0.5 over A3C's 40: A3C sums the loss over steps, we average it
+    over the batch, so our gradient norms are O(1) and 40 would never bite."""
+    normalize_advantage: bool = False
+    """Standardise advantages per batch (off, as SB3's A2C: with 64 samples it adds noise)."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of the actor and critic MLPs (small: the shipped policy stays well under 1 MB)."""
+    log_std_init: float = -0.5
+    """Initial log std of the Gaussian policy."""
+    reward_scale: float = 1.0
+    """Multiplies rewards before learning (logged returns are unscaled)."""
+    run_dir: str = "runs/a2c"
+    """Where checkpoint.pt, checkpoint.json and the TensorBoard events (tb/) go."""
+    resume: bool = False
+    """Continue from ``run_dir/checkpoint.pt`` if it exists (step count, weights, optimiser)."""
+    checkpoint_every_s: float = 60.0
+    """Wall-clock seconds between checkpoints (and one at the end)."""
+    log_every: int = 20
+    """Updates between TensorBoard/console lines."""
+    torch_threads: int = 1
+    """torch threads in this process (1: the envs' servers need the other core)."""
+
+
+@dataclass
+class TrainResult:
+    """What ``train`` returns: the model and a summary of the run."""
+
+    model: ActorCritic
+    global_step: int
+    updates: int
+    elapsed_s: float
+    episode_returns: list[float]
+    checkpoint: Path
+
+
+class EnvSet:
+    """Steps several envs as one: every action is sent before any result is awaited.
+
+    An env that offers ``step_async(action)`` / ``step_wait()`` (as ``TargetEnv`` does for its UDP
+    link) is driven in two phases so all servers integrate at once; other envs are stepped in turn.
+    Episodes that end are reset at once; the final observation is kept for truncation bootstrapping.
+    """
+
+    def __init__(self, envs: Sequence[gym.Env[Any, Any]]) -> None:
+        self.envs = list(envs)
+        self._split = all(hasattr(e, "step_async") and hasattr(e, "step_wait") for e in self.envs)
+
+    def reset(self, seed: int) -> np.ndarray:
+        return np.stack([env.reset(seed=seed + 1000 * i)[0] for i, env in enumerate(self.envs)])
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, list[dict[str, Any]]]:
+        """Returns ``obs, rewards, terminated, truncated, final_obs, infos`` (``final_obs`` holds the
+        pre-reset observation of envs whose episode ended, the new observation elsewhere)."""
+        if self._split:
+            for env, action in zip(self.envs, actions, strict=True):
+                env.step_async(action)  # type: ignore[attr-defined]
+            results = [env.step_wait() for env in self.envs]  # type: ignore[attr-defined]
+        else:
+            results = [env.step(action) for env, action in zip(self.envs, actions, strict=True)]
+        obs, final = [], []
+        for env, (o, _, term, trunc, _) in zip(self.envs, results, strict=True):
+            final.append(o)
+            obs.append(env.reset()[0] if term or trunc else o)
+        return (np.stack(obs), np.array([r[1] for r in results], dtype=np.float32),
+                np.array([r[2] for r in results]), np.array([r[3] for r in results]),
+                np.stack(final), [r[4] for r in results])
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def network_config(envs: EnvSet, args: Args) -> NetworkConfig:
+    """Check the spaces (flat Box observations, Box actions in [-1, 1]) and size the network."""
+    obs_space, act_space = envs.envs[0].observation_space, envs.envs[0].action_space
+    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        raise ValueError(f"A2C needs a flat Box observation space, got {obs_space}")
+    box = isinstance(act_space, gym.spaces.Box)
+    if not (box and np.all(act_space.low == -1) and np.all(act_space.high == 1)):
+        raise ValueError(f"A2C needs a Box(-1, 1) action space (rescale it), got {act_space}")
+    return NetworkConfig(obs_dim=obs_space.shape[0], act_dim=act_space.shape[0], hidden=tuple(args.hidden),
+                         log_std_init=args.log_std_init)
+
+
+def make_optimizer(args: Args, model: ActorCritic) -> torch.optim.Optimizer:
+    if args.optimizer == "rmsprop":
+        return torch.optim.RMSprop(model.parameters(), lr=args.learning_rate, alpha=args.rmsprop_alpha,
+                                   eps=args.optimizer_eps)
+    if args.optimizer == "adam":
+        return torch.optim.Adam(model.parameters(), lr=args.learning_rate, eps=args.optimizer_eps)
+    raise ValueError(f"optimizer must be 'rmsprop' or 'adam', got {args.optimizer!r}")
+
+
+def a2c_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: RolloutBatch,
+               args: Args) -> dict[str, float]:
+    """One gradient step on a finished rollout; returns the losses for logging."""
+    obs, actions = torch.from_numpy(batch.obs), torch.from_numpy(batch.actions)
+    advantages, returns = torch.from_numpy(batch.advantages), torch.from_numpy(batch.returns)
+    if args.normalize_advantage:
+        advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    log_prob, entropy, value = model.evaluate(obs, actions)
+    actor_loss = -(advantages * log_prob).mean()
+    critic_loss = F.mse_loss(value, returns)
+    entropy_loss = -entropy.mean()
+    loss = actor_loss + args.vf_coef * critic_loss + args.ent_coef * entropy_loss
+    optimizer.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), args.max_grad_norm)
+    optimizer.step()
+    return {tb.ACTOR_LOSS: actor_loss.item(), tb.CRITIC_LOSS: critic_loss.item(),
+            tb.ENTROPY_LOSS: entropy_loss.item(), tb.ENTROPY: -entropy_loss.item()}
+
+
+def flight_errors(info: dict[str, Any]) -> tuple[float, float] | None:
+    """``(|heading error| deg, |altitude error| m)`` from a TargetEnv info dict, if it reports them."""
+    try:
+        return abs(float(info["heading_error_deg"])), abs(float(info["alt_error_m"]))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def config_dict(args: Args, net: NetworkConfig, env_config: dict[str, Any] | None) -> dict[str, Any]:
+    """The run's full configuration as plain JSON (saved beside every checkpoint)."""
+    a = dataclasses.asdict(args)
+    a["hidden"] = list(args.hidden)
+    a["budget_s"] = None if math.isinf(args.budget_s) else args.budget_s
+    return {"algorithm": "a2c", "args": a, "network": net.to_dict(), "env": env_config or {}}
+
+
+def train(args: Args, env_fns: Sequence[EnvFactory], *, env_config: dict[str, Any] | None = None,
+          log: Callable[[str], None] = print) -> TrainResult:
+    """Train an ``ActorCritic`` on ``len(env_fns)`` environments (``args.num_envs`` must match)."""
+    if len(env_fns) != args.num_envs:
+        raise ValueError(f"args.num_envs is {args.num_envs} but {len(env_fns)} env factories were given")
+    torch.set_num_threads(args.torch_threads)
+    torch.manual_seed(args.seed)
+    run_dir = Path(args.run_dir)
+    ckpt_path = run_dir / "checkpoint.pt"
+    envs = EnvSet([fn() for fn in env_fns])
+    try:
+        net = network_config(envs, args)
+        model = ActorCritic(net)
+        optimizer = make_optimizer(args, model)
+        config = config_dict(args, net, env_config)
+        global_step = update = 0
+        if args.resume and ckpt_path.exists():
+            ckpt = restore(ckpt_path, model, optimizer)
+            global_step, update = ckpt.step, int(ckpt.extra["update"])
+            torch.set_rng_state(ckpt.extra["torch_rng"])
+            log(f"resumed from {ckpt_path} at step {global_step} (update {update})")
+        writer = tb.TensorBoardLogger(run_dir / "tb", purge_step=global_step + 1 if global_step else None)
+        writer.text("config", "```\n" + json.dumps(config, indent=2) + "\n```")
+        storage = RolloutStorage(args.num_steps, args.num_envs, (net.obs_dim,), (net.act_dim,))
+        with writer:
+            return _loop(args, envs, model, optimizer, storage, writer, config, ckpt_path,
+                         global_step, update, log)
+    finally:
+        envs.close()
+
+
+def _loop(args: Args, envs: EnvSet, model: ActorCritic, optimizer: torch.optim.Optimizer,
+          storage: RolloutStorage, writer: tb.TensorBoardLogger, config: dict[str, Any], ckpt_path: Path,
+          global_step: int, update: int, log: Callable[[str], None]) -> TrainResult:
+    obs = envs.reset(seed=args.seed + 7919 * update)  # a resumed run flies new courses
+    ep_return, ep_len = np.zeros(args.num_envs), np.zeros(args.num_envs, dtype=np.int64)
+    returns_window: deque[float] = deque(maxlen=20)
+    lengths_window: deque[int] = deque(maxlen=20)
+    all_returns: list[float] = []
+    err_sum, err_n = np.zeros(2), 0
+    start = last_ckpt = last_log = time.perf_counter()
+    start_step, log_step = global_step, global_step
+
+    def save() -> None:
+        extra = {"update": update, "torch_rng": torch.get_rng_state(),
+                 "elapsed_s": time.perf_counter() - start}
+        save_checkpoint(ckpt_path, model=model, optimizer=optimizer, step=global_step, config=config,
+                        extra=extra)
+
+    while global_step < args.total_timesteps and time.perf_counter() - start < args.budget_s:
+        # Linear LR decay over whichever budget (steps or seconds) runs out first.
+        progress = max(global_step / args.total_timesteps, (time.perf_counter() - start) / args.budget_s)
+        lr = args.learning_rate * (1.0 - progress) if args.anneal_lr else args.learning_rate
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+
+        # ---- collect num_steps steps from every env ----
+        storage.reset()
+        for _ in range(args.num_steps):
+            obs_t = torch.as_tensor(obs, dtype=torch.float32)
+            action, log_prob, value = model.act(obs_t)
+            next_obs, reward, term, trunc, final_obs, infos = envs.step(clip_action(action).numpy())
+            final_value = np.zeros(args.num_envs, dtype=np.float32)
+            if trunc.any():  # bootstrap a time limit from the value of where the aircraft actually was
+                with torch.no_grad():
+                    final_value[trunc] = model.value(torch.as_tensor(final_obs[trunc], dtype=torch.float32))
+            storage.add(obs, action.numpy(), log_prob.numpy(), value.numpy(), reward * args.reward_scale,
+                        term, trunc, final_value)
+            ep_return += reward
+            ep_len += 1
+            for i in np.flatnonzero(term | trunc):
+                returns_window.append(float(ep_return[i]))
+                lengths_window.append(int(ep_len[i]))
+                all_returns.append(float(ep_return[i]))
+                ep_return[i], ep_len[i] = 0.0, 0
+            for info in infos:
+                errs = flight_errors(info)
+                if errs is not None:
+                    err_sum += errs
+                    err_n += 1
+            obs = next_obs
+            global_step += args.num_envs
+
+        # ---- learn from it ----
+        with torch.no_grad():
+            last_values = model.value(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        batch = storage.batch(last_values, gamma=args.gamma, gae_lambda=args.gae_lambda)
+        model.obs_norm.update(torch.from_numpy(batch.obs))
+        losses = a2c_update(model, optimizer, batch, args)
+        update += 1
+
+        now = time.perf_counter()
+        if update % args.log_every == 0:
+            fps = (global_step - log_step) / max(now - last_log, 1e-9)
+            metrics = {**losses, tb.LEARNING_RATE: lr, tb.FPS: fps,
+                       tb.CUMULATIVE_REWARD: float(np.mean(returns_window)) if returns_window else math.nan,
+                       tb.EPISODE_LENGTH_MEAN: float(np.mean(lengths_window)) if lengths_window else math.nan,
+                       tb.HEADING_ERROR_DEG: err_sum[0] / err_n if err_n else math.nan,
+                       tb.ALTITUDE_ERROR_M: err_sum[1] / err_n if err_n else math.nan}
+            writer.scalars(metrics, global_step)
+            log(f"update {update:6d} step {global_step:8d} fps {fps:6.0f} "
+                f"return {metrics[tb.CUMULATIVE_REWARD]:9.2f} len {metrics[tb.EPISODE_LENGTH_MEAN]:6.1f} "
+                f"hdg {metrics[tb.HEADING_ERROR_DEG]:5.1f} deg alt {metrics[tb.ALTITUDE_ERROR_M]:6.1f} m "
+                f"critic {losses[tb.CRITIC_LOSS]:.3g} lr {lr:.2e}")
+            err_sum, err_n, last_log, log_step = np.zeros(2), 0, now, global_step
+        if now - last_ckpt >= args.checkpoint_every_s:
+            save()
+            last_ckpt = now
+
+    save()
+    elapsed = time.perf_counter() - start
+    log(f"done: {global_step - start_step} steps in {elapsed:.1f} s "
+        f"({(global_step - start_step) / max(elapsed, 1e-9):.0f} steps/s), checkpoint {ckpt_path}")
+    return TrainResult(model=model, global_step=global_step, updates=update, elapsed_s=elapsed,
+                       episode_returns=all_returns, checkpoint=ckpt_path)

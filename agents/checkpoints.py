@@ -1,0 +1,153 @@
+"""Atomic checkpoints: model + optimiser + step + config, loaded with ``torch.load(weights_only=True)``.
+
+A checkpoint is written to a temporary file in the target's own directory, flushed and fsync'ed, then
+moved over the target with ``os.replace`` (atomic on POSIX) and the directory fsync'ed: a run killed
+at any instant leaves either the previous checkpoint or the new one, never a torn file. The full
+config is written the same way beside it as JSON (``checkpoint.pt`` -> ``checkpoint.json``), for
+people and tools that should not need torch to see what a run was.
+
+Only tensors and primitive containers are saved (state dicts, ints, floats, strings, lists, dicts),
+which is what ``weights_only=True`` loading accepts: loading a checkpoint never runs pickled code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import torch
+from torch import nn
+
+FORMAT = "swarm-testbed/checkpoint/v1"
+
+
+class CheckpointError(Exception):
+    """A checkpoint file is missing, unreadable or not one of ours (the message names the file)."""
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """What ``load_checkpoint`` returns."""
+
+    path: Path
+    step: int
+    config: dict[str, Any]
+    model_state: dict[str, Any]
+    optimizer_state: dict[str, Any] | None
+    extra: dict[str, Any]
+
+
+def config_path(path: Path) -> Path:
+    """The JSON file written beside a checkpoint."""
+    return path.with_suffix(".json")
+
+
+def _fsync_dir(directory: Path) -> None:
+    # Makes the rename itself durable; some filesystems refuse O_RDONLY on a directory, hence suppress.
+    with contextlib.suppress(OSError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _remove_stale_temps(path: Path) -> None:
+    """Temp files of this target left behind by a writer that was killed mid-write."""
+    for stale in path.parent.glob(f".{path.name}.*.tmp"):
+        with contextlib.suppress(OSError):
+            stale.unlink()
+
+
+@contextlib.contextmanager
+def _atomic_file(path: Path) -> Iterator[IO[bytes]]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temps(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> None:
+    """Call ``write(file)`` on a temp file beside ``path``, then atomically replace ``path`` with it."""
+    with _atomic_file(Path(path)) as f:
+        write(f)
+
+
+def atomic_write_json(path: Path | str, data: Mapping[str, Any]) -> None:
+    """Write ``data`` as indented JSON, atomically."""
+    text = json.dumps(data, indent=2, sort_keys=True) + "\n"
+    atomic_write(path, lambda f: f.write(text.encode()))
+
+
+def save_checkpoint(path: Path | str, *, model: nn.Module, optimizer: torch.optim.Optimizer | None,
+                    step: int, config: Mapping[str, Any], extra: Mapping[str, Any] | None = None) -> Path:
+    """Atomically write a checkpoint to ``path`` and its config to ``config_path(path)``.
+
+    Args:
+        model: its ``state_dict`` is saved.
+        optimizer: its ``state_dict`` is saved (``None`` for none).
+        step: the learner's global step count (environment steps); ``--resume`` continues from it.
+        config: JSON-serialisable mapping of the run's full configuration.
+        extra: more primitive data to carry (update counter, RNG state as a tensor, metrics).
+    """
+    path = Path(path)
+    try:
+        config_json = json.loads(json.dumps(dict(config)))
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"config for {path} is not JSON-serialisable: {exc}") from None
+    payload = {
+        "format": FORMAT,
+        "step": int(step),
+        "config": config_json,
+        "model": model.state_dict(),
+        "optimizer": None if optimizer is None else optimizer.state_dict(),
+        "extra": dict(extra or {}),
+    }
+    atomic_write(path, lambda f: torch.save(payload, f))
+    atomic_write_json(config_path(path), {"format": FORMAT, "checkpoint": path.name, "step": int(step),
+                                          "saved_unix_s": round(time.time(), 3), "config": config_json})
+    return path
+
+
+def load_checkpoint(path: Path | str) -> Checkpoint:
+    """Read a checkpoint with ``torch.load(weights_only=True)``; raises ``CheckpointError`` if it is bad."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several unrelated types for a damaged file
+        raise CheckpointError(f"{path} is not a readable checkpoint: {exc}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a {FORMAT} file")
+    return Checkpoint(path=path, step=int(payload["step"]), config=dict(payload["config"]),
+                      model_state=payload["model"], optimizer_state=payload["optimizer"],
+                      extra=dict(payload["extra"]))
+
+
+def restore(path: Path | str, model: nn.Module, optimizer: torch.optim.Optimizer | None) -> Checkpoint:
+    """Load ``path`` into ``model`` (strictly) and ``optimizer``, and return the checkpoint."""
+    ckpt = load_checkpoint(path)
+    model.load_state_dict(ckpt.model_state)
+    if optimizer is not None:
+        if ckpt.optimizer_state is None:
+            raise CheckpointError(f"{ckpt.path} holds no optimiser state to resume from")
+        optimizer.load_state_dict(ckpt.optimizer_state)
+    return ckpt

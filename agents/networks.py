@@ -1,0 +1,155 @@
+"""Actor-critic networks for continuous control: Gaussian policy, value head, observation normaliser.
+
+Design choices (and why):
+
+* **Separate actor and critic MLPs** (tanh, 64-64 by default, as SB3's A2C/PPO ``MlpPolicy``): the
+  critic's loss scale then never reshapes the policy's features, which matters with one optimiser.
+* **Orthogonal init** (gain sqrt(2) hidden, 0.01 policy head, 1.0 value head): the policy starts
+  near a zero-mean action with the same spread everywhere, the standard A2C/PPO recipe.
+* **State-independent log-std** (one learned parameter per action dimension): exploration noise is
+  a global knob the entropy term acts on directly; a state-dependent head adds variance to an
+  estimator (A2C's) that has plenty already.
+* **Clipped, not tanh-squashed, actions**: the Gaussian sample is stored and scored unchanged (so its
+  log-probability is exact, no Jacobian term and no atanh of a saturated value), and only what the
+  environment receives is clipped to [-1, 1]. The deterministic action is then ``clip(mean)``, which
+  saturates exactly like the scripted PID pilot it is compared with.
+* **Observation normaliser inside the model** (running mean/variance buffers): it travels with the
+  weights in the state dict, so a shipped policy needs no separate statistics file.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+from torch.distributions import Normal
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Shape of an ``ActorCritic``; saved with every checkpoint and policy so it can be rebuilt."""
+
+    obs_dim: int
+    """Length of the (flat) observation vector."""
+    act_dim: int
+    """Number of continuous action components, each in [-1, 1]."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of both the actor and the critic MLP."""
+    log_std_init: float = -0.5
+    """Initial log standard deviation of the policy (std 0.61: explores, but rarely hits the clip)."""
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-JSON form (the hidden tuple becomes a list)."""
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, object]) -> NetworkConfig:
+        """Inverse of ``to_dict``; raises ``ValueError`` naming a missing key."""
+        try:
+            return cls(obs_dim=int(d["obs_dim"]), act_dim=int(d["act_dim"]),  # type: ignore[call-overload]
+                       hidden=tuple(int(h) for h in d["hidden"]),  # type: ignore[attr-defined]
+                       log_std_init=float(d.get("log_std_init", -0.5)))  # type: ignore[arg-type]
+        except KeyError as exc:
+            raise ValueError(f"network config lacks {exc.args[0]!r}: {d}") from None
+
+
+def layer_init(layer: nn.Linear, gain: float = math.sqrt(2.0)) -> nn.Linear:
+    """Orthogonal weights with ``gain``, zero bias."""
+    nn.init.orthogonal_(layer.weight, gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, out_gain: float) -> nn.Sequential:
+    """Tanh MLP with orthogonal init; the last layer uses ``out_gain``."""
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [layer_init(nn.Linear(in_dim, width)), nn.Tanh()]
+        in_dim = width
+    layers.append(layer_init(nn.Linear(in_dim, out_dim), out_gain))
+    return nn.Sequential(*layers)
+
+
+class ObsNormalizer(nn.Module):
+    """Running mean/variance of observations (Chan et al.'s parallel update), applied as a clipped z-score.
+
+    Statistics change only when ``update`` is called; A2C calls it once per rollout with that rollout's
+    observations, just before the gradient step (as SB3's ``VecNormalize`` folds in what it has seen).
+    """
+
+    def __init__(self, dim: int, clip: float = 10.0, eps: float = 1e-8) -> None:
+        super().__init__()
+        self.clip = clip
+        self.eps = eps
+        self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(dim, dtype=torch.float64))
+        self.register_buffer("count", torch.tensor(0.0, dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, batch: torch.Tensor) -> None:
+        """Fold a ``(N, dim)`` batch into the statistics."""
+        x = batch.reshape(-1, self.mean.shape[0]).to(torch.float64)
+        n = float(x.shape[0])
+        if n == 0:
+            return
+        b_mean, b_var = x.mean(0), x.var(0, unbiased=False)
+        total = self.count + n
+        delta = b_mean - self.mean
+        m2 = self.var * self.count + b_var * n + delta.pow(2) * self.count * n / total
+        self.mean += delta * n / total
+        self.var.copy_(m2 / total)
+        self.count.copy_(total)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if float(self.count) == 0.0:
+            return obs
+        z = (obs - self.mean.to(obs.dtype)) / torch.sqrt(self.var.to(obs.dtype) + self.eps)
+        return z.clamp(-self.clip, self.clip)
+
+
+class ActorCritic(nn.Module):
+    """Gaussian actor and value critic over a flat observation (see the module docstring)."""
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.obs_norm = ObsNormalizer(config.obs_dim)
+        self.actor = mlp(config.obs_dim, config.hidden, config.act_dim, out_gain=0.01)
+        self.critic = mlp(config.obs_dim, config.hidden, 1, out_gain=1.0)
+        self.log_std = nn.Parameter(torch.full((config.act_dim,), float(config.log_std_init)))
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """``V(obs)``, shape ``obs.shape[:-1]``."""
+        return self.critic(self.obs_norm(obs)).squeeze(-1)
+
+    def distribution(self, obs: torch.Tensor) -> Normal:
+        """The policy's diagonal Gaussian over the *unclipped* action."""
+        mean = self.actor(self.obs_norm(obs))
+        return Normal(mean, self.log_std.exp().expand_as(mean))
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Sample for a rollout: ``(raw action, log-prob, value)``; clip the action before the env."""
+        dist = self.distribution(obs)
+        action = dist.sample()
+        return action, dist.log_prob(action).sum(-1), self.value(obs)
+
+    def evaluate(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
+                                                                         torch.Tensor]:
+        """With gradients: ``(log-prob of actions, entropy, value)``, each of shape ``obs.shape[:-1]``."""
+        dist = self.distribution(obs)
+        return dist.log_prob(actions).sum(-1), dist.entropy().sum(-1), self.value(obs)
+
+    @torch.no_grad()
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic action, ``clip(mean, -1, 1)``."""
+        return self.actor(self.obs_norm(obs)).clamp(-1.0, 1.0)
+
+
+def clip_action(action: torch.Tensor) -> torch.Tensor:
+    """What the environment receives for a sampled action."""
+    return action.clamp(-1.0, 1.0)

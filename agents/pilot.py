@@ -1,0 +1,183 @@
+"""The scripted pilot: PID autopilot (heading, altitude, speed) and formation guidance (pure).
+
+``Autopilot`` flies a ``Setpoint``: heading error -> bank command, altitude error -> climb-rate
+command -> pitch command, speed error -> throttle, all with limits and anti-windup, inner loops in
+``Stabiliser``. ``FormationGuidance`` turns the target's state into a setpoint for a tracker -- a
+velocity field around the slot (fly the slot's own velocity, plus a correction toward the slot
+that shrinks as the tracker closes), aimed at where the slot will be a few seconds ahead -- and
+flies it with an ``Autopilot``. It is the baseline every learned tracker is compared with and
+what flies an aircraft whose agent has died, so it never raises on odd states: it clips.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.aircraft_state import AircraftState, Controls
+from agents.course import Setpoint
+from agents.geometry import (
+    GRAVITY_MPS2,
+    Slot,
+    slot_relative_ned_m,
+    slot_velocity_ned_mps,
+    turn_rate_radps,
+    wrap_pi,
+)
+from agents.stabiliser import AttitudeCommand, Stabiliser, StabiliserGains, clip
+
+
+@dataclass(frozen=True, slots=True)
+class AutopilotGains:
+    """Outer-loop gains and limits for the c172p (tuned against JSBSim 1.3.3)."""
+
+    heading_p: float = 1.4
+    """Bank (rad) per radian of heading error."""
+    max_bank_rad: float = math.radians(40.0)
+    """Bank limit of heading changes (40 deg: 1.3 g, well inside the c172p's envelope)."""
+    alt_p: float = 0.12
+    """Climb rate (m/s) per metre of altitude error."""
+    max_climb_mps: float = 4.0
+    """Climb-rate command limit."""
+    max_descent_mps: float = 7.0
+    """Descent-rate command limit."""
+    climb_p: float = 0.035
+    """Pitch (rad) per m/s of climb-rate error."""
+    climb_i: float = 0.01
+    """Pitch (rad) per m of integrated climb-rate error (finds the attitude of level flight)."""
+    pitch_trim_rad: float = math.radians(1.0)
+    """Pitch attitude of level flight near 50 m/s, the integrator's starting point."""
+    bank_pitch_rad: float = math.radians(4.0)
+    """Extra pitch per unit of (1/cos(bank) - 1): a banked wing needs more lift."""
+    speed_p: float = 0.08
+    """Throttle per m/s of airspeed error."""
+    speed_i: float = 0.02
+    """Throttle per m of integrated airspeed error."""
+    throttle_trim: float = 0.65
+    """Throttle of level flight near 50 m/s, the integrator's starting point."""
+    min_throttle: float = 0.05
+    """Keep the engine turning."""
+    integral_limit: float = 0.35
+    """Limit on every outer-loop integrator (rad of pitch or throttle fraction)."""
+    stabiliser: StabiliserGains = StabiliserGains()
+    """Inner loops."""
+
+
+@dataclass(slots=True)
+class Autopilot:
+    """PID heading/altitude/speed hold producing ``Controls``; ``reset()`` between episodes."""
+
+    gains: AutopilotGains = field(default_factory=AutopilotGains)
+    stabiliser: Stabiliser = field(init=False)
+    _pitch_int: float = 0.0
+    _throttle_int: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.stabiliser = Stabiliser(self.gains.stabiliser)
+
+    def reset(self) -> None:
+        """Forget every integrator."""
+        self.stabiliser.reset()
+        self._pitch_int = 0.0
+        self._throttle_int = 0.0
+
+    def attitude(self, state: AircraftState, setpoint: Setpoint, dt_s: float) -> AttitudeCommand:
+        """The attitude command the outer loops ask of the stabiliser."""
+        g = self.gains
+        heading_err = wrap_pi(setpoint.heading_rad - state.heading_rad)
+        # Coordinated-turn bank for the setpoint's own turn rate, plus the correction.
+        bank_ff = math.atan(setpoint.turn_rate_radps * max(state.groundspeed_mps, 1.0) / GRAVITY_MPS2)
+        roll = clip(bank_ff + g.heading_p * heading_err, -g.max_bank_rad, g.max_bank_rad)
+
+        climb_wanted = setpoint.climb_mps + g.alt_p * (setpoint.alt_m - state.alt_m)
+        climb_cmd = clip(climb_wanted, -g.max_descent_mps, g.max_climb_mps)
+        climb_err = climb_cmd - state.climb_mps
+        pitch_pd = g.pitch_trim_rad + g.climb_p * climb_err + g.bank_pitch_rad * (1.0 / math.cos(roll) - 1.0)
+        max_pitch = g.stabiliser.max_pitch_rad
+        self._pitch_int = _wind(self._pitch_int, g.climb_i * climb_err * dt_s, pitch_pd, max_pitch, g.integral_limit)
+        pitch = clip(pitch_pd + self._pitch_int, -max_pitch, max_pitch)
+
+        speed_err = setpoint.speed_mps - state.airspeed_mps
+        thr_pd = g.throttle_trim + g.speed_p * speed_err
+        self._throttle_int = _wind(self._throttle_int, g.speed_i * speed_err * dt_s, thr_pd - 0.5, 0.5, g.integral_limit)
+        throttle = clip(thr_pd + self._throttle_int, g.min_throttle, 1.0)
+        return AttitudeCommand(roll_rad=roll, pitch_rad=pitch, yaw_rate_radps=0.0, throttle=throttle)
+
+    def command(self, state: AircraftState, setpoint: Setpoint, dt_s: float) -> Controls:
+        """Surface and throttle commands that fly ``setpoint`` over the next ``dt_s`` seconds."""
+        return self.stabiliser.command(state, self.attitude(state, setpoint, dt_s), dt_s)
+
+
+def _wind(integral: float, increment: float, proportional: float, limit_out: float, limit_int: float) -> float:
+    """Conditional integration about a symmetric output limit (anti-windup)."""
+    total = proportional + integral
+    if (total >= limit_out and increment > 0.0) or (total <= -limit_out and increment < 0.0):
+        return integral
+    return clip(integral + increment, -limit_int, limit_int)
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceGains:
+    """Formation-guidance law parameters."""
+
+    position_gain_per_s: float = 0.18
+    """Velocity correction (m/s) per metre of predicted horizontal slot error."""
+    max_correction_mps: float = 40.0
+    """Largest correction: beyond ~ this / gain metres the law is pure pursuit of the lead point."""
+    lead_s: float = 3.0
+    """The slot error is predicted this far ahead from the relative velocity (the law's damping)."""
+    turn_lead_s: float = 0.0
+    """The slot's velocity is turned with the target this far ahead (the heading loop's lag)."""
+    min_speed_mps: float = 42.0
+    """Slowest airspeed the tracker is asked to fly (c172p stall ~25 m/s, 2 g margin)."""
+    max_speed_mps: float = 68.0
+    """Fastest (full throttle in level flight)."""
+    min_alt_m: float = 150.0
+    """Never commanded below this altitude, whatever the target does."""
+
+
+@dataclass(slots=True)
+class FormationGuidance:
+    """Holds a tracker in ``slot`` behind the target; ``command(own, target, dt_s) -> Controls``."""
+
+    slot: Slot
+    gains: GuidanceGains = field(default_factory=GuidanceGains)
+    autopilot: Autopilot = field(default_factory=Autopilot)
+
+    def reset(self) -> None:
+        """Forget the autopilot's integrators."""
+        self.autopilot.reset()
+
+    def setpoint(self, own: AircraftState, target: AircraftState) -> Setpoint:
+        """The heading, altitude and speed that bring ``own`` onto the slot and keep it there."""
+        g = self.gains
+        to_slot = slot_relative_ned_m(target, own, self.slot)
+        v_slot = slot_velocity_ned_mps(target, self.slot)[:2]
+        v_own = np.array([own.v_north_mps, own.v_east_mps])
+        # Predicted error: position error plus relative velocity times the lead (a PD law).
+        error = to_slot[:2] + (v_slot - v_own) * g.lead_s
+        correction = g.position_gain_per_s * error
+        norm = float(np.linalg.norm(correction))
+        if norm > g.max_correction_mps:
+            correction *= g.max_correction_mps / norm
+        omega = turn_rate_radps(target)
+        v_des = _rotate_ne(v_slot, omega * g.turn_lead_s) + correction
+        heading = math.atan2(float(v_des[1]), float(v_des[0]))
+        # Ground speed wanted -> airspeed command (they differ only by the wind).
+        speed = float(np.linalg.norm(v_des)) + (own.airspeed_mps - own.groundspeed_mps)
+        airspeed = clip(speed, g.min_speed_mps, g.max_speed_mps)
+        alt = max(own.alt_m - float(to_slot[2]), g.min_alt_m)
+        # Feedforward: the slot turns and climbs with the target.
+        return Setpoint(heading, alt, airspeed, turn_rate_radps=omega, climb_mps=target.climb_mps)
+
+    def command(self, own: AircraftState, target: AircraftState, dt_s: float) -> Controls:
+        """Controls for ``own`` over the next ``dt_s`` seconds."""
+        return self.autopilot.command(own, self.setpoint(own, target), dt_s)
+
+
+def _rotate_ne(vec_ne: np.ndarray, angle_rad: float) -> np.ndarray:
+    """A horizontal (north, east) vector turned clockwise (like a heading) by ``angle_rad``."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([c * vec_ne[0] - s * vec_ne[1], s * vec_ne[0] + c * vec_ne[1]])

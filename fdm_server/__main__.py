@@ -1,0 +1,150 @@
+"""``python -m fdm_server`` (also ``testbed fdm``): one JSBSim aircraft served over UDP.
+
+Contract other tools rely on:
+
+* When bound and ready the server prints exactly one line on stdout,
+  ``READY {"ctrl": "host:port", "mgmt": "host:port", "pid": N, "mode": ..., "aircraft": ...}``
+  (the actual addresses, ephemeral ports resolved), and flushes it. Nothing else is ever written to
+  stdout: JSBSim's own console output is sent to /dev/null.
+* A start-up error (unknown aircraft, bad protocol file, taken port, bad option) prints one line
+  ``fdm_server: error: ...`` on stderr and exits with code 2.
+* SIGINT / SIGTERM (or the management ``shutdown`` op) stop it cleanly with exit code 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import NoReturn
+
+from fdm_server.config import InitialConditions, ServerConfig, parse_addr
+
+EXIT_STARTUP = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the server's one-line error format."""
+
+    def error(self, message: str) -> NoReturn:
+        _fail(message)
+
+
+def _fail(message: str) -> NoReturn:
+    sys.stderr.write(f"fdm_server: error: {' '.join(message.split())}\n")
+    sys.stderr.flush()
+    raise SystemExit(EXIT_STARTUP)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface (documented in the README's fdm_server section)."""
+    ic = InitialConditions()
+    p = _Parser(prog="python -m fdm_server", description=__doc__.splitlines()[0] if __doc__ else None)
+    add = p.add_argument
+    add("--aircraft", default="c172p", help="JSBSim aircraft model (default c172p)")
+    add("--lat-deg", type=float, default=ic.lat_deg, help="initial geodetic latitude, deg")
+    add("--lon-deg", type=float, default=ic.lon_deg, help="initial longitude, deg")
+    add("--alt-ft", type=float, default=ic.alt_ft, help="initial altitude above sea level, ft")
+    add("--heading-deg", type=float, default=ic.heading_deg, help="initial true heading, deg")
+    add("--speed-kt", type=float, default=ic.speed_kt, help="initial calibrated airspeed, kt")
+    add("--trim", action=argparse.BooleanOptionalAction, default=ic.trim, help="trim at every reset")
+    add("--listen", type=parse_addr, default=("127.0.0.1", 5600), metavar="HOST:PORT",
+        help="controls in (default 127.0.0.1:5600; port 0 = ephemeral)")
+    add("--mgmt", type=parse_addr, default=None, metavar="HOST:PORT",
+        help="management channel (default: listen host, listen port + 100; 0 = ephemeral)")
+    add("--state-to", type=parse_addr, action="append", default=[], metavar="HOST:PORT",
+        help="state destination (repeatable)")
+    add("--ctrls-protocol", type=Path, default=None, metavar="PATH", help="controls protocol XML")
+    add("--state-protocol", type=Path, default=None, metavar="PATH", help="state protocol XML")
+    add("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    add("--physics-hz", type=float, default=120.0)
+    add("--frames-per-step", type=int, default=12, help="lockstep: frames per control datagram")
+    add("--state-hz", type=float, default=30.0, help="realtime: state datagrams per second")
+    add("--native-fdm-to", type=parse_addr, action="append", default=[], metavar="HOST:PORT",
+        help="realtime: FGNetFDM to a FlightGear --native-fdm port (repeatable)")
+    add("--mp-to", type=parse_addr, action="append", default=[], metavar="HOST:PORT",
+        help="realtime: multiplayer position messages to a FlightGear --multiplay=in port (repeatable)")
+    add("--callsign", default="SWARM1", help="multiplayer callsign (at most 7 characters)")
+    add("--model-path", default="Aircraft/c172p/Models/c172p.xml", help="multiplayer model path")
+    add("--on-silence", choices=("hold", "neutral"), default="hold",
+        help="realtime: controls after --silence-timeout-s without a control datagram")
+    add("--silence-timeout-s", type=float, default=1.0)
+    add("--allow", action="append", default=[], metavar="ADDR",
+        help="allowed sender address or network (repeatable; default: any loopback sender)")
+    add("--seed", type=int, default=0, help="JSBSim random seed")
+    add("--jsbsim-root", type=Path, default=None, help="JSBSim root with aircraft/ (default: the package's)")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> ServerConfig:
+    """Build the frozen config; ValueError names the bad option."""
+    ic = InitialConditions(
+        lat_deg=args.lat_deg, lon_deg=args.lon_deg, alt_ft=args.alt_ft,
+        heading_deg=args.heading_deg, speed_kt=args.speed_kt, trim=args.trim,
+    )
+    extra: dict[str, Path] = {}
+    if args.ctrls_protocol is not None:
+        extra["ctrls_protocol"] = args.ctrls_protocol
+    if args.state_protocol is not None:
+        extra["state_protocol"] = args.state_protocol
+    config = ServerConfig(
+        aircraft=args.aircraft, ic=ic, listen=args.listen, mgmt=args.mgmt,
+        state_to=tuple(args.state_to), mode=args.mode, physics_hz=args.physics_hz,
+        frames_per_step=args.frames_per_step, state_hz=args.state_hz,
+        native_fdm_to=tuple(args.native_fdm_to), mp_to=tuple(args.mp_to), callsign=args.callsign,
+        model_path=args.model_path, on_silence=args.on_silence,
+        silence_timeout_s=args.silence_timeout_s, allow=tuple(args.allow), seed=args.seed,
+        jsbsim_root=args.jsbsim_root, **extra,  # type: ignore[arg-type]
+    )
+    return config
+
+
+def _park_stdout() -> int:
+    """Point fd 1 at /dev/null (JSBSim's banners) and return a private copy of the real stdout."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
+    return saved
+
+
+def _restore_stdout(saved: int) -> None:
+    os.dup2(saved, 1)
+    os.close(saved)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run one server; returns the exit code (0 clean stop, 2 start-up error)."""
+    from fdm_server.app import StartupError, build_server
+
+    try:
+        args = build_parser().parse_args(argv)
+        config = config_from_args(args)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    except ValueError as exc:
+        try:
+            _fail(str(exc))
+        except SystemExit as stop:
+            return int(stop.code or EXIT_STARTUP)
+    saved_stdout = _park_stdout()
+    try:
+        try:
+            server, line = build_server(config)
+        except StartupError as exc:
+            sys.stderr.write(f"fdm_server: error: {' '.join(str(exc).split())}\n")
+            sys.stderr.flush()
+            return EXIT_STARTUP
+        try:
+            os.write(saved_stdout, (line + "\n").encode())
+            return server.serve()
+        finally:
+            server.close()
+    finally:
+        _restore_stdout(saved_stdout)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

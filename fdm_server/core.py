@@ -1,0 +1,415 @@
+"""The sans-IO server core: datagrams and times in, datagrams out. No sockets, no clock of its own.
+
+The adapter (``udp``) or a test calls, with its own idea of ``now`` (seconds, monotonic):
+
+* ``receive_datagram(data, addr, now)`` for every control datagram;
+* ``datagrams_to_send(now)`` after that and whenever ``next_deadline()`` passes: it runs whatever is
+  due (realtime physics frames, state ticks, the silence check) and returns ``[(bytes, addr)]``;
+* ``next_deadline()``: when to call again at the latest (``None``: only when a datagram arrives).
+
+**Lockstep** (``mode="lockstep"``): the scheme documented in ``protocol/xml/testbed-ctrls.xml``.
+A datagram whose episode number differs from the current one resets to the current initial
+conditions, then (like a new sequence number) applies its controls, advances exactly
+``frames_per_step`` frames and queues one state datagram for the sender, every ``--state-to`` and
+every subscriber. A repeated sequence number re-sends the last state datagram to its sender only
+(counted in ``duplicates``); a lower one is dropped (``rejected["old"]``). While paused, control
+datagrams are dropped (``rejected["paused"]``). The very first reset happens at construction; a new
+episode right after a reset with nothing flown since does not reset a second time (resets are
+deterministic, so the state is the same either way).
+
+**Realtime** (``mode="realtime"``): frame k of the current anchor is due at ``anchor + k * dt``, so
+the clock does not drift. Each call runs the overdue frames, at most ``max_catchup_frames`` at a
+time (I/O is served between chunks, no burst); a backlog longer than ``max_lag_s`` is dropped and
+counted (``frames_skipped``, ``stalls``) instead of replayed. Each frame's lateness (``now`` minus
+its due time) goes into ``counters.lateness``. The latest control datagram wins; it is applied at the
+next frame, and the sequence and episode numbers it carries are echoed from then on (so a state
+datagram echoing seq k was computed with controls k). State goes out at ``state_hz`` on its own
+drift-free grid to every ``--state-to`` and subscriber; missed ticks are skipped, not sent in a
+burst. After ``silence_timeout_s`` without controls the aircraft holds the last controls
+(``on_silence="hold"``) or goes to neutral (``"neutral"``: aileron, elevator, rudder and brakes
+centred, throttle, mixture, flaps and trims as the last reset set them), counted in
+``silence_events``.
+
+Bad input never raises: each rejected datagram is counted by reason (``counters.REJECT_REASONS``)
+and changes nothing else.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+from collections.abc import Mapping
+from typing import Protocol
+
+from fdm_server import properties
+from fdm_server.config import Addr, InitialConditions, ServerConfig
+from fdm_server.counters import Counters
+from fdm_server.sim import ResetReport, SimError
+
+Datagram = tuple[bytes, Addr]
+MAX_SUBSCRIBERS = 64
+_PRIMARY = (
+    "/controls/flight/aileron",
+    "/controls/flight/elevator",
+    "/controls/flight/rudder",
+    "/controls/gear/brake-left",
+    "/controls/gear/brake-right",
+    "/controls/gear/brake-parking",
+)
+
+
+class Rejected(Exception):
+    """A control datagram that is dropped; ``reason`` is one of ``counters.REJECT_REASONS``."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+class ControlsWire(Protocol):
+    """Decodes one control datagram into values keyed by FlightGear path; raises ``Rejected``."""
+
+    def decode(self, data: bytes, current: Mapping[str, float]) -> dict[str, float]: ...
+
+
+class StateWire(Protocol):
+    """Encodes state values keyed by FlightGear path into one datagram."""
+
+    def encode(self, values: Mapping[str, float]) -> bytes: ...
+
+
+class VisualWire(Protocol):
+    """Optional realtime viewer outputs (FGNetFDM, multiplayer) built from the state values."""
+
+    def datagrams(self, state: Mapping[str, float]) -> list[Datagram]: ...
+
+
+class SimLike(Protocol):
+    """What the core needs of ``sim.Sim``."""
+
+    frames: int
+
+    def reset(self, ic: InitialConditions, seed: int) -> ResetReport: ...
+    def apply_controls(self, controls: Mapping[str, float]) -> None: ...
+    def step(self, frames: int) -> None: ...
+    def read_state(self) -> dict[str, float]: ...
+
+
+class AllowList:
+    """Which sender addresses may talk to the server (default: any loopback address)."""
+
+    def __init__(self, networks: tuple[str, ...]) -> None:
+        self._networks = tuple(ipaddress.ip_network(n, strict=False) for n in networks)
+        self._cache: dict[str, bool] = {}
+
+    def __call__(self, host: str) -> bool:
+        known = self._cache.get(host)
+        if known is not None:
+            return known
+        try:
+            ip = ipaddress.ip_address(host.split("%", 1)[0])
+        except ValueError:
+            verdict = False
+        else:
+            verdict = any(ip in n for n in self._networks) if self._networks else ip.is_loopback
+        if len(self._cache) > 4096:  # bounded: a spoofing flood cannot grow it forever
+            self._cache.clear()
+        self._cache[host] = verdict
+        return verdict
+
+
+class ServerCore:
+    """One aircraft's server state machine (see the module docstring)."""
+
+    def __init__(
+        self,
+        config: ServerConfig,
+        sim: SimLike,
+        ctrls: ControlsWire,
+        state: StateWire,
+        now: float,
+        visual: VisualWire | None = None,
+    ) -> None:
+        self.config = config
+        self.counters = Counters()
+        self.ic = config.ic
+        self.seed = config.seed
+        self.paused = False
+        self.shutdown_requested = False
+        self.allowed = AllowList(config.allow)
+        self._sim = sim
+        self._ctrls = ctrls
+        self._state = state
+        self._visual = visual
+        self._outbox: list[Datagram] = []
+        self._subscribers: list[Addr] = []
+        self._controls: dict[str, float] = {}
+        self._echo = {properties.SEQ: 0.0, properties.EPISODE: 0.0}
+        self._halted = False
+        self._pristine = False
+        self.last_reset = self._reset_sim()
+        # lockstep
+        self._episode: float | None = None
+        self._last_reply: bytes | None = None
+        # realtime
+        self._dt = config.dt_s
+        self._anchor = now
+        self._done = 0
+        self._pending: dict[str, float] | None = None
+        self._last_control_at = now
+        self._silent = False
+        self._state_period = 1.0 / config.state_hz
+        self._state_anchor = now
+        self._state_ticks = 0  # index of the next state tick on the grid state_anchor + k * period
+        self._next_state_at = now
+
+    # ----------------------------------------------------------------- input
+    def receive_datagram(self, data: bytes, addr: Addr, now: float) -> None:
+        """Take one control datagram from ``addr``; never raises for bad input."""
+        self.counters.datagrams_in += 1
+        addr = (addr[0], addr[1])
+        if not self.allowed(addr[0]):
+            self.counters.reject("disallowed")
+            return
+        current = {**self._controls, **self._echo}
+        try:
+            values = self._ctrls.decode(data, current)
+        except Rejected as exc:
+            self.counters.reject(exc.reason)
+            return
+        if not all(math.isfinite(v) for v in values.values()):
+            self.counters.reject("nan")
+            return
+        values, clamped = properties.clamp_controls(values)
+        self.counters.controls_clamped += clamped
+        if self.config.mode == "lockstep":
+            self._lockstep(values, addr)
+        else:
+            self._pending = values
+            self._last_control_at = now
+            self._silent = False
+
+    def _lockstep(self, values: dict[str, float], addr: Addr) -> None:
+        if self.paused:
+            self.counters.reject("paused")
+            return
+        episode = values.get(properties.EPISODE, 0.0)
+        seq = values.get(properties.SEQ, 0.0)
+        if self._episode is None or episode != self._episode:
+            if not self._pristine:
+                self._reset_sim()
+            self._episode = episode
+        elif seq == self._echo[properties.SEQ] and self._last_reply is not None:
+            self.counters.duplicates += 1
+            self._send(self._last_reply, [addr])
+            return
+        elif seq <= self._echo[properties.SEQ]:
+            self.counters.reject("old")
+            return
+        self._echo = {properties.SEQ: seq, properties.EPISODE: episode}
+        self._apply(values)
+        self._run_frames(self.config.frames_per_step)
+        self.counters.steps += 1
+        self._last_reply = self._encode_state()
+        self._send(self._last_reply, [addr, *self._destinations()])
+
+    # ---------------------------------------------------------------- output
+    def datagrams_to_send(self, now: float) -> list[Datagram]:
+        """Run what is due by ``now`` and hand over every queued datagram."""
+        if self.config.mode == "realtime":
+            self._realtime(now)
+        out, self._outbox = self._outbox, []
+        self.counters.datagrams_out += len(out)
+        return out
+
+    def next_deadline(self) -> float | None:
+        """Latest time to call ``datagrams_to_send`` again; None: only when a datagram arrives."""
+        if self.config.mode == "lockstep":
+            return None
+        deadline = self._next_state_at
+        if not self.paused and not self._halted:
+            deadline = min(deadline, self._anchor + (self._done + 1) * self._dt)
+        if not self._silent:
+            deadline = min(deadline, self._last_control_at + self.config.silence_timeout_s)
+        return deadline
+
+    # -------------------------------------------------------------- realtime
+    def _realtime(self, now: float) -> None:
+        self._check_silence(now)
+        if not self.paused and not self._halted:
+            self._advance(now)
+        if now >= self._next_state_at:
+            self._send_state_tick()
+            due = int((now - self._state_anchor) / self._state_period + 1e-6)  # ticks due by now
+            self.counters.state_ticks_skipped += due - self._state_ticks
+            self._state_ticks = due + 1
+            self._next_state_at = self._state_anchor + self._state_ticks * self._state_period
+
+    def _advance(self, now: float) -> None:
+        # The epsilon keeps a call made exactly at a frame's due time (anchor + k*dt, computed the
+        # same way by next_deadline) from rounding down to k - 1.
+        backlog = int((now - self._anchor) / self._dt + 1e-6) - self._done
+        if backlog <= 0:
+            return
+        limit = max(int(self.config.max_lag_s / self._dt), self.config.max_catchup_frames)
+        if backlog > limit:
+            skipped = backlog - self.config.max_catchup_frames
+            self._done += skipped
+            self.counters.frames_skipped += skipped
+            self.counters.stalls += 1
+            backlog -= skipped
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            self._echo = {p: pending.get(p, self._echo[p]) for p in properties.LOCKSTEP_PATHS}
+            self._apply(pending)
+        lateness = self.counters.lateness
+        for _ in range(min(backlog, self.config.max_catchup_frames)):
+            self._done += 1
+            lateness.record(now - (self._anchor + self._done * self._dt))
+            self._run_frames(1)
+            if self._halted:
+                break
+
+    def _check_silence(self, now: float) -> None:
+        if self._silent or now - self._last_control_at <= self.config.silence_timeout_s:
+            return
+        self._silent = True
+        self.counters.silence_events += 1
+        if self.config.on_silence == "neutral":
+            self._pending = None
+            self._apply(self.neutral_controls())
+
+    def _send_state_tick(self) -> None:
+        destinations = self._destinations()
+        if not destinations and self._visual is None:
+            return
+        values = self._state_values()
+        if destinations:
+            self._send(self._state.encode(values), destinations)
+        if self._visual is not None:
+            self._outbox.extend(self._visual.datagrams(values))
+
+    # ------------------------------------------------------------ management
+    def set_ic(self, ic: InitialConditions) -> None:
+        """Initial conditions for the next reset (episode or ``reset``)."""
+        self.ic = ic
+        self._pristine = False
+
+    def set_seed(self, seed: int) -> None:
+        """Random seed for the next reset."""
+        self.seed = seed
+        self._pristine = False
+
+    def reset(self, now: float) -> ResetReport:
+        """Reset now to the current initial conditions (realtime: the clock re-anchors at ``now``)."""
+        report = self._reset_sim()
+        self._last_reply = None
+        self._anchor, self._done = now, 0
+        self._pending = None
+        return report
+
+    def pause(self) -> None:
+        """Stop physics (realtime: state keeps streaming; lockstep: controls are dropped)."""
+        self.paused = True
+
+    def resume(self, now: float) -> None:
+        """Restart physics; realtime re-anchors so the pause is not replayed."""
+        if self.paused:
+            self.paused = False
+            self._anchor, self._done = now, 0
+
+    def subscribe(self, addr: Addr) -> bool:
+        """Add a state destination; False when the subscriber list is full."""
+        if addr in self._subscribers:
+            return True
+        if len(self._subscribers) >= MAX_SUBSCRIBERS:
+            return False
+        self._subscribers.append(addr)
+        return True
+
+    def unsubscribe(self, addr: Addr) -> bool:
+        """Remove a state destination; False when it was not subscribed."""
+        if addr not in self._subscribers:
+            return False
+        self._subscribers.remove(addr)
+        return True
+
+    @property
+    def episode(self) -> float:
+        """Lockstep: the current episode number (0 before the first control datagram)."""
+        return self._episode if self._episode is not None else 0.0
+
+    @property
+    def subscribers(self) -> tuple[Addr, ...]:
+        """Current subscriber addresses."""
+        return tuple(self._subscribers)
+
+    def status(self) -> dict[str, object]:
+        """Counters plus the server's current situation, for the ``counters`` reply."""
+        out = self.counters.to_dict(self._dt)
+        out.update(
+            mode=self.config.mode,
+            paused=self.paused,
+            halted=self._halted,
+            episode=self._echo[properties.EPISODE],
+            seq=self._echo[properties.SEQ],
+            subscribers=[f"{h}:{p}" for h, p in self._subscribers],
+            ic=self.ic.to_dict(),
+            seed=self.seed,
+            last_reset=self.last_reset.to_dict(),
+        )
+        return out
+
+    def neutral_controls(self) -> dict[str, float]:
+        """The ``on_silence="neutral"`` controls: primary controls centred, the rest as reset set them."""
+        neutral = dict(self.last_reset.controls)
+        for path in _PRIMARY:
+            neutral[path] = properties.CONTROLS_BY_PATH[path].neutral
+        return neutral
+
+    # --------------------------------------------------------------- helpers
+    def _reset_sim(self) -> ResetReport:
+        report = self._sim.reset(self.ic, self.seed)
+        self.counters.resets += 1
+        self.last_reset = report
+        self._controls = dict(report.controls)
+        self._halted = False
+        self._pristine = True
+        return report
+
+    def _apply(self, values: Mapping[str, float]) -> None:
+        for path in self._controls:
+            value = values.get(path)
+            if value is not None:
+                self._controls[path] = value
+        self._sim.apply_controls(self._controls)
+
+    def _run_frames(self, frames: int) -> None:
+        if self._halted:
+            return
+        before = self._sim.frames
+        try:
+            self._sim.step(frames)
+        except SimError:
+            self.counters.sim_errors += 1
+            self._halted = True
+        self.counters.frames += self._sim.frames - before
+        self._pristine = False
+
+    def _state_values(self) -> dict[str, float]:
+        values = self._sim.read_state()
+        values.update(self._echo)
+        return values
+
+    def _encode_state(self) -> bytes:
+        return self._state.encode(self._state_values())
+
+    def _destinations(self) -> list[Addr]:
+        return [*self.config.state_to, *self._subscribers]
+
+    def _send(self, data: bytes, destinations: list[Addr]) -> None:
+        seen: set[Addr] = set()
+        for addr in destinations:
+            if addr not in seen:
+                seen.add(addr)
+                self._outbox.append((data, addr))

@@ -1,0 +1,186 @@
+"""The management channel: one JSON object per UDP datagram, one JSON reply to the sender.
+
+Requests (an ``"id"`` field, any JSON value, is echoed in the reply):
+
+==========================================================  ==========================================
+``{"op": "ping"}``                                          ``{"ok": true, "mode", "aircraft", "pid"}``
+``{"op": "set_ic", "ic": {lat_deg, lon_deg, alt_ft,``       initial conditions for the next reset
+``heading_deg, speed_kt, trim}}`` (any subset)              (lockstep: the next new episode number)
+``{"op": "reset"}``                                         reset now; reply has ``trimmed``,
+                                                            ``trim_error`` and ``controls`` (the
+                                                            FlightGear controls the trim found)
+``{"op": "seed", "seed": N}``                               JSBSim random seed for the next reset
+``{"op": "pause"}`` / ``{"op": "resume"}``                  stop / restart physics
+``{"op": "counters"}`` (``"reset": true`` zeroes them)      every counter (``Counters.to_dict``)
+``{"op": "subscribe", "addr": "host:port"}``                add a state destination (default: the
+                                                            sender); ``"unsubscribe"`` removes it
+``{"op": "shutdown"}``                                      reply, then the server exits 0
+==========================================================  ==========================================
+
+Failures reply ``{"ok": false, "error": "..."}`` naming what was wrong. Datagrams from senders that
+are not allowed get no reply and are counted in ``mgmt_rejected["disallowed"]``. Nothing here
+raises on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from typing import Any
+
+from fdm_server.config import Addr, format_addr, parse_addr
+from fdm_server.core import ServerCore
+from fdm_server.counters import Counters
+
+MAX_REQUEST_BYTES = 8192
+
+Reply = dict[str, Any]
+
+
+class BadRequest(Exception):
+    """A request that is understood but wrong; the text goes back to the sender."""
+
+
+class Management:
+    """Handles management datagrams for one ``ServerCore``."""
+
+    def __init__(self, core: ServerCore, aircraft: str) -> None:
+        self._core = core
+        self._aircraft = aircraft
+        self._ops: dict[str, Callable[[dict[str, Any], Addr, float], Reply]] = {
+            "ping": self._ping,
+            "set_ic": self._set_ic,
+            "reset": self._reset,
+            "seed": self._seed,
+            "pause": self._pause,
+            "resume": self._resume,
+            "counters": self._counters,
+            "subscribe": self._subscribe,
+            "unsubscribe": self._unsubscribe,
+            "shutdown": self._shutdown,
+        }
+
+    def handle(self, data: bytes, addr: Addr, now: float) -> bytes | None:
+        """Reply bytes for one request datagram (None: drop without reply)."""
+        counters = self._core.counters
+        counters.mgmt_in += 1
+        if not self._core.allowed(addr[0]):
+            counters.mgmt_rejected["disallowed"] += 1
+            return None
+        request, reply = self._parse(data)
+        if request is not None:
+            reply = self._dispatch(request, (addr[0], addr[1]), now)
+        if not reply.get("ok"):
+            counters.mgmt_rejected["bad_request"] += 1
+        if isinstance(request, dict) and "id" in request:
+            reply["id"] = request["id"]
+        return json.dumps(reply, separators=(",", ":"), allow_nan=False).encode()
+
+    @staticmethod
+    def _parse(data: bytes) -> tuple[dict[str, Any] | None, Reply]:
+        if len(data) > MAX_REQUEST_BYTES:
+            return None, _error(f"request of {len(data)} bytes is longer than {MAX_REQUEST_BYTES}")
+        try:
+            request = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
+        except (UnicodeDecodeError, ValueError) as exc:
+            return None, _error(f"request is not JSON: {exc}")
+        if not isinstance(request, dict):
+            return None, _error("request must be a JSON object")
+        return request, {}
+
+    def _dispatch(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        op = request.get("op")
+        handler = self._ops.get(op) if isinstance(op, str) else None
+        if handler is None:
+            return _error(f"unknown op {op!r}; known: {sorted(self._ops)}")
+        try:
+            return handler(request, addr, now)
+        except BadRequest as exc:
+            return _error(f"{op}: {exc}")
+
+    # --------------------------------------------------------------- ops
+    def _ping(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        return {"ok": True, "mode": self._core.config.mode, "aircraft": self._aircraft, "pid": os.getpid()}
+
+    def _set_ic(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        changes = request.get("ic")
+        if not isinstance(changes, dict):
+            raise BadRequest('"ic" must be an object like {"lat_deg": 37.6, "alt_ft": 3000}')
+        for key, value in changes.items():
+            wanted_bool = key == "trim"
+            if wanted_bool != isinstance(value, bool) or not isinstance(value, int | float):
+                kind = "true or false" if wanted_bool else "a number"
+                raise BadRequest(f"ic.{key} = {value!r} must be {kind}")
+        try:
+            ic = self._core.ic.updated(changes)
+        except (ValueError, TypeError) as exc:
+            raise BadRequest(str(exc)) from None
+        self._core.set_ic(ic)
+        return {"ok": True, "ic": ic.to_dict()}
+
+    def _reset(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        report = self._core.reset(now)
+        return {"ok": True, **report.to_dict(), "ic": self._core.ic.to_dict(), "episode": self._core.episode}
+
+    def _seed(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        seed = request.get("seed")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
+            raise BadRequest(f'"seed" = {seed!r} must be a whole number in 0..2147483647')
+        self._core.set_seed(seed)
+        return {"ok": True, "seed": seed}
+
+    def _pause(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        self._core.pause()
+        return {"ok": True, "paused": True}
+
+    def _resume(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        self._core.resume(now)
+        return {"ok": True, "paused": False}
+
+    def _counters(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        reply: Reply = {"ok": True, **self._core.status()}
+        if request.get("reset") is True:
+            self._core.counters = Counters()
+        return reply
+
+    def _target(self, request: dict[str, Any], addr: Addr) -> Addr:
+        text = request.get("addr")
+        if text is None:
+            return addr
+        if not isinstance(text, str):
+            raise BadRequest(f'"addr" = {text!r} must be "host:port"')
+        try:
+            target = parse_addr(text)
+        except ValueError as exc:
+            raise BadRequest(str(exc)) from None
+        if target[1] == 0:
+            raise BadRequest(f'"addr" {text!r}: port 0 cannot receive')
+        if not self._core.allowed(target[0]):
+            raise BadRequest(f'"addr" {text!r} is not an allowed address')
+        return target
+
+    def _subscribe(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        target = self._target(request, addr)
+        if not self._core.subscribe(target):
+            raise BadRequest("subscriber list is full")
+        return {"ok": True, "addr": format_addr(target), "subscribers": len(self._core.subscribers)}
+
+    def _unsubscribe(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        target = self._target(request, addr)
+        if not self._core.unsubscribe(target):
+            raise BadRequest(f"{format_addr(target)} is not subscribed")
+        return {"ok": True, "addr": format_addr(target), "subscribers": len(self._core.subscribers)}
+
+    def _shutdown(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        self._core.shutdown_requested = True
+        return {"ok": True, "shutdown": True}
+
+
+def _error(text: str) -> Reply:
+    return {"ok": False, "error": text}
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not allowed")
+

@@ -1,0 +1,263 @@
+"""The typed property catalogue: every FlightGear property the server reads or writes, declared once.
+
+Each entry names the FlightGear property on the wire, its unit and bounds, and the JSBSim property
+(or properties) it maps to, with the rule FlightGear 2020.3's own JSBSim interface applies
+(``src/FDM/JSBSim/JSBSim.cxx`` ``copy_to_JSBsim`` / ``copy_from_JSBsim``):
+
+* ``/controls/flight/rudder`` drives ``fcs/rudder-cmd-norm`` **negated** and ``fcs/steer-cmd-norm``
+  un-negated; ``/controls/flight/rudder-trim`` drives ``fcs/yaw-trim-cmd-norm`` negated.
+* The wheel brakes are ``max(brake-left|right, brake-parking)``; the centre brake is 0.
+* ``/position/latitude-deg``, ``longitude-deg`` and ``altitude-ft`` are the **geodetic** (WGS84)
+  position of the visual reference point (VRP), not JSBSim's geocentric CG latitude.
+* ``/surface-positions/rudder-pos-norm`` is ``fcs/rudder-pos-norm`` negated.
+* ``/orientation/p-body``, ``q-body``, ``r-body`` are the body rates in **rad/s**: FlightGear's
+  ``FGInterface::bind`` (``src/FDM/flight.cxx``) ties them to ``get_P_body()`` and friends, which
+  ``JSBSim.cxx`` fills from ``Propagate->GetPQR()`` (rad/s), with no conversion.
+
+All JSBSim names were checked against jsbsim 1.3.3 with the c172p model (``tests/fdm_server``
+asserts every one exists). The functions here are pure: they take and return plain mappings, so
+``sim`` is the only module that touches JSBSim.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+SEQ = "/testbed/lockstep/seq"
+EPISODE = "/testbed/lockstep/episode"
+LOCKSTEP_PATHS = (SEQ, EPISODE)
+
+FPS_TO_KT = 3600.0 / 6076.115485564304  # 1 kt = 6076.1155 ft/h
+
+# WGS84, in feet (JSBSim's planet is the WGS84 ellipsoid: a = 20925646.3255 ft).
+_WGS84_A_FT = 6378137.0 / 0.3048
+_WGS84_F = 1.0 / 298.257223563
+_WGS84_E2 = _WGS84_F * (2.0 - _WGS84_F)
+
+Rule = Literal["copy", "negate", "max_with_parking", "zero"]
+
+
+@dataclass(frozen=True, slots=True)
+class Control:
+    """One control on the wire (FlightGear side) and how it reaches JSBSim."""
+
+    fg: str
+    """FlightGear property path."""
+    unit: str
+    lo: float
+    """Lower bound; values below are clamped."""
+    hi: float
+    """Upper bound; values above are clamped."""
+    neutral: float
+    """Value of a centred control (used before the first control datagram and on silence)."""
+    doc: str
+
+
+@dataclass(frozen=True, slots=True)
+class JsbTarget:
+    """One JSBSim input and the FlightGear controls it is computed from."""
+
+    jsb: str
+    rule: Rule
+    sources: tuple[str, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class StateProp:
+    """One FlightGear state property and the JSBSim property it is read from."""
+
+    fg: str
+    unit: str
+    source: str
+    """JSBSim property, or ``derived:<name>`` for values computed here (geodetic VRP position)."""
+    scale: float
+    """Multiplier applied to the JSBSim value (-1 for FlightGear's negated rudder)."""
+    doc: str
+
+
+_C = Control
+CONTROLS: tuple[Control, ...] = (
+    _C("/controls/flight/aileron", "norm", -1.0, 1.0, 0.0, "right stick positive"),
+    _C("/controls/flight/elevator", "norm", -1.0, 1.0, 0.0, "stick back negative (FlightGear sign)"),
+    _C("/controls/flight/rudder", "norm", -1.0, 1.0, 0.0, "right pedal positive"),
+    _C("/controls/flight/aileron-trim", "norm", -1.0, 1.0, 0.0, "roll trim"),
+    _C("/controls/flight/elevator-trim", "norm", -1.0, 1.0, 0.0, "pitch trim"),
+    _C("/controls/flight/rudder-trim", "norm", -1.0, 1.0, 0.0, "yaw trim, right positive"),
+    _C("/controls/flight/flaps", "norm", 0.0, 1.0, 0.0, "0 retracted, 1 full"),
+    _C("/controls/engines/engine/throttle", "norm", 0.0, 1.0, 0.8, "engine 0 throttle lever"),
+    _C("/controls/engines/engine/mixture", "norm", 0.0, 1.0, 1.0, "engine 0 mixture, 1 full rich"),
+    _C("/controls/gear/brake-left", "norm", 0.0, 1.0, 0.0, "left wheel brake"),
+    _C("/controls/gear/brake-right", "norm", 0.0, 1.0, 0.0, "right wheel brake"),
+    _C("/controls/gear/brake-parking", "norm", 0.0, 1.0, 0.0, "parking brake (acts on both wheels)"),
+)
+CONTROLS_BY_PATH: dict[str, Control] = {c.fg: c for c in CONTROLS}
+
+_T = JsbTarget
+JSB_TARGETS: tuple[JsbTarget, ...] = (
+    _T("fcs/aileron-cmd-norm", "copy", ("/controls/flight/aileron",)),
+    _T("fcs/elevator-cmd-norm", "copy", ("/controls/flight/elevator",)),
+    _T("fcs/rudder-cmd-norm", "negate", ("/controls/flight/rudder",)),
+    _T("fcs/steer-cmd-norm", "copy", ("/controls/flight/rudder",)),
+    _T("fcs/roll-trim-cmd-norm", "copy", ("/controls/flight/aileron-trim",)),
+    _T("fcs/pitch-trim-cmd-norm", "copy", ("/controls/flight/elevator-trim",)),
+    _T("fcs/yaw-trim-cmd-norm", "negate", ("/controls/flight/rudder-trim",)),
+    _T("fcs/flap-cmd-norm", "copy", ("/controls/flight/flaps",)),
+    _T("fcs/throttle-cmd-norm", "copy", ("/controls/engines/engine/throttle",)),
+    _T("fcs/mixture-cmd-norm", "copy", ("/controls/engines/engine/mixture",)),
+    _T("fcs/left-brake-cmd-norm", "max_with_parking", ("/controls/gear/brake-left", "/controls/gear/brake-parking")),
+    _T("fcs/right-brake-cmd-norm", "max_with_parking",
+       ("/controls/gear/brake-right", "/controls/gear/brake-parking")),
+    _T("fcs/center-brake-cmd-norm", "zero", ()),
+)
+
+_S = StateProp
+STATE: tuple[StateProp, ...] = (
+    _S("/sim/time/elapsed-sec", "s", "simulation/sim-time-sec", 1.0, "simulated time since reset"),
+    _S("/position/latitude-deg", "deg", "derived:vrp-geod-lat-deg", 1.0, "geodetic latitude of the VRP"),
+    _S("/position/longitude-deg", "deg", "position/vrp-longitude_deg", 1.0, "longitude of the VRP"),
+    _S("/position/altitude-ft", "ft", "derived:vrp-geod-alt-ft", 1.0, "VRP height above the WGS84 ellipsoid"),
+    _S("/position/altitude-agl-ft", "ft", "position/h-agl-ft", 1.0, "height above ground (CG)"),
+    _S("/orientation/roll-deg", "deg", "attitude/phi-deg", 1.0, "bank, right wing down positive"),
+    _S("/orientation/pitch-deg", "deg", "attitude/theta-deg", 1.0, "pitch, nose up positive"),
+    _S("/orientation/heading-deg", "deg", "attitude/psi-deg", 1.0, "true heading"),
+    _S("/orientation/alpha-deg", "deg", "aero/alpha-deg", 1.0, "angle of attack"),
+    _S("/orientation/side-slip-deg", "deg", "aero/beta-deg", 1.0, "sideslip angle"),
+    _S("/orientation/p-body", "rad/s", "velocities/p-rad_sec", 1.0, "roll rate, body axes"),
+    _S("/orientation/q-body", "rad/s", "velocities/q-rad_sec", 1.0, "pitch rate, body axes"),
+    _S("/orientation/r-body", "rad/s", "velocities/r-rad_sec", 1.0, "yaw rate, body axes"),
+    _S("/orientation/roll-rate-degps", "deg/s", "velocities/phidot-rad_sec", math.degrees(1.0), "Euler rate"),
+    _S("/orientation/pitch-rate-degps", "deg/s", "velocities/thetadot-rad_sec", math.degrees(1.0), "Euler rate"),
+    _S("/orientation/yaw-rate-degps", "deg/s", "velocities/psidot-rad_sec", math.degrees(1.0), "Euler rate"),
+    _S("/velocities/speed-north-fps", "ft/s", "velocities/v-north-fps", 1.0, "NED velocity"),
+    _S("/velocities/speed-east-fps", "ft/s", "velocities/v-east-fps", 1.0, "NED velocity"),
+    _S("/velocities/speed-down-fps", "ft/s", "velocities/v-down-fps", 1.0, "NED velocity"),
+    _S("/velocities/uBody-fps", "ft/s", "velocities/u-fps", 1.0, "body velocity, forward"),
+    _S("/velocities/vBody-fps", "ft/s", "velocities/v-fps", 1.0, "body velocity, right"),
+    _S("/velocities/wBody-fps", "ft/s", "velocities/w-fps", 1.0, "body velocity, down"),
+    _S("/velocities/airspeed-kt", "kt", "velocities/vc-kts", 1.0, "calibrated airspeed"),
+    _S("/velocities/equivalent-kt", "kt", "velocities/ve-kts", 1.0, "equivalent airspeed"),
+    _S("/velocities/groundspeed-kt", "kt", "velocities/vg-fps", FPS_TO_KT, "ground speed"),
+    _S("/velocities/mach", "1", "velocities/mach", 1.0, "Mach number"),
+    _S("/velocities/vertical-speed-fps", "ft/s", "velocities/h-dot-fps", 1.0, "climb rate"),
+    _S("/accelerations/pilot/x-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-x-ft_sec2", 1.0, "pilot accel"),
+    _S("/accelerations/pilot/y-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-y-ft_sec2", 1.0, "pilot accel"),
+    _S("/accelerations/pilot/z-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-z-ft_sec2", 1.0, "pilot accel"),
+    _S("/accelerations/nlf", "g", "accelerations/Nz", 1.0, "load factor"),
+    _S("/surface-positions/left-aileron-pos-norm", "norm", "fcs/left-aileron-pos-norm", 1.0, "surface"),
+    _S("/surface-positions/right-aileron-pos-norm", "norm", "fcs/right-aileron-pos-norm", 1.0, "surface"),
+    _S("/surface-positions/elevator-pos-norm", "norm", "fcs/elevator-pos-norm", 1.0, "surface"),
+    _S("/surface-positions/rudder-pos-norm", "norm", "fcs/rudder-pos-norm", -1.0, "surface, negated as FG does"),
+    _S("/surface-positions/flap-pos-norm", "norm", "fcs/flap-pos-norm", 1.0, "surface"),
+    _S("/engines/engine/rpm", "rpm", "propulsion/engine/engine-rpm", 1.0, "engine 0 shaft speed"),
+    _S("/engines/engine/running", "bool", "propulsion/engine/set-running", 1.0, "engine 0 running (0/1)"),
+)
+STATE_BY_PATH: dict[str, StateProp] = {s.fg: s for s in STATE}
+
+VRP_SOURCES = ("position/vrp-gc-latitude_deg", "position/vrp-longitude_deg", "position/vrp-radius-ft")
+"""JSBSim properties the derived geodetic VRP position is computed from."""
+
+
+def jsbsim_state_sources() -> tuple[str, ...]:
+    """Every JSBSim property the state catalogue reads, in a stable order."""
+    direct = tuple(s.source for s in STATE if not s.source.startswith("derived:"))
+    return direct + VRP_SOURCES
+
+
+def clamp_controls(values: Mapping[str, float]) -> tuple[dict[str, float], int]:
+    """Clamp every catalogued control to its bounds; return (clamped values, count clamped).
+
+    Unknown paths pass through unchanged (the lockstep numbers, say); NaN is the caller's job to
+    reject before this point.
+    """
+    out = dict(values)
+    clamped = 0
+    for path, value in values.items():
+        control = CONTROLS_BY_PATH.get(path)
+        if control is None:
+            continue
+        bounded = min(max(value, control.lo), control.hi)
+        if bounded != value:
+            clamped += 1
+            out[path] = bounded
+    return out, clamped
+
+
+def neutral_controls() -> dict[str, float]:
+    """Every control at its neutral value, keyed by FlightGear path."""
+    return {c.fg: c.neutral for c in CONTROLS}
+
+
+def controls_to_jsbsim(controls: Mapping[str, float]) -> dict[str, float]:
+    """JSBSim inputs for a full set of FlightGear controls, by FlightGear's mapping rules."""
+    out: dict[str, float] = {}
+    for target in JSB_TARGETS:
+        if target.rule == "zero":
+            out[target.jsb] = 0.0
+            continue
+        first = controls[target.sources[0]]
+        if target.rule == "copy":
+            out[target.jsb] = first
+        elif target.rule == "negate":
+            out[target.jsb] = -first
+        else:  # max_with_parking
+            out[target.jsb] = max(first, controls[target.sources[1]])
+    return out
+
+
+def controls_from_jsbsim(get: Callable[[str], float], parking: float = 0.0) -> dict[str, float]:
+    """FlightGear controls that reproduce JSBSim's current inputs (read back after a trim).
+
+    The inverse of ``controls_to_jsbsim`` where it has one; the parking brake cannot be told apart
+    from the wheel brakes, so the caller says what it was.
+    """
+    out: dict[str, float] = {}
+    for target in JSB_TARGETS:
+        if target.rule == "zero" or target.jsb == "fcs/steer-cmd-norm":
+            continue
+        value = get(target.jsb)
+        if target.rule == "negate":
+            value = -value
+        out[target.sources[0]] = value
+    out["/controls/gear/brake-parking"] = parking
+    return clamp_controls(out)[0]
+
+
+def state_from_jsbsim(get: Callable[[str], float]) -> dict[str, float]:
+    """FlightGear state values from JSBSim properties read through ``get``."""
+    lat, alt = geocentric_to_geodetic(
+        get("position/vrp-gc-latitude_deg"), get("position/vrp-radius-ft")
+    )
+    derived = {"derived:vrp-geod-lat-deg": lat, "derived:vrp-geod-alt-ft": alt}
+    out: dict[str, float] = {}
+    for prop in STATE:
+        if prop.source.startswith("derived:"):
+            out[prop.fg] = derived[prop.source]
+        else:
+            out[prop.fg] = get(prop.source) * prop.scale
+    return out
+
+
+def geocentric_to_geodetic(lat_gc_deg: float, radius_ft: float) -> tuple[float, float]:
+    """(geodetic latitude in deg, height above the WGS84 ellipsoid in ft) of a geocentric point.
+
+    Works in the meridian plane (longitude does not matter): p = distance from the spin axis,
+    z = height above the equatorial plane; a few fixed-point iterations on the geodetic latitude
+    converge to well below a micro-degree for any aircraft altitude.
+    """
+    lat_gc = math.radians(lat_gc_deg)
+    p = radius_ft * math.cos(lat_gc)
+    z = radius_ft * math.sin(lat_gc)
+    if p < 1e-3:  # at a pole the height is along the axis
+        b = _WGS84_A_FT * (1.0 - _WGS84_F)
+        return math.copysign(90.0, z), abs(z) - b
+    lat = math.atan2(z, p * (1.0 - _WGS84_E2))
+    height = 0.0
+    for _ in range(5):
+        sin_lat = math.sin(lat)
+        n = _WGS84_A_FT / math.sqrt(1.0 - _WGS84_E2 * sin_lat * sin_lat)
+        height = p / math.cos(lat) - n
+        lat = math.atan2(z, p * (1.0 - _WGS84_E2 * n / (n + height)))
+    return math.degrees(lat), height

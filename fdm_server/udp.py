@@ -1,0 +1,180 @@
+"""The thin socket adapter: owns the UDP sockets and the wall clock, feeds ``core`` and ``management``.
+
+One thread, one ``epoll`` loop over three file descriptors: the controls socket, the management
+socket and a wake-up socket that SIGINT/SIGTERM write to (``signal.set_wakeup_fd``), so a signal
+ends the loop cleanly even while it waits. Every datagram queued by a socket is read before the core
+is asked for output (FlightGear drains its socket inputs the same way); state, FGNetFDM and
+multiplayer datagrams leave from the controls socket, management replies from the management socket.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import FrameType
+
+from fdm_server.config import Addr, ServerConfig, format_addr
+from fdm_server.core import ServerCore
+from fdm_server.management import Management
+
+MAX_DATAGRAM = 65535
+DRAIN_LIMIT = 256  # datagrams read from one socket per wake-up, so a flood cannot starve the clock
+
+Clock = Callable[[], float]
+
+
+class StartupError(Exception):
+    """The server cannot start (bad aircraft, protocol file, address); the text is the one-line error."""
+
+
+@dataclass(frozen=True, slots=True)
+class Bound:
+    """The addresses actually bound (ephemeral ports resolved)."""
+
+    ctrl: Addr
+    mgmt: Addr
+
+
+def bind_udp(addr: Addr, what: str) -> socket.socket:
+    """A non-blocking UDP socket bound to ``addr``; StartupError naming ``what`` on failure."""
+    try:
+        infos = socket.getaddrinfo(addr[0], addr[1], type=socket.SOCK_DGRAM)
+    except socket.gaierror as exc:
+        raise StartupError(f"cannot resolve {what} address {format_addr(addr)}: {exc.strerror}") from None
+    family, _, _, _, sockaddr = infos[0]
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        sock.bind(sockaddr)
+    except OSError as exc:
+        sock.close()
+        raise StartupError(f"cannot bind {what} address {format_addr(addr)}: {exc.strerror}") from None
+    sock.setblocking(False)
+    return sock
+
+
+class UdpServer:
+    """Sockets + loop around one ``ServerCore``."""
+
+    def __init__(self, config: ServerConfig, core: ServerCore, management: Management,
+                 clock: Clock = time.monotonic) -> None:
+        self._config = config
+        self._core = core
+        self._mgmt = management
+        self._clock = clock
+        self._ctrl = bind_udp(config.listen, "--listen")
+        try:
+            self._mgmt_sock = bind_udp(config.mgmt_addr, "--mgmt")
+        except StartupError:
+            self._ctrl.close()
+            raise
+        self._stop = False
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+
+    @property
+    def bound(self) -> Bound:
+        """The addresses actually bound."""
+        return Bound(self._ctrl.getsockname()[:2], self._mgmt_sock.getsockname()[:2])
+
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        self._stop = True
+
+    def serve(self) -> int:
+        """Run until SIGINT/SIGTERM or a management ``shutdown``; returns the exit code (0)."""
+        old = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+        old_fd = signal.set_wakeup_fd(self._wake_w.fileno(), warn_on_full_buffer=False)
+        try:
+            self._loop()
+        finally:
+            signal.set_wakeup_fd(old_fd)
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+        return 0
+
+    def _loop(self) -> None:
+        poller = select.epoll()
+        ctrl_fd, mgmt_fd, wake_fd = self._ctrl.fileno(), self._mgmt_sock.fileno(), self._wake_r.fileno()
+        for fd in (ctrl_fd, mgmt_fd, wake_fd):
+            poller.register(fd, select.EPOLLIN)
+        core, clock = self._core, self._clock
+        try:
+            while not self._stop and not core.shutdown_requested:
+                deadline = core.next_deadline()
+                timeout = -1.0 if deadline is None else max(0.0, deadline - clock())
+                for fd, _ in poller.poll(timeout):
+                    if fd == ctrl_fd:
+                        self._drain_ctrl()
+                    elif fd == mgmt_fd:
+                        self._drain_mgmt()
+                    else:
+                        self._drain_wake()
+                self._flush(clock())
+        finally:
+            poller.close()
+
+    def _drain_ctrl(self) -> None:
+        recv, core, clock = self._ctrl.recvfrom, self._core, self._clock
+        for _ in range(DRAIN_LIMIT):
+            try:
+                data, addr = recv(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. ECONNREFUSED echoed from an earlier send; nothing to read
+                continue
+            core.receive_datagram(data, addr, clock())
+            if self._config.mode == "lockstep":
+                self._flush(clock())  # answer at once: the client is waiting for exactly this
+
+    def _drain_mgmt(self) -> None:
+        for _ in range(DRAIN_LIMIT):
+            try:
+                data, addr = self._mgmt_sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            reply = self._mgmt.handle(data, addr, self._clock())
+            if reply is not None:
+                self._sendto(self._mgmt_sock, reply, addr)
+
+    def _drain_wake(self) -> None:
+        try:
+            while self._wake_r.recv(512):
+                pass
+        except (BlockingIOError, InterruptedError):
+            pass
+
+    def _flush(self, now: float) -> None:
+        for data, addr in self._core.datagrams_to_send(now):
+            self._sendto(self._ctrl, data, addr)
+
+    def _sendto(self, sock: socket.socket, data: bytes, addr: Addr) -> None:
+        try:
+            sock.sendto(data, addr)
+        except OSError:  # full buffer, unreachable host: UDP may drop, the server keeps serving
+            self._core.counters.send_errors += 1
+
+    def close(self) -> None:
+        """Close every socket."""
+        for sock in (self._ctrl, self._mgmt_sock, self._wake_r, self._wake_w):
+            sock.close()
+
+
+def ready_line(bound: Bound, config: ServerConfig) -> str:
+    """The one READY line (without newline) the server prints when it serves."""
+    info = {
+        "ctrl": format_addr(bound.ctrl),
+        "mgmt": format_addr(bound.mgmt),
+        "pid": os.getpid(),
+        "mode": config.mode,
+        "aircraft": config.aircraft,
+    }
+    return "READY " + json.dumps(info, separators=(",", ":"))
+

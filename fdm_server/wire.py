@@ -1,0 +1,133 @@
+"""The server's view of its two protocol files: ``protocol.generic`` plus the server's own strictness.
+
+FlightGear is lenient with input (a longer binary datagram is truncated and accepted; an ASCII field
+of junk reads as 0; missing ASCII fields leave properties unchanged). A server that must "never move
+the aircraft on bad input" cannot be, so before FlightGear's decoding rules run:
+
+* binary: a datagram longer than the record is ``long``, shorter is ``short``;
+* ASCII: the datagram must be one line (the file's line separator at the end is optional) of exactly
+  as many fields as the file has chunks, each a decimal number; fewer fields are ``short``, more are
+  ``long``, anything else ``malformed``.
+
+Then FlightGear's own input rules apply (factor/offset, min/max clipping, relative), and the core
+rejects NaN or infinite values and clamps every control to the catalogue's bounds.
+
+At start-up ``load_wires`` checks that every property in the files is one the server knows
+(``properties``), so a typo in a protocol file is a start-up error, not a silently dead control.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from pathlib import Path
+
+import protocol.generic as generic
+from fdm_server import properties
+from fdm_server.core import Rejected
+from protocol.errors import ProtocolError, RemoteProtocolError
+
+_NUMBER = re.compile(r"^\s*[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?\s*$")
+
+
+class WireError(Exception):
+    """A protocol file the server cannot serve; the text names the file and the problem."""
+
+
+class GenericControls:
+    """``ControlsWire`` over the ``<input>`` section of a generic-protocol file."""
+
+    def __init__(self, direction: generic.Direction) -> None:
+        self._direction = direction
+        self._binary = direction.binary
+        self._size = direction.record_size
+        section = direction.section
+        self._var_sep = section.var_separator
+        self._line_sep = section.line_separator
+        self._fields = len(direction.chunks)
+        self.keys = frozenset(c.node for c in direction.chunks if c.const is None)
+
+    def decode(self, data: bytes, current: Mapping[str, float]) -> dict[str, float]:
+        """Values keyed by FlightGear path; raises ``Rejected`` (short, long, malformed)."""
+        if self._binary:
+            size = self._size or 0
+            if len(data) > size:
+                raise Rejected("long", f"{len(data)} bytes, the record is {size}")
+            if len(data) < size:
+                raise Rejected("short", f"{len(data)} bytes, the record is {size}")
+        else:
+            self._check_ascii(data)
+        try:
+            values = self._direction.decode(data, current)
+        except RemoteProtocolError as exc:
+            raise Rejected("malformed", str(exc)) from None
+        return {k: float(v) for k, v in values.items()}  # type: ignore[arg-type]
+
+    def _check_ascii(self, data: bytes) -> None:
+        try:
+            text = data.decode("ascii")
+        except UnicodeDecodeError:
+            raise Rejected("malformed", "not ASCII text") from None
+        if self._line_sep and text.endswith(self._line_sep):
+            text = text[: -len(self._line_sep)]
+        if "\n" in text or (self._line_sep and self._line_sep in text):
+            raise Rejected("malformed", "more than one line in one datagram")
+        parts = text.split(self._var_sep) if self._var_sep else [text]
+        if len(parts) < self._fields:
+            raise Rejected("short", f"{len(parts)} fields, the protocol has {self._fields}")
+        if len(parts) > self._fields:
+            raise Rejected("long", f"{len(parts)} fields, the protocol has {self._fields}")
+        for index, part in enumerate(parts):
+            if not _NUMBER.match(part):
+                raise Rejected("malformed", f"field {index} {part[:20]!r} is not a decimal number")
+
+
+class GenericState:
+    """``StateWire`` over the ``<output>`` section of a generic-protocol file."""
+
+    def __init__(self, direction: generic.Direction) -> None:
+        self._direction = direction
+        self.keys = tuple(sorted(direction.keys))
+
+    def encode(self, values: Mapping[str, float]) -> bytes:
+        """One state datagram from a superset of the file's properties."""
+        return self._direction.encode({k: values[k] for k in self.keys})
+
+
+def load_wires(ctrls_path: Path, state_path: Path, *, lockstep: bool) -> tuple[GenericControls, GenericState]:
+    """Load and check both protocol files; WireError names the file and what is wrong."""
+    ctrls_dir = _section(ctrls_path, "input")
+    state_dir = _section(state_path, "output")
+    strings = [c.label for c in ctrls_dir.chunks if c.type is generic.ChunkType.STRING]
+    if strings:
+        raise WireError(f"{ctrls_path}: string chunks cannot carry controls: {strings}")
+    controls = GenericControls(ctrls_dir)
+    unknown = sorted(controls.keys - set(properties.CONTROLS_BY_PATH) - set(properties.LOCKSTEP_PATHS))
+    if unknown:
+        raise WireError(f"{ctrls_path}: input properties {unknown} are not controls the server maps "
+                        f"to JSBSim (see fdm_server/properties.py)")
+    if lockstep and not set(properties.LOCKSTEP_PATHS) <= controls.keys:
+        raise WireError(f"{ctrls_path}: lockstep mode needs {list(properties.LOCKSTEP_PATHS)} in <input>")
+    state = GenericState(state_dir)
+    unknown = sorted(set(state.keys) - set(properties.STATE_BY_PATH) - set(properties.LOCKSTEP_PATHS))
+    if unknown:
+        raise WireError(f"{state_path}: output properties {unknown} are not state the server serves "
+                        f"(see fdm_server/properties.py)")
+    try:
+        state.encode(dict.fromkeys(state.keys, 0.0))
+    except ProtocolError as exc:
+        raise WireError(f"{state_path}: cannot encode state: {exc}") from None
+    return controls, state
+
+
+def _section(path: Path, which: str) -> generic.Direction:
+    try:
+        proto = generic.load(path)
+    except ProtocolError as exc:
+        raise WireError(f"bad protocol file {path}: {exc}") from None
+    direction = proto.input if which == "input" else proto.output
+    if direction is None:
+        raise WireError(f"bad protocol file {path}: it has no <{which}> section")
+    if direction.rejected:
+        raise WireError(f"bad protocol file {path}: FlightGear rejects its <{which}>: {direction.rejected}")
+    return direction

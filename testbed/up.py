@@ -1,0 +1,299 @@
+"""``testbed up``: fly a scenario in realtime -- servers, agents, recorder, stand-in pilot, status view.
+
+Order of events: load and check the scenario, resolve and check every port, make the run folder,
+bind the recorder, start one fdm_server per aircraft (each waits for its ``READY`` line), start the
+agents, then supervise until ``--duration`` elapses or SIGINT/SIGTERM arrives; stop everything
+(process groups, SIGTERM then SIGKILL) and write ``summary.json``. A server that dies is restarted
+from its aircraft's last known position; an agent that dies is restarted while the stand-in pilot
+flies its aircraft.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from testbed import runfolder, scenario, wiring
+from testbed.scenario import AircraftSpec, InitialConditions, Scenario
+from testbed.status import AircraftRow, StatusView
+from testbed.supervisor import Event, ProcessSpec, StartError, Supervisor
+
+SERVER_SILENT_S = 3.0  # a server whose state stops for this long is unhealthy
+HANDOVER_S = 1.0  # the stand-in keeps flying this long after an agent (re)starts
+SHIPPED_POLICIES = Path(__file__).resolve().parent.parent / "agents" / "policies"
+
+
+class UpError(RuntimeError):
+    """A problem that stops ``testbed up`` before it flies; one line, exit code 2."""
+
+
+@dataclass(frozen=True)
+class UpOptions:
+    """The options of ``testbed up``, built once by the CLI."""
+
+    scenario_path: Path | None = None
+    trackers: int | None = None
+    duration_s: float | None = None
+    run_dir: Path | None = None
+    viewer: str | None = None
+    server: str | None = None
+    learn: bool = False
+    quiet: bool = False
+    base_port: int | None = None
+    """Overrides ``ports.base`` of the scenario (0: automatic free ports)."""
+
+
+def prepare(opts: UpOptions) -> Scenario:
+    """The scenario with the command-line overrides applied; ``UpError`` on anything unusable."""
+    try:
+        s = scenario.load(opts.scenario_path)
+        if opts.trackers is not None:
+            s = scenario.with_trackers(s, opts.trackers)
+    except scenario.ScenarioError as exc:
+        raise UpError(str(exc)) from None
+    if opts.base_port is not None:
+        s = replace(s, ports=replace(s.ports, base=opts.base_port))
+    if opts.server is not None:
+        s = replace(s, aircraft=tuple(replace(a, server=opts.server) for a in s.aircraft))
+    if any(a.server == "flightgear" for a in s.aircraft):
+        raise UpError("--server flightgear: not available yet (a headless FlightGear as an aircraft's "
+                      "server is not wired into testbed up); use --server fdm")
+    if opts.learn:
+        raise UpError("--learn: not available yet (online A3C-ICM-SRCW learning in realtime agents is "
+                      "not wired into testbed up)")
+    if opts.viewer is not None:
+        _check_viewer(opts.viewer)
+    return s
+
+
+def _check_viewer(text: str) -> None:
+    try:
+        _, port = wiring_addr(text)
+    except ValueError as exc:
+        raise UpError(f"--viewer: {exc}") from None
+    if port > 32767:
+        raise UpError(f"--viewer {text}: FlightGear multiplayer ports must be below 32768")
+
+
+def wiring_addr(text: str) -> tuple[str, int]:
+    """Parse ``HOST:PORT``."""
+    from testbed.wire import parse_addr
+
+    return parse_addr(text)
+
+
+def resolve_policy(spec: AircraftSpec) -> tuple[str, str]:
+    """(policy the agent runs, the sentence that says so). ``auto``: shipped file if usable, else scripted."""
+    scripted = "the scripted pilot (" + ("autopilot on the course" if spec.role == "target"
+                                         else "FormationGuidance on its slot") + ")"
+    if spec.policy == "scripted":
+        return "scripted", f"{spec.callsign}: {scripted}, as the scenario asks"
+    if spec.policy == "auto":
+        shipped = SHIPPED_POLICIES / f"{spec.role}.pt"
+        if not shipped.exists():
+            return "scripted", f"{spec.callsign}: no shipped policy ({shipped.name} missing): {scripted}"
+        return "scripted", (f"{spec.callsign}: shipped policy {shipped.name} found, but realtime agents "
+                            f"cannot run learned policies yet: {scripted}")
+    raise UpError(f"{spec.callsign}: policy {spec.policy!r}: learned policies are not available in "
+                  "realtime agents yet; use policy = \"scripted\" or \"auto\"")
+
+
+class Run:
+    """One ``testbed up`` run: owns the supervisor, the recorder and the stand-in pilot."""
+
+    def __init__(self, opts: UpOptions, s: Scenario, view: StatusView) -> None:
+        self.opts, self.scenario, self.view = opts, s, view
+        try:
+            self.plan = wiring.plan(s, opts.viewer)
+            wiring.check_free(self.plan)
+            self.folder = runfolder.create(opts.run_dir)
+        except (wiring.PortError, FileExistsError) as exc:
+            raise UpError(str(exc)) from None
+        self.policies = {a.callsign: resolve_policy(a) for a in s.aircraft}
+        self.t0_epoch, self.t0 = time.time(), time.monotonic()
+        self.supervisor = Supervisor(on_event=self._on_event)
+        self._events = open(self.folder.events_path, "a", encoding="utf-8")  # noqa: SIM115
+        self.stop_reason = ""
+        self._stop: list[int] = []
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def fly(self) -> int:
+        """Start everything, supervise, stop; returns the exit code."""
+        with _signals_to(self._stop):
+            return self._fly()
+
+    def _fly(self) -> int:
+        from testbed.recorder import Recorder
+        from testbed.standin import StandIn
+        from testbed.wire import state_decoder
+
+        self._write_scenario()
+        addrs = {cs: (self.plan.host, p.recorder) for cs, p in self.plan.ports}
+        try:
+            self.recorder = Recorder(self.scenario.aircraft, addrs, self.folder, state_decoder(), self.t0)
+        except OSError as exc:
+            raise UpError(f"recorder: cannot bind its state ports: {exc.strerror}") from None
+        self.recorder.start()
+        ctrl = {cs: (self.plan.host, p.ctrl) for cs, p in self.plan.ports}
+        self.standin = StandIn(self.scenario, self.recorder, ctrl, self.t0_epoch, self._agent_down)
+        code = 0
+        try:
+            for message in (m for _, m in self.policies.values()):
+                self.view.announce(message)
+            self._start_all()
+            self.standin.start()
+            code = self._supervise()
+        except StartError as exc:
+            self.stop_reason = "error"
+            raise UpError(str(exc)) from None
+        finally:
+            self.standin.close()
+            self.supervisor.stop_all()
+            self.recorder.close()
+            self._write_summary()
+            self._events.close()
+        return code
+
+    def _start_all(self) -> None:
+        for a in self.scenario.aircraft:
+            self.supervisor.start(self._server_spec(a, a.initial), health=self._server_health(a.callsign),
+                                  respawn=lambda a=a: self._server_spec(a, self._resume_from(a)))
+        for a in self.scenario.aircraft:
+            argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.t0_epoch)
+            self.supervisor.start(ProcessSpec(wiring.agent_name(a.callsign), argv,
+                                              self.folder.process_log(wiring.agent_name(a.callsign)),
+                                              ready_prefix="READY ", ready_timeout_s=30.0))
+
+    def _server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
+        argv = wiring.server_argv(self.plan, a, ic, self.scenario.course.seed)
+        name = wiring.server_name(a.callsign)
+        return ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
+                           ready_timeout_s=60.0)
+
+    def _resume_from(self, a: AircraftSpec) -> InitialConditions:
+        """Where a restarted server starts: the aircraft's last known state (else the scenario's)."""
+        last = self.recorder.snapshot()[a.callsign].state
+        if last is None:
+            return a.initial
+        return InitialConditions(lat_deg=last.lat_deg, lon_deg=last.lon_deg, alt_ft=last.alt_m / 0.3048,
+                                 heading_deg=math.degrees(last.heading_rad) % 360.0,
+                                 speed_kt=max(50.0, last.airspeed_mps / 0.514444))
+
+    def _server_health(self, callsign: str) -> Any:
+        return lambda: self.recorder.snapshot()[callsign].age_s < SERVER_SILENT_S
+
+    def _agent_down(self, callsign: str) -> bool:
+        child = self.supervisor.children.get(wiring.agent_name(callsign))
+        if child is None:
+            return False
+        return child.state != "running" or time.monotonic() - child.started_at < HANDOVER_S
+
+    def _supervise(self) -> int:
+        while not self._stop:
+            elapsed = time.monotonic() - self.t0
+            if self.opts.duration_s is not None and elapsed >= self.opts.duration_s:
+                self.stop_reason = "duration"
+                return 0
+            self.supervisor.tick()
+            if self.supervisor.failed():
+                self.stop_reason = "failed: " + ", ".join(self.supervisor.failed())
+                self.view.announce(f"giving up: {self.stop_reason}")
+                return 1
+            self.view.update(self.rows(), elapsed, self.opts.duration_s)
+            time.sleep(0.1)
+        self.stop_reason = f"signal {signal.Signals(self._stop[0]).name}"
+        return 0
+
+    # -- reporting ---------------------------------------------------------------------------
+
+    def _on_event(self, e: Event) -> None:
+        line = f"{e.time_s - self.t0_epoch:8.2f}s {e.name} {e.kind} {e.detail}"
+        self._events.write(line + "\n")
+        self._events.flush()
+        if e.kind in ("exited", "restarting", "unhealthy", "failed"):
+            self.view.announce(line)
+
+    def rows(self) -> list[AircraftRow]:
+        """The status view's rows."""
+        seen = self.recorder.snapshot()
+        return [self._row(a, seen[a.callsign]) for a in self.scenario.aircraft]
+
+    def _row(self, a: AircraftSpec, seen: Any) -> AircraftRow:
+        s = seen.state
+        server = self.supervisor.children.get(wiring.server_name(a.callsign))
+        agent = self.supervisor.children.get(wiring.agent_name(a.callsign))
+        restarts = (server.restarts if server else 0) + (agent.restarts if agent else 0)
+        pilot = "stand-in" if self.standin.engaged(a.callsign) else self.policies[a.callsign][0]
+        if s is None:
+            return AircraftRow(a.callsign, a.role, None, None, None, None, None, None, seen.rate_hz, pilot,
+                               server.state if server else "-", restarts)
+        return AircraftRow(a.callsign, a.role, s.lat_deg, s.lon_deg, s.alt_m, s.airspeed_mps,
+                           math.degrees(s.heading_rad) % 360.0, seen.slot_distance_m, seen.rate_hz, pilot,
+                           server.state if server else "-", restarts)
+
+    def _write_scenario(self) -> None:
+        ports = {cs: {k: v for k, v in vars(p).items() if v is not None} for cs, p in self.plan.ports}
+        doc = runfolder.scenario_doc(self.scenario, ports)
+        doc["viewer"] = self.opts.viewer
+        runfolder.write_json(self.folder.scenario_path, doc)
+
+    def _write_summary(self) -> None:
+        rec = self.recorder
+        aircraft = []
+        for a in self.scenario.aircraft:
+            aircraft.append({"callsign": a.callsign, "role": a.role, "model": a.model, "server": a.server,
+                             "policy": self.policies[a.callsign][0], "flight_log": f"flight/{a.callsign}.csv",
+                             "rows": rec.rows(a.callsign),
+                             "stand_in_datagrams": self.standin.datagrams[a.callsign]})
+        summary = {
+            "scenario": self.scenario.name,
+            "run_dir": str(self.folder.root),
+            "duration_s": round(time.monotonic() - self.t0, 3),
+            "stop_reason": self.stop_reason,
+            "aircraft": aircraft,
+            "trackers": [runfolder.tracker_stats(a.callsign, rec.distances(a.callsign))
+                         for a in self.scenario.trackers],
+            "restarts": self.supervisor.restarts(),
+        }
+        runfolder.write_json(self.folder.summary_path, summary)
+
+
+@contextmanager
+def _signals_to(flag: list[int]) -> Iterator[None]:
+    """SIGINT and SIGTERM append to ``flag`` instead of killing us, for a clean shutdown."""
+    def handler(signum: int, frame: object) -> None:
+        flag.append(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+def up(opts: UpOptions) -> int:
+    """Run ``testbed up``; returns the exit code (``UpError`` for problems before flying)."""
+    s = prepare(opts)
+    view = StatusView("quiet" if opts.quiet else "auto")
+    run = Run(opts, s, view)
+    with view:
+        code = run.fly()
+    summary = json.loads(run.folder.summary_path.read_text())
+    if opts.quiet:
+        view.final(json.dumps({"summary": str(run.folder.summary_path), "exit": code}))
+    else:
+        for t in summary["trackers"]:
+            mean = t["mean_slot_distance_m"]
+            view.final(f"{t['callsign']}: mean slot distance {mean if mean is None else round(mean)} m, "
+                       f"within 150 m {t['time_within_150m_frac']}")
+        view.final(f"run folder: {run.folder.root}  summary: {run.folder.summary_path}")
+    return code

@@ -1,0 +1,133 @@
+"""A2C: it learns a cheap task, logs the paper's metrics, checkpoints, resumes; policy files load."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from agents import logging_tb as tb
+from agents.a2c import Args, EnvSet, train
+from agents.checkpoints import load_checkpoint
+from agents.networks import ActorCritic, NetworkConfig
+from agents.policies import PolicyFileError, load_target_policy, save_policy
+
+
+class Reach(gym.Env[np.ndarray, np.ndarray]):
+    """Drive a point from 0 to a random goal in [-1, 1]: x += 0.25 * a, reward -|x - goal|.
+
+    25 steps then truncation (a time limit: the critic must bootstrap it); leaving |x| > 1.5
+    terminates with -5. A zero policy scores about -12.5, a good one about -1.5.
+    """
+
+    observation_space = gym.spaces.Box(-2.0, 2.0, (2,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.x, self.t = 0.0, 0
+        self.goal = float(self.np_random.uniform(-1.0, 1.0))
+        return self._obs(), {}
+
+    def _obs(self) -> np.ndarray:
+        return np.array([self.x, self.goal - self.x], dtype=np.float32)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self.x += 0.25 * float(np.clip(action[0], -1.0, 1.0))
+        self.t += 1
+        out = abs(self.x) > 1.5
+        reward = -5.0 if out else -abs(self.x - self.goal)
+        return self._obs(), reward, out, self.t >= 25 and not out, {}
+
+
+def evaluate(model: ActorCritic, seeds: range) -> float:
+    env, total = Reach(), 0.0
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            action = model.mean_action(torch.as_tensor(obs)).numpy()
+            obs, reward, term, trunc, _ = env.step(action)
+            total += reward
+            done = term or trunc
+    return total / len(seeds)
+
+
+FAST = Args(num_envs=4, num_steps=8, total_timesteps=12_000, learning_rate=1e-3, gamma=0.95, seed=3,
+            log_every=25, hidden=(32, 32), checkpoint_every_s=1e9)
+
+
+def test_a2c_learns_reach_far_beyond_its_untrained_self(tmp_path: Path) -> None:
+    torch.manual_seed(FAST.seed)
+    untrained = evaluate(ActorCritic(NetworkConfig(obs_dim=2, act_dim=1, hidden=(32, 32))), range(100, 120))
+    result = train(replace(FAST, run_dir=str(tmp_path)), [Reach] * 4, log=lambda _: None)
+    trained = evaluate(result.model, range(100, 120))  # goals never used in training
+    assert untrained < -9.0
+    assert trained > -3.5, f"trained policy scores {trained:.2f} (untrained {untrained:.2f})"
+    assert result.global_step >= FAST.total_timesteps
+
+
+def test_run_writes_paper_metrics_checkpoint_and_resumes(tmp_path: Path) -> None:
+    args = replace(FAST, run_dir=str(tmp_path), total_timesteps=1_600, log_every=5)
+    first = train(args, [Reach] * 4, log=lambda _: None)
+    ckpt = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert ckpt.step == first.global_step == 1_600 and ckpt.extra["update"] == 50
+    assert ckpt.config["args"]["num_steps"] == 8 and (tmp_path / "checkpoint.json").is_file()
+
+    lines: list[str] = []
+    second = train(replace(args, total_timesteps=3_200, resume=True), [Reach] * 4, log=lines.append)
+    assert lines[0].startswith("resumed from") and "step 1600" in lines[0]
+    assert second.global_step == 3_200 and second.updates == 100
+    assert load_checkpoint(tmp_path / "checkpoint.pt").step == 3_200
+
+    scalars = tb.read_scalars(tmp_path / "tb")
+    assert set(tb.PAPER_METRICS) <= set(scalars)
+    steps = [s for s, _ in scalars[tb.FPS]]
+    assert steps == sorted(set(steps)) and steps[-1] == 3_200  # resumed curve continues, no fold-back
+    assert all(v > 0 for _, v in scalars[tb.FPS])
+    assert all(0 < v <= 25.0 for _, v in scalars[tb.EPISODE_LENGTH_MEAN])
+    assert scalars[tb.LEARNING_RATE][-1][1] < scalars[tb.LEARNING_RATE][0][1]  # linear decay
+
+
+def test_spaces_are_checked_and_env_counts_must_match(tmp_path: Path) -> None:
+    class Discrete(Reach):
+        action_space = gym.spaces.Discrete(3)  # type: ignore[assignment]
+
+    with pytest.raises(ValueError, match=r"Box\(-1, 1\)"):
+        train(replace(FAST, run_dir=str(tmp_path), num_envs=1), [Discrete], log=lambda _: None)
+    with pytest.raises(ValueError, match="num_envs"):
+        train(replace(FAST, run_dir=str(tmp_path)), [Reach] * 2, log=lambda _: None)
+
+
+def test_envset_resets_finished_episodes_and_keeps_the_final_observation() -> None:
+    envs = EnvSet([Reach(), Reach()])
+    envs.reset(seed=0)
+    for _ in range(24):
+        obs, _, term, trunc, final, _ = envs.step(np.zeros((2, 1), dtype=np.float32))
+        assert not (term.any() or trunc.any())
+    obs, _, term, trunc, final, _ = envs.step(np.ones((2, 1), dtype=np.float32))
+    assert trunc.all() and not term.any()
+    np.testing.assert_allclose(final[:, 0], 0.25)  # where the step left the point
+    np.testing.assert_allclose(obs[:, 0], 0.0)  # the next episode's start
+
+
+def test_policy_file_round_trip_and_shape_errors(tmp_path: Path) -> None:
+    model = ActorCritic(NetworkConfig(obs_dim=3, act_dim=2, hidden=(16,)))
+    model.obs_norm.update(torch.randn(50, 3) * 5)
+    with torch.no_grad():
+        model.actor[-1].weight.normal_()
+    path = save_policy(tmp_path / "p.pt", model, obs_names=["a", "b", "c"], card={"seed": 1})
+    policy = load_target_policy(path)
+    obs = np.random.default_rng(0).normal(size=(7, 3)).astype(np.float32)
+    np.testing.assert_allclose(policy(obs), model.mean_action(torch.from_numpy(obs)).numpy(), rtol=1e-6)
+    assert policy(obs[0]).shape == (2,) and policy(obs[0]).dtype == np.float32
+    with pytest.raises(PolicyFileError, match=r"\(3,\)"):
+        policy(np.zeros(4))
+    with pytest.raises(PolicyFileError, match="no policy file"):
+        load_target_policy(tmp_path / "missing.pt")

@@ -1,0 +1,183 @@
+"""A3C: the agents view, two real worker processes updating the global networks, crashes, resume."""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+import torch.multiprocessing as mp
+
+from agents.a3c import AgentsView, Args, Learner, WorkerError, load_tracker_policy, save_tracker_policy
+from agents.networks import ActorCritic, NetworkConfig
+
+
+class PointEnv(gym.Env):  # type: ignore[type-arg]
+    """A 1-D point that should hold position 0: cheap, and reports a 'slot distance'."""
+
+    observation_space = gym.spaces.Box(-10.0, 10.0, (2,), np.float32)
+    action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+
+    def __init__(self, crash_at: int | None = None, hard_exit_at: int | None = None) -> None:
+        self.crash_at, self.hard_exit_at, self.steps = crash_at, hard_exit_at, 0
+        self.x = self.v = 0.0
+        self.last_action = 0.0
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self.x, self.v, self.t = float(self.np_random.uniform(-1, 1)), 0.0, 0
+        return self._obs(), {}
+
+    def _obs(self) -> np.ndarray:
+        return np.array([self.x, self.v], np.float32)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        self.steps += 1
+        if self.crash_at is not None and self.steps >= self.crash_at:
+            raise RuntimeError(f"boom at step {self.steps}")
+        if self.hard_exit_at is not None and self.steps >= self.hard_exit_at:
+            os._exit(3)
+        self.last_action = float(action[0])
+        self.v = 0.9 * self.v + 0.1 * self.last_action
+        self.x = float(np.clip(self.x + 0.1 * self.v, -10, 10))
+        self.t += 1
+        return self._obs(), -abs(self.x), False, self.t >= 25, {"slot_distance_m": 100.0 * abs(self.x)}
+
+
+class TwoPoints:
+    """A minimal PettingZoo-style ParallelEnv: two points; agent 'b' terminates after 3 steps."""
+
+    possible_agents = ["a", "b"]
+
+    def __init__(self) -> None:
+        self.agents: list[str] = []
+        self.envs = {a: PointEnv() for a in self.possible_agents}
+        self.received: list[dict[str, np.ndarray]] = []
+
+    def observation_space(self, agent: str) -> gym.spaces.Box:
+        return PointEnv.observation_space
+
+    def action_space(self, agent: str) -> gym.spaces.Box:
+        return PointEnv.action_space
+
+    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict, dict]:
+        self.agents = list(self.possible_agents)
+        return {a: e.reset(seed=seed)[0] for a, e in self.envs.items()}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, np.ndarray]) -> tuple[dict, dict, dict, dict, dict]:
+        self.received.append(actions)
+        obs, rew, term, trunc, info = {}, {}, {}, {}, {}
+        for a, act in actions.items():
+            obs[a], rew[a], _, trunc[a], info[a] = self.envs[a].step(act)
+            term[a] = a == "b" and self.envs[a].t >= 3
+        self.agents = [a for a in self.agents if not (term[a] or trunc[a])]
+        return obs, rew, term, trunc, info
+
+    def close(self) -> None:
+        pass
+
+
+def point_env(worker_id: int, seed: int, crash_worker: int | None = None,
+              hard_exit: bool = False) -> PointEnv:
+    if worker_id == crash_worker:
+        return PointEnv(hard_exit_at=7) if hard_exit else PointEnv(crash_at=7)
+    return PointEnv()
+
+
+def test_agents_view_shares_one_policy_across_a_parallel_env_and_masks_finished_agents() -> None:
+    env = TwoPoints()
+    view = AgentsView(env)
+    assert (view.n, view.obs_dim, view.act_dim) == (2, 2, 1)
+    obs = view.reset(seed=0)
+    assert obs.shape == (2, 2)
+    actives, overs = [], []
+    for _ in range(25):
+        res = view.step(np.array([[1.0], [-1.0]], np.float32))
+        actives.append(res.active.copy())
+        overs.append(res.episode_over)
+        if res.episode_over:
+            break
+    # [-1, 1] is mapped onto the Box bounds [-2, 2]
+    np.testing.assert_allclose(env.received[0]["a"], [2.0])
+    np.testing.assert_allclose(env.received[0]["b"], [-2.0])
+    assert "b" not in env.received[3]  # b terminated at its 3rd step and is not asked again
+    assert [bool(a[1]) for a in actives[:4]] == [True, True, True, False]
+    assert overs[-1] and len(overs) == 25 and not any(overs[:-1])
+
+
+def _params(module: torch.nn.Module) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in module.parameters()]
+
+
+def test_two_workers_update_the_global_networks_then_resume(tmp_path: Path) -> None:
+    args = Args(mode="a3c-icm-srcw", workers=2, t_max=5, total_env_steps=300, run_dir=str(tmp_path),
+                tensorboard=False, hidden=(16,), seed=3)
+    learner = Learner(args, point_env)
+    before, before_icm = _params(learner.g.policy), _params(learner.g.icm)  # type: ignore[arg-type]
+    result = learner.run()
+    assert result.env_steps >= 300
+    assert result.updates == learner.g.policy_opt.steps >= 300 // 5
+    assert learner.g.icm_opt.steps == result.updates  # the ICM is trained on every update too
+    assert {e.worker_id for e in result.episodes} == {0, 1}
+    assert all(np.isfinite(e.mean_slot_distance_m) for e in result.episodes)
+    moved = [not torch.equal(a, b) for a, b in zip(before, learner.g.policy.parameters(), strict=True)]
+    assert all(moved)
+    assert any(not torch.equal(a, b) for a, b in zip(before_icm, learner.g.icm.parameters(), strict=True))  # type: ignore[union-attr]
+    assert float(learner.g.policy.obs_norm.count) > 0  # the shared observation statistics were updated
+    assert (tmp_path / "checkpoint.pt").is_file() and (tmp_path / "checkpoint.json").is_file()
+    assert mp.active_children() == []
+
+    resumed = Learner(Args(**{**args.__dict__, "resume": True, "total_env_steps": 450}), point_env)
+    assert resumed.g.env_steps.value == result.env_steps
+    assert resumed.g.policy_opt.steps == result.updates
+    for a, b in zip(resumed.g.policy.parameters(), learner.g.policy.parameters(), strict=True):
+        assert torch.equal(a, b)
+    again = resumed.run()
+    assert again.env_steps >= 450 and again.updates > result.updates
+
+
+@pytest.mark.parametrize("hard_exit", [False, True])
+def test_a_worker_crash_stops_the_run_with_its_id_and_traceback(tmp_path: Path, hard_exit: bool) -> None:
+    factory = functools.partial(point_env, crash_worker=1, hard_exit=hard_exit)
+    args = Args(mode="a3c-icm", workers=2, t_max=5, total_env_steps=10**9, max_seconds=60,
+                run_dir=str(tmp_path), tensorboard=False, hidden=(16,))
+    with pytest.raises(WorkerError) as info:
+        Learner(args, factory).run()
+    failures = info.value.failures
+    assert [f.worker_id for f in failures] == [1]
+    if hard_exit:
+        assert failures[0].exc_type == "ProcessDied" and "exit code 3" in failures[0].message
+    else:
+        assert failures[0].exc_type == "RuntimeError" and "boom at step 7" in failures[0].message
+        assert "in step" in failures[0].traceback and "Traceback" in failures[0].traceback
+    assert "worker 1 failed" in str(info.value)
+    assert mp.active_children() == []
+    assert (tmp_path / "checkpoint.pt").is_file()  # the clean stop still checkpoints
+
+
+def test_plain_a3c_has_no_icm(tmp_path: Path) -> None:
+    args = Args(mode="a3c", workers=1, t_max=5, total_env_steps=60, run_dir=str(tmp_path),
+                tensorboard=False, hidden=(16,))
+    learner = Learner(args, point_env)
+    result = learner.run()
+    assert learner.g.icm is None and result.updates >= 12
+    assert all(e.int_return == 0.0 for e in result.episodes)
+
+
+def test_tracker_policy_round_trip(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    net = ActorCritic(NetworkConfig(obs_dim=4, act_dim=2, hidden=(8,)))
+    path = save_tracker_policy(tmp_path / "tracker.pt", net, {"command": "x", "seed": 1, "metrics": {}})
+    act = load_tracker_policy(path)
+    obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
+    out = act(obs)
+    assert out.shape == (3, 2) and act(obs[0]).shape == (2,)
+    np.testing.assert_allclose(out, net.mean_action(torch.from_numpy(obs)).numpy())
+    with pytest.raises(ValueError, match="expects 4"):
+        act(np.zeros(5, np.float32))

@@ -1,0 +1,94 @@
+"""ICM: shapes, losses that fall on a learnable transition, curiosity that is higher for novelty."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from agents.icm import ICM, CuriosityReward, ICMConfig, RunningStd
+
+OBS, ACT = 6, 2
+
+
+def _transitions(n: int, gen: torch.Generator, dynamics: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """s' = tanh(s @ A + a @ B): the action is recoverable from (s, s'), as in a real aircraft."""
+    s = torch.randn(n, OBS, generator=gen)
+    a = torch.rand(n, ACT, generator=gen) * 2 - 1
+    s_next = torch.tanh(s @ dynamics[:OBS] + a @ dynamics[OBS:])
+    return s, a, s_next
+
+
+def _train(icm: ICM, steps: int, seed: int = 0) -> tuple[list[float], list[float], torch.Tensor]:
+    gen = torch.Generator().manual_seed(seed)
+    dyn = torch.randn(OBS + ACT, OBS, generator=gen) * 0.7
+    opt = torch.optim.Adam(icm.parameters(), lr=3e-3)
+    inv, fwd = [], []
+    for _ in range(steps):
+        out = icm(*_transitions(128, gen, dyn))
+        opt.zero_grad()
+        out.loss.backward()
+        opt.step()
+        inv.append(float(out.inverse_loss.detach()))
+        fwd.append(float(out.forward_loss.detach()))
+    return inv, fwd, dyn
+
+
+def test_shapes() -> None:
+    icm = ICM(OBS, ACT, ICMConfig(feature_dim=16, hidden_dim=32))
+    s, a = torch.randn(5, OBS), torch.randn(5, ACT)
+    out = icm(s, a, torch.randn(5, OBS))
+    assert icm.features(s).shape == (5, 16)
+    assert out.intrinsic_reward.shape == (5,)
+    assert out.loss.dim() == 0 and out.loss.requires_grad
+    assert not out.intrinsic_reward.requires_grad
+    assert (out.intrinsic_reward >= 0).all()
+    with pytest.raises(ValueError, match="ICM expects"):
+        icm(s, torch.randn(5, ACT + 1), s)
+    with pytest.raises(ValueError, match="reward_space"):
+        ICMConfig(reward_space="pixels")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("space", ["feature", "state"])
+def test_losses_fall_on_a_learnable_transition(space: str) -> None:
+    torch.manual_seed(0)
+    icm = ICM(OBS, ACT, ICMConfig(feature_dim=16, hidden_dim=64, reward_space=space))  # type: ignore[arg-type]
+    inv, fwd, dyn = _train(icm, 300)
+    first_inv, last_inv = sum(inv[:10]) / 10, sum(inv[-10:]) / 10
+    # Random actions in [-1, 1] give an inverse loss of about 0.5 * E[a^2] = 1/6 for a blind guess.
+    assert last_inv < 0.5 * first_inv and last_inv < 0.08
+    # The forward target moves with phi in feature space, so judge the forward model by the share
+    # of the target's variance it leaves unexplained on fresh transitions.
+    s, a, s_next = _transitions(512, torch.Generator().manual_seed(7), dyn)
+    with torch.no_grad():
+        out = icm(s, a, s_next)
+        target = icm.features(s_next) if space == "feature" else s_next
+        unexplained = float(2 * out.forward_loss) / float(target.var(dim=0).mean())
+    assert unexplained < 0.2
+    assert sum(fwd[-10:]) < sum(fwd[:10])
+
+
+def test_curiosity_is_higher_for_unfamiliar_dynamics() -> None:
+    torch.manual_seed(1)
+    icm = ICM(OBS, ACT, ICMConfig(feature_dim=16, hidden_dim=64, reward_space="state"))
+    _, _, dyn = _train(icm, 300, seed=1)
+    gen = torch.Generator().manual_seed(99)
+    with torch.no_grad():
+        familiar = icm(*_transitions(256, gen, dyn)).intrinsic_reward.mean()
+        novel = icm(*_transitions(256, gen, -dyn)).intrinsic_reward.mean()
+    assert novel > 3 * familiar
+
+
+def test_reward_normalisation() -> None:
+    gen = torch.Generator().manual_seed(3)
+    stats = RunningStd()
+    xs = [torch.randn(100, generator=gen) * 5 + 2 for _ in range(20)]
+    for x in xs:
+        stats.update(x)
+    allx = torch.cat(xs)
+    assert stats.mean == pytest.approx(float(allx.mean()), rel=1e-6)
+    assert stats.std == pytest.approx(float(allx.std(unbiased=False)), rel=1e-6)
+    norm = CuriosityReward(ICMConfig(normalise_reward=True))
+    raw = CuriosityReward(ICMConfig(normalise_reward=False))
+    big = torch.randn(400, generator=gen) * 20 + 5
+    assert torch.equal(raw(big), big)
+    assert float(norm(big).std()) == pytest.approx(1.0, abs=0.05)

@@ -1,0 +1,136 @@
+"""Tracker and target rewards against hand-computed values; mode behaviour (dense, delayed, sparse)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pymap3d
+import pytest
+
+from agents.aircraft_state import AircraftState
+from agents.geometry import Slot
+from agents.rewards import (
+    TargetRewardConfig,
+    TrackerReward,
+    TrackerRewardConfig,
+    TrackerRewardInputs,
+    formation_reward,
+    measure,
+    safety_penalty,
+    target_reward,
+)
+
+LAT0, LON0, ALT0 = 37.6189, -122.375, 900.0
+
+
+def inputs(**kw: object) -> TrackerRewardInputs:
+    base = TrackerRewardInputs(slot_distance_m=0.0, closing_mps=0.0, heading_error_rad=0.0, separations_m=(),
+                               agl_m=900.0, airspeed_mps=50.0)
+    return replace(base, **kw)  # type: ignore[arg-type]
+
+
+def state(n: float = 0.0, e: float = 0.0, d: float = 0.0, **kw: float) -> AircraftState:
+    lat, lon, alt = pymap3d.ned2geodetic(n, e, d, LAT0, LON0, ALT0)
+    base = AircraftState(
+        time_s=0.0, lat_deg=float(lat), lon_deg=float(lon), alt_m=float(alt), agl_m=float(alt), roll_rad=0.0,
+        pitch_rad=0.0, heading_rad=0.0, alpha_rad=0.0, beta_rad=0.0, p_radps=0.0, q_radps=0.0, r_radps=0.0,
+        v_north_mps=50.0, v_east_mps=0.0, v_down_mps=0.0, u_mps=50.0, v_mps=0.0, w_mps=0.0,
+        airspeed_mps=50.0, groundspeed_mps=50.0, climb_mps=0.0, aileron_pos_norm=0.0,
+        elevator_pos_norm=0.0, rudder_pos_norm=0.0, flap_pos_norm=0.0, engine_rpm=2300.0,
+        engine_running=True, seq=0, episode=0,
+    )
+    return replace(base, **kw)
+
+
+def test_dense_formation_reward_hand_computed() -> None:
+    cfg = TrackerRewardConfig()
+    # On the slot, not closing, aligned: 1 + 0 + 0.2.
+    assert formation_reward(cfg, inputs()) == pytest.approx(1.2)
+    # 100 m away, closing at 5 m/s, 90 deg off: e^-1 + 0.3 * 0.5 + 0.2 * 0.5.
+    x = inputs(slot_distance_m=100.0, closing_mps=5.0, heading_error_rad=math.pi / 2)
+    assert formation_reward(cfg, x) == pytest.approx(math.exp(-1.0) + 0.15 + 0.1)
+    # Opening at 50 m/s saturates at -0.3; opposite heading earns nothing.
+    x = inputs(slot_distance_m=200.0, closing_mps=-50.0, heading_error_rad=math.pi)
+    assert formation_reward(cfg, x) == pytest.approx(math.exp(-2.0) - 0.3)
+
+
+def test_safety_penalties_hand_computed() -> None:
+    cfg = TrackerRewardConfig()
+    assert safety_penalty(cfg, inputs(separations_m=(100.0,))) == 0.0
+    # 15 m from one tracker (half of 30 m): 2 * 0.5; 30 m from another: nothing.
+    assert safety_penalty(cfg, inputs(separations_m=(15.0, 30.0))) == pytest.approx(1.0)
+    # 75 m above ground (half of 150 m): 1.0; 22 m/s (2/3 of 33): 2 * (1/3).
+    assert safety_penalty(cfg, inputs(agl_m=75.0)) == pytest.approx(1.0)
+    assert safety_penalty(cfg, inputs(airspeed_mps=22.0)) == pytest.approx(2.0 / 3.0)
+    assert safety_penalty(cfg, inputs(agl_m=-5.0)) == pytest.approx(2.0)
+
+
+def test_dense_pays_every_step() -> None:
+    reward = TrackerReward(TrackerRewardConfig(mode="dense"))
+    x = inputs(slot_distance_m=100.0, airspeed_mps=22.0)
+    expected = math.exp(-1.0) + 0.2 - 2.0 / 3.0
+    assert [reward.step(x) for _ in range(3)] == pytest.approx([expected] * 3)
+
+
+def test_delayed_pays_the_sum_every_k_steps_and_at_the_end() -> None:
+    reward = TrackerReward(TrackerRewardConfig(mode="delayed", delay_steps=3))
+    x = inputs()  # 1.2 per step, no penalty
+    got = [reward.step(x) for _ in range(7)]
+    assert got == pytest.approx([0.0, 0.0, 3.6, 0.0, 0.0, 3.6, 0.0])
+    assert reward.pending == pytest.approx(1.2)
+    assert reward.step(x, episode_over=True) == pytest.approx(2.4)
+    assert reward.pending == 0.0
+    # Penalties are not delayed; reset forgets what was accumulated.
+    reward.reset()
+    assert reward.step(inputs(agl_m=75.0)) == pytest.approx(-1.0)
+    assert reward.pending == pytest.approx(1.2)
+    reward.reset()
+    assert reward.pending == 0.0
+
+
+def test_delayed_total_equals_dense_total() -> None:
+    dense = TrackerReward(TrackerRewardConfig(mode="dense"))
+    delayed = TrackerReward(TrackerRewardConfig(mode="delayed", delay_steps=4))
+    xs = [inputs(slot_distance_m=10.0 * i, closing_mps=i - 3.0, agl_m=200.0 - 20.0 * i) for i in range(10)]
+    total_dense = sum(dense.step(x) for x in xs)
+    total_delayed = sum(delayed.step(x, episode_over=i == len(xs) - 1) for i, x in enumerate(xs))
+    assert total_delayed == pytest.approx(total_dense)
+
+
+def test_sparse_pays_only_inside_the_capture_radius() -> None:
+    reward = TrackerReward(TrackerRewardConfig(mode="sparse", capture_radius_m=50.0))
+    assert reward.step(inputs(slot_distance_m=49.0, closing_mps=-5.0)) == 1.0
+    assert reward.step(inputs(slot_distance_m=51.0, closing_mps=10.0)) == 0.0
+    assert reward.step(inputs(slot_distance_m=51.0, separations_m=(15.0,))) == pytest.approx(-1.0)
+
+
+def test_measure_from_states() -> None:
+    target = state()
+    slot = Slot(aft_m=50.0, right_m=0.0)
+    # 150 m behind the target (100 m behind its slot), 5 m/s faster, 20 m from another tracker.
+    own = state(-150.0, 0.0, 0.0, v_north_mps=55.0, heading_rad=0.1)
+    other = state(-150.0, 20.0, 0.0)
+    x = measure(target, own, slot, [other])
+    assert x.slot_distance_m == pytest.approx(100.0, abs=1e-6)
+    assert x.closing_mps == pytest.approx(5.0, abs=1e-6)
+    assert x.heading_error_rad == pytest.approx(0.1)
+    assert x.separations_m == pytest.approx((20.0,), abs=1e-6)
+
+
+def test_bad_config_is_refused() -> None:
+    with pytest.raises(ValueError, match="reward mode"):
+        TrackerRewardConfig(mode="often")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="delay_steps"):
+        TrackerRewardConfig(mode="delayed", delay_steps=0)
+
+
+def test_target_reward_hand_computed() -> None:
+    cfg = TargetRewardConfig()
+    assert target_reward(cfg, 0.0, 0.0, 0.0, 0.0) == 1.0
+    # One-sigma heading error alone: exp(-0.5 * 1 / 4).
+    assert target_reward(cfg, math.radians(5.0), 0.0, 0.0, 0.0) == pytest.approx(math.exp(-0.125))
+    # One sigma on each: exp(-0.5).
+    assert target_reward(cfg, math.radians(5.0), 15.24, 24.0, 0.35) == pytest.approx(math.exp(-0.5))
+    # Heading error wraps: 355 deg off is 5 deg off.
+    assert target_reward(cfg, math.radians(355.0), 0.0, 0.0, 0.0) == pytest.approx(math.exp(-0.125))
