@@ -23,6 +23,7 @@ rows of the same rollout. A Gymnasium env is the one-agent case.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
@@ -110,6 +111,8 @@ class Args:
     """Seconds between checkpoints (one more is always written at the end)."""
     resume: bool = False
     """Continue from ``run_dir/checkpoint.pt``: networks, optimiser state, SRCW state, step count."""
+    init_policy: str | None = None
+    """Start the global actor-critic from this tracker policy file (a warm start; ignored on resume)."""
     tensorboard: bool = True
     """Write TensorBoard events (off in the unit tests to save a second)."""
 
@@ -491,6 +494,8 @@ class Learner:
         self._start_steps = 0
         if args.resume:
             self._resume()
+        elif args.init_policy is not None:
+            self._warm_start(args.init_policy)
 
     # -- checkpoints ---------------------------------------------------------------------------------
     def _model(self) -> nn.Module:
@@ -523,6 +528,15 @@ class Learner:
         self.g.env_steps.value = ck.step
         self._start_steps = ck.step
         log.info("resumed from %s at %d environment steps", self.ckpt_path, ck.step)
+
+    def _warm_start(self, path: str) -> None:
+        ck = checkpoints.load_checkpoint(path)
+        mine = self.g.policy.config.to_dict()
+        if ck.config.get("network") != mine:
+            raise checkpoints.CheckpointError(f"{path}: network {ck.config.get('network')} does not match "
+                                              f"this run's {mine}")
+        self.g.policy.load_state_dict(ck.model_state)
+        log.info("warm start: global policy loaded from %s", path)
 
     # -- the run -------------------------------------------------------------------------------------
     def run(self) -> TrainResult:
@@ -568,7 +582,8 @@ class Learner:
                     finished.add(i)
                     if p.exitcode != 0:
                         self._fail(WorkerFailed(i, "ProcessDied", f"exit code {p.exitcode}",
-                                                "(no traceback: the process was killed)"))
+                                                "(no traceback: the process died before it could report, "
+                                                "e.g. killed by a signal; its stderr has any details)"))
             if time.monotonic() - t0 > self.args.max_seconds:
                 self.g.stop.set()
             if time.monotonic() - last_ckpt > self.args.checkpoint_every_s:
@@ -673,6 +688,51 @@ class Learner:
 def train(args: Args, env_factory: EnvFactory) -> TrainResult:
     """Run A3C (plain, with ICM, or with ICM and SRCW) as ``args`` says; see the module docstring."""
     return Learner(args, env_factory).run()
+
+
+# ---------------------------------------------------------------------------------------------------
+# The trackers' environment: one SwarmEnv (its own fdm_servers) per worker
+# ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SwarmSpec:
+    """The swarm each worker flies (a picklable description; the env is built inside the worker)."""
+
+    n_trackers: int = 2
+    """Trackers per swarm; all of them act with the one global policy."""
+    reward_mode: str = "dense"
+    """``dense``, ``delayed`` or ``sparse`` (``agents.rewards``)."""
+    episode_s: float = 60.0
+    """Training episode length, simulated seconds (evaluation uses 120 s)."""
+    action_mode: str = "attitude"
+    """``attitude`` (setpoints held by the agent-side stabiliser) or ``surface``."""
+    target_policy: str | None = None
+    """Path of a target policy file (``None``: the scripted autopilot flies the target)."""
+
+
+def swarm_config(spec: SwarmSpec) -> Any:
+    """The ``SwarmEnvConfig`` a spec stands for (imports the envs lazily: workers pay, not importers)."""
+    from agents.envs import SwarmEnvConfig
+    from agents.rewards import TrackerRewardConfig
+
+    # A target policy file is an actor-critic saved by ``agents.checkpoints`` with its network config,
+    # as both learners write them; the deterministic action is what flies the target.
+    target = load_tracker_policy(spec.target_policy) if spec.target_policy is not None else None
+    return SwarmEnvConfig(n_trackers=spec.n_trackers, episode_s=spec.episode_s,
+                          action_mode=spec.action_mode,  # type: ignore[arg-type]
+                          reward=TrackerRewardConfig(mode=spec.reward_mode),  # type: ignore[arg-type]
+                          target_policy=target)
+
+
+def make_swarm_env(worker_id: int, seed: int, spec: SwarmSpec) -> Any:
+    """``EnvFactory`` for ``functools.partial(make_swarm_env, spec=...)``: a SwarmEnv with its servers."""
+    from agents.envs import SwarmEnv
+
+    return SwarmEnv(swarm_config(spec))
+
+
+def train_with_spec(args: Args, spec: SwarmSpec, factory: Callable[..., Any] = make_swarm_env) -> TrainResult:
+    """``train`` on the swarm ``spec`` describes."""
+    return train(args, functools.partial(factory, spec=spec))
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 FT_TO_M = 0.3048
 KT_TO_MPS = 1852.0 / 3600.0
@@ -134,7 +134,7 @@ class Controls:
 
     def to_wire(self, seq: int = 0, episode: int = 0) -> dict[str, float]:
         """Values keyed by property path, ready for ``Direction.encode`` of the controls file."""
-        wire = {_CONTROL_PATHS[f.name]: float(getattr(self, f.name)) for f in fields(self)}
+        wire = {path: float(getattr(self, name)) for name, path in _CONTROL_ITEMS}
         wire[SEQ] = float(seq)
         wire[EPISODE] = float(episode)
         return wire
@@ -154,3 +154,4 @@ _CONTROL_PATHS = {
     "brake_right": "/controls/gear/brake-right",
     "brake_parking": "/controls/gear/brake-parking",
 }
+_CONTROL_ITEMS = tuple(_CONTROL_PATHS.items())  # (field name, path), precomputed: to_wire runs every step

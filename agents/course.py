@@ -46,8 +46,12 @@ class CourseConfig:
     """Range of segment durations (s)."""
     cruise_turn_radps: float = math.radians(3.0)
     """Standard-rate turn for cruise segments."""
-    hard_turn_radps: float = math.radians(7.0)
-    """Evasive turn rate (about 35 degrees of bank at 50 m/s)."""
+    hard_turn_radps: float = math.radians(6.0)
+    """Evasive turn rate: twice standard rate, about 30 degrees of bank at 50 m/s."""
+    hard_turn_max_speed_mps: float = 53.0
+    """Hard turns and jinks are flown no faster than this, so a tracker on the outside of the turn
+    (faster, more bank) stays inside the c172p's envelope: 60 m outside at 6 deg/s and 53 m/s it
+    needs ~59 m/s and ~32 degrees of bank."""
     climb_mps: float = 2.5
     """Climb rate of climb segments (a c172p near 50 m/s sustains ~3 m/s at full power)."""
     dive_mps: float = 5.0
@@ -98,7 +102,9 @@ class Segment:
             alt_m=alt,
             speed_mps=_ramp(self.speed_start_mps, self.speed_end_mps, self.accel_mps2, tau),
             turn_rate_radps=math.copysign(self.turn_rate_radps, self.heading_delta_rad) if turning else 0.0,
-            climb_mps=math.copysign(self.climb_rate_mps, self.alt_end_m - self.alt_start_m) if climbing else 0.0,
+            climb_mps=math.copysign(self.climb_rate_mps, self.alt_end_m - self.alt_start_m)
+            if climbing
+            else 0.0,
         )
 
 
@@ -165,7 +171,9 @@ def _make(
 ) -> list[Segment]:
     """The segment(s) of one leg of the given kind."""
 
-    def seg(kind: str, dur: float, dpsi: float, rate: float, alt_end: float, climb: float, v_end: float) -> Segment:
+    def seg(
+        kind: str, dur: float, dpsi: float, rate: float, alt_end: float, climb: float, v_end: float
+    ) -> Segment:
         alt_end = float(np.clip(alt_end, cfg.min_alt_m, cfg.max_alt_m))
         v_end = float(np.clip(v_end, cfg.min_speed_mps, cfg.max_speed_mps))
         return Segment(kind, t, dur, heading, dpsi, rate, alt, alt_end, climb, speed, v_end, cfg.accel_mps2)
@@ -176,17 +184,21 @@ def _make(
         dpsi = side * rng.uniform(0.0, math.radians(90.0))
         dalt = rng.uniform(-100.0, 100.0)
         v = rng.uniform(cfg.min_speed_mps, cfg.max_speed_mps)
-        return [seg(kind, rng.uniform(lo, hi), dpsi, cfg.cruise_turn_radps, alt + dalt, cfg.climb_mps * 0.6, v)]
+        return [
+            seg(kind, rng.uniform(lo, hi), dpsi, cfg.cruise_turn_radps, alt + dalt, cfg.climb_mps * 0.6, v)
+        ]
     if kind == "hard_turn":
         dpsi = side * rng.uniform(math.radians(90.0), math.radians(240.0))
         dur = abs(dpsi) / cfg.hard_turn_radps + rng.uniform(2.0, 6.0)
-        v = rng.uniform(cfg.min_speed_mps + 3.0, cfg.max_speed_mps)
+        v = rng.uniform(cfg.min_speed_mps, min(cfg.hard_turn_max_speed_mps, cfg.max_speed_mps))
         return [seg(kind, dur, dpsi, cfg.hard_turn_radps, alt, cfg.climb_mps, v)]
     if kind == "climb":
         dalt = rng.uniform(80.0, 200.0)
         dur = dalt / cfg.climb_mps + rng.uniform(2.0, 6.0)
         dpsi = side * rng.uniform(0.0, math.radians(45.0))
-        return [seg(kind, dur, dpsi, cfg.cruise_turn_radps, alt + dalt, cfg.climb_mps, cfg.min_speed_mps + 2.0)]
+        return [
+            seg(kind, dur, dpsi, cfg.cruise_turn_radps, alt + dalt, cfg.climb_mps, cfg.min_speed_mps + 2.0)
+        ]
     if kind == "dive":
         dalt = rng.uniform(80.0, 250.0)
         dur = dalt / cfg.dive_mps + rng.uniform(2.0, 6.0)
@@ -198,10 +210,11 @@ def _make(
         for _ in range(int(rng.integers(2, 4))):
             dpsi = side * rng.uniform(math.radians(45.0), math.radians(90.0))
             dur = abs(dpsi) / cfg.hard_turn_radps + rng.uniform(1.0, 3.0)
-            leg = seg(kind, dur, dpsi, cfg.hard_turn_radps, alt, cfg.climb_mps, speed)
+            v = min(speed, cfg.hard_turn_max_speed_mps)
+            leg = seg(kind, dur, dpsi, cfg.hard_turn_radps, alt, cfg.climb_mps, v)
             out.append(leg)
             end = leg.setpoint(leg.start_s + leg.duration_s)
-            t, heading = leg.start_s + leg.duration_s, end.heading_rad
+            t, heading, speed = leg.start_s + leg.duration_s, end.heading_rad, end.speed_mps
             side = -side
         return out
     raise ValueError(f"unknown segment kind {kind!r}; expected one of {KINDS}")

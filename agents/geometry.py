@@ -66,7 +66,9 @@ def wrap_pi(angle_rad: float) -> float:
 
 def ned_offset_m(reference: GeodeticPoint, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
     """NED vector (m) from ``reference`` to the point (lat_deg, lon_deg, alt_m)."""
-    n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, reference.lat_deg, reference.lon_deg, reference.alt_m)
+    n, e, d = pymap3d.geodetic2ned(
+        lat_deg, lon_deg, alt_m, reference.lat_deg, reference.lon_deg, reference.alt_m
+    )
     return np.array([float(n), float(e), float(d)])
 
 
@@ -97,22 +99,23 @@ def body_matrix(roll_rad: float, pitch_rad: float, heading_rad: float) -> np.nda
     cr, sr = math.cos(roll_rad), math.sin(roll_rad)
     pitch = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
     roll = np.array([[1.0, 0.0, 0.0], [0.0, cr, sr], [0.0, -sr, cr]])
-    return roll @ pitch @ heading_matrix(heading_rad)
+    return np.asarray(roll @ pitch @ heading_matrix(heading_rad), dtype=float)
 
 
 def ned_to_heading_frame(vec_ned: np.ndarray, heading_rad: float) -> np.ndarray:
     """A NED vector expressed in the heading frame (forward, right, down)."""
-    return heading_matrix(heading_rad) @ np.asarray(vec_ned, dtype=float)
+    return np.asarray(heading_matrix(heading_rad) @ np.asarray(vec_ned, dtype=float), dtype=float)
 
 
 def heading_frame_to_ned(vec_frd: np.ndarray, heading_rad: float) -> np.ndarray:
     """A heading-frame vector (forward, right, down) expressed in NED."""
-    return heading_matrix(heading_rad).T @ np.asarray(vec_frd, dtype=float)
+    return np.asarray(heading_matrix(heading_rad).T @ np.asarray(vec_frd, dtype=float), dtype=float)
 
 
 def ned_to_body(vec_ned: np.ndarray, state: AircraftState) -> np.ndarray:
     """A NED vector expressed in ``state``'s body frame (forward, right wing, down)."""
-    return body_matrix(state.roll_rad, state.pitch_rad, state.heading_rad) @ np.asarray(vec_ned, dtype=float)
+    rotation = body_matrix(state.roll_rad, state.pitch_rad, state.heading_rad)
+    return np.asarray(rotation @ np.asarray(vec_ned, dtype=float), dtype=float)
 
 
 def slot_offset_ned_m(target: AircraftState, slot: Slot) -> np.ndarray:
@@ -129,7 +132,7 @@ def slot_position(target: AircraftState, slot: Slot) -> GeodeticPoint:
 
 def slot_relative_ned_m(target: AircraftState, tracker: AircraftState, slot: Slot) -> np.ndarray:
     """NED vector (m) from the tracker to the target's slot (axes of the target's local NED frame)."""
-    return slot_offset_ned_m(target, slot) - relative_ned_m(target, tracker)
+    return np.asarray(slot_offset_ned_m(target, slot) - relative_ned_m(target, tracker), dtype=float)
 
 
 def slot_distance_m(target: AircraftState, tracker: AircraftState, slot: Slot) -> float:

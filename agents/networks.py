@@ -26,6 +26,8 @@ import torch
 from torch import nn
 from torch.distributions import Normal
 
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -88,6 +90,7 @@ class ObsNormalizer(nn.Module):
         self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
         self.register_buffer("var", torch.ones(dim, dtype=torch.float64))
         self.register_buffer("count", torch.tensor(0.0, dtype=torch.float64))
+        self._cache: tuple[float, torch.Tensor, torch.Tensor] | None = None
 
     @torch.no_grad()
     def update(self, batch: torch.Tensor) -> None:
@@ -105,10 +108,13 @@ class ObsNormalizer(nn.Module):
         self.count.copy_(total)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        if float(self.count) == 0.0:
+        count = float(self.count)
+        if count == 0.0:
             return obs
-        z = (obs - self.mean.to(obs.dtype)) / torch.sqrt(self.var.to(obs.dtype) + self.eps)
-        return z.clamp(-self.clip, self.clip)
+        if self._cache is None or self._cache[0] != count:  # float32 copies, refreshed when stats change
+            self._cache = (count, self.mean.float(), torch.rsqrt(self.var + self.eps).float())
+        _, mean, inv_std = self._cache
+        return ((obs - mean) * inv_std).clamp(-self.clip, self.clip)
 
 
 class ActorCritic(nn.Module):
@@ -129,20 +135,24 @@ class ActorCritic(nn.Module):
     def distribution(self, obs: torch.Tensor) -> Normal:
         """The policy's diagonal Gaussian over the *unclipped* action."""
         mean = self.actor(self.obs_norm(obs))
-        return Normal(mean, self.log_std.exp().expand_as(mean))
+        return Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Sample for a rollout: ``(raw action, log-prob, value)``; clip the action before the env."""
-        dist = self.distribution(obs)
-        action = dist.sample()
-        return action, dist.log_prob(action).sum(-1), self.value(obs)
+        z = self.obs_norm(obs)  # once for both heads: this runs every env step
+        mean, std = self.actor(z), self.log_std.exp()
+        noise = torch.randn_like(mean)
+        log_prob = (-0.5 * noise.pow(2) - self.log_std - _HALF_LOG_2PI).sum(-1)
+        return mean + std * noise, log_prob, self.critic(z).squeeze(-1)
 
     def evaluate(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor,
                                                                          torch.Tensor]:
         """With gradients: ``(log-prob of actions, entropy, value)``, each of shape ``obs.shape[:-1]``."""
-        dist = self.distribution(obs)
-        return dist.log_prob(actions).sum(-1), dist.entropy().sum(-1), self.value(obs)
+        z = self.obs_norm(obs)
+        mean = self.actor(z)
+        dist = Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
+        return dist.log_prob(actions).sum(-1), dist.entropy().sum(-1), self.critic(z).squeeze(-1)
 
     @torch.no_grad()
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:

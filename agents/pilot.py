@@ -96,12 +96,16 @@ class Autopilot:
         climb_err = climb_cmd - state.climb_mps
         pitch_pd = g.pitch_trim_rad + g.climb_p * climb_err + g.bank_pitch_rad * (1.0 / math.cos(roll) - 1.0)
         max_pitch = g.stabiliser.max_pitch_rad
-        self._pitch_int = _wind(self._pitch_int, g.climb_i * climb_err * dt_s, pitch_pd, max_pitch, g.integral_limit)
+        self._pitch_int = _wind(
+            self._pitch_int, g.climb_i * climb_err * dt_s, pitch_pd, max_pitch, g.integral_limit
+        )
         pitch = clip(pitch_pd + self._pitch_int, -max_pitch, max_pitch)
 
         speed_err = setpoint.speed_mps - state.airspeed_mps
         thr_pd = g.throttle_trim + g.speed_p * speed_err
-        self._throttle_int = _wind(self._throttle_int, g.speed_i * speed_err * dt_s, thr_pd - 0.5, 0.5, g.integral_limit)
+        self._throttle_int = _wind(
+            self._throttle_int, g.speed_i * speed_err * dt_s, thr_pd - 0.5, 0.5, g.integral_limit
+        )
         throttle = clip(thr_pd + self._throttle_int, g.min_throttle, 1.0)
         return AttitudeCommand(roll_rad=roll, pitch_rad=pitch, yaw_rate_radps=0.0, throttle=throttle)
 
@@ -110,7 +114,9 @@ class Autopilot:
         return self.stabiliser.command(state, self.attitude(state, setpoint, dt_s), dt_s)
 
 
-def _wind(integral: float, increment: float, proportional: float, limit_out: float, limit_int: float) -> float:
+def _wind(
+    integral: float, increment: float, proportional: float, limit_out: float, limit_int: float
+) -> float:
     """Conditional integration about a symmetric output limit (anti-windup)."""
     total = proportional + integral
     if (total >= limit_out and increment > 0.0) or (total <= -limit_out and increment < 0.0):

@@ -28,7 +28,14 @@ from typing import Literal
 import numpy as np
 
 from agents.aircraft_state import AircraftState
-from agents.geometry import Slot, relative_ned_m, slot_relative_ned_m, slot_velocity_ned_mps, velocity_ned_mps, wrap_pi
+from agents.geometry import (
+    Slot,
+    relative_ned_m,
+    slot_relative_ned_m,
+    slot_velocity_ned_mps,
+    velocity_ned_mps,
+    wrap_pi,
+)
 
 RewardMode = Literal["dense", "delayed", "sparse"]
 REWARD_MODES: tuple[RewardMode, ...] = ("dense", "delayed", "sparse")
@@ -39,7 +46,7 @@ class TrackerRewardConfig:
     """Weights, scales and mode of the tracker reward."""
 
     mode: RewardMode = "dense"
-    """``dense`` (every step), ``delayed`` (paid every ``delay_steps``) or ``sparse`` (inside the capture radius)."""
+    """``dense`` (every step), ``delayed`` (every ``delay_steps``) or ``sparse`` (inside capture radius)."""
     distance_scale_m: float = 100.0
     """Distance term ``exp(-d / scale)``: 1 on the slot, 0.37 at this distance."""
     closing_weight: float = 0.3
@@ -72,8 +79,14 @@ class TrackerRewardConfig:
             raise ValueError(f"reward mode {self.mode!r} is not one of {REWARD_MODES}")
         if self.delay_steps < 1:
             raise ValueError(f"delay_steps must be >= 1, got {self.delay_steps}")
-        for name in ("distance_scale_m", "closing_scale_mps", "capture_radius_m", "min_separation_m",
-                     "min_agl_m", "min_airspeed_mps"):
+        for name in (
+            "distance_scale_m",
+            "closing_scale_mps",
+            "capture_radius_m",
+            "min_separation_m",
+            "min_agl_m",
+            "min_airspeed_mps",
+        ):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
 
@@ -93,8 +106,9 @@ class TrackerRewardInputs:
     airspeed_mps: float
 
 
-def measure(target: AircraftState, own: AircraftState, slot: Slot, others: Sequence[AircraftState] = ()
-            ) -> TrackerRewardInputs:
+def measure(
+    target: AircraftState, own: AircraftState, slot: Slot, others: Sequence[AircraftState] = ()
+) -> TrackerRewardInputs:
     """The reward inputs of tracker ``own`` holding ``slot`` behind ``target``."""
     to_slot = slot_relative_ned_m(target, own, slot)
     distance = float(np.linalg.norm(to_slot))
@@ -175,8 +189,13 @@ class TargetRewardConfig:
     roll_scale_rad: float = 0.35
 
 
-def target_reward(cfg: TargetRewardConfig, heading_error_rad: float, alt_error_m: float, speed_error_mps: float,
-                  roll_error_rad: float) -> float:
+def target_reward(
+    cfg: TargetRewardConfig,
+    heading_error_rad: float,
+    alt_error_m: float,
+    speed_error_mps: float,
+    roll_error_rad: float,
+) -> float:
     """Geometric mean of ``exp(-0.5 (e / scale)^2)`` over heading, altitude, speed and roll: in (0, 1].
 
     ``roll_error_rad`` is the bank beyond what the setpoint's turn needs (0 in straight flight).

@@ -166,21 +166,59 @@ def start_server(
     on 127.0.0.1 unless the arguments name ``--listen`` / ``--mgmt`` themselves (a config's
     addresses are replaced). Raises ``ServerStartError`` with the server's stderr tail.
     """
+    return start_servers([config_or_args], mode=mode, ephemeral=ephemeral, ready_timeout_s=ready_timeout_s,
+                         python=python, cwd=cwd)[0]
+
+
+def start_servers(
+    configs_or_args: Sequence[ServerConfig | Sequence[str] | None],
+    *,
+    mode: str | None = None,
+    ephemeral: bool = True,
+    ready_timeout_s: float = 30.0,
+    python: str = sys.executable,
+    cwd: str | Path | None = None,
+) -> list[ServerProcess]:
+    """Launch several servers at once (they load JSBSim in parallel), then wait for every READY.
+
+    Same arguments as ``start_server``, one entry per server. If any fails, all are stopped and
+    ``ServerStartError`` names the failing one.
+    """
+    launched = [_launch(_server_args(c, mode, ephemeral), python, cwd) for c in configs_or_args]
+    started: list[ServerProcess] = []
+    try:
+        for proc, stderr, args in launched:
+            started.append(_await_ready(proc, stderr, args, ready_timeout_s))
+    except ServerStartError:
+        for server in started:
+            server.close()
+        for proc, stderr, _ in launched[len(started) + 1:]:
+            _terminate(proc, stderr, 2.0)
+        raise
+    return started
+
+
+def _server_args(config_or_args: ServerConfig | Sequence[str] | None, mode: str | None,
+                 ephemeral: bool) -> list[str]:
     if isinstance(config_or_args, ServerConfig):
         config = config_or_args
         if ephemeral:
             config = _replace(config, listen=(config.listen[0], 0), mgmt=(config.listen[0], 0))
         if mode is not None:
             config = _replace(config, mode=mode)
-        args = config_to_args(config)
-    else:
-        args = list(config_or_args or [])
-        if ephemeral and not _has_flag(args, "--listen"):
-            args += ["--listen", "127.0.0.1:0"]
-        if ephemeral and not _has_flag(args, "--mgmt"):
-            args += ["--mgmt", "127.0.0.1:0"]
-        if mode is not None:
-            args += ["--mode", mode]  # argparse: the last occurrence wins
+        return config_to_args(config)
+    args = list(config_or_args or [])
+    if ephemeral and not _has_flag(args, "--listen"):
+        args += ["--listen", "127.0.0.1:0"]
+    if ephemeral and not _has_flag(args, "--mgmt"):
+        args += ["--mgmt", "127.0.0.1:0"]
+    if mode is not None:
+        args += ["--mode", mode]  # argparse: the last occurrence wins
+    return args
+
+
+def _launch(args: list[str], python: str, cwd: str | Path | None
+            ) -> tuple[subprocess.Popen[bytes], IO[bytes], list[str]]:
     stderr = tempfile.TemporaryFile(prefix="fdm_server-stderr-")
     proc = subprocess.Popen(
         [python, "-m", "fdm_server", *args],
@@ -188,8 +226,13 @@ def start_server(
         start_new_session=False, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         cwd=cwd, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
+    return proc, stderr, args
+
+
+def _await_ready(proc: subprocess.Popen[bytes], stderr: IO[bytes], args: list[str],
+                 timeout_s: float) -> ServerProcess:
     try:
-        ready = _read_ready(proc, ready_timeout_s)
+        ready = _read_ready(proc, timeout_s)
     except ServerStartError as exc:
         _terminate(proc, None, 2.0)
         tail = _tail(stderr, 20)

@@ -86,12 +86,16 @@ class Stabiliser:
 
         # Stick back (negative) pitches up; pitch-rate damping pushes against q.
         elevator_pd = -(g.pitch_p * pitch_err) + g.pitch_d * state.q_radps
-        self._pitch_int = _integrate(self._pitch_int, -g.pitch_i * pitch_err * dt_s, elevator_pd, g.integral_limit)
+        self._pitch_int = _integrate(
+            self._pitch_int, -g.pitch_i * pitch_err * dt_s, elevator_pd, g.integral_limit
+        )
         elevator = clip(elevator_pd + self._pitch_int, -1.0, 1.0)
 
         r_coord = coordinated_yaw_rate_radps(state)
         rudder = clip(g.yaw_p * (cmd.yaw_rate_radps + r_coord - state.r_radps), -1.0, 1.0)
-        return Controls(aileron=aileron, elevator=elevator, rudder=rudder, throttle=clip(cmd.throttle, 0.0, 1.0))
+        return Controls(
+            aileron=aileron, elevator=elevator, rudder=rudder, throttle=clip(cmd.throttle, 0.0, 1.0)
+        )
 
 
 def coordinated_yaw_rate_radps(state: AircraftState) -> float:

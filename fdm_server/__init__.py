@@ -8,10 +8,18 @@ Module boundaries:
 * ``config``      -- ``ServerConfig`` and ``InitialConditions``: frozen dataclasses, built once.
 * ``sim``         -- the JSBSim wrapper: load model, set initial conditions, trim, step N frames,
                      read the catalogue; JSBSim's ``False`` returns become exceptions.
+* ``wire``        -- the two protocol files through ``protocol.generic``, with the server's own
+                     strictness on input (short/long/malformed) and start-up checks of every property.
 * ``core``        -- sans-IO server core: ``receive_datagram(data, addr, now)`` and
                      ``datagrams_to_send(now)``; lockstep and realtime clocks; counters. No sockets,
                      no clock of its own: tests drive it with a fake clock.
+* ``counters``    -- what the core counts (datagrams, rejections by reason, frames, lateness).
+* ``visual``      -- realtime viewer outputs: FGNetFDM and multiplayer position messages.
 * ``management``  -- the JSON management channel (initial conditions, seed, reset, pause, counters).
 * ``udp``         -- the thin socket adapter that owns the sockets and the wall clock.
-* ``__main__``    -- ``python -m fdm_server`` (also ``testbed fdm``).
+* ``app``         -- assembles the above from a ``ServerConfig``; start-up errors.
+* ``__main__``    -- ``python -m fdm_server`` (also ``testbed fdm``); ``main(argv) -> int``.
+
+The user-facing contract (options, READY line, exit codes, management ops, lockstep scheme) is in
+the README's "fdm_server" section.
 """

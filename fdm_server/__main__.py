@@ -110,6 +110,10 @@ def _park_stdout() -> int:
     return saved
 
 
+def _write_line(fd: int, line: str) -> None:
+    os.write(fd, (line + "\n").encode())
+
+
 def _restore_stdout(saved: int) -> None:
     os.dup2(saved, 1)
     os.close(saved)
@@ -133,13 +137,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             server, line = build_server(config)
+        except KeyboardInterrupt:  # SIGINT while JSBSim loads: stop quietly, nothing was served
+            return 0
         except StartupError as exc:
             sys.stderr.write(f"fdm_server: error: {' '.join(str(exc).split())}\n")
             sys.stderr.flush()
             return EXIT_STARTUP
         try:
-            os.write(saved_stdout, (line + "\n").encode())
-            return server.serve()
+            return server.serve(on_ready=lambda: _write_line(saved_stdout, line))
         finally:
             server.close()
     finally:

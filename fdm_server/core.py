@@ -38,13 +38,14 @@ from __future__ import annotations
 
 import ipaddress
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Protocol
 
 from fdm_server import properties
 from fdm_server.config import Addr, InitialConditions, ServerConfig
 from fdm_server.counters import Counters
 from fdm_server.sim import ResetReport, SimError
+from protocol.errors import ProtocolError
 
 Datagram = tuple[bytes, Addr]
 MAX_SUBSCRIBERS = 64
@@ -75,13 +76,16 @@ class ControlsWire(Protocol):
 class StateWire(Protocol):
     """Encodes state values keyed by FlightGear path into one datagram."""
 
+    keys: tuple[str, ...]
+    """The FlightGear paths the datagram carries."""
+
     def encode(self, values: Mapping[str, float]) -> bytes: ...
 
 
 class VisualWire(Protocol):
     """Optional realtime viewer outputs (FGNetFDM, multiplayer) built from the state values."""
 
-    def datagrams(self, state: Mapping[str, float]) -> list[Datagram]: ...
+    def datagrams(self, state: Mapping[str, float], time_s: float) -> list[Datagram]: ...
 
 
 class SimLike(Protocol):
@@ -93,6 +97,7 @@ class SimLike(Protocol):
     def apply_controls(self, controls: Mapping[str, float]) -> None: ...
     def step(self, frames: int) -> None: ...
     def read_state(self) -> dict[str, float]: ...
+    def select_state(self, paths: Collection[str]) -> None: ...
 
 
 class AllowList:
@@ -138,6 +143,8 @@ class ServerCore:
         self.shutdown_requested = False
         self.allowed = AllowList(config.allow)
         self._sim = sim
+        # Read only what goes on the wire; the viewer outputs need the whole catalogue.
+        sim.select_state(properties.STATE_BY_PATH if visual is not None else state.keys)
         self._ctrls = ctrls
         self._state = state
         self._visual = visual
@@ -177,7 +184,7 @@ class ServerCore:
         except Rejected as exc:
             self.counters.reject(exc.reason)
             return
-        if not all(math.isfinite(v) for v in values.values()):
+        if not all(map(math.isfinite, values.values())):
             self.counters.reject("nan")
             return
         values, clamped = properties.clamp_controls(values)
@@ -271,7 +278,7 @@ class ServerCore:
                 break
 
     def _check_silence(self, now: float) -> None:
-        if self._silent or now - self._last_control_at <= self.config.silence_timeout_s:
+        if self._silent or now - self._last_control_at < self.config.silence_timeout_s:
             return
         self._silent = True
         self.counters.silence_events += 1
@@ -287,7 +294,10 @@ class ServerCore:
         if destinations:
             self._send(self._state.encode(values), destinations)
         if self._visual is not None:
-            self._outbox.extend(self._visual.datagrams(values))
+            try:
+                self._outbox.extend(self._visual.datagrams(values, self._sim.frames * self._dt))
+            except ProtocolError:  # e.g. a diverged (NaN) position the viewer formats refuse
+                self.counters.visual_errors += 1
 
     # ------------------------------------------------------------ management
     def set_ic(self, ic: InitialConditions) -> None:

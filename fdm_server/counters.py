@@ -89,6 +89,8 @@ class Counters:
     controls_clamped: int = 0
     sim_errors: int = 0
     send_errors: int = 0
+    visual_errors: int = 0
+    """Viewer datagrams (FGNetFDM, multiplayer) that could not be encoded (non-finite position)."""
     """Outgoing datagrams the operating system refused (no listener is not an error on UDP)."""
     mgmt_in: int = 0
     mgmt_rejected: Counter[str] = field(default_factory=Counter)
@@ -119,6 +121,7 @@ class Counters:
             "controls_clamped": self.controls_clamped,
             "sim_errors": self.sim_errors,
             "send_errors": self.send_errors,
+            "visual_errors": self.visual_errors,
             "mgmt_in": self.mgmt_in,
             "mgmt_rejected": dict(self.mgmt_rejected),
             "frames_skipped": self.frames_skipped,

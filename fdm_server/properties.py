@@ -22,7 +22,7 @@ asserts every one exists). The functions here are pure: they take and return pla
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from typing import Literal
 
@@ -36,6 +36,8 @@ FPS_TO_KT = 3600.0 / 6076.115485564304  # 1 kt = 6076.1155 ft/h
 _WGS84_A_FT = 6378137.0 / 0.3048
 _WGS84_F = 1.0 / 298.257223563
 _WGS84_E2 = _WGS84_F * (2.0 - _WGS84_F)
+_WGS84_B_FT = _WGS84_A_FT * (1.0 - _WGS84_F)
+_WGS84_EP2 = _WGS84_E2 / (1.0 - _WGS84_E2)  # second eccentricity squared
 
 Rule = Literal["copy", "negate", "max_with_parking", "zero"]
 
@@ -94,8 +96,10 @@ CONTROLS: tuple[Control, ...] = (
     _C("/controls/gear/brake-parking", "norm", 0.0, 1.0, 0.0, "parking brake (acts on both wheels)"),
 )
 CONTROLS_BY_PATH: dict[str, Control] = {c.fg: c for c in CONTROLS}
+_BOUNDS: dict[str, tuple[float, float]] = {c.fg: (c.lo, c.hi) for c in CONTROLS}
 
 _T = JsbTarget
+_PARKING = "/controls/gear/brake-parking"
 JSB_TARGETS: tuple[JsbTarget, ...] = (
     _T("fcs/aileron-cmd-norm", "copy", ("/controls/flight/aileron",)),
     _T("fcs/elevator-cmd-norm", "copy", ("/controls/flight/elevator",)),
@@ -107,13 +111,13 @@ JSB_TARGETS: tuple[JsbTarget, ...] = (
     _T("fcs/flap-cmd-norm", "copy", ("/controls/flight/flaps",)),
     _T("fcs/throttle-cmd-norm", "copy", ("/controls/engines/engine/throttle",)),
     _T("fcs/mixture-cmd-norm", "copy", ("/controls/engines/engine/mixture",)),
-    _T("fcs/left-brake-cmd-norm", "max_with_parking", ("/controls/gear/brake-left", "/controls/gear/brake-parking")),
-    _T("fcs/right-brake-cmd-norm", "max_with_parking",
-       ("/controls/gear/brake-right", "/controls/gear/brake-parking")),
+    _T("fcs/left-brake-cmd-norm", "max_with_parking", ("/controls/gear/brake-left", _PARKING)),
+    _T("fcs/right-brake-cmd-norm", "max_with_parking", ("/controls/gear/brake-right", _PARKING)),
     _T("fcs/center-brake-cmd-norm", "zero", ()),
 )
 
 _S = StateProp
+_DEG = math.degrees(1.0)
 STATE: tuple[StateProp, ...] = (
     _S("/sim/time/elapsed-sec", "s", "simulation/sim-time-sec", 1.0, "simulated time since reset"),
     _S("/position/latitude-deg", "deg", "derived:vrp-geod-lat-deg", 1.0, "geodetic latitude of the VRP"),
@@ -128,9 +132,9 @@ STATE: tuple[StateProp, ...] = (
     _S("/orientation/p-body", "rad/s", "velocities/p-rad_sec", 1.0, "roll rate, body axes"),
     _S("/orientation/q-body", "rad/s", "velocities/q-rad_sec", 1.0, "pitch rate, body axes"),
     _S("/orientation/r-body", "rad/s", "velocities/r-rad_sec", 1.0, "yaw rate, body axes"),
-    _S("/orientation/roll-rate-degps", "deg/s", "velocities/phidot-rad_sec", math.degrees(1.0), "Euler rate"),
-    _S("/orientation/pitch-rate-degps", "deg/s", "velocities/thetadot-rad_sec", math.degrees(1.0), "Euler rate"),
-    _S("/orientation/yaw-rate-degps", "deg/s", "velocities/psidot-rad_sec", math.degrees(1.0), "Euler rate"),
+    _S("/orientation/roll-rate-degps", "deg/s", "velocities/phidot-rad_sec", _DEG, "Euler rate"),
+    _S("/orientation/pitch-rate-degps", "deg/s", "velocities/thetadot-rad_sec", _DEG, "Euler rate"),
+    _S("/orientation/yaw-rate-degps", "deg/s", "velocities/psidot-rad_sec", _DEG, "Euler rate"),
     _S("/velocities/speed-north-fps", "ft/s", "velocities/v-north-fps", 1.0, "NED velocity"),
     _S("/velocities/speed-east-fps", "ft/s", "velocities/v-east-fps", 1.0, "NED velocity"),
     _S("/velocities/speed-down-fps", "ft/s", "velocities/v-down-fps", 1.0, "NED velocity"),
@@ -142,14 +146,14 @@ STATE: tuple[StateProp, ...] = (
     _S("/velocities/groundspeed-kt", "kt", "velocities/vg-fps", FPS_TO_KT, "ground speed"),
     _S("/velocities/mach", "1", "velocities/mach", 1.0, "Mach number"),
     _S("/velocities/vertical-speed-fps", "ft/s", "velocities/h-dot-fps", 1.0, "climb rate"),
-    _S("/accelerations/pilot/x-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-x-ft_sec2", 1.0, "pilot accel"),
-    _S("/accelerations/pilot/y-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-y-ft_sec2", 1.0, "pilot accel"),
-    _S("/accelerations/pilot/z-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-z-ft_sec2", 1.0, "pilot accel"),
+    _S("/accelerations/pilot/x-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-x-ft_sec2", 1.0, "pilot"),
+    _S("/accelerations/pilot/y-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-y-ft_sec2", 1.0, "pilot"),
+    _S("/accelerations/pilot/z-accel-fps_sec", "ft/s^2", "accelerations/a-pilot-z-ft_sec2", 1.0, "pilot"),
     _S("/accelerations/nlf", "g", "accelerations/Nz", 1.0, "load factor"),
     _S("/surface-positions/left-aileron-pos-norm", "norm", "fcs/left-aileron-pos-norm", 1.0, "surface"),
     _S("/surface-positions/right-aileron-pos-norm", "norm", "fcs/right-aileron-pos-norm", 1.0, "surface"),
     _S("/surface-positions/elevator-pos-norm", "norm", "fcs/elevator-pos-norm", 1.0, "surface"),
-    _S("/surface-positions/rudder-pos-norm", "norm", "fcs/rudder-pos-norm", -1.0, "surface, negated as FG does"),
+    _S("/surface-positions/rudder-pos-norm", "norm", "fcs/rudder-pos-norm", -1.0, "negated as FG does"),
     _S("/surface-positions/flap-pos-norm", "norm", "fcs/flap-pos-norm", 1.0, "surface"),
     _S("/engines/engine/rpm", "rpm", "propulsion/engine/engine-rpm", 1.0, "engine 0 shaft speed"),
     _S("/engines/engine/running", "bool", "propulsion/engine/set-running", 1.0, "engine 0 running (0/1)"),
@@ -174,14 +178,17 @@ def clamp_controls(values: Mapping[str, float]) -> tuple[dict[str, float], int]:
     """
     out = dict(values)
     clamped = 0
+    bounds = _BOUNDS
     for path, value in values.items():
-        control = CONTROLS_BY_PATH.get(path)
-        if control is None:
+        bound = bounds.get(path)
+        if bound is None:
             continue
-        bounded = min(max(value, control.lo), control.hi)
-        if bounded != value:
+        if value < bound[0]:
+            out[path] = bound[0]
             clamped += 1
-            out[path] = bounded
+        elif value > bound[1]:
+            out[path] = bound[1]
+            clamped += 1
     return out, clamped
 
 
@@ -225,6 +232,20 @@ def controls_from_jsbsim(get: Callable[[str], float], parking: float = 0.0) -> d
     return clamp_controls(out)[0]
 
 
+def state_plan(paths: Collection[str]) -> tuple[tuple[tuple[str, str, float], ...], bool]:
+    """What reading ``paths`` takes: ``((fg path, JSBSim source, scale), ...)`` for the direct ones,
+    and whether the derived geodetic VRP position is needed. Unknown paths raise KeyError."""
+    direct = []
+    geodetic = False
+    for path in paths:
+        prop = STATE_BY_PATH[path]
+        if prop.source.startswith("derived:"):
+            geodetic = True
+        else:
+            direct.append((prop.fg, prop.source, prop.scale))
+    return tuple(direct), geodetic
+
+
 def state_from_jsbsim(get: Callable[[str], float]) -> dict[str, float]:
     """FlightGear state values from JSBSim properties read through ``get``."""
     lat, alt = geocentric_to_geodetic(
@@ -243,21 +264,19 @@ def state_from_jsbsim(get: Callable[[str], float]) -> dict[str, float]:
 def geocentric_to_geodetic(lat_gc_deg: float, radius_ft: float) -> tuple[float, float]:
     """(geodetic latitude in deg, height above the WGS84 ellipsoid in ft) of a geocentric point.
 
-    Works in the meridian plane (longitude does not matter): p = distance from the spin axis,
-    z = height above the equatorial plane; a few fixed-point iterations on the geodetic latitude
-    converge to well below a micro-degree for any aircraft altitude.
+    Bowring's closed form in the meridian plane (longitude does not matter): better than 1e-10 deg
+    and 1e-4 ft from sea level to 100 000 ft, pole to pole, in one pass.
     """
     lat_gc = math.radians(lat_gc_deg)
     p = radius_ft * math.cos(lat_gc)
     z = radius_ft * math.sin(lat_gc)
-    if p < 1e-3:  # at a pole the height is along the axis
-        b = _WGS84_A_FT * (1.0 - _WGS84_F)
-        return math.copysign(90.0, z), abs(z) - b
-    lat = math.atan2(z, p * (1.0 - _WGS84_E2))
-    height = 0.0
-    for _ in range(5):
-        sin_lat = math.sin(lat)
-        n = _WGS84_A_FT / math.sqrt(1.0 - _WGS84_E2 * sin_lat * sin_lat)
+    theta = math.atan2(z * _WGS84_A_FT, p * _WGS84_B_FT)
+    sin_t, cos_t = math.sin(theta), math.cos(theta)
+    lat = math.atan2(z + _WGS84_EP2 * _WGS84_B_FT * sin_t**3, p - _WGS84_E2 * _WGS84_A_FT * cos_t**3)
+    sin_lat = math.sin(lat)
+    n = _WGS84_A_FT / math.sqrt(1.0 - _WGS84_E2 * sin_lat * sin_lat)
+    if abs(lat) < 1.3:  # below about 74.5 deg the horizontal form is the better conditioned one
         height = p / math.cos(lat) - n
-        lat = math.atan2(z, p * (1.0 - _WGS84_E2 * n / (n + height)))
+    else:
+        height = z / sin_lat - n * (1.0 - _WGS84_E2)
     return math.degrees(lat), height

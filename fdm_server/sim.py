@@ -26,13 +26,16 @@ false) is the same documented state.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from fdm_server import properties
 from fdm_server.config import InitialConditions
+
+_LAT = "/position/latitude-deg"
+_ALT = "/position/altitude-ft"
 
 
 class SimError(Exception):
@@ -72,6 +75,7 @@ class Sim:
         self.dt_s = dt_s
         self.frames = 0
         """Physics frames run since the process started."""
+        self._state_paths: tuple[str, ...] = tuple(properties.STATE_BY_PATH)
         self._load()
 
     def _load(self) -> None:
@@ -93,7 +97,9 @@ class Sim:
         pm = fdm.get_property_manager()
         self._nodes = {path: self._node(pm, path) for path in properties.jsbsim_state_sources()}
         self._targets = {t.jsb: self._node(pm, t.jsb) for t in properties.JSB_TARGETS}
+        self._setters = tuple((jsb, node.set_double_value) for jsb, node in self._targets.items())
         self._fdm = fdm
+        self._compile_reader()
 
     @staticmethod
     def _node(pm: Any, path: str) -> Any:
@@ -153,8 +159,8 @@ class Sim:
         return controls
 
     def _apply_jsbsim(self, values: Mapping[str, float]) -> None:
-        for path, value in values.items():
-            self._targets[path].set_double_value(value)
+        for path, setter in self._setters:
+            setter(values[path])
 
     def apply_controls(self, controls: Mapping[str, float]) -> None:
         """Set a full set of FlightGear controls (already clamped) through FlightGear's mapping."""
@@ -173,9 +179,28 @@ class Sim:
         """Simulated seconds since the last reset."""
         return float(self._fdm.get_sim_time())
 
+    def select_state(self, paths: Collection[str]) -> None:
+        """Read only these FlightGear state paths from now on (default: the whole catalogue).
+
+        Paths outside the catalogue (the lockstep numbers) are ignored.
+        """
+        self._state_paths = tuple(p for p in paths if p in properties.STATE_BY_PATH)
+        self._compile_reader()
+
+    def _compile_reader(self) -> None:
+        # Bound node getters, so a state read is one comprehension with no lookups (it runs on
+        # every lockstep step and every realtime state tick).
+        direct, self._geodetic = properties.state_plan(self._state_paths)
+        self._reader = tuple((fg, self._nodes[src].get_double_value, scale) for fg, src, scale in direct)
+        self._vrp_lat = self._nodes["position/vrp-gc-latitude_deg"].get_double_value
+        self._vrp_radius = self._nodes["position/vrp-radius-ft"].get_double_value
+
     def read_state(self) -> dict[str, float]:
-        """The state catalogue's FlightGear values, keyed by FlightGear path."""
-        return properties.state_from_jsbsim(self._get)
+        """The selected state values (FlightGear units), keyed by FlightGear path."""
+        out = {fg: get() * scale for fg, get, scale in self._reader}
+        if self._geodetic:
+            out[_LAT], out[_ALT] = properties.geocentric_to_geodetic(self._vrp_lat(), self._vrp_radius())
+        return out
 
     def get(self, jsbsim_path: str) -> float:
         """One raw JSBSim property (for tests and diagnostics)."""

@@ -24,6 +24,7 @@ from fdm_server.core import ServerCore
 from fdm_server.management import Management
 
 MAX_DATAGRAM = 65535
+_EARLY_S = 0.001  # wake this much before a deadline and sleep the rest (see _loop)
 DRAIN_LIMIT = 256  # datagrams read from one socket per wake-up, so a flood cannot starve the clock
 
 Clock = Callable[[], float]
@@ -86,11 +87,17 @@ class UdpServer:
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self._stop = True
 
-    def serve(self) -> int:
-        """Run until SIGINT/SIGTERM or a management ``shutdown``; returns the exit code (0)."""
+    def serve(self, on_ready: Callable[[], None] | None = None) -> int:
+        """Run until SIGINT/SIGTERM or a management ``shutdown``; returns the exit code (0).
+
+        ``on_ready`` runs once the signal handlers are in place (the READY line goes out there, so a
+        signal sent as soon as READY is read already stops the server cleanly).
+        """
         old = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
         old_fd = signal.set_wakeup_fd(self._wake_w.fileno(), warn_on_full_buffer=False)
         try:
+            if on_ready is not None:
+                on_ready()
             self._loop()
         finally:
             signal.set_wakeup_fd(old_fd)
@@ -107,17 +114,28 @@ class UdpServer:
         try:
             while not self._stop and not core.shutdown_requested:
                 deadline = core.next_deadline()
-                timeout = -1.0 if deadline is None else max(0.0, deadline - clock())
-                for fd, _ in poller.poll(timeout):
+                events = poller.poll(self._poll_timeout(deadline))
+                for fd, _ in events:
                     if fd == ctrl_fd:
                         self._drain_ctrl()
                     elif fd == mgmt_fd:
                         self._drain_mgmt()
                     else:
                         self._drain_wake()
+                if not events and deadline is not None:
+                    # epoll rounds its timeout up to whole milliseconds; the poll above woke up to
+                    # 1 ms early on purpose, and the last stretch is slept with ns resolution.
+                    left = deadline - clock()
+                    if left > 0:
+                        time.sleep(left)
                 self._flush(clock())
         finally:
             poller.close()
+
+    def _poll_timeout(self, deadline: float | None) -> float:
+        if deadline is None:
+            return -1.0
+        return max(0.0, deadline - self._clock() - _EARLY_S)
 
     def _drain_ctrl(self) -> None:
         recv, core, clock = self._ctrl.recvfrom, self._core, self._clock

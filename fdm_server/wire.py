@@ -21,13 +21,14 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 from pathlib import Path
+from typing import cast
 
 import protocol.generic as generic
 from fdm_server import properties
 from fdm_server.core import Rejected
 from protocol.errors import ProtocolError, RemoteProtocolError
 
-_NUMBER = re.compile(r"^\s*[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?\s*$")
+_NUMBER = re.compile(rb"^[ \t]*[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?[ \t]*$")
 
 
 class WireError(Exception):
@@ -42,10 +43,12 @@ class GenericControls:
         self._binary = direction.binary
         self._size = direction.record_size
         section = direction.section
-        self._var_sep = section.var_separator
-        self._line_sep = section.line_separator
+        self._var_sep = _as_bytes(section.var_separator)
+        self._line_sep = _as_bytes(section.line_separator)
         self._fields = len(direction.chunks)
         self.keys = frozenset(c.node for c in direction.chunks if c.const is None)
+        floats = (generic.ChunkType.FLOAT, generic.ChunkType.DOUBLE)
+        self._all_float = all(c.type in floats for c in direction.chunks)
 
     def decode(self, data: bytes, current: Mapping[str, float]) -> dict[str, float]:
         """Values keyed by FlightGear path; raises ``Rejected`` (short, long, malformed)."""
@@ -61,18 +64,17 @@ class GenericControls:
             values = self._direction.decode(data, current)
         except RemoteProtocolError as exc:
             raise Rejected("malformed", str(exc)) from None
-        return {k: float(v) for k, v in values.items()}  # type: ignore[arg-type]
+        if self._all_float:
+            return cast(dict[str, float], values)  # float and double chunks decode to float already
+        return {k: float(v) for k, v in values.items()}
 
     def _check_ascii(self, data: bytes) -> None:
-        try:
-            text = data.decode("ascii")
-        except UnicodeDecodeError:
-            raise Rejected("malformed", "not ASCII text") from None
-        if self._line_sep and text.endswith(self._line_sep):
-            text = text[: -len(self._line_sep)]
-        if "\n" in text or (self._line_sep and self._line_sep in text):
+        line_sep, var_sep = self._line_sep, self._var_sep
+        if line_sep and data.endswith(line_sep):
+            data = data[: -len(line_sep)]
+        if b"\n" in data or (line_sep and line_sep in data):
             raise Rejected("malformed", "more than one line in one datagram")
-        parts = text.split(self._var_sep) if self._var_sep else [text]
+        parts = data.split(var_sep) if var_sep else [data]
         if len(parts) < self._fields:
             raise Rejected("short", f"{len(parts)} fields, the protocol has {self._fields}")
         if len(parts) > self._fields:
@@ -131,3 +133,7 @@ def _section(path: Path, which: str) -> generic.Direction:
     if direction.rejected:
         raise WireError(f"bad protocol file {path}: FlightGear rejects its <{which}>: {direction.rejected}")
     return direction
+
+
+def _as_bytes(text: str | bytes) -> bytes:
+    return text if isinstance(text, bytes) else text.encode("latin-1")

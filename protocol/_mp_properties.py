@@ -179,6 +179,9 @@ def encode_properties(values: Mapping[int, PropValue], protocol_version: int) ->
     Order: partition 1 (v1 ids and id 10) by id, then partition 2 by id, then the bool-array words.
     Version 1 leaves out id 10 and encodes every property by its declared type.
     """
+    unknown = sorted(set(values) - PROPERTIES.keys())
+    if unknown:
+        raise LocalProtocolError(f"not FlightGear MP property ids: {unknown}")
     v2 = protocol_version > 1
     out: list[bytes] = []
     masks: dict[int, int] = {}
@@ -188,7 +191,7 @@ def encode_properties(values: Mapping[int, PropValue], protocol_version: int) ->
         if row.transmit == "boolarray":
             base = BOOLARRAY_BASES[(row.id - BOOLARRAY_BASES[0]) // 40]
             masks[base] = masks.get(base, 0) | (int(bool(value)) << (row.id - base))
-        elif row.transmit == "nosend" or (row.id == PROTOCOL_VERSION_ID and not v2):
+        elif (row.transmit == "nosend" and v2) or (row.id == PROTOCOL_VERSION_ID and not v2):
             continue
         else:
             out.append(_encode_one(row, value, v2))
@@ -298,7 +301,8 @@ def _decode_one(data: bytes, pos: int, out: list[tuple[int, PropValue]]) -> int:
     if row is None:
         raise _Stop
     pos += 4
-    if row.id == LAUNCHBAR_VALUE_ID:
+    if row.id == LAUNCHBAR_VALUE_ID:  # FG re-reads the id word's low half, short form or not
+        low = _int16(word & 0xFFFF)
         state = LAUNCHBAR_STATES[low] if 0 <= low < 4 else ""
         out.append((LAUNCHBAR_STATE_ID, state))
         return pos

@@ -91,10 +91,14 @@ class StructTable:
         self.size: int = self.struct.size
         self.offsets: dict[str, int] = _offsets(self.fields)
         self._keys = _flat_keys(self.fields)
-        self._getter = itemgetter(*self._keys)
+        self._getter = _tuple_getter(self._keys)
         self._arrays = tuple((f.name, f.count) for f in self.fields if f.is_array)
         self._swaps: tuple[tuple[int, int], ...] = _swapped_spans(self.fields)
         self._pack: Callable[[Any], bytes] = _compile_packer(self.fields, self.struct.pack)
+        #: ``obj -> bytes`` without the little-endian fix-up; equal to :meth:`pack` when the table
+        #: has no little-endian fields (the fast path for hot encoders).
+        self.raw_packer = self._pack
+        self.has_little_endian = bool(self._swaps)
 
     def field(self, name: str) -> Field:
         """The row called ``name`` (KeyError if there is none)."""
@@ -131,6 +135,46 @@ class StructTable:
         """Decode exactly ``self.size`` bytes to ``{name: value}``."""
         return self.group(self.unpack_flat(data))
 
+    def compile_builder(self, cls: type, skip: Sequence[str] = ()) -> Callable[[tuple[Any, ...]], Any]:
+        """Build ``flat tuple -> cls instance`` that bypasses ``cls.__init__``.
+
+        For decoders that have validated the values already. The instance ``__dict__`` is a copy
+        of a pre-sized template filled in one C-level ``update``: a 60-field frozen dataclass then
+        costs one allocation instead of 60 ``object.__setattr__`` calls (or four dict resizes).
+        """
+        pairs = [(f.name, key) for f, key in zip((f for f in self.fields if f.name), self._keys, strict=True)]
+        names = tuple(name for name, _ in pairs if name not in skip)
+        getter = _tuple_getter([key for name, key in pairs if name not in skip])
+        template = dict.fromkeys(names)
+        new, set_attr = object.__new__, object.__setattr__
+
+        def build(flat: tuple[Any, ...]) -> Any:
+            values = template.copy()
+            values.update(zip(names, getter(flat), strict=False))  # same length by construction
+            obj: Any = new(cls)
+            set_attr(obj, "__dict__", values)
+            return obj
+
+        return build
+
+    def compile_finite_check(self, names: Sequence[str]) -> Callable[[tuple[Any, ...]], bool]:
+        """Compile ``flat tuple -> True if every named scalar is finite`` (``x - x`` is 0.0 only then)."""
+        for n in names:
+            if self.field(n).is_array:
+                raise ValueError(f"{n!r} is not a scalar field")
+        terms = " + ".join(f"(v[{i}] - v[{i}])" for i in (self.flat_index(n) for n in names))
+        check: Callable[[tuple[Any, ...]], bool] = eval(f"lambda v: {terms} == 0.0", {"__builtins__": {}})
+        return check
+
+    def compile_finite_attr_check(self, names: Sequence[str]) -> Callable[[Any], bool]:
+        """The same check on the attributes of an object (for encoders)."""
+        for n in names:
+            if self.field(n).is_array or not n.isidentifier():
+                raise ValueError(f"{n!r} is not a scalar field")
+        terms = " + ".join(f"(m.{n} - m.{n})" for n in names)
+        check: Callable[[Any], bool] = eval(f"lambda m: {terms} == 0.0", {"__builtins__": {}})
+        return check
+
     def pack(self, obj: Any) -> bytes:
         """Encode the named attributes of ``obj`` (raises ``struct.error`` on out-of-range values)."""
         data = self._pack(obj)
@@ -149,6 +193,15 @@ def check_dataclass_matches(cls: type, table: StructTable, constants: Sequence[s
         missing = sorted(set(expected) - set(declared))
         extra = sorted(set(declared) - set(expected))
         raise TypeError(f"{cls.__name__} does not match its wire table: missing {missing}, extra {extra}")
+
+
+def _tuple_getter(keys: Sequence[int | slice]) -> Callable[[tuple[Any, ...]], tuple[Any, ...]]:
+    """``itemgetter`` that returns a tuple even for a single key."""
+    if len(keys) == 1:
+        key = keys[0]
+        return lambda flat: (flat[key],)
+    getter: Callable[[tuple[Any, ...]], tuple[Any, ...]] = itemgetter(*keys)
+    return getter
 
 
 def _offsets(fields: Sequence[Field]) -> dict[str, int]:

@@ -25,14 +25,14 @@ Rules this codec enforces (FlightGear's own reader in brackets):
 Peer quirks (JSBSim's FGOutputFG; see ``tests/vectors/PROVENANCE.md``): ``fuel_quantity_gal`` holds
 **lbs**, ``gear_compression_norm`` holds compression length in **ft**, ``rudder_norm`` is not negated,
 ``slip_deg`` is sideslip beta in degrees, ``cur_time_s`` is 1234567890 unless a ``<time>`` element is
-given, and ``egt_degf`` is not the EGT (a constant in JSBSim 1.3.3). FlightGear's own output sends ``beta_rad`` = 0 always.
+given, and ``egt_degf`` is not the EGT (a constant in JSBSim 1.3.3). FlightGear's own output sends
+``beta_rad`` = 0 always.
 
 Decoding arbitrary bytes raises only :class:`RemoteProtocolError`.
 """
 
 from __future__ import annotations
 
-import math
 import struct
 from dataclasses import dataclass
 from operator import attrgetter, itemgetter
@@ -211,17 +211,26 @@ _I_WHEELS = TABLE.flat_index("num_wheels")
 _PLACEMENT = ("lon_rad", "lat_rad", "alt_m", "phi_rad", "theta_rad", "psi_rad")
 _placement_flat = itemgetter(*(TABLE.flat_index(n) for n in _PLACEMENT))
 _placement_attrs = attrgetter(*_PLACEMENT)
-_new = object.__new__
+_placement_finite = TABLE.compile_finite_check(_PLACEMENT)
+_finite_attrs = TABLE.compile_finite_attr_check(_PLACEMENT)
+# No little-endian fields in FGNetFDM: the plain struct and the compiled packer are the codec.
+if TABLE.has_little_endian:
+    raise TypeError("FGNetFDM has no little-endian fields; the fast path below relies on it")
+_unpack = TABLE.struct.unpack
+_pack = TABLE.raw_packer
+# Decode has validated everything __post_init__ would, so it builds the instance directly.
+_build = TABLE.compile_builder(NetFDM, skip=("version",))
 
 
 def encode(msg: NetFDM) -> bytes:
     """The 408-byte datagram for ``msg`` (LocalProtocolError on counts above the bounds or a
     non-finite position/attitude)."""
-    _check_counts(msg.num_engines, msg.num_tanks, msg.num_wheels, LocalProtocolError)
-    if not all(map(math.isfinite, _placement_attrs(msg))):
+    if msg.num_engines > MAX_ENGINES or msg.num_tanks > MAX_TANKS or msg.num_wheels > MAX_WHEELS:
+        _check_counts(msg.num_engines, msg.num_tanks, msg.num_wheels, LocalProtocolError)
+    if not _finite_attrs(msg):
         raise LocalProtocolError(f"FGNetFDM position/attitude must be finite: {_placement_attrs(msg)}")
     try:
-        return TABLE.pack(msg)
+        return _pack(msg)
     except struct.error as exc:
         raise LocalProtocolError(f"FGNetFDM field out of range for its wire type: {exc}") from exc
 
@@ -230,18 +239,15 @@ def decode(data: bytes) -> NetFDM:
     """Decode one datagram; anything but a valid v24 frame raises :class:`RemoteProtocolError`."""
     if len(data) != SIZE:
         _raise_bad_length(data)
-    flat = TABLE.unpack_flat(data)
+    flat = _unpack(data)
     if flat[_I_VERSION] != VERSION:
         raise RemoteProtocolError(f"FGNetFDM version: expected {VERSION}, got {flat[_I_VERSION]}")
-    _check_counts(flat[_I_ENGINES], flat[_I_TANKS], flat[_I_WHEELS], RemoteProtocolError)
-    if not all(map(math.isfinite, _placement_flat(flat))):
+    if flat[_I_ENGINES] > MAX_ENGINES or flat[_I_TANKS] > MAX_TANKS or flat[_I_WHEELS] > MAX_WHEELS:
+        _check_counts(flat[_I_ENGINES], flat[_I_TANKS], flat[_I_WHEELS], RemoteProtocolError)
+    if not _placement_finite(flat):
         placement = dict(zip(_PLACEMENT, _placement_flat(flat), strict=True))
         raise RemoteProtocolError(f"FGNetFDM position/attitude not finite: {placement}")
-    values = TABLE.group(flat)
-    del values["version"]  # a class constant, not an instance field
-    msg = _new(NetFDM)
-    # Validated above: skip the frozen __init__ (60 object.__setattr__ calls would triple the cost).
-    msg.__dict__.update(values)
+    msg: NetFDM = _build(flat)
     return msg
 
 

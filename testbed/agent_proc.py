@@ -21,59 +21,16 @@ import signal
 import socket
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import NoReturn
 
-from agents.aircraft_state import AircraftState, Controls
-from agents.course import Course
+from agents.aircraft_state import AircraftState
 from agents.geometry import Slot
-from agents.pilot import Autopilot, FormationGuidance
+from testbed.pilots import Pilot, PolicyTarget, PolicyTracker, ScriptedTarget, ScriptedTracker
 from testbed.wire import controls_encoder, parse_addr, state_decoder
 
 STALE_S = 1.0  # a state older than this is not flown on
-FT_TO_M = 0.3048
-KT_TO_MPS = 1852.0 / 3600.0
-
-
-class ScriptedTarget:
-    """The target's scripted pilot: the autopilot on the course setpoint at run time t."""
-
-    def __init__(self, course: Course, t0_epoch: float) -> None:
-        self.course, self.t0_epoch, self.autopilot = course, t0_epoch, Autopilot()
-
-    @classmethod
-    def for_course(cls, seed: int, duration_s: float, start: tuple[float, float, float],
-                   t0_epoch: float) -> ScriptedTarget:
-        """Course from the scenario's seed and the target's initial (heading deg, alt ft, speed kt)."""
-        heading_deg, alt_ft, speed_kt = start
-        course = Course.generate(seed, duration_s, heading_deg, alt_ft * FT_TO_M, speed_kt * KT_TO_MPS)
-        return cls(course, t0_epoch)
-
-    def command(self, own: AircraftState, target: AircraftState | None, dt_s: float) -> Controls:
-        """Controls toward the course setpoint now."""
-        setpoint = self.course.setpoint_at(time.time() - self.t0_epoch)
-        return self.autopilot.command(own, setpoint, dt_s)
-
-    def reset(self) -> None:
-        """Forget integrators (after a gap in the state stream)."""
-        self.autopilot.reset()
-
-
-class ScriptedTracker:
-    """A tracker's scripted pilot: formation guidance onto its slot."""
-
-    def __init__(self, slot: Slot) -> None:
-        self.guidance = FormationGuidance(slot)
-
-    def command(self, own: AircraftState, target: AircraftState | None, dt_s: float) -> Controls | None:
-        """Controls toward the slot; None without a fresh target state."""
-        if target is None:
-            return None
-        return self.guidance.command(own, target, dt_s)
-
-    def reset(self) -> None:
-        """Forget integrators (after a gap in the state stream)."""
-        self.guidance.reset()
 
 
 @dataclass
@@ -100,13 +57,49 @@ class _Inbox:
         return self.state if time.monotonic() - self.at <= STALE_S else None
 
 
+class _PeerInbox:
+    """The latest state of every other tracker, told apart by source port (their server's ctrl port)."""
+
+    def __init__(self, sock: socket.socket, ports: Sequence[int]) -> None:
+        self.sock, self.ports = sock, tuple(ports)
+        self.latest: dict[int, tuple[AircraftState, float]] = {}
+
+    def drain(self) -> None:
+        decode = state_decoder()
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                return
+            if addr[1] not in self.ports:
+                continue
+            try:
+                self.latest[addr[1]] = (AircraftState.from_wire(decode(data)), time.monotonic())
+            except Exception:  # noqa: BLE001, S112 - junk datagrams are skipped, never fatal
+                continue
+
+    def fresh(self) -> list[AircraftState | None]:
+        """In ``ports`` order; None for a neighbour not heard from for ``STALE_S``."""
+        now = time.monotonic()
+        out: list[AircraftState | None] = []
+        for port in self.ports:
+            seen = self.latest.get(port)
+            out.append(seen[0] if seen is not None and now - seen[1] <= STALE_S else None)
+        return out
+
+
+def _fail(message: str) -> NoReturn:
+    print(f"agent_proc: error: {message}", file=sys.stderr, flush=True)
+    raise SystemExit(2)
+
+
 def _bind(text: str) -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         sock.bind(parse_addr(text))
     except OSError as exc:
         sock.close()
-        raise SystemExit(f"agent_proc: error: cannot bind {text}: {exc.strerror}") from None
+        _fail(f"cannot bind {text}: {exc.strerror}")
     sock.setblocking(False)
     return sock
 
@@ -120,6 +113,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--state-listen", required=True, help="HOST:PORT where this aircraft's state arrives")
     p.add_argument("--target-listen", help="HOST:PORT where the target's state arrives (trackers)")
     p.add_argument("--slot", help="AFT_M,RIGHT_M,UP_M (trackers)")
+    p.add_argument("--peers-listen", help="HOST:PORT where other trackers' state arrives")
+    p.add_argument("--peer-ports", default="", help="other trackers' server ctrl ports, in order")
     p.add_argument("--policy", default="scripted", help="scripted, or a policy file")
     p.add_argument("--agent-hz", type=float, default=10.0)
     p.add_argument("--t0-epoch", type=float, default=None, help="run start (UNIX time); default now")
@@ -135,22 +130,63 @@ def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
     except ValueError:
         values = ()
     if len(values) != n:
-        raise SystemExit(f"agent_proc: error: {name} must be {n} comma-separated numbers, got {text!r}")
+        _fail(f"{name} must be {n} comma-separated numbers, got {text!r}")
     return values
 
 
-def _pilot(args: argparse.Namespace) -> ScriptedTarget | ScriptedTracker:
-    if args.policy != "scripted":
-        raise SystemExit(f"agent_proc: error: --policy {args.policy}: learned policies are not available "
-                         "in realtime agents yet (use scripted)")
+def _pilot(args: argparse.Namespace) -> Pilot:
     if args.role == "tracker":
         if not args.slot or not args.target_listen:
-            raise SystemExit("agent_proc: error: a tracker needs --slot and --target-listen")
+            _fail("a tracker needs --slot and --target-listen")
         aft, right, up = _floats(args.slot, 3, "--slot")
-        return ScriptedTracker(Slot(aft, right, up))
+        if args.policy == "scripted":
+            return ScriptedTracker(Slot(aft, right, up))
+        return _learned(lambda: PolicyTracker(Slot(aft, right, up), args.policy))
     t0 = time.time() if args.t0_epoch is None else args.t0_epoch
     heading, alt, speed = _floats(args.start, 3, "--start")
-    return ScriptedTarget.for_course(args.course_seed, args.course_duration_s, (heading, alt, speed), t0)
+    course = ScriptedTarget.make_course(args.course_seed, args.course_duration_s, (heading, alt, speed))
+    if args.policy == "scripted":
+        return ScriptedTarget(course, t0)
+    return _learned(lambda: PolicyTarget(course, t0, args.policy))
+
+
+def _learned(build: Callable[[], Pilot]) -> Pilot:
+    """Load a learned pilot; a bad policy file is a one-line error (exit 2)."""
+    try:
+        return build()
+    except (OSError, ValueError, RuntimeError) as exc:  # PolicyFileError, CheckpointError, shape errors
+        _fail(" ".join(str(exc).split()))
+
+
+@dataclass
+class _Links:
+    """Every socket of one agent."""
+
+    own: _Inbox
+    target: _Inbox | None
+    peers: _PeerInbox | None
+    out: socket.socket
+    ctrl: tuple[str, int]
+
+    def drain(self) -> None:
+        for inbox in (self.own, self.target, self.peers):
+            if inbox is not None:
+                inbox.drain()
+
+
+def _links(args: argparse.Namespace) -> _Links:
+    try:
+        ctrl = parse_addr(args.ctrl)
+        peer_ports = [int(p) for p in args.peer_ports.split(",") if p]
+    except ValueError as exc:
+        _fail(f"--ctrl / --peer-ports: {exc}")
+    return _Links(
+        own=_Inbox(_bind(args.state_listen)),
+        target=_Inbox(_bind(args.target_listen)) if args.target_listen else None,
+        peers=_PeerInbox(_bind(args.peers_listen), peer_ports) if args.peers_listen else None,
+        out=socket.socket(socket.AF_INET, socket.SOCK_DGRAM),
+        ctrl=ctrl,
+    )
 
 
 def run(argv: Sequence[str] | None = None) -> int:
@@ -158,39 +194,38 @@ def run(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     _die_with_parent()
     pilot = _pilot(args)
-    try:
-        ctrl_addr = parse_addr(args.ctrl)
-    except ValueError as exc:
-        raise SystemExit(f"agent_proc: error: --ctrl: {exc}") from None
-    own = _Inbox(_bind(args.state_listen))
-    target = _Inbox(_bind(args.target_listen)) if args.target_listen else None
-    out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    links = _links(args)
     stop = _stop_flag()
-    encode = controls_encoder()
     print("READY " + json.dumps({"callsign": args.callsign, "role": args.role, "policy": args.policy,
                                  "state": args.state_listen, "ctrl": args.ctrl}), flush=True)
-    period = 1.0 / args.agent_hz
+    sent = _fly(pilot, links, 1.0 / args.agent_hz, stop)
+    print(f"agent_proc: {args.callsign} stopping after {sent} control datagrams", flush=True)
+    return 0
+
+
+def _fly(pilot: Pilot, links: _Links, period: float, stop: list[int]) -> int:
+    """The decision loop; returns the number of control datagrams sent."""
+    encode = controls_encoder()
     next_tick, last_cmd, sent = time.monotonic(), -math.inf, 0
     while not stop:
-        own.drain()
-        if target is not None:
-            target.drain()
+        links.drain()
         now = time.monotonic()
-        state = own.fresh()
+        state = links.own.fresh()
         if state is not None:
             if now - last_cmd > 3 * period:
                 pilot.reset()  # a gap (start, server restart): stale integrators would kick
             dt = min(max(now - last_cmd, 0.5 * period), 2.0 * period)
-            controls = pilot.command(state, target.fresh() if target else state, dt)
+            target = links.target.fresh() if links.target is not None else None
+            peers = links.peers.fresh() if links.peers is not None else []
+            controls = pilot.command(state, target, dt, peers)
             if controls is not None:
-                out.sendto(encode(controls.to_wire()), ctrl_addr)
+                links.out.sendto(encode(controls.to_wire()), links.ctrl)
                 last_cmd, sent = now, sent + 1
         next_tick += period
         time.sleep(max(0.0, next_tick - time.monotonic()))
         if next_tick < time.monotonic() - 1.0:
             next_tick = time.monotonic()  # we were suspended: do not race to catch up
-    print(f"agent_proc: {args.callsign} stopping after {sent} control datagrams", flush=True)
-    return 0
+    return sent
 
 
 def _stop_flag() -> list[int]:

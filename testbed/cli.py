@@ -56,5 +56,15 @@ def up_cmd(scenario_path: Path | None, trackers: int | None, duration_s: float |
     sys.exit(code)
 
 
+def _register_tools() -> None:
+    from testbed.commands import ALL_COMMANDS
+
+    for command in ALL_COMMANDS:
+        main.add_command(command)
+
+
+_register_tools()
+
+
 if __name__ == "__main__":
     main()

@@ -95,6 +95,8 @@ class Ports:
     """Offset of the port where a tracker's agent receives the target's state."""
     recorder: int = 4
     """Offset of the port where the recorder receives this aircraft's state."""
+    peers: int = 5
+    """Offset of the port where a tracker's agent receives the other trackers' state (learned policies)."""
 
     def port(self, index: int, offset: int) -> int:
         """The fixed port for aircraft ``index`` and one of the offsets (``base`` must be set)."""
@@ -297,7 +299,8 @@ class _Parser:
         return rates
 
     def ports(self, table: Mapping[str, Any]) -> Ports:
-        self.known(table, "ports", {"host", "base", "stride", "ctrl", "mgmt", "agent", "target", "recorder"})
+        self.known(table, "ports", {"host", "base", "stride", "ctrl", "mgmt", "agent", "target", "recorder",
+                                    "peers"})
         ports = Ports(
             host=self.string(table, "host", "ports", "127.0.0.1"),
             base=self.integer(table, "base", "ports", 0, 0, 65535),
@@ -307,10 +310,11 @@ class _Parser:
             agent=self.integer(table, "agent", "ports", 2, 0, 999),
             target=self.integer(table, "target", "ports", 3, 0, 999),
             recorder=self.integer(table, "recorder", "ports", 4, 0, 999),
+            peers=self.integer(table, "peers", "ports", 5, 0, 999),
         )
-        offsets = [ports.ctrl, ports.mgmt, ports.agent, ports.target, ports.recorder]
+        offsets = [ports.ctrl, ports.mgmt, ports.agent, ports.target, ports.recorder, ports.peers]
         if len(set(offsets)) != len(offsets):
-            raise self.fail("ports", f"offsets ctrl/mgmt/agent/target/recorder must differ, got {offsets}")
+            raise self.fail("ports", f"offsets ctrl/mgmt/agent/target/recorder/peers must differ: {offsets}")
         if max(offsets) >= ports.stride:
             raise self.fail("ports.stride", f"{ports.stride} must exceed every offset ({max(offsets)})")
         if 0 < ports.base < 1024:

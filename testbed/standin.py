@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 from agents.aircraft_state import AircraftState
 from agents.geometry import Slot
-from testbed.agent_proc import ScriptedTarget, ScriptedTracker
+from testbed.pilots import ScriptedTarget, ScriptedTracker
 from testbed.recorder import Recorder
 from testbed.scenario import Scenario
 from testbed.wire import controls_encoder

@@ -10,11 +10,12 @@ flies its aircraft.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import signal
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -27,7 +28,6 @@ from testbed.supervisor import Event, ProcessSpec, StartError, Supervisor
 
 SERVER_SILENT_S = 3.0  # a server whose state stops for this long is unhealthy
 HANDOVER_S = 1.0  # the stand-in keeps flying this long after an agent (re)starts
-SHIPPED_POLICIES = Path(__file__).resolve().parent.parent / "agents" / "policies"
 
 
 class UpError(RuntimeError):
@@ -90,19 +90,33 @@ def wiring_addr(text: str) -> tuple[str, int]:
 
 
 def resolve_policy(spec: AircraftSpec) -> tuple[str, str]:
-    """(policy the agent runs, the sentence that says so). ``auto``: shipped file if usable, else scripted."""
+    """(policy the agent runs, the sentence that says so).
+
+    ``auto``: the target flies the shipped A2C policy when ``agents/policies/target_a2c.pt`` exists,
+    else the scripted pilot; trackers fly the scripted pilot (realtime agents cannot run learned
+    tracker policies yet). A policy file path is checked to exist (its content is checked by the
+    agent, whose one-line error ``testbed up`` reports).
+    """
     scripted = "the scripted pilot (" + ("autopilot on the course" if spec.role == "target"
                                          else "FormationGuidance on its slot") + ")"
     if spec.policy == "scripted":
         return "scripted", f"{spec.callsign}: {scripted}, as the scenario asks"
+    if spec.role == "tracker":
+        if spec.policy == "auto":
+            return "scripted", f"{spec.callsign}: {scripted} (no learned tracker policy in realtime yet)"
+        raise UpError(f"{spec.callsign}: policy {spec.policy!r}: learned tracker policies are not available "
+                      "in realtime agents yet; use policy = \"scripted\" or \"auto\"")
     if spec.policy == "auto":
-        shipped = SHIPPED_POLICIES / f"{spec.role}.pt"
-        if not shipped.exists():
-            return "scripted", f"{spec.callsign}: no shipped policy ({shipped.name} missing): {scripted}"
-        return "scripted", (f"{spec.callsign}: shipped policy {shipped.name} found, but realtime agents "
-                            f"cannot run learned policies yet: {scripted}")
-    raise UpError(f"{spec.callsign}: policy {spec.policy!r}: learned policies are not available in "
-                  "realtime agents yet; use policy = \"scripted\" or \"auto\"")
+        from agents.policies import TARGET_POLICY_PATH
+
+        if not TARGET_POLICY_PATH.exists():
+            missing = TARGET_POLICY_PATH.name
+            return "scripted", f"{spec.callsign}: no shipped policy ({missing} missing): {scripted}"
+        return str(TARGET_POLICY_PATH), f"{spec.callsign}: the shipped A2C policy {TARGET_POLICY_PATH.name}"
+    path = Path(spec.policy)
+    if not path.is_file():
+        raise UpError(f"{spec.callsign}: policy file {path} does not exist")
+    return str(path.resolve()), f"{spec.callsign}: the policy file {path}"
 
 
 class Run:
@@ -165,7 +179,7 @@ class Run:
     def _start_all(self) -> None:
         for a in self.scenario.aircraft:
             self.supervisor.start(self._server_spec(a, a.initial), health=self._server_health(a.callsign),
-                                  respawn=lambda a=a: self._server_spec(a, self._resume_from(a)))
+                                  respawn=functools.partial(self._respawn_server, a))
         for a in self.scenario.aircraft:
             argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.t0_epoch)
             self.supervisor.start(ProcessSpec(wiring.agent_name(a.callsign), argv,
@@ -178,6 +192,9 @@ class Run:
         return ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
                            ready_timeout_s=60.0)
 
+    def _respawn_server(self, a: AircraftSpec) -> ProcessSpec:
+        return self._server_spec(a, self._resume_from(a))
+
     def _resume_from(self, a: AircraftSpec) -> InitialConditions:
         """Where a restarted server starts: the aircraft's last known state (else the scenario's)."""
         last = self.recorder.snapshot()[a.callsign].state
@@ -187,7 +204,7 @@ class Run:
                                  heading_deg=math.degrees(last.heading_rad) % 360.0,
                                  speed_kt=max(50.0, last.airspeed_mps / 0.514444))
 
-    def _server_health(self, callsign: str) -> Any:
+    def _server_health(self, callsign: str) -> Callable[[], bool]:
         return lambda: self.recorder.snapshot()[callsign].age_s < SERVER_SILENT_S
 
     def _agent_down(self, callsign: str) -> bool:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import socket
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from testbed.scenario import AircraftSpec, InitialConditions, Scenario
@@ -28,6 +29,8 @@ class AircraftPorts:
     agent: int
     recorder: int
     target: int | None
+    peers: int | None = None
+    """Trackers: where the agent receives the other trackers' state (learned policies only)."""
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,9 @@ class Plan:
     ports: tuple[tuple[str, AircraftPorts], ...]
     viewer: str | None = None
     """``HOST:PORT`` of a FlightGear multiplayer viewer, or None."""
+    peer_routes: bool = False
+    """Every tracker's server also streams to every other tracker agent (a learned tracker policy
+    observes its neighbours; the scripted pilot does not need them)."""
 
     def of(self, callsign: str) -> AircraftPorts:
         """Ports of one aircraft."""
@@ -61,19 +67,22 @@ def _free_udp_ports(host: str, count: int) -> list[int]:
             s.close()
 
 
-def plan(scenario: Scenario, viewer: str | None = None) -> Plan:
+def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = False) -> Plan:
     """Resolve the ports (``ports.base = 0``: free ports picked now) of every aircraft."""
     p = scenario.ports
     fixed = p.base != 0
-    free = iter([] if fixed else _free_udp_ports(p.host, 5 * len(scenario.aircraft)))
+    free = iter([] if fixed else _free_udp_ports(p.host, 6 * len(scenario.aircraft)))
     out = []
     for i, a in enumerate(scenario.aircraft):
         def pick(offset: int, i: int = i) -> int:
             return p.port(i, offset) if fixed else next(free)
-        ctrl, mgmt, agent, rec, tgt = (pick(o) for o in (p.ctrl, p.mgmt, p.agent, p.recorder, p.target))
-        out.append((a.callsign, AircraftPorts(ctrl, mgmt, agent, rec, tgt if a.role == "tracker" else None)))
-    resolved = Plan(scenario, p.host, tuple(out), viewer)
-    top = max(max(pt.ctrl, pt.mgmt, pt.agent, pt.recorder, pt.target or 0) for _, pt in out)
+        ctrl, mgmt, agent, rec, tgt, peers = (pick(o) for o in (p.ctrl, p.mgmt, p.agent, p.recorder, p.target,
+                                                                 p.peers))
+        tracker = a.role == "tracker"
+        out.append((a.callsign, AircraftPorts(ctrl, mgmt, agent, rec, tgt if tracker else None,
+                                              peers if tracker and peer_routes else None)))
+    resolved = Plan(scenario, p.host, tuple(out), viewer, peer_routes)
+    top = max(max(pt.ctrl, pt.mgmt, pt.agent, pt.recorder, pt.target or 0, pt.peers or 0) for _, pt in out)
     if top > 65535:
         raise PortError(f"{scenario.source}: ports: base + stride * aircraft reaches {top}, above 65535")
     return resolved
@@ -82,7 +91,7 @@ def plan(scenario: Scenario, viewer: str | None = None) -> Plan:
 def check_free(plan: Plan) -> None:
     """Raise ``PortError`` naming the first port of the plan that is already bound."""
     for callsign, ports in plan.ports:
-        for role in ("ctrl", "mgmt", "agent", "recorder", "target"):
+        for role in ("ctrl", "mgmt", "agent", "recorder", "target", "peers"):
             port = getattr(ports, role)
             if port is None:
                 continue
@@ -104,42 +113,74 @@ def agent_name(callsign: str) -> str:
     return f"agent-{callsign}"
 
 
-def server_argv(plan: Plan, spec: AircraftSpec, initial: InitialConditions, seed: int) -> tuple[str, ...]:
+HostOf = Callable[[str, str], str | None]
+"""``host_of(kind, callsign)``: the host for a route of that kind ending at that aircraft's process.
+
+Kinds: ``bind`` (a server or agent's own sockets), ``server`` (an aircraft's server, seen from its
+agent), ``agent`` (an aircraft's agent), ``recorder``. None drops the route (compose has no recorder).
+"""
+
+
+def local_hosts(plan: Plan) -> HostOf:
+    """Every route on the run's one host (``testbed up``)."""
+    return lambda kind, callsign: plan.host
+
+
+def server_argv(plan: Plan, spec: AircraftSpec, initial: InitialConditions, seed: int,
+                python: str = sys.executable, host_of: HostOf | None = None) -> tuple[str, ...]:
     """``python -m fdm_server ...`` for one aircraft, starting at ``initial``."""
-    s, ports = plan.scenario, plan.of(spec.callsign)
-    state_to = [ports.agent, ports.recorder]
+    s, ports, host = plan.scenario, plan.of(spec.callsign), host_of or local_hosts(plan)
+    routes: list[tuple[str | None, int]] = [(host("agent", spec.callsign), ports.agent),
+                                            (host("recorder", spec.callsign), ports.recorder)]
     if spec.role == "target":
-        state_to += [plan.of(t.callsign).target or 0 for t in s.trackers]
+        routes += [(host("agent", t.callsign), plan.of(t.callsign).target or 0) for t in s.trackers]
+    elif plan.peer_routes:
+        routes += [(host("agent", t.callsign), plan.of(t.callsign).peers or 0)
+                   for t in s.trackers if t.callsign != spec.callsign]
+    bind = host("bind", spec.callsign)
     argv = [
-        sys.executable, "-m", "fdm_server", "--aircraft", spec.model,
+        python, "-m", "fdm_server", "--aircraft", spec.model,
         "--lat-deg", f"{initial.lat_deg:.7f}", "--lon-deg", f"{initial.lon_deg:.7f}",
         "--alt-ft", f"{initial.alt_ft:.1f}", "--heading-deg", f"{initial.heading_deg:.2f}",
         "--speed-kt", f"{initial.speed_kt:.1f}", "--trim",
-        "--listen", plan.addr(ports.ctrl), "--mgmt", plan.addr(ports.mgmt),
+        "--listen", f"{bind}:{ports.ctrl}", "--mgmt", f"{bind}:{ports.mgmt}",
         "--mode", "realtime", "--physics-hz", str(s.rates.physics_hz),
         "--frames-per-step", str(s.rates.frames_per_step), "--state-hz", str(s.rates.state_hz),
         "--callsign", spec.callsign, "--on-silence", "hold", "--seed", str(seed),
     ]
-    for port in state_to:
-        argv += ["--state-to", plan.addr(port)]
+    for route_host, port in routes:
+        if route_host is not None:
+            argv += ["--state-to", f"{route_host}:{port}"]
     if plan.viewer:
         argv += ["--mp-to", plan.viewer]
     return tuple(argv)
 
 
-def agent_argv(plan: Plan, spec: AircraftSpec, policy: str, t0_epoch: float) -> tuple[str, ...]:
-    """``python -m testbed.agent_proc ...`` for one aircraft (``policy``: scripted or a file)."""
-    s, ports = plan.scenario, plan.of(spec.callsign)
+def agent_argv(plan: Plan, spec: AircraftSpec, policy: str, t0_epoch: float | None,
+               python: str = sys.executable, host_of: HostOf | None = None) -> tuple[str, ...]:
+    """``python -m testbed.agent_proc ...`` for one aircraft (``policy``: scripted or a file).
+
+    ``t0_epoch`` None: the agent takes its own start as the course's time 0.
+    """
+    s, ports, host = plan.scenario, plan.of(spec.callsign), host_of or local_hosts(plan)
+    server, bind = host("server", spec.callsign), host("bind", spec.callsign)
     argv = [
-        sys.executable, "-m", "testbed.agent_proc", "--role", spec.role, "--callsign", spec.callsign,
-        "--ctrl", plan.addr(ports.ctrl), "--mgmt", plan.addr(ports.mgmt),
-        "--state-listen", plan.addr(ports.agent), "--policy", policy,
-        "--agent-hz", str(s.rates.agent_hz), "--t0-epoch", f"{t0_epoch:.3f}",
+        python, "-m", "testbed.agent_proc", "--role", spec.role, "--callsign", spec.callsign,
+        "--ctrl", f"{server}:{ports.ctrl}", "--mgmt", f"{server}:{ports.mgmt}",
+        "--state-listen", f"{bind}:{ports.agent}", "--policy", policy,
+        "--agent-hz", str(s.rates.agent_hz),
     ]
+    if t0_epoch is not None:
+        argv += ["--t0-epoch", f"{t0_epoch:.3f}"]
     if spec.role == "tracker":
         assert spec.slot is not None and ports.target is not None
-        argv += ["--target-listen", plan.addr(ports.target),
+        argv += ["--target-listen", f"{bind}:{ports.target}",
                  "--slot", f"{spec.slot.aft_m:g},{spec.slot.right_m:g},{spec.slot.up_m:g}"]
+        if ports.peers is not None:
+            # Neighbours are told apart by the source port of their state: their server's ctrl port.
+            others = [plan.of(t.callsign).ctrl for t in s.trackers if t.callsign != spec.callsign]
+            argv += ["--peers-listen", f"{bind}:{ports.peers}",
+                     "--peer-ports", ",".join(str(p) for p in others)]
     else:
         ic = spec.initial
         argv += ["--course-seed", str(s.course.seed), "--course-duration-s", f"{s.course.duration_s:g}",

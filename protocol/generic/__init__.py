@@ -1,7 +1,48 @@
-"""FlightGear 2020.3's generic protocol, byte-exact and pure (no sockets, no clocks)."""
+"""FlightGear 2020.3's generic protocol, byte-exact and pure (no sockets, no clocks).
 
+``load(path)`` / ``loads(text)`` read a protocol file into a :class:`Protocol` whose ``output`` and
+``input`` are :class:`Direction` objects (or None):
+
+* ``output.encode(values)`` is exactly the datagram FlightGear sends for those property values;
+  ``output.decode(data)`` recovers the values from it (inverse factor/offset, footer checked,
+  wrapper removed). ``output.preamble`` / ``output.postamble`` are FlightGear's separate
+  open/close datagrams (ASCII).
+* ``input.decode(data, current)`` is what FlightGear sets from a datagram it reads (forward
+  factor/offset, clip, wrap, relative, typed setters, ASCII parse rules); ``input.encode(values)``
+  builds a datagram that it reads back as those values; ``input.reader()`` keeps FlightGear's ASCII
+  line buffer across datagrams.
+* ``layout()`` / ``record_size`` describe the packet; :func:`lint` lists FlightGear's pitfalls.
+
+Values are keyed by each chunk's ``<node>`` text. Our misuse raises ``LocalProtocolError``;
+decoding bytes raises nothing but ``RemoteProtocolError``. Every rule cites FlightGear's source
+(``src/Network/generic.cxx``) or a [RUN] check in ``shared/reference/flightgear-protocols.md``.
+Where FlightGear's C++ is undefined behaviour (``%d`` with a double, an int conversion out of
+range) the docstrings say what we do instead; the ``word`` and ``carriagereturn`` quirks are
+reproduced, not fixed.
+"""
+
+from protocol.errors import LocalProtocolError, RemoteProtocolError
+from protocol.generic._ascii import LineReader
 from protocol.generic._config import Chunk, ChunkType, FooterKind, Section
+from protocol.generic._layout import LayoutEntry
+from protocol.generic._lint import LintFinding, lint
 from protocol.generic._protocol import Direction, Protocol, load, loads
 from protocol.generic._values import Value
 
-__all__ = ["Chunk", "ChunkType", "Direction", "FooterKind", "Protocol", "Section", "Value", "load", "loads"]
+__all__ = [
+    "Chunk",
+    "ChunkType",
+    "Direction",
+    "FooterKind",
+    "LayoutEntry",
+    "LineReader",
+    "LintFinding",
+    "LocalProtocolError",
+    "Protocol",
+    "RemoteProtocolError",
+    "Section",
+    "Value",
+    "lint",
+    "load",
+    "loads",
+]

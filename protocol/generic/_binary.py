@@ -85,9 +85,7 @@ def lookup(section: Section, chunk: Chunk, values: Mapping[str, Value]) -> Value
     try:
         return values[chunk.node]
     except KeyError:
-        raise LocalProtocolError(
-            f"{section.source} {section.direction}: missing value for {chunk.label}"
-        ) from None
+        raise LocalProtocolError(f"{section.direction}: missing value for {chunk.label}") from None
 
 
 def check_keys(section: Section, values: Mapping[str, Value], known: frozenset[str]) -> None:
@@ -270,12 +268,10 @@ class BinaryOutput:
         args = []
         for i, c in enumerate(self.section.chunks):
             ns[f"_o{i}"], ns[f"_f{i}"] = c.offset, c.factor
-            ns[f"_c{i}"] = (lambda v, c=c: out_item(c, v)) if c.const is None else None
-            ns[f"_k{i}"] = c.const
-            v = f"v[{c.node!r}]" if c.const is None and c.node != "" else f"_slow_value{i}"
-            if c.const is not None or c.node == "":
-                ns[f"_slow_value{i}"] = c.const if c.const is not None else _ROOT_VALUE
-                ns[f"_c{i}"] = lambda v, c=c: out_item(c, v)
+            ns[f"_c{i}"] = lambda v, c=c: out_item(c, v)
+            # A const chunk or the root node reads a fixed value, not one from the mapping.
+            ns[f"_v{i}"] = c.const if c.const is not None else _ROOT_VALUE
+            v = f"v[{c.node!r}]" if c.const is None and c.node != "" else f"_v{i}"
             args.append(_encode_expr(c, i, v, self.section.network_order))
         pack = f"_pack({', '.join(args)})" if args else "b''"
         body = [

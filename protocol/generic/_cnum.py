@@ -48,7 +48,10 @@ def strtod_prefix(s: str | bytes) -> tuple[float, int]:
         return math.copysign(value, sign), m.end()
     m = _HEX_FLOAT.match(t, start)
     if m:
-        return float.fromhex(m.group(0)), m.end()
+        try:
+            return float.fromhex(m.group(0)), m.end()
+        except OverflowError:  # strtod gives HUGE_VAL (and sets ERANGE)
+            return (-math.inf if m.group(0).startswith("-") else math.inf), m.end()
     m = _DEC_FLOAT.match(t, start)
     if m:
         return float(m.group(0)), m.end()
@@ -69,11 +72,20 @@ def wrap_int32(v: int) -> int:
     return ((v + 2**31) & 0xFFFFFFFF) - 2**31
 
 
+def _decimal(text: str) -> int:
+    # Python refuses to parse more than 4300 digits; anything past 20 significant digits is
+    # beyond long and clamps anyway.
+    sign, digits = (text[0], text[1:]) if text[0] in "+-" else ("+", text)
+    digits = digits.lstrip("0") or "0"
+    v = int(digits) if len(digits) <= 20 else LONG_MAX + 1
+    return -v if sign == "-" else v
+
+
 def atoi(s: str | bytes) -> int:
     """glibc ``atoi``: ``(int) strtol(s, NULL, 10)``; strtol clamps to long, the cast wraps."""
     t = _text(s).lstrip(_C_SPACE)
     m = _DEC_INT.match(t)
-    return wrap_int32(_clamp_long(int(m.group(0)))) if m else 0
+    return wrap_int32(_clamp_long(_decimal(m.group(0)))) if m else 0
 
 
 def strtol0(s: str | bytes) -> int:
@@ -88,7 +100,7 @@ def strtol0(s: str | bytes) -> int:
     elif octal is not None:
         v = int(octal, 8)
     else:
-        v = int(decimal, 10)
+        v = _decimal(decimal)
     return _clamp_long(-v if sign == "-" else v)
 
 

@@ -25,12 +25,12 @@ _OCT = "01234567"
 
 # read_config's whole-value separator keywords.
 SEPARATOR_KEYWORDS = {
-    "newline": "\n",
-    "tab": "\t",
-    "space": " ",
-    "formfeed": "\f",
-    "carriagereturn": "\r",
-    "verticaltab": "\v",
+    b"newline": b"\n",
+    b"tab": b"\t",
+    b"space": b" ",
+    b"formfeed": b"\f",
+    b"carriagereturn": b"\r",
+    b"verticaltab": b"\v",
 }
 
 
@@ -80,13 +80,14 @@ class Chunk:
     const: str | None
     type: ChunkType
     type_text: str
-    format: str
+    format: bytes
     factor: float
     offset: float
     min: float
     max: float
     wrap: bool
     relative: bool
+    source: str = "<string>"
 
     @property
     def key(self) -> str | None:
@@ -97,7 +98,7 @@ class Chunk:
     def label(self) -> str:
         """How error messages name this chunk."""
         name = f" {self.name!r}" if self.name else ""
-        return f"chunk {self.index}{name} (node {self.node!r})"
+        return f"{self.source}: chunk {self.index}{name} (node {self.node!r})"
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,12 +110,12 @@ class Section:
     binary_mode: bool
     chunks: tuple[Chunk, ...]
     # ASCII mode
-    preamble: str = ""
-    postamble: str = ""
-    var_sep_string: str = ""
-    var_separator: str = ""
-    line_sep_string: str = ""
-    line_separator: str = ""
+    preamble: bytes = b""
+    postamble: bytes = b""
+    var_sep_string: bytes = b""
+    var_separator: bytes = b""
+    line_sep_string: bytes = b""
+    line_separator: bytes = b""
     # binary mode
     footer_text: str | None = None
     footer: FooterKind = FooterKind.NONE
@@ -141,49 +142,50 @@ class Section:
         return size if configured == -1 or configured < size else configured
 
 
-def unescape(text: str) -> str:
-    """SimGear 2020.3 ``strutils::unescape``.
+def unescape(text: str) -> bytes:
+    """SimGear 2020.3 ``strutils::unescape`` of the file's UTF-8 text, giving the bytes FlightGear uses.
 
     ``\\\\ \\n \\r \\t \\v \\f \\a \\b``; ``\\x`` takes any number of hex digits (low byte kept; none
     gives NUL); ``\\o`` takes up to three octal digits; any other ``\\c`` gives ``c``; a trailing
     backslash (or ``\\x`` at the end) is dropped.
     """
-    out: list[str] = []
-    i, n = 0, len(text)
+    src = text.encode("utf-8", "surrogateescape")
+    out = bytearray()
+    i, n = 0, len(src)
     while i < n:
-        c = text[i]
+        c = src[i]
         i += 1
-        if c != "\\":
+        if c != 0x5C:  # backslash
             out.append(c)
             continue
         if i >= n:
             break
-        c = text[i]
-        if c in _SIMPLE_ESCAPES:
-            out.append(_SIMPLE_ESCAPES[c])
+        c = src[i]
+        if chr(c) in _SIMPLE_ESCAPES:
+            out += _SIMPLE_ESCAPES[chr(c)].encode("latin-1")
             i += 1
-        elif c == "x":
+        elif c == 0x78:  # x
             i += 1
             if i >= n:
                 break
             j = i
-            while j < n and text[j] in _HEX:
+            while j < n and chr(src[j]) in _HEX:
                 j += 1
-            out.append(chr(int(text[i:j], 16) & 0xFF if j > i else 0))
+            out.append(int(src[i:j], 16) & 0xFF if j > i else 0)
             i = j
-        elif c in _OCT:
+        elif chr(c) in _OCT:
             j = i + 1
-            while j < n and j < i + 3 and text[j] in _OCT:
+            while j < n and j < i + 3 and chr(src[j]) in _OCT:
                 j += 1
-            out.append(chr(int(text[i:j], 8) & 0xFF))
+            out.append(int(src[i:j], 8) & 0xFF)
             i = j
         else:
             out.append(c)
             i += 1
-    return "".join(out)
+    return bytes(out)
 
 
-def separator(raw_text: str) -> str:
+def separator(raw_text: str) -> bytes:
     """Unescape, then map a whole-value keyword (``newline``, ``tab`` …) to its character."""
     text = unescape(raw_text)
     return SEPARATOR_KEYWORDS.get(text, text)
@@ -220,7 +222,7 @@ def _flag(elem: ET.Element, name: str) -> bool:
     return False if text is None else sg_bool(text)
 
 
-def _read_chunk(elem: ET.Element, index: int) -> Chunk:
+def _read_chunk(elem: ET.Element, index: int, source: str) -> Chunk:
     type_text = _opt_text(elem, "type") or ""
     fmt = _opt_text(elem, "format")
     node = _opt_text(elem, "node")
@@ -238,6 +240,7 @@ def _read_chunk(elem: ET.Element, index: int) -> Chunk:
         max=_number(elem, "max", 0.0),
         wrap=_flag(elem, "wrap"),
         relative=_flag(elem, "relative"),
+        source=source,
     )
 
 
@@ -245,15 +248,15 @@ def _ascii_section(elem: ET.Element, direction: str, source: str, chunks: tuple[
     var_sep_string = unescape(_opt_text(elem, "var_separator") or "")
     # FlightGear bug: the carriagereturn keyword is assigned to var_sep_string, so var_separator
     # keeps its initial empty value (the emptiness check below still sees "\r" and passes).
-    if var_sep_string == "carriagereturn":
-        var_sep_string, var_separator = "\r", ""
+    if var_sep_string == b"carriagereturn":
+        var_sep_string, var_separator = b"\r", b""
     else:
         var_separator = SEPARATOR_KEYWORDS.get(var_sep_string, var_sep_string)
     line_sep_string = unescape(_opt_text(elem, "line_separator") or "")
     line_separator = SEPARATOR_KEYWORDS.get(line_sep_string, line_sep_string)
-    if direction == "input" and not line_separator.endswith("\n"):
+    if direction == "input" and not line_separator.endswith(b"\n"):
         # FGGeneric::reinit appends a newline to an input line separator that lacks one.
-        line_separator += "\n"
+        line_separator += b"\n"
     rejected = None
     if len(chunks) > 1 and not var_sep_string:
         rejected = "'var_separator' must not be empty for protocols with more than one chunk per line"
@@ -309,7 +312,7 @@ def _binary_section(elem: ET.Element, direction: str, source: str, chunks: tuple
 
 def read_section(elem: ET.Element, direction: str, source: str) -> Section:
     """One ``<output>``/``<input>`` element to a :class:`Section` (FlightGear's read_config)."""
-    chunks = tuple(_read_chunk(c, i) for i, c in enumerate(elem.findall("chunk")))
+    chunks = tuple(_read_chunk(c, i, source) for i, c in enumerate(elem.findall("chunk")))
     if _flag(elem, "binary_mode"):
         return _binary_section(elem, direction, source, chunks)
     return _ascii_section(elem, direction, source, chunks)
@@ -321,7 +324,7 @@ def parse_root(text: str | bytes, source: str) -> ET.Element:
         root: ET.Element = SafeET.fromstring(text)
     except DefusedXmlException as exc:
         raise LocalProtocolError(f"{source}: forbidden XML construct ({exc})") from exc
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError, ValueError) as exc:  # LookupError: unknown declared encoding
         raise LocalProtocolError(f"{source}: not well-formed XML ({exc})") from exc
     if root.tag != "PropertyList":
         raise LocalProtocolError(f"{source}: root element is <{root.tag}>, expected <PropertyList>")

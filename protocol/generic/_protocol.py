@@ -5,17 +5,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol as _Interface
 
 from protocol.errors import LocalProtocolError
+from protocol.generic._ascii import AsciiInput, AsciiOutput, LineReader
+from protocol.generic._binary import BinaryInput, BinaryOutput
 from protocol.generic._config import Chunk, Section, parse_root, read_section
+from protocol.generic._layout import LayoutEntry, describe, layout
 from protocol.generic._values import Value
-
-
-class _Codec(_Interface):
-    keys: frozenset[str]
-
-    def encode(self, values: Mapping[str, Value]) -> bytes: ...
 
 
 class Direction:
@@ -29,9 +25,6 @@ class Direction:
     """
 
     def __init__(self, section: Section) -> None:
-        from protocol.generic._ascii import AsciiInput, AsciiOutput
-        from protocol.generic._binary import BinaryInput, BinaryOutput
-
         self.section = section
         self.name = section.direction
         self.binary = section.binary_mode
@@ -77,16 +70,54 @@ class Direction:
         return self._codec.encode(values)
 
     def decode(self, data: bytes, current: Mapping[str, Value] | None = None) -> dict[str, Value]:
-        """Property values from one datagram; raises only RemoteProtocolError for bad data.
+        """Property values from one datagram; bad data raises RemoteProtocolError and nothing else.
 
-        ``current`` (input only) holds the properties' values before this datagram, for
-        ``relative`` chunks; a property absent from it reads as 0 / false as a new FlightGear
-        property does.
+        ``input`` (FlightGear's parser): ``offset + factor * received`` (forward, not inverted), then
+        wrap (normalizePeriodic) or clip when max > min, then the typed setter (ints truncate);
+        ``relative`` adds to ``current`` (a bool toggles on true); a property missing from
+        ``current`` reads as 0/false, as a new FlightGear property does. Binary: a short datagram
+        is rejected ("expected: N but received: M"), a long one cut to the record and accepted;
+        footer, wrapper and string chunks are ignored. ASCII: every complete line is parsed in
+        order; chunks past the last field are absent (FlightGear leaves them unchanged), extra
+        fields are ignored, junk parses as 0, ``atoi("7.9")`` is 7.
+
+        ``output`` (a receiver of FlightGear's datagrams): wrapper removed, exact size and footer
+        checked, factor/offset inverted; const chunks, literal-only ASCII fields and chunks with
+        factor 0 carry no property value and are left out.
         """
         codec = self._codec
         if self.name == "input":
             return codec.decode(data, current)  # type: ignore[call-arg]
         return codec.decode(data)  # type: ignore[call-arg]
+
+    @property
+    def preamble(self) -> bytes:
+        """ASCII output: what FlightGear sends once, as its own datagram, when the channel opens."""
+        return self.section.preamble if self.name == "output" else b""
+
+    @property
+    def postamble(self) -> bytes:
+        """ASCII output: what FlightGear sends once, as its own datagram, when the channel closes."""
+        return self.section.postamble if self.name == "output" else b""
+
+    def reader(self, current: Mapping[str, Value] | None = None) -> LineReader:
+        """A line buffer for ASCII input across datagrams, as FlightGear keeps one per channel.
+
+        ``reader.feed(datagram)`` returns one dict per complete line; ``reader.state`` holds every
+        value set so far. Only ASCII input has one (FlightGear's binary input is per datagram).
+        """
+        if not isinstance(self._codec, AsciiInput):
+            raise LocalProtocolError(f"{self.section.source} {self.name}: only ASCII input has a line reader")
+        return LineReader(self._codec, current)
+
+    def layout(self) -> list[LayoutEntry]:
+        """The packet description: one row per chunk (offset, size, wire type, factor, offset, node),
+        then the footer of a binary output or the record_length padding of a binary input."""
+        return layout(self.section)
+
+    def describe(self) -> str:
+        """:meth:`layout` as a printable table."""
+        return describe(self.section)
 
     def __repr__(self) -> str:
         mode = "binary" if self.binary else "ascii"

@@ -10,6 +10,7 @@ strtod != 0, …). On input, ``FGGeneric::updateValue<T>`` computes
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 
 from protocol.errors import LocalProtocolError
@@ -23,7 +24,9 @@ STRING_ERRORS = "surrogateescape"  # lossless for any byte string a peer sends
 
 
 def _check(value: object, chunk: Chunk) -> None:
-    if not isinstance(value, (bool, int, float, str)):
+    # numbers.Real admits numpy's float and int scalars; its bool scalar is admitted by shape.
+    numpy_scalar = getattr(value, "ndim", None) == 0 and hasattr(value, "dtype")
+    if not isinstance(value, (bool, int, float, str, numbers.Real)) and not numpy_scalar:
         raise LocalProtocolError(
             f"{chunk.label}: value {value!r} is a {type(value).__name__}, not a number, bool or str"
         )

@@ -207,8 +207,13 @@ class FlightGear:
             self._check_alive()
             if self._telnet is None:
                 self._telnet = self._connect()
-            if self._telnet is not None and self.get(READY_PROPERTY) == "true":
-                return
+            try:
+                if self._telnet is not None and self.get(READY_PROPERTY) == "true":
+                    return
+            except (OSError, FlightGearError):
+                # the server can drop an early connection while FlightGear initialises: reconnect
+                self._telnet.sock.close()
+                self._telnet = None
             time.sleep(0.5)
         raise FlightGearError(f"FlightGear not ready after {self.config.startup_timeout_s:.0f} s "
                               f"({READY_PROPERTY} never true); log {self.log_path}:\n{self.log_tail()}")

@@ -131,3 +131,48 @@ def test_policy_file_round_trip_and_shape_errors(tmp_path: Path) -> None:
         policy(np.zeros(4))
     with pytest.raises(PolicyFileError, match="no policy file"):
         load_target_policy(tmp_path / "missing.pt")
+
+
+def test_smoke_on_real_target_env_checkpoints_logs_and_resumes(tmp_path: Path) -> None:
+    """Two TargetEnvs (two real fdm_server processes over UDP), short episodes so truncation happens."""
+    from agents.envs import TargetEnv, TargetEnvConfig
+
+    def make() -> TargetEnv:
+        return TargetEnv(TargetEnvConfig(episode_s=2.0))  # 20 decisions, then a time limit
+
+    args = Args(num_envs=2, num_steps=8, total_timesteps=80, log_every=1, run_dir=str(tmp_path),
+                checkpoint_every_s=1e9, hidden=(16,))
+    first = train(args, [make, make], log=lambda _: None)
+    assert first.global_step == 80 and first.updates == 5
+    assert len(first.episode_returns) == 4  # 2 envs x 40 steps / 20-step episodes
+    assert all(0.0 < r <= 20.0 for r in first.episode_returns)  # reward lies in (0, 1] per step
+    second = train(replace(args, total_timesteps=160, resume=True), [make, make], log=lambda _: None)
+    assert (second.global_step, second.updates) == (160, 10)
+    assert load_checkpoint(tmp_path / "checkpoint.pt").step == 160
+    scalars = tb.read_scalars(tmp_path / "tb")
+    assert set(tb.PAPER_METRICS + tb.TARGET_METRICS) <= set(scalars)
+    assert [s for s, _ in scalars[tb.ACTOR_LOSS]] == list(range(16, 161, 16))
+    assert all(0.0 <= v <= 180.0 for _, v in scalars[tb.HEADING_ERROR_DEG])
+
+
+def test_shipped_target_policy_loads_is_small_and_flies_target_env() -> None:
+    from agents.envs import TargetEnv, TargetEnvConfig
+    from agents.policies import TARGET_POLICY_PATH, policy_card
+
+    assert TARGET_POLICY_PATH.stat().st_size < 1_000_000
+    card = policy_card()
+    assert {"command", "seed", "metrics", "provenance"} <= set(card)
+    assert {"a2c", "pid"} <= set(card["metrics"])
+    policy = load_target_policy()
+    env = TargetEnv(TargetEnvConfig(episode_s=5.0))
+    try:
+        obs, _ = env.reset(seed=123)
+        for _ in range(50):
+            action = policy(obs)
+            assert action.shape == env.action_space.shape and np.all(np.abs(action) <= 1.0)
+            obs, _, term, trunc, info = env.step(action)
+            assert not term, f"the shipped policy lost the aircraft in 5 s: {info}"
+            if trunc:
+                break
+    finally:
+        env.close()

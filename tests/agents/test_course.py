@@ -10,10 +10,13 @@ import pytest
 from agents.course import Course, CourseConfig, Segment
 from agents.geometry import wrap_pi
 
+DEFAULT = CourseConfig()
 
-def gen(seed: int, duration_s: float = 300.0, config: CourseConfig = CourseConfig()) -> Course:
-    return Course.generate(seed, duration_s, start_heading_deg=90.0, start_alt_m=900.0, start_speed_mps=52.0,
-                           config=config)
+
+def gen(seed: int, duration_s: float = 300.0, config: CourseConfig = DEFAULT) -> Course:
+    return Course.generate(
+        seed, duration_s, start_heading_deg=90.0, start_alt_m=900.0, start_speed_mps=52.0, config=config
+    )
 
 
 def test_same_seed_same_course_other_seed_other_course() -> None:
@@ -59,7 +62,9 @@ def test_feedforward_rates_match_the_setpoint_motion() -> None:
         a, b = course.setpoint_at(t), course.setpoint_at(t + 0.01)
         seg = course.segment_at(t)
         if seg is not course.segment_at(t + 0.01) or (a.turn_rate_radps, a.climb_mps) != (
-                b.turn_rate_radps, b.climb_mps):
+            b.turn_rate_radps,
+            b.climb_mps,
+        ):
             continue  # a ramp ends inside the window
         checked += 1
         assert wrap_pi(b.heading_rad - a.heading_rad) / 0.01 == pytest.approx(a.turn_rate_radps, abs=1e-6)
@@ -75,8 +80,9 @@ def test_evasive_segments_occur() -> None:
 
 
 def test_segment_ramps_then_holds() -> None:
-    seg = Segment("climb", 10.0, 20.0, 0.0, math.radians(30.0), math.radians(3.0), 900.0, 925.0, 2.5,
-                  50.0, 45.0, 0.5)
+    seg = Segment(
+        "climb", 10.0, 20.0, 0.0, math.radians(30.0), math.radians(3.0), 900.0, 925.0, 2.5, 50.0, 45.0, 0.5
+    )
     mid = seg.setpoint(15.0)  # 5 s in: 15 deg turned, 12.5 m climbed, 2.5 m/s slower
     assert mid.heading_rad == pytest.approx(math.radians(15.0))
     assert mid.alt_m == pytest.approx(912.5)

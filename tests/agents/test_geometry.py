@@ -34,12 +34,36 @@ LAT0, LON0, ALT0 = 37.6189, -122.375, 900.0
 
 def state(**kw: float) -> AircraftState:
     base = AircraftState(
-        time_s=0.0, lat_deg=LAT0, lon_deg=LON0, alt_m=ALT0, agl_m=ALT0, roll_rad=0.0, pitch_rad=0.0,
-        heading_rad=0.0, alpha_rad=0.0, beta_rad=0.0, p_radps=0.0, q_radps=0.0, r_radps=0.0,
-        v_north_mps=50.0, v_east_mps=0.0, v_down_mps=0.0, u_mps=50.0, v_mps=0.0, w_mps=0.0,
-        airspeed_mps=50.0, groundspeed_mps=50.0, climb_mps=0.0, aileron_pos_norm=0.0,
-        elevator_pos_norm=0.0, rudder_pos_norm=0.0, flap_pos_norm=0.0, engine_rpm=2300.0,
-        engine_running=True, seq=0, episode=0,
+        time_s=0.0,
+        lat_deg=LAT0,
+        lon_deg=LON0,
+        alt_m=ALT0,
+        agl_m=ALT0,
+        roll_rad=0.0,
+        pitch_rad=0.0,
+        heading_rad=0.0,
+        alpha_rad=0.0,
+        beta_rad=0.0,
+        p_radps=0.0,
+        q_radps=0.0,
+        r_radps=0.0,
+        v_north_mps=50.0,
+        v_east_mps=0.0,
+        v_down_mps=0.0,
+        u_mps=50.0,
+        v_mps=0.0,
+        w_mps=0.0,
+        airspeed_mps=50.0,
+        groundspeed_mps=50.0,
+        climb_mps=0.0,
+        aileron_pos_norm=0.0,
+        elevator_pos_norm=0.0,
+        rudder_pos_norm=0.0,
+        flap_pos_norm=0.0,
+        engine_rpm=2300.0,
+        engine_running=True,
+        seq=0,
+        episode=0,
     )
     return replace(base, **kw)
 
@@ -59,17 +83,25 @@ def test_ned_offset_of_a_point_100m_north_east_and_below() -> None:
 def test_heading_frame_of_east_heading() -> None:
     # Heading east: a vector pointing east is straight ahead, one pointing north is to the left.
     east = math.pi / 2
-    np.testing.assert_allclose(ned_to_heading_frame(np.array([0.0, 10.0, 0.0]), east), [10.0, 0.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(ned_to_heading_frame(np.array([10.0, 0.0, 5.0]), east), [0.0, -10.0, 5.0], atol=1e-12)
+    np.testing.assert_allclose(
+        ned_to_heading_frame(np.array([0.0, 10.0, 0.0]), east), [10.0, 0.0, 0.0], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        ned_to_heading_frame(np.array([10.0, 0.0, 5.0]), east), [0.0, -10.0, 5.0], atol=1e-12
+    )
     v = np.array([3.0, -4.0, 7.0])
     np.testing.assert_allclose(heading_frame_to_ned(ned_to_heading_frame(v, 1.1), 1.1), v, atol=1e-12)
 
 
 def test_body_frame_pitch_and_roll() -> None:
     # Nose 90 deg up: "up" (NED -z) is straight ahead in the body frame.
-    np.testing.assert_allclose(body_matrix(0.0, math.pi / 2, 0.0) @ [0.0, 0.0, -1.0], [1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        body_matrix(0.0, math.pi / 2, 0.0) @ [0.0, 0.0, -1.0], [1.0, 0.0, 0.0], atol=1e-12
+    )
     # Right wing 90 deg down: "down" is along the right wing (+y).
-    np.testing.assert_allclose(body_matrix(math.pi / 2, 0.0, 0.0) @ [0.0, 0.0, 1.0], [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        body_matrix(math.pi / 2, 0.0, 0.0) @ [0.0, 0.0, 1.0], [0.0, 1.0, 0.0], atol=1e-12
+    )
     m = body_matrix(0.3, -0.2, 2.0)
     np.testing.assert_allclose(m @ m.T, np.eye(3), atol=1e-12)
     s = state(roll_rad=0.0, pitch_rad=0.0, heading_rad=math.pi)

@@ -25,20 +25,50 @@ LAT0, LON0, ALT0 = 37.6189, -122.375, 900.0
 
 
 def inputs(**kw: object) -> TrackerRewardInputs:
-    base = TrackerRewardInputs(slot_distance_m=0.0, closing_mps=0.0, heading_error_rad=0.0, separations_m=(),
-                               agl_m=900.0, airspeed_mps=50.0)
+    base = TrackerRewardInputs(
+        slot_distance_m=0.0,
+        closing_mps=0.0,
+        heading_error_rad=0.0,
+        separations_m=(),
+        agl_m=900.0,
+        airspeed_mps=50.0,
+    )
     return replace(base, **kw)  # type: ignore[arg-type]
 
 
 def state(n: float = 0.0, e: float = 0.0, d: float = 0.0, **kw: float) -> AircraftState:
     lat, lon, alt = pymap3d.ned2geodetic(n, e, d, LAT0, LON0, ALT0)
     base = AircraftState(
-        time_s=0.0, lat_deg=float(lat), lon_deg=float(lon), alt_m=float(alt), agl_m=float(alt), roll_rad=0.0,
-        pitch_rad=0.0, heading_rad=0.0, alpha_rad=0.0, beta_rad=0.0, p_radps=0.0, q_radps=0.0, r_radps=0.0,
-        v_north_mps=50.0, v_east_mps=0.0, v_down_mps=0.0, u_mps=50.0, v_mps=0.0, w_mps=0.0,
-        airspeed_mps=50.0, groundspeed_mps=50.0, climb_mps=0.0, aileron_pos_norm=0.0,
-        elevator_pos_norm=0.0, rudder_pos_norm=0.0, flap_pos_norm=0.0, engine_rpm=2300.0,
-        engine_running=True, seq=0, episode=0,
+        time_s=0.0,
+        lat_deg=float(lat),
+        lon_deg=float(lon),
+        alt_m=float(alt),
+        agl_m=float(alt),
+        roll_rad=0.0,
+        pitch_rad=0.0,
+        heading_rad=0.0,
+        alpha_rad=0.0,
+        beta_rad=0.0,
+        p_radps=0.0,
+        q_radps=0.0,
+        r_radps=0.0,
+        v_north_mps=50.0,
+        v_east_mps=0.0,
+        v_down_mps=0.0,
+        u_mps=50.0,
+        v_mps=0.0,
+        w_mps=0.0,
+        airspeed_mps=50.0,
+        groundspeed_mps=50.0,
+        climb_mps=0.0,
+        aileron_pos_norm=0.0,
+        elevator_pos_norm=0.0,
+        rudder_pos_norm=0.0,
+        flap_pos_norm=0.0,
+        engine_rpm=2300.0,
+        engine_running=True,
+        seq=0,
+        episode=0,
     )
     return replace(base, **kw)
 

@@ -104,7 +104,9 @@ def shipped_nodes(path: Path) -> list[tuple[str, str]]:
     root = ET.parse(path).getroot()
     out = []
     for chunk in root.findall("generic/output/chunk"):
-        node = chunk.findtext("node") or "/null"
+        # a missing <node> means /null; an empty <node/> is the root node (FlightGear reads it as 0)
+        node = chunk.findtext("node")
+        node = "/null" if node is None else node
         out.append((node, (chunk.findtext("type") or "int").strip()))
     return out
 

@@ -126,10 +126,12 @@ def _nan_datagram(ctrls_codec: generic.Direction) -> bytes:
         ("short", lambda good, codec: b""),
         ("nan", lambda good, codec: _nan_datagram(codec)),
     ],
+    ids=["short", "long", "empty", "nan"],
 )
-def test_bad_datagrams_are_counted_and_change_nothing(make_core: Core, encode_ctrl: Enc,
-                                                      ctrls_codec: generic.Direction, reason: str,
-                                                      make: Callable[[bytes, generic.Direction], bytes]) -> None:
+def test_bad_datagrams_are_counted_and_change_nothing(
+    make_core: Core, encode_ctrl: Enc, ctrls_codec: generic.Direction, reason: str,
+    make: Callable[[bytes, generic.Direction], bytes],
+) -> None:
     core = make_core()
     core.receive_datagram(encode_ctrl(1), CLIENT, 100.0)
     before = one_reply(core)
@@ -176,13 +178,13 @@ def test_realtime_is_paced_by_the_clock(make_core: Core) -> None:
     core = rt_core(make_core, state_hz=30.0)
     sent = 0
     t = 0.0
-    while t < 2.0:
+    while t <= 2.0:
         sent += len(core.datagrams_to_send(t))
         deadline = core.next_deadline()
         assert deadline is not None and deadline > t
         t = deadline
     assert core.counters.frames == 240  # 2 s at 120 Hz, drift-free
-    assert sent == 60  # 30 Hz (t = 0, 1/30, ... 59/30)
+    assert sent == 61  # 30 Hz: t = 0, 1/30, ... 2.0
     assert core.counters.lateness.max_s == 0.0
 
 

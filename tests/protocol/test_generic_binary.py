@@ -310,3 +310,32 @@ def test_all_types_input_fast_decode_equals_reference(data: bytes) -> None:
         )
         codec: Any = d._codec
         assert repr(d.decode(data)) == repr(codec.decode_slow(data))
+
+
+def test_numpy_scalars_are_property_values_too() -> None:
+    import numpy as np
+
+    assert STATE is not None
+    values: dict[str, Any] = {k: np.float32(1.5) for k in STATE.keys}
+    values["/engines/engine/running"] = np.bool_(True)
+    data = STATE.encode(values)
+    assert data == STATE._codec.encode_slow(values)  # type: ignore[union-attr]
+    assert STATE.decode(data)["/engines/engine/running"] is True
+    with pytest.raises(LocalProtocolError, match="not a number"):
+        STATE.encode({k: np.zeros(2) for k in STATE.keys})
+
+
+def test_const_chunks_read_their_text_through_the_type_getter() -> None:
+    d = make(
+        "output",
+        BINARY,
+        [
+            "<chunk><const>42.9</const><type>int</type></chunk>",
+            chunk("/a", "byte"),
+            "<chunk><const>true</const><type>bool</type><node>/ignored</node></chunk>",
+        ],
+    )
+    assert d.keys == {"/a"}
+    assert d.encode({"/a": 1}) == struct.pack(">ib?", 42, 1, True)
+    assert d._codec.encode_slow({"/a": 1}) == d.encode({"/a": 1})  # type: ignore[union-attr]
+    assert d.decode(struct.pack(">ib?", 42, 1, True)) == {"/a": 1}

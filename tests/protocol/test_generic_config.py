@@ -83,7 +83,7 @@ def test_chunk_defaults() -> None:
     assert (c.node, c.type, c.format, c.factor, c.offset, c.min, c.max) == (
         "/null",
         ChunkType.INT,
-        "%d",
+        b"%d",
         1,
         0,
         0,
@@ -110,27 +110,29 @@ def test_type_names(type_text: str, expected: ChunkType) -> None:
 @pytest.mark.parametrize(
     ("raw", "expected"),
     [
-        (r"a\tb", "a\tb"),
-        (r"\\", "\\"),
-        (r"\x41\x4a", "AJ"),
-        (r"\x0041", "A"),
-        (r"\101", "A"),
-        (r"\1012", "A2"),
-        (r"\q", "q"),
-        ("end\\", "end"),
-        (r"\x", ""),
-        (r"\xg", "\0g"),
-        (r"\n\r\v\f\a\b", "\n\r\v\f\a\b"),
+        (r"a\tb", b"a\tb"),
+        (r"\\", b"\\"),
+        (r"\x41\x4a", b"AJ"),
+        (r"\x0041", b"A"),
+        (r"\xC9", b"\xc9"),
+        (r"\101", b"A"),
+        (r"\1012", b"A2"),
+        (r"\q", b"q"),
+        ("end\\", b"end"),
+        (r"\x", b""),
+        (r"\xg", b"\0g"),
+        (r"\n\r\v\f\a\b", b"\n\r\v\f\a\b"),
+        ("é", "é".encode()),
     ],
 )
-def test_unescape_is_simgears(raw: str, expected: str) -> None:
+def test_unescape_is_simgears(raw: str, expected: bytes) -> None:
     assert unescape(raw) == expected
 
 
 def test_separator_keywords_apply_to_the_whole_value_only() -> None:
-    assert separator("newline") == "\n" and separator("tab") == "\t" and separator("space") == " "
-    assert separator("formfeed") == "\f" and separator("verticaltab") == "\v"
-    assert separator(" tab") == " tab" and separator(r"\t") == "\t"
+    assert separator("newline") == b"\n" and separator("tab") == b"\t" and separator("space") == b" "
+    assert separator("formfeed") == b"\f" and separator("verticaltab") == b"\v"
+    assert separator(" tab") == b" tab" and separator(r"\t") == b"\t"
 
 
 def test_carriagereturn_var_separator_bug() -> None:
@@ -139,7 +141,7 @@ def test_carriagereturn_var_separator_bug() -> None:
         "<var_separator>carriagereturn</var_separator><line_separator>carriagereturn</line_separator>",
         [chunk("/a", "int"), chunk("/b", "int")],
     )
-    assert d.section.var_separator == "" and d.section.line_separator == "\r"
+    assert d.section.var_separator == b"" and d.section.line_separator == b"\r"
     assert d.rejected is None  # FlightGear's emptiness check sees the raw "\r"
 
 
@@ -154,12 +156,12 @@ def test_input_line_separator_gets_a_newline() -> None:
     d = make(
         "input", "<var_separator>,</var_separator><line_separator>;</line_separator>", [chunk("/a", "int")]
     )
-    assert d.section.line_separator == ";\n"
+    assert d.section.line_separator == b";\n"
 
 
 def test_text_is_verbatim() -> None:
     d = make("output", "<var_separator>, </var_separator>", [chunk("/a", "int"), chunk(" /b", "int")])
-    assert d.section.var_separator == ", " and d.chunks[1].node == " /b"
+    assert d.section.var_separator == b", " and d.chunks[1].node == " /b"
 
 
 @pytest.mark.parametrize(
@@ -214,12 +216,13 @@ def test_sections_missing_are_none() -> None:
     [
         ("<PropertyList>", "well-formed"),
         ("<Other/>", "PropertyList"),
+        ('<?xml version="1.0" encoding="bogus"?><PropertyList/>', "bogus"),
         ('<!DOCTYPE x [<!ENTITY a "aaaa">]><PropertyList>&a;</PropertyList>', "forbidden"),
     ],
 )
 def test_bad_xml_is_a_local_error_naming_the_file(text: str, match: str) -> None:
     with pytest.raises(LocalProtocolError, match=match) as info:
-        generic.loads(text, name="bad.xml")
+        generic.loads(text.encode(), name="bad.xml")
     assert "bad.xml" in str(info.value)
 
 

@@ -1,7 +1,8 @@
-"""FlightGear multiplayer: header vector, FlightGear's own packet, geodesy, attitude, properties, bad input."""
+"""FlightGear multiplayer: header vector, FlightGear's own packet, geodesy, attitude, properties, junk."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import struct
@@ -49,7 +50,12 @@ def test_header_matches_the_flightgear_capture() -> None:
     with pytest.raises(RemoteProtocolError, match="MsgLen 401 does not match the datagram length 40"):
         mp.decode_header(RUN_HEADER + bytes(8))
     header = mp.decode_header(RUN_HEADER + bytes(401 - 32))
-    assert (header.msg_id, header.msg_len, header.callsign, header.requested_range_nm) == (7, 401, "TESTCS0", 100)
+    assert (header.msg_id, header.msg_len, header.callsign, header.requested_range_nm) == (
+        7,
+        401,
+        "TESTCS0",
+        100,
+    )
 
 
 def test_callsign_longer_than_seven_bytes_is_a_local_error() -> None:
@@ -102,7 +108,7 @@ def test_flightgear_packet_decodes_and_reencodes_byte_for_byte() -> None:
     assert (roll, pitch, heading) == (pytest.approx(0.0, abs=1e-4), pytest.approx(0.424, abs=1e-3),
                                       pytest.approx(123.5, abs=1e-4))  # fmt: skip
     assert msg.protocol_version == 2 and msg.unparsed == b"" and dict(msg.properties)[10] == 2
-    assert len(raw) % 4 != 0 or len(raw) == 401  # unaligned v2 strings are allowed
+    assert len(raw) % 4 != 0  # FG's own packet: an unpadded v2 string leaves it unaligned
     assert mp.encode(msg) == raw
 
 
@@ -131,7 +137,10 @@ def test_ecef_at_hand_checked_points() -> None:
     e2 = f * (2 - f)
     n = a / math.sqrt(1 - e2 * 0.5)
     x, _, z = mp.geodetic_to_ecef(45.0, 0.0, 0.0)
-    assert (x, z) == (pytest.approx(n * math.sqrt(0.5), abs=1e-6), pytest.approx(n * (1 - e2) * math.sqrt(0.5)))
+    assert (x, z) == (
+        pytest.approx(n * math.sqrt(0.5), abs=1e-6),
+        pytest.approx(n * (1 - e2) * math.sqrt(0.5)),
+    )
 
 
 @settings(max_examples=100, deadline=None)
@@ -144,7 +153,9 @@ def test_ecef_round_trip_against_pymap3d(lat: float, lon: float, alt: float) -> 
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(-85, 85), st.floats(-180, 180), st.floats(-179, 179), st.floats(-85, 85), st.floats(0, 359.9))
+@given(
+    st.floats(-85, 85), st.floats(-180, 180), st.floats(-179, 179), st.floats(-85, 85), st.floats(0, 359.9)
+)
 def test_attitude_round_trip_within_float32_tolerance(
     lat: float, lon: float, roll: float, pitch: float, heading: float
 ) -> None:
@@ -182,9 +193,13 @@ def test_v2_packet_starts_like_flightgears() -> None:
 
 
 def test_reference_v2_property_example_decodes() -> None:
-    words = (struct.pack(">I", (103 << 16) | 16383) + struct.pack(">If", 10200, 1.25)
-             + struct.pack(">I", (10500 << 16) | (-7 & 0xFFFF)) + struct.pack(">I", (10100 << 16) | 3) + b"abc"
-             + struct.pack(">II", 11000, 0b101))  # fmt: skip
+    words = b"".join([
+        struct.pack(">I", (103 << 16) | 16383),  # short-norm rudder
+        struct.pack(">If", 10200, 1.25),  # generic float[0]
+        struct.pack(">I", (10500 << 16) | (-7 & 0xFFFF)),  # generic short[0]
+        struct.pack(">I", (10100 << 16) | 3) + b"abc",  # v2 string, unpadded
+        struct.pack(">II", 11000, 0b101),  # bool array word, now unaligned
+    ])  # fmt: skip
     msg = mp.decode(with_props(words))
     values = dict(msg.properties)
     assert values[103] == pytest.approx(0.49998, abs=1e-5) and values[10200] == 1.25
@@ -196,7 +211,9 @@ def test_reference_v2_property_example_decodes() -> None:
 
 def test_v1_packet_with_per_character_strings_decodes() -> None:
     chars = b"".join(struct.pack(">i", c) for c in b"abcde") + b"\0" * 12  # padded to 8 characters
-    words = struct.pack(">If", 103, 0.5) + struct.pack(">II", 10100, 5) + chars + struct.pack(">Ii", 10300, -9)
+    words = (
+        struct.pack(">If", 103, 0.5) + struct.pack(">II", 10100, 5) + chars + struct.pack(">Ii", 10300, -9)
+    )
     msg = mp.decode(with_props(words, pad=0))
     assert msg.protocol_version == 1
     assert msg.properties == ((103, 0.5), (10100, "abcde"), (10300, -9))
@@ -254,6 +271,23 @@ def test_bad_properties_are_local_errors(props: dict[int | str, object], match: 
         simple(properties=props)
 
 
+def test_datagram_above_flightgears_buffer_is_a_remote_error() -> None:
+    data = with_props(struct.pack(">If", 10200, 1.0) * 150)  # 1432 bytes, MsgLen consistent
+    with pytest.raises(RemoteProtocolError, match="1200-byte buffer"):
+        mp.decode(data)
+
+
+def test_unknown_id_in_a_hand_built_message_is_a_local_error() -> None:
+    msg = dataclasses.replace(mp.decode(simple()), properties=((4242, 1),))
+    with pytest.raises(LocalProtocolError, match=r"ids: \[4242\]"):
+        mp.encode(msg)
+
+
+def test_decode_accepts_any_bytes_like_buffer() -> None:
+    data = simple(properties={10200: 1.5})
+    assert mp.decode(memoryview(data)) == mp.decode(bytearray(data)) == mp.decode(data)
+
+
 def test_oversized_packet_and_bad_motion_are_local_errors() -> None:
     with pytest.raises(LocalProtocolError, match="1200-byte"):
         simple(properties={10100 + i: "x" * 100 for i in range(10)})
@@ -303,3 +337,20 @@ def test_fuzz_property_streams_behind_a_valid_header(words: bytes, pad: int) -> 
     except RemoteProtocolError:
         return
     assert msg.callsign == "SWARM1" and len(msg.unparsed) <= len(words) + 4
+
+
+def test_non_numeric_motion_is_a_local_error() -> None:
+    msg = dataclasses.replace(mp.decode(simple()), linear_vel_body_mps=("fast", 0.0, 0.0))  # type: ignore[arg-type]
+    with pytest.raises(LocalProtocolError, match="must be numbers"):
+        mp.encode(msg)
+
+
+def test_launchbar_state_travels_as_short_id_120_in_v2_and_as_a_string_in_v1() -> None:
+    v2 = simple(properties={"gear/launchbar/state": "Completed"})
+    assert struct.pack(">I", (120 << 16) | 2) in v2[232:]
+    assert dict(mp.decode(v2).properties)[108] == "Completed"
+    v1 = simple(properties={"gear/launchbar/state": "Completed"}, protocol_version=1)
+    assert v1[232:240] == struct.pack(">II", 108, 9)
+    assert dict(mp.decode(v1).properties)[108] == "Completed"
+    # A v1-style word 120 carries no state: FlightGear reads its low half (120) and sets "".
+    assert dict(mp.decode(with_props(struct.pack(">I", 120))).properties)[108] == ""

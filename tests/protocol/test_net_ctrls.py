@@ -72,7 +72,7 @@ def test_flightgear_datagram_matches_its_properties_after_masking() -> None:
     assert msg.elevator_trim_norm == pytest.approx(float(props["/controls/flight/elevator-trim"]))
     assert msg.throttle_norm[0] == float(props["/controls/engines/engine[0]/throttle"])
     assert msg.mixture_norm[0] == float(props["/controls/engines/engine[0]/mixture"])
-    assert msg.magnetos[0] == int(props["/controls/engines/engine[0]/magnetos"])
+    assert msg.magnetos[0] == int(float(props["/controls/engines/engine[0]/magnetos"]))
     assert (msg.brake_left_norm, msg.brake_right_norm) == (0.25, 0.5)
     assert (msg.num_engines, msg.num_tanks, msg.speedup, msg.freeze & 1) == (4, 8, 1, 1)  # --enable-freeze
     # Everything but the hidden padding re-encodes to FlightGear's bytes (the unfilled fields too).

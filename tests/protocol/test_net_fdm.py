@@ -208,3 +208,16 @@ def test_fuzz_mutated_valid_datagrams_decode_or_raise_remote(edits: list[tuple[i
         return
     assert msg.num_engines <= 4 and msg.num_tanks <= 4 and msg.num_wheels <= 3
     assert math.isfinite(msg.lat_rad) and math.isfinite(msg.psi_rad)
+
+
+def test_codec_bench_reports_rows_in_the_testbed_bench_shape() -> None:
+    from bench import codec
+
+    rows = codec.run(repeats=1, number=20)  # shape only: speed is judged by the script, never here
+    names = {r["name"] for r in rows}
+    assert {"net_fdm.encode", "net_fdm.decode"} <= names
+    assert "generic.testbed-state.decode" in names or "generic.testbed-state" in codec.UNAVAILABLE
+    for row in rows:
+        assert set(row) == {"name", "value", "unit", "baseline", "baseline_value", "ratio"}
+        assert row["unit"] == "us" and row["value"] > 0 and row["baseline_value"] > 0
+        assert row["ratio"] == pytest.approx(row["value"] / row["baseline_value"], rel=0.05, abs=0.01)

@@ -8,7 +8,9 @@ The real ``jsbsim`` package flies the c172p with an output directive
 
 and the datagrams are received on a UDP socket bound to 127.0.0.1. After every ``run()`` the
 socket is drained; a datagram that arrived during that step is paired with a snapshot of the JSBSim
-properties FGOutputFG reads (:data:`PROPERTIES`), taken right after the step. Writes
+properties FGOutputFG reads (:data:`PROPERTIES`), taken right after the step -- or right before it
+for the very first datagram, which JSBSim sends during the first ``run()`` with the initial state
+(its ``cur_time`` says which). Writes
 ``tests/vectors/jsbsim-netfdm-<case>.bin`` (the datagram, exactly as received) and ``.json`` (the
 snapshot plus how the frame was made). The tests import :func:`capture` to repeat this live.
 
@@ -20,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import struct
 import sys
 import tempfile
 from collections.abc import Iterator
@@ -127,18 +130,34 @@ class Case:
 CASES: tuple[Case, ...] = (
     Case(
         name="air",
-        ic={"ic/lat-geod-deg": 37.6, "ic/long-gc-deg": -122.4, "ic/h-sl-ft": 3000.0, "ic/vc-kts": 100.0,
-            "ic/psi-true-deg": 45.0},
-        controls={"fcs/throttle-cmd-norm": 0.8, "fcs/mixture-cmd-norm": 0.9, "fcs/aileron-cmd-norm": 0.2,
-                  "fcs/elevator-cmd-norm": -0.1, "fcs/rudder-cmd-norm": 0.3, "fcs/flap-cmd-norm": 0.33},
+        ic={
+            "ic/lat-geod-deg": 37.6,
+            "ic/long-gc-deg": -122.4,
+            "ic/h-sl-ft": 3000.0,
+            "ic/vc-kts": 100.0,
+            "ic/psi-true-deg": 45.0,
+        },
+        controls={
+            "fcs/throttle-cmd-norm": 0.8,
+            "fcs/mixture-cmd-norm": 0.9,
+            "fcs/aileron-cmd-norm": 0.2,
+            "fcs/elevator-cmd-norm": -0.1,
+            "fcs/rudder-cmd-norm": 0.3,
+            "fcs/flap-cmd-norm": 0.33,
+        },
         seconds=2.0,
         keep=(5, -1),
         notes="c172p in flight, engine running, controls deflected (rudder positive, not negated)",
     ),
     Case(
         name="ground",
-        ic={"ic/lat-geod-deg": -33.9, "ic/long-gc-deg": 151.2, "ic/h-agl-ft": 4.6, "ic/vc-kts": 0.0,
-            "ic/psi-true-deg": 270.0},
+        ic={
+            "ic/lat-geod-deg": -33.9,
+            "ic/long-gc-deg": 151.2,
+            "ic/h-agl-ft": 4.6,
+            "ic/vc-kts": 0.0,
+            "ic/psi-true-deg": 270.0,
+        },
         controls={"fcs/throttle-cmd-norm": 0.0, "fcs/rudder-cmd-norm": -0.5},
         seconds=3.0,
         notes="c172p at rest on its gear in the southern/eastern hemisphere: weight on wheels, compression",
@@ -197,15 +216,32 @@ def capture(case: Case) -> list[tuple[bytes, dict[str, float]]]:
             fdm[name] = value
         if not fdm.run_ic():
             raise RuntimeError("JSBSim run_ic failed")
+        before = _snapshot(fdm)  # the state JSBSim's first datagram carries: no engine start, no controls
         if case.running:
             fdm["propulsion/set-running"] = -1
         for name, value in case.controls.items():
             fdm[name] = value
         for _ in range(round(case.seconds / DT_S)):
             fdm.run()
+            after = _snapshot(fdm)
             for data in _drain(sock):
-                frames.append((data, {p: float(fdm[p]) for p in PROPERTIES}))
+                frames.append((data, before if _cur_time(data) == _cur_time_of(before) else after))
+            before = after
     return frames
+
+
+def _snapshot(fdm: Any) -> dict[str, float]:
+    return {p: float(fdm[p]) for p in PROPERTIES}
+
+
+def _cur_time(datagram: bytes) -> int:
+    """FGNetFDM ``cur_time`` (offset 356), read raw so the capture does not depend on our codec."""
+    value: int = struct.unpack_from(">I", datagram, 356)[0]
+    return value
+
+
+def _cur_time_of(props: dict[str, float]) -> int:
+    return int(props["simulation/sim-time-sec"] * 1e6)
 
 
 def main() -> int:

@@ -1,0 +1,149 @@
+"""The environments' only link to aircraft: lockstep fdm_servers over UDP, started or attached.
+
+``Fleet`` owns one ``LockstepClient`` per aircraft. It starts its own ``python -m fdm_server``
+processes on ephemeral loopback ports (``agents.servers``) unless given addresses of running
+servers, and ``close()`` stops exactly what it started. ``step`` sends every aircraft's controls
+first and then gathers every reply, so the servers integrate in parallel.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from agents.aircraft_state import AircraftState, Controls
+from agents.fdm_client import Addr, LockstepClient
+from agents.servers import ServerProcess, start_server
+
+FT_PER_M = 1.0 / 0.3048
+KT_PER_MPS = 3600.0 / 1852.0
+
+
+@dataclass(frozen=True, slots=True)
+class LinkConfig:
+    """How the environments reach their servers."""
+
+    attach: tuple[tuple[Addr, Addr], ...] = ()
+    """(controls, management) addresses of running lockstep servers, one per aircraft (target
+    first); empty: start our own servers. An attached server must run ``physics_hz`` and
+    ``frames_per_step`` as configured here."""
+    aircraft: str = "c172p"
+    """JSBSim model of the servers we start."""
+    physics_hz: float = 120.0
+    """JSBSim integration rate of the servers we start."""
+    frames_per_step: int = 12
+    """Physics frames per decision (120 Hz / 12 = 10 Hz decisions)."""
+    timeout_s: float = 0.5
+    """Reply timeout before a resend."""
+    retries: int = 5
+    """Resends before ``FdmTimeout``."""
+    keep_trim: bool = True
+    """Keep the trim each reset found (elevator, aileron, rudder trim) under every command, so a
+    neutral surface action is trimmed flight."""
+
+    @property
+    def dt_s(self) -> float:
+        """Seconds per decision."""
+        return self.frames_per_step / self.physics_hz
+
+    def __post_init__(self) -> None:
+        if self.frames_per_step < 1 or self.physics_hz <= 0.0:
+            raise ValueError(
+                f"frames_per_step {self.frames_per_step} and physics_hz {self.physics_hz} must be positive"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class StartState:
+    """Initial conditions of one aircraft, SI (converted to the management channel's units here)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+    heading_deg: float
+    speed_mps: float
+    """Calibrated airspeed."""
+
+    def ic(self) -> dict[str, object]:
+        """The management channel's ``set_ic`` fields."""
+        return {
+            "lat_deg": self.lat_deg,
+            "lon_deg": self.lon_deg,
+            "alt_ft": self.alt_m * FT_PER_M,
+            "heading_deg": self.heading_deg % 360.0,
+            "speed_kt": self.speed_mps * KT_PER_MPS,
+            "trim": True,
+        }
+
+
+class Fleet:
+    """``n`` aircraft on lockstep servers; ``reset``, ``step``, ``close``."""
+
+    def __init__(self, n: int, link: LinkConfig) -> None:
+        if link.attach and len(link.attach) != n:
+            raise ValueError(f"{n} aircraft need {n} attach addresses, got {len(link.attach)}")
+        self.link = link
+        self.servers: list[ServerProcess] = []
+        self.clients: list[LockstepClient] = []
+        self._trims: list[Controls] = []
+        try:
+            addrs = list(link.attach) or [self._start() for _ in range(n)]
+            for ctrl, mgmt in addrs:
+                self.clients.append(
+                    LockstepClient(ctrl, mgmt, timeout_s=link.timeout_s, retries=link.retries)
+                )
+        except BaseException:
+            self.close()
+            raise
+        self._trims = [Controls() for _ in self.clients]
+
+    def _start(self) -> tuple[Addr, Addr]:
+        link = self.link
+        server = start_server(
+            [
+                "--aircraft",
+                link.aircraft,
+                "--physics-hz",
+                repr(link.physics_hz),
+                "--frames-per-step",
+                str(link.frames_per_step),
+            ],
+            mode="lockstep",
+        )
+        self.servers.append(server)
+        return server.ctrl_addr, server.mgmt_addr
+
+    def __len__(self) -> int:
+        return len(self.clients)
+
+    def reset(self, starts: Sequence[StartState]) -> list[AircraftState]:
+        """New episode on every server at its start state; returns the first states."""
+        if len(starts) != len(self.clients):
+            raise ValueError(f"{len(self.clients)} aircraft need {len(starts)} start states")
+        states = [client.reset(start.ic()) for client, start in zip(self.clients, starts, strict=True)]
+        self._trims = [client.trim_controls for client in self.clients]
+        return states
+
+    def step(self, controls: Sequence[Controls]) -> list[AircraftState]:
+        """Send every aircraft its controls, then gather every reply."""
+        if len(controls) != len(self.clients):
+            raise ValueError(f"{len(self.clients)} aircraft need {len(controls)} controls")
+        for client, c, trim in zip(self.clients, controls, self._trims, strict=True):
+            if self.link.keep_trim:
+                c = replace(
+                    c,
+                    aileron_trim=trim.aileron_trim,
+                    elevator_trim=trim.elevator_trim,
+                    rudder_trim=trim.rudder_trim,
+                )
+            client.send(c)
+        return [client.receive() for client in self.clients]
+
+    def close(self) -> None:
+        """Close every client and stop every server this fleet started (idempotent)."""
+        for client in self.clients:
+            client.close()
+        self.clients = []
+        for server in self.servers:
+            server.close()
+        self.servers = []

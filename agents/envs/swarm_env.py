@@ -1,0 +1,300 @@
+"""``SwarmEnv``: one target and N trackers (PettingZoo ``ParallelEnv``), over the UDP link only.
+
+The target is part of the environment: the scripted ``Autopilot`` flies it along a ``Course``
+generated per episode, or ``target_policy`` does (a callable taking ``TargetEnv``'s observation and
+returning ``TargetEnv``'s action, e.g. a trained A2C policy). Each tracker is an agent
+(``tracker_0`` ... ``tracker_{N-1}``) holding its formation slot; its observation is
+``observations.tracker_observation`` (own heading frame, padded for ``max_trackers``), its reward
+``rewards.TrackerReward`` in the configured mode. A tracker missing from the actions dict (its
+agent died, or it is not learning) is flown by ``FormationGuidance``, as is a tracker after its
+agent's episode ended. Every step sends all controls first, then gathers all states.
+
+Termination of a tracker: below ``min_agl_m``, slower than ``min_airspeed_mps``, or farther than
+``max_slot_distance_m`` from its slot (lost); all trackers terminate if the target crashes.
+Truncation: ``episode_s`` elapsed. Finished agents leave ``agents``, as PettingZoo requires.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pymap3d
+from pettingzoo import ParallelEnv  # type: ignore[import-untyped]
+
+from agents.aircraft_state import AircraftState, Controls
+from agents.course import Course, CourseConfig, Setpoint
+from agents.envs.fleet import Fleet, LinkConfig, StartState
+from agents.envs.observations import (
+    ACTION_MODES,
+    ACTION_SIZE,
+    OBS_LIMIT,
+    ActionMode,
+    ActionScales,
+    action_to_controls,
+    target_observation,
+    tracker_observation,
+    tracker_observation_size,
+)
+from agents.geometry import Slot, default_slots, heading_frame_to_ned, slot_distance_m
+from agents.pilot import Autopilot, AutopilotGains, FormationGuidance, GuidanceGains
+from agents.rewards import TrackerReward, TrackerRewardConfig, measure
+from agents.stabiliser import Stabiliser
+
+TargetPolicy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True, slots=True)
+class SwarmEnvConfig:
+    """Everything ``SwarmEnv`` (and ``TrackerEnv``) needs."""
+
+    link: LinkConfig = field(default_factory=LinkConfig)
+    """Servers: started by the env (default) or attached (target first, then the trackers)."""
+    n_trackers: int = 2
+    """Number of trackers (agents)."""
+    max_trackers: int = 8
+    """Observations are padded for this many trackers, so one policy fits every N up to it."""
+    slots: tuple[Slot, ...] = ()
+    """Formation slots, one per tracker; empty: ``geometry.default_slots(n_trackers)``."""
+    episode_s: float = 120.0
+    """Episode length (simulated seconds) before truncation."""
+    action_mode: ActionMode = "attitude"
+    """Trackers' action mode."""
+    action_scales: ActionScales = field(default_factory=ActionScales)
+    """Full-scale attitude commands (trackers and a policy-flown target)."""
+    reward: TrackerRewardConfig = field(default_factory=TrackerRewardConfig)
+    """Tracker reward and its mode."""
+    course: CourseConfig = field(default_factory=CourseConfig)
+    """Bounds of the target's generated courses."""
+    target_policy: TargetPolicy | None = None
+    """None: the scripted autopilot flies the target; else it maps TargetEnv's observation to an action."""
+    target_action_mode: ActionMode = "attitude"
+    """Action mode of ``target_policy``'s actions."""
+    autopilot: AutopilotGains = field(default_factory=AutopilotGains)
+    """Gains of the scripted pilot (the target's autopilot and the trackers' guidance autopilots)."""
+    guidance: GuidanceGains = field(default_factory=GuidanceGains)
+    """Gains of the trackers' formation guidance (flies trackers without an action)."""
+    lat_deg: float = 37.6189
+    """Target start latitude."""
+    lon_deg: float = -122.375
+    """Target start longitude."""
+    start_alt_m: float = 900.0
+    """Target start altitude."""
+    start_speed_mps: float = 51.4
+    """Target start calibrated airspeed (100 kt)."""
+    start_aft_m: float = 240.0
+    """Trackers start this far behind their slots ..."""
+    start_jitter_m: float = 30.0
+    """... give or take this much (uniform, along and across; a third of it in height)."""
+    start_speed_margin_mps: float = 5.0
+    """Trackers start this much faster than the target."""
+    min_agl_m: float = 60.0
+    """A tracker (or the target) below this height above ground has crashed."""
+    min_airspeed_mps: float = 22.0
+    """A tracker slower than this has stalled."""
+    max_slot_distance_m: float = 3000.0
+    """A tracker farther than this from its slot is lost."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.n_trackers <= self.max_trackers:
+            raise ValueError(
+                f"n_trackers {self.n_trackers} must be within 1..max_trackers ({self.max_trackers})"
+            )
+        if self.slots and len(self.slots) != self.n_trackers:
+            raise ValueError(
+                f"{self.n_trackers} trackers need {self.n_trackers} slots, got {len(self.slots)}"
+            )
+        for mode in (self.action_mode, self.target_action_mode):
+            if mode not in ACTION_MODES:
+                raise ValueError(f"action mode {mode!r} is not one of {ACTION_MODES}")
+        if self.episode_s <= 0.0:
+            raise ValueError(f"episode_s must be positive, got {self.episode_s}")
+
+    def tracker_slots(self) -> tuple[Slot, ...]:
+        """The slots in use."""
+        return self.slots or default_slots(self.n_trackers)
+
+
+class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
+    """One target, N tracker agents; see the module docstring."""
+
+    metadata: dict[str, Any] = {"name": "swarm_v0", "render_modes": []}
+
+    def __init__(self, config: SwarmEnvConfig | None = None) -> None:
+        self.config = cfg = config or SwarmEnvConfig()
+        self.possible_agents = [f"tracker_{i}" for i in range(cfg.n_trackers)]
+        self.agents: list[str] = []
+        self.slots = cfg.tracker_slots()
+        self._obs_space = gym.spaces.Box(
+            -OBS_LIMIT, OBS_LIMIT, (tracker_observation_size(cfg.max_trackers),), np.float32
+        )
+        self._act_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
+        self._fleet: Fleet | None = Fleet(cfg.n_trackers + 1, cfg.link)
+        self._autopilot = Autopilot(cfg.autopilot)
+        self._target_stabiliser = Stabiliser()
+        self._stabilisers = [Stabiliser() for _ in self.possible_agents]
+        self._guidance = [FormationGuidance(slot, cfg.guidance, Autopilot(cfg.autopilot)) for slot in self.slots]
+        self._rewards = [TrackerReward(cfg.reward) for _ in self.possible_agents]
+        self._rng = np.random.default_rng()
+        self._course: Course | None = None
+        self._states: list[AircraftState] = []
+        self._t0 = 0.0
+
+    def observation_space(self, agent: str) -> gym.spaces.Box:
+        """Every tracker's observation space (the same Box object every call, as PettingZoo wants)."""
+        return self._obs_space
+
+    def action_space(self, agent: str) -> gym.spaces.Box:
+        """Every tracker's action space (the same Box)."""
+        return self._act_space
+
+    # -- state ---------------------------------------------------------------------------------
+
+    @property
+    def course(self) -> Course:
+        """The target's course this episode."""
+        if self._course is None:
+            raise RuntimeError("call reset() first")
+        return self._course
+
+    @property
+    def target_state(self) -> AircraftState:
+        """The target's last state."""
+        return self._states[0]
+
+    @property
+    def tracker_states(self) -> list[AircraftState]:
+        """Every tracker's last state, in agent order."""
+        return self._states[1:]
+
+    def elapsed_s(self) -> float:
+        """Simulated seconds since the episode started."""
+        return self.target_state.time_s - self._t0
+
+    def setpoint(self) -> Setpoint:
+        """What the course asks of the target now."""
+        return self.course.setpoint_at(self.elapsed_s())
+
+    # -- episode -------------------------------------------------------------------------------
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """New course, target and trackers at their starts; a seed reproduces the episode exactly."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        cfg = self.config
+        heading_deg = float(self._rng.uniform(0.0, 360.0))
+        self._course = Course.generate(
+            int(self._rng.integers(0, 2**31 - 1)),
+            cfg.episode_s,
+            heading_deg,
+            cfg.start_alt_m,
+            cfg.start_speed_mps,
+            cfg.course,
+        )
+        starts = [StartState(cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m, heading_deg, cfg.start_speed_mps)]
+        starts += [self._tracker_start(slot, heading_deg) for slot in self.slots]
+        self._states = self._require_fleet().reset(starts)
+        self._t0 = self.target_state.time_s
+        self._autopilot.reset()
+        self._target_stabiliser.reset()
+        for i in range(cfg.n_trackers):
+            self._stabilisers[i].reset()
+            self._guidance[i].reset()
+            self._rewards[i].reset()
+        self.agents = list(self.possible_agents)
+        return {a: self._observe(i) for i, a in enumerate(self.possible_agents)}, {
+            a: self._info(i) for i, a in enumerate(self.possible_agents)
+        }
+
+    def _tracker_start(self, slot: Slot, heading_deg: float) -> StartState:
+        cfg = self.config
+        jitter = self._rng.uniform(-cfg.start_jitter_m, cfg.start_jitter_m, size=3) * np.array(
+            [1.0, 1.0, 1 / 3]
+        )
+        frd = slot.heading_frame_m() + np.array([-cfg.start_aft_m, 0.0, 0.0]) + jitter
+        n, e, d = heading_frame_to_ned(frd, math.radians(heading_deg))
+        lat, lon, alt = pymap3d.ned2geodetic(n, e, d, cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m)
+        return StartState(
+            float(lat), float(lon), float(alt), heading_deg, cfg.start_speed_mps + cfg.start_speed_margin_mps
+        )
+
+    def step(
+        self, actions: dict[str, np.ndarray]
+    ) -> tuple[
+        dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]]
+    ]:
+        """One decision for everyone: all controls out, then all states in."""
+        if not self.agents:
+            raise RuntimeError("the episode is over; call reset()")
+        cfg, dt = self.config, self.config.link.dt_s
+        live = list(self.agents)
+        controls = [self._target_controls()]
+        for i, (agent, own) in enumerate(zip(self.possible_agents, self.tracker_states, strict=True)):
+            action = actions.get(agent) if agent in live else None
+            if action is None:
+                controls.append(self._guidance[i].command(own, self.target_state, dt))
+            else:
+                controls.append(
+                    action_to_controls(
+                        action, cfg.action_mode, own, self._stabilisers[i], dt, cfg.action_scales
+                    )
+                )
+        self._states = self._require_fleet().step(controls)
+
+        truncated = self.elapsed_s() >= cfg.episode_s - 1e-9
+        target_down = self.target_state.agl_m < cfg.min_agl_m
+        obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
+        for agent in live:
+            i = self.possible_agents.index(agent)
+            own = self.tracker_states[i]
+            others = [s for j, s in enumerate(self.tracker_states) if j != i]
+            x = measure(self.target_state, own, self.slots[i], others)
+            terminated = (
+                target_down
+                or own.agl_m < cfg.min_agl_m
+                or own.airspeed_mps < cfg.min_airspeed_mps
+                or x.slot_distance_m > cfg.max_slot_distance_m
+            )
+            rewards[agent] = float(self._rewards[i].step(x, episode_over=terminated or truncated))
+            terms[agent], truncs[agent] = bool(terminated), bool(truncated and not terminated)
+            obs[agent], infos[agent] = self._observe(i), self._info(i)
+        self.agents = [a for a in live if not (terms[a] or truncs[a])]
+        return obs, rewards, terms, truncs, infos
+
+    def _target_controls(self) -> Controls:
+        cfg, dt = self.config, self.config.link.dt_s
+        sp = self.setpoint()
+        if cfg.target_policy is None:
+            return self._autopilot.command(self.target_state, sp, dt)
+        action = np.asarray(cfg.target_policy(target_observation(self.target_state, sp)), dtype=np.float32)
+        return action_to_controls(
+            action, cfg.target_action_mode, self.target_state, self._target_stabiliser, dt, cfg.action_scales
+        )
+
+    def _observe(self, i: int) -> np.ndarray:
+        own = self.tracker_states[i]
+        others = [s for j, s in enumerate(self.tracker_states) if j != i]
+        return tracker_observation(own, self.target_state, self.slots[i], others, self.config.max_trackers)
+
+    def _info(self, i: int) -> dict[str, Any]:
+        return {
+            "slot_distance_m": slot_distance_m(self.target_state, self.tracker_states[i], self.slots[i]),
+            "time_s": self.elapsed_s(),
+        }
+
+    def _require_fleet(self) -> Fleet:
+        if self._fleet is None:
+            raise RuntimeError("SwarmEnv is closed")
+        return self._fleet
+
+    def close(self) -> None:
+        """Stop the servers this env started (idempotent)."""
+        if self._fleet is not None:
+            self._fleet.close()
+            self._fleet = None

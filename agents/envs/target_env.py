@@ -1,0 +1,175 @@
+"""``TargetEnv``: one aircraft flying a generated course (Gymnasium), over the UDP link only.
+
+Each episode generates a new ``Course`` from the episode's seed and starts the aircraft on it
+(random start heading, the configured altitude and speed). The agent sees the heading, altitude
+and speed errors against the course's setpoint, the setpoint's rates and its own attitude and
+rates (``observations.target_observation``); it acts in attitude-command mode (default) or raw
+surface mode (``observations.action_to_controls``). Reward: LAG's heading-task score
+(``rewards.target_reward``), in (0, 1] per step.
+
+Termination: below ``min_agl_m`` (crashed), ``max_alt_error_m`` off the course's altitude, or
+slower than ``min_airspeed_mps`` (stalled). Truncation: ``episode_s`` elapsed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.aircraft_state import AircraftState
+from agents.course import Course, CourseConfig, Setpoint
+from agents.envs.fleet import Fleet, LinkConfig, StartState
+from agents.envs.observations import (
+    ACTION_MODES,
+    ACTION_SIZE,
+    OBS_LIMIT,
+    TARGET_OBS_SIZE,
+    ActionMode,
+    ActionScales,
+    action_to_controls,
+    target_observation,
+)
+from agents.geometry import GRAVITY_MPS2, wrap_pi
+from agents.rewards import TargetRewardConfig, target_reward
+from agents.stabiliser import Stabiliser
+
+
+@dataclass(frozen=True, slots=True)
+class TargetEnvConfig:
+    """Everything ``TargetEnv`` needs."""
+
+    link: LinkConfig = field(default_factory=LinkConfig)
+    """Servers: started by the env (default) or attached."""
+    episode_s: float = 120.0
+    """Episode length (simulated seconds) before truncation."""
+    action_mode: ActionMode = "attitude"
+    """``attitude`` (stabiliser on the agent side) or ``surface``."""
+    action_scales: ActionScales = field(default_factory=ActionScales)
+    """Full-scale attitude commands."""
+    course: CourseConfig = field(default_factory=CourseConfig)
+    """Bounds of the generated courses."""
+    reward: TargetRewardConfig = field(default_factory=TargetRewardConfig)
+    """Scales of the heading-task reward."""
+    lat_deg: float = 37.6189
+    """Start latitude (sea-level terrain in JSBSim's default planet)."""
+    lon_deg: float = -122.375
+    """Start longitude."""
+    start_alt_m: float = 900.0
+    """Start altitude above sea level."""
+    start_speed_mps: float = 51.4
+    """Start calibrated airspeed (100 kt)."""
+    min_agl_m: float = 60.0
+    """Terminate below this height above ground."""
+    max_alt_error_m: float = 300.0
+    """Terminate this far off the course's altitude."""
+    min_airspeed_mps: float = 22.0
+    """Terminate below this airspeed (stalled)."""
+
+    def __post_init__(self) -> None:
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode {self.action_mode!r} is not one of {ACTION_MODES}")
+        if self.episode_s <= 0.0:
+            raise ValueError(f"episode_s must be positive, got {self.episode_s}")
+
+
+class TargetEnv(gym.Env[np.ndarray, np.ndarray]):
+    """One aircraft, one generated course per episode; see the module docstring."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, config: TargetEnvConfig | None = None) -> None:
+        self.config = config or TargetEnvConfig()
+        self.observation_space = gym.spaces.Box(-OBS_LIMIT, OBS_LIMIT, (TARGET_OBS_SIZE,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
+        self._fleet: Fleet | None = Fleet(1, self.config.link)
+        self._stabiliser = Stabiliser()
+        self._course: Course | None = None
+        self._state: AircraftState | None = None
+        self._t0 = 0.0
+
+    @property
+    def course(self) -> Course:
+        """This episode's course."""
+        if self._course is None:
+            raise RuntimeError("call reset() first")
+        return self._course
+
+    @property
+    def state(self) -> AircraftState:
+        """The aircraft's last reported state."""
+        if self._state is None:
+            raise RuntimeError("call reset() first")
+        return self._state
+
+    def elapsed_s(self) -> float:
+        """Simulated seconds since the episode started."""
+        return self.state.time_s - self._t0
+
+    def setpoint(self) -> Setpoint:
+        """What the course asks for now."""
+        return self.course.setpoint_at(self.elapsed_s())
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """New course and a fresh aircraft at its start."""
+        super().reset(seed=seed)
+        cfg = self.config
+        heading_deg = float(self.np_random.uniform(0.0, 360.0))
+        course_seed = int(self.np_random.integers(0, 2**31 - 1))
+        self._course = Course.generate(
+            course_seed, cfg.episode_s, heading_deg, cfg.start_alt_m, cfg.start_speed_mps, cfg.course
+        )
+        start = StartState(cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m, heading_deg, cfg.start_speed_mps)
+        self._state = self._require_fleet().reset([start])[0]
+        # The reset's first reply is one step in; episode time counts from there.
+        self._t0 = self._state.time_s
+        self._stabiliser.reset()
+        return target_observation(self._state, self.setpoint()), self._info()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One decision (``link.frames_per_step`` physics frames)."""
+        cfg = self.config
+        controls = action_to_controls(
+            action, cfg.action_mode, self.state, self._stabiliser, cfg.link.dt_s, cfg.action_scales
+        )
+        self._state = self._require_fleet().step([controls])[0]
+        sp = self.setpoint()
+        s = self._state
+        bank_ff = math.atan(sp.turn_rate_radps * max(s.groundspeed_mps, 1.0) / GRAVITY_MPS2)
+        heading_err = wrap_pi(sp.heading_rad - s.heading_rad)
+        reward = target_reward(
+            cfg.reward, heading_err, sp.alt_m - s.alt_m, sp.speed_mps - s.airspeed_mps, s.roll_rad - bank_ff
+        )
+        terminated = (
+            s.agl_m < cfg.min_agl_m
+            or abs(sp.alt_m - s.alt_m) > cfg.max_alt_error_m
+            or s.airspeed_mps < cfg.min_airspeed_mps
+        )
+        truncated = not terminated and self.elapsed_s() >= cfg.episode_s - 1e-9
+        return target_observation(s, sp), float(reward), bool(terminated), bool(truncated), self._info()
+
+    def _info(self) -> dict[str, Any]:
+        sp, s = self.setpoint(), self.state
+        return {
+            "heading_error_deg": math.degrees(wrap_pi(sp.heading_rad - s.heading_rad)),
+            "alt_error_m": sp.alt_m - s.alt_m,
+            "speed_error_mps": sp.speed_mps - s.airspeed_mps,
+            "segment": self.course.segment_at(self.elapsed_s()).kind,
+            "time_s": self.elapsed_s(),
+        }
+
+    def _require_fleet(self) -> Fleet:
+        if self._fleet is None:
+            raise RuntimeError("TargetEnv is closed")
+        return self._fleet
+
+    def close(self) -> None:
+        """Stop the servers this env started (idempotent)."""
+        if self._fleet is not None:
+            self._fleet.close()
+            self._fleet = None

@@ -1,0 +1,132 @@
+#!/usr/bin/env python3
+"""Lockstep throughput over UDP against stepping the same JSBSim model in-process, in the same run.
+
+Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
+
+* ``in-process JSBSim``: the baseline. One ``FGFDMExec`` stepped in this process: set the controls,
+  ``run()`` 12 times, read the state properties (``fdm_server.sim.Sim``, no sockets).
+* ``lockstep over UDP``: an ``fdm_server`` process started with ``agents.servers.start_server``,
+  driven from this process (the client is another process than the server) with
+  ``agents.fdm_client.LockstepClient.step``: encode, send, server decodes, applies, steps 12 frames,
+  encodes, replies, client decodes into ``AircraftState``.
+
+Value: median over ``--runs`` runs of steps per second over ``--steps`` steps; baseline and UDP
+runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8. For scale,
+jsbgym's in-process env was measured at about 7.8k steps/s on this machine (issue 3, not re-run).
+
+    python bench/lockstep.py [--json] [--runs 5] [--steps 2000]
+
+``run()`` returns ``[{name, value, unit, baseline, baseline_value, ratio}]`` (``testbed bench``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the checkout importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+GOAL_RATIO = 0.8
+JSBGYM_STEPS_PER_S = 7800.0  # issue 3's figure for jsbgym on this machine (not measured here)
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    try:
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _in_process(steps: int) -> float:
+    from fdm_server.config import InitialConditions
+    from fdm_server.sim import Sim
+
+    with _quiet_stdout():  # JSBSim's banner and trim report would spoil --json
+        sim = Sim("c172p", 1.0 / 120.0)
+        controls = dict(sim.reset(InitialConditions(), 0).controls)
+    start = time.perf_counter()
+    for i in range(steps):
+        controls["/controls/flight/aileron"] = 0.01 * (i % 7)
+        sim.apply_controls(controls)
+        sim.step(12)
+        sim.read_state()
+    return steps / (time.perf_counter() - start)
+
+
+def _over_udp(client: Any, steps: int) -> float:
+    from dataclasses import replace
+
+    base = client.trim_controls
+    variants = [replace(base, aileron=0.01 * k) for k in range(7)]
+    client.reset()
+    start = time.perf_counter()
+    for i in range(steps):
+        client.step(variants[i % 7])
+    return steps / (time.perf_counter() - start)
+
+
+def run(runs: int = 5, steps: int = 2000) -> list[dict[str, Any]]:
+    """Measure; returns the rows (see the module docstring)."""
+    from agents.fdm_client import LockstepClient
+    from agents.servers import start_server
+
+    baseline: list[float] = []
+    udp: list[float] = []
+    with start_server(["--frames-per-step", "12"]) as server:
+        with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=1.0) as client:
+            _over_udp(client, 200)  # warm up both ends
+            _in_process(200)
+            for _ in range(runs):
+                baseline.append(_in_process(steps))
+                udp.append(_over_udp(client, steps))
+            resends = client.resends
+    base = statistics.median(baseline)
+    ours = statistics.median(udp)
+    return [
+        {"name": "in-process JSBSim (12 frames/step)", "value": base, "unit": "steps/s",
+         "baseline": "jsbgym in-process (issue 3, not re-run)", "baseline_value": JSBGYM_STEPS_PER_S,
+         "ratio": base / JSBGYM_STEPS_PER_S},
+        {"name": "lockstep over UDP (12 frames/step)", "value": ours, "unit": "steps/s",
+         "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base, "ratio": ours / base,
+         "resends": resends, "runs": runs, "steps": steps},
+    ]
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    lines = [f"{'name':40} {'value':>10} {'unit':8} {'baseline':>10} {'ratio':>7}"]
+    for r in rows:
+        lines.append(f"{r['name']:40} {r['value']:10.0f} {r['unit']:8} {r['baseline_value']:10.0f} "
+                     f"{r['ratio']:7.2f}")
+    lines.append(f"goal: lockstep over UDP / in-process >= {GOAL_RATIO}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--json", action="store_true", help="print the rows as one JSON list")
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=2000)
+    args = parser.parse_args(argv)
+    rows = run(args.runs, args.steps)
+    print(json.dumps(rows) if args.json else _table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

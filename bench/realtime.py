@@ -1,0 +1,185 @@
+#!/usr/bin/env python3
+"""Realtime mode: control-to-state latency, and how many servers hold 1x real time on this machine.
+
+Rows:
+
+* ``control-to-state latency p50`` / ``p99``: one realtime server (c172p, 120 Hz physics, state at
+  120 Hz so a state can follow every frame) and this process as its client. Each sample sends a
+  control datagram with a new sequence number at a random phase of the frame clock and times the
+  first state datagram that echoes it (the server applies a control at its next frame and echoes
+  its seq from then on). Baseline: the goal, one physics frame plus 1 ms.
+* ``realtime capacity``: the largest number N of servers, running at once (realtime, 120 Hz, state
+  at 30 Hz to this process), that *all* hold 1x real time (frames run >= 99 % of wall time x 120,
+  nothing skipped) with p99 frame lateness under 5 ms, measured by each server's own counters over
+  ``--window-s`` after a warm-up. N steps up by ``--step`` until a round fails or ``--max-servers``;
+  the run stays within a few minutes. Baseline: the goal of 50 servers.
+
+    python bench/realtime.py [--json] [--samples 300] [--max-servers 80] [--step 10] [--window-s 5]
+
+``run()`` returns ``[{name, value, unit, baseline, baseline_value, ratio}]`` (``testbed bench``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import socket
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the checkout importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+PHYSICS_HZ = 120.0
+LATENCY_GOAL_MS = 1000.0 / PHYSICS_HZ + 1.0
+CAPACITY_GOAL = 50
+LATENESS_P99_LIMIT_MS = 5.0
+_GOAL = "goal: 1 frame + 1 ms"
+
+
+def _percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
+def measure_latency(samples: int = 300) -> tuple[float, float]:
+    """(p50, p99) control-to-state latency in ms."""
+    from agents.aircraft_state import Controls
+    from agents.fdm_client import RealtimeClient
+    from agents.servers import start_server
+
+    rng = random.Random(1)
+    latencies: list[float] = []
+    with start_server(["--state-hz", str(PHYSICS_HZ), "--physics-hz", str(PHYSICS_HZ)],
+                      mode="realtime") as server:
+        with RealtimeClient(server.ctrl_addr, server.mgmt_addr) as client:
+            client.subscribe()
+            client.wait_state(2.0)
+            for i in range(samples):
+                time.sleep(rng.uniform(0.01, 0.02))  # random phase against the frame clock
+                client.latest()  # drain what is queued, so only fresh states are timed
+                client.send(Controls(aileron=0.01 * (i % 10)))
+                sent = time.perf_counter()
+                state = client.wait_state(1.0)
+                while state.seq != client.seq:
+                    state = client.wait_state(1.0)
+                latencies.append((time.perf_counter() - sent) * 1e3)
+    return _percentile(latencies, 0.5), _percentile(latencies, 0.99)
+
+
+def _drain(sock: socket.socket) -> None:
+    try:
+        while True:
+            sock.recv(4096)
+    except BlockingIOError:
+        pass
+
+
+def _capacity_round(servers: list[Any], mgmts: list[Any], sink: socket.socket, warmup_s: float,
+                    window_s: float) -> dict[str, Any]:
+    end = time.monotonic() + warmup_s
+    while time.monotonic() < end:
+        _drain(sink)
+        time.sleep(0.05)
+    for m in mgmts:
+        m.request("counters", {"reset": True})
+    start = time.monotonic()
+    while time.monotonic() < start + window_s:
+        _drain(sink)
+        time.sleep(0.05)
+    counters = [m.request("counters", {}) for m in mgmts]
+    elapsed = time.monotonic() - start  # the reads are spread over this tail; small against window
+    p99 = [c["lateness"]["p99_ms"] for c in counters]
+    speed = [c["frames"] / (PHYSICS_HZ * elapsed) for c in counters]
+    skipped = sum(c["frames_skipped"] for c in counters)
+    held = all(s >= 0.99 for s in speed) and skipped == 0 and max(p99) < LATENESS_P99_LIMIT_MS
+    return {"n": len(servers), "worst_p99_ms": max(p99), "median_p99_ms": statistics.median(p99),
+            "slowest_speed": min(speed), "frames_skipped": skipped, "held": held}
+
+
+def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.0,
+                     warmup_s: float = 2.0, verbose: bool = False) -> tuple[int, list[dict[str, Any]]]:
+    """(largest N that held, per-round details)."""
+    from agents.fdm_client import _Management
+    from agents.servers import start_servers
+
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    sink.setblocking(False)
+    sink_addr = f"127.0.0.1:{sink.getsockname()[1]}"
+    servers: list[Any] = []
+    mgmts: list[Any] = []
+    rounds: list[dict[str, Any]] = []
+    best = 0
+    try:
+        n = step
+        while n <= max_servers:
+            args = ["--state-to", sink_addr, "--physics-hz", str(PHYSICS_HZ), "--state-hz", "30"]
+            new = start_servers([args] * (n - len(servers)), mode="realtime")
+            servers += new
+            mgmts += [_Management(s.mgmt_addr, 2.0, 2) for s in new]
+            result = _capacity_round(servers, mgmts, sink, warmup_s, window_s)
+            rounds.append(result)
+            if verbose:
+                print(f"  {result}", file=sys.stderr)
+            if not result["held"]:
+                break
+            best = n
+            n += step
+    finally:
+        for m in mgmts:
+            m.close()
+        for s in servers:
+            s.close()
+        sink.close()
+    return best, rounds
+
+
+def run(samples: int = 300, max_servers: int = 80, step: int = 10, window_s: float = 5.0,
+        verbose: bool = False) -> list[dict[str, Any]]:
+    """Measure; returns the rows (see the module docstring)."""
+    p50, p99 = measure_latency(samples)
+    best, rounds = measure_capacity(max_servers, step, window_s, verbose=verbose)
+    return [
+        {"name": "control-to-state latency p50", "value": p50, "unit": "ms", "baseline": _GOAL,
+         "baseline_value": LATENCY_GOAL_MS, "ratio": p50 / LATENCY_GOAL_MS},
+        {"name": "control-to-state latency p99", "value": p99, "unit": "ms", "baseline": _GOAL,
+         "baseline_value": LATENCY_GOAL_MS, "ratio": p99 / LATENCY_GOAL_MS},
+        {"name": "realtime capacity (1x at 120 Hz, p99 lateness < 5 ms)", "value": float(best),
+         "unit": "servers", "baseline": "goal", "baseline_value": float(CAPACITY_GOAL),
+         "ratio": best / CAPACITY_GOAL, "rounds": rounds},
+    ]
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    lines = [f"{'name':56} {'value':>8} {'unit':8} {'baseline':>9} {'ratio':>6}"]
+    for r in rows:
+        lines.append(f"{r['name']:56} {r['value']:8.2f} {r['unit']:8} {r['baseline_value']:9.2f} "
+                     f"{r['ratio']:6.2f}")
+    for r in rows[-1].get("rounds", []):
+        lines.append(f"  N={r['n']:3d}: worst p99 lateness {r['worst_p99_ms']:.2f} ms, median "
+                     f"{r['median_p99_ms']:.2f} ms, slowest {r['slowest_speed']:.3f}x, skipped "
+                     f"{r['frames_skipped']}, {'held' if r['held'] else 'FAILED'}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--json", action="store_true", help="print the rows as one JSON list")
+    parser.add_argument("--samples", type=int, default=300)
+    parser.add_argument("--max-servers", type=int, default=80)
+    parser.add_argument("--step", type=int, default=10)
+    parser.add_argument("--window-s", type=float, default=5.0)
+    parser.add_argument("--verbose", action="store_true", help="print each capacity round on stderr")
+    args = parser.parse_args(argv)
+    rows = run(args.samples, args.max_servers, args.step, args.window_s, args.verbose)
+    print(json.dumps(rows) if args.json else _table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,224 @@
+"""Environments over real fdm_server processes and real UDP: API contracts, seeding, reward modes.
+
+Most tests attach to a module-wide pool of lockstep servers (starting a server costs ~0.5 s);
+the ownership tests start their own. Every env and server is closed in a ``finally``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Iterator
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import parallel_api_test
+
+from agents.envs import (
+    LinkConfig,
+    SwarmEnv,
+    SwarmEnvConfig,
+    TargetEnv,
+    TargetEnvConfig,
+    TrackerEnv,
+    TrackerEnvConfig,
+)
+from agents.fdm_client import Addr
+from agents.rewards import TrackerRewardConfig
+from agents.servers import ServerProcess, start_server
+
+POOL_SIZE = 6
+
+
+@pytest.fixture(scope="module")
+def pool() -> Iterator[list[tuple[Addr, Addr]]]:
+    servers: list[ServerProcess] = []
+    try:
+        for _ in range(POOL_SIZE):
+            servers.append(start_server(mode="lockstep"))
+        yield [(s.ctrl_addr, s.mgmt_addr) for s in servers]
+    finally:
+        for s in servers:
+            s.close()
+
+
+def link(pool: list[tuple[Addr, Addr]], n: int) -> LinkConfig:
+    return LinkConfig(attach=tuple(pool[:n]))
+
+
+def swarm_config(pool: list[tuple[Addr, Addr]], n: int, **kw: object) -> SwarmEnvConfig:
+    return SwarmEnvConfig(link=link(pool, n + 1), n_trackers=n, episode_s=3.0, **kw)  # type: ignore[arg-type]
+
+
+def test_target_env_passes_check_env_and_truncates(pool: list[tuple[Addr, Addr]]) -> None:
+    env = TargetEnv(TargetEnvConfig(link=link(pool, 1), episode_s=2.0))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # check_env's warnings are failures here
+            check_env(env, skip_render_check=True)
+        obs, info = env.reset(seed=4)
+        assert env.observation_space.contains(obs) and info["time_s"] == 0.0
+        steps, truncated, terminated = 0, False, False
+        rewards = []
+        while not (truncated or terminated):
+            obs, reward, terminated, truncated, info = env.step(np.zeros(4, np.float32))
+            rewards.append(reward)
+            steps += 1
+        assert truncated and not terminated and steps == 20
+        assert all(0.0 < r <= 1.0 for r in rewards)
+        assert abs(info["alt_error_m"]) < 30.0
+    finally:
+        env.close()
+
+
+def test_target_env_surface_mode_moves_the_surfaces(pool: list[tuple[Addr, Addr]]) -> None:
+    env = TargetEnv(TargetEnvConfig(link=link(pool, 1), episode_s=2.0, action_mode="surface"))
+    try:
+        env.reset(seed=1)
+        for _ in range(5):
+            env.step(np.array([0.5, 0.0, 0.0, 0.6], np.float32))
+        assert env.state.aileron_pos_norm > 0.2  # the raw aileron went through
+        assert env.state.p_radps > 0.0  # and rolls the aircraft right
+    finally:
+        env.close()
+
+
+def test_tracker_env_passes_check_env(pool: list[tuple[Addr, Addr]]) -> None:
+    env = TrackerEnv(TrackerEnvConfig(swarm=swarm_config(pool, 2), learner=1))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env, skip_render_check=True)
+        obs, info = env.reset(seed=2)
+        assert obs.shape == env.observation_space.shape and info["slot_distance_m"] > 150.0
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("n", [2, 5])
+def test_swarm_env_passes_parallel_api_test(pool: list[tuple[Addr, Addr]], n: int) -> None:
+    env = SwarmEnv(swarm_config(pool, n))
+    try:
+        parallel_api_test(env, num_cycles=40)
+        obs, _ = env.reset(seed=0)
+        assert set(obs) == {f"tracker_{i}" for i in range(n)}
+        # Other trackers are present in each observation (flag 1), the padding is zero.
+        flags = obs["tracker_0"][23::4]
+        assert list(flags) == [1.0] * (n - 1) + [0.0] * (8 - n)
+    finally:
+        env.close()
+
+
+def run_swarm(env: SwarmEnv, seed: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(99)
+    observations, rewards = [np.stack([obs[a] for a in env.possible_agents])], []
+    for _ in range(steps):
+        actions = {a: rng.uniform(-0.3, 0.3, 4).astype(np.float32) for a in env.agents}
+        obs, rew, _, _, _ = env.step(actions)
+        observations.append(np.stack([obs[a] for a in env.possible_agents]))
+        rewards.append([rew[a] for a in env.possible_agents])
+    return np.asarray(observations), np.asarray(rewards)
+
+
+def test_seeding_reproduces_episodes_exactly(pool: list[tuple[Addr, Addr]]) -> None:
+    env = SwarmEnv(swarm_config(pool, 2))
+    try:
+        obs_a, rew_a = run_swarm(env, seed=7, steps=25)
+        obs_b, rew_b = run_swarm(env, seed=7, steps=25)
+        obs_c, _ = run_swarm(env, seed=8, steps=25)
+    finally:
+        env.close()
+    np.testing.assert_array_equal(obs_a, obs_b)
+    np.testing.assert_array_equal(rew_a, rew_b)
+    assert not np.array_equal(obs_a[0], obs_c[0])
+
+
+def rewards_of(env: SwarmEnv, steps: int) -> np.ndarray:
+    env.reset(seed=3)
+    out = []
+    for _ in range(steps):
+        _, rew, _, _, _ = env.step({})  # the guidance flies everyone: safe, no penalties
+        out.append(rew["tracker_0"])
+    return np.asarray(out)
+
+
+def test_reward_modes_dense_delayed_sparse(pool: list[tuple[Addr, Addr]]) -> None:
+    base = swarm_config(pool, 2)
+    results = {}
+    for mode in ("dense", "delayed", "sparse"):
+        env = SwarmEnv(replace(base, reward=TrackerRewardConfig(mode=mode, delay_steps=5)))
+        try:
+            results[mode] = rewards_of(env, 22)
+        finally:
+            env.close()
+    dense, delayed, sparse = results["dense"], results["delayed"], results["sparse"]
+    assert np.all(dense > 0.0)
+    paid = np.flatnonzero(delayed)
+    assert list(paid) == [4, 9, 14, 19]  # every 5th step
+    np.testing.assert_allclose(delayed[4], dense[:5].sum(), rtol=1e-9)
+    assert np.all(sparse == 0.0)  # starting ~240 m out, never inside the 50 m capture radius
+
+
+def test_missing_action_means_the_guidance_flies_it(pool: list[tuple[Addr, Addr]]) -> None:
+    env = SwarmEnv(replace(swarm_config(pool, 2), episode_s=20.0))
+    try:
+        _, infos = env.reset(seed=5)
+        start = infos["tracker_1"]["slot_distance_m"]
+        for _ in range(150):
+            _, _, _, _, infos = env.step({"tracker_0": np.zeros(4, np.float32)})
+        assert infos["tracker_1"]["slot_distance_m"] < start - 100.0
+    finally:
+        env.close()
+
+
+def test_target_policy_flies_the_target(pool: list[tuple[Addr, Addr]]) -> None:
+    seen: list[np.ndarray] = []
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        seen.append(obs)
+        return np.array([0.6, 0.0, 0.0, 0.4], np.float32)  # hold 30 deg of right bank
+
+    env = SwarmEnv(swarm_config(pool, 1, target_policy=policy))
+    try:
+        env.reset(seed=0)
+        for _ in range(20):
+            env.step({})
+        assert len(seen) == 20 and seen[0].shape == (18,)
+        assert env.target_state.roll_rad > np.radians(20.0)
+    finally:
+        env.close()
+
+
+def test_env_stops_the_servers_it_started_but_not_attached_ones(pool: list[tuple[Addr, Addr]]) -> None:
+    env = TargetEnv(TargetEnvConfig(episode_s=1.0))
+    try:
+        fleet = env._fleet
+        assert fleet is not None and len(fleet.servers) == 1
+        server = fleet.servers[0]
+        env.reset(seed=0)
+        assert server.poll() is None
+    finally:
+        env.close()
+    assert server.poll() is not None
+    env.close()  # idempotent
+    attached = TargetEnv(TargetEnvConfig(link=link(pool, 1), episode_s=1.0))
+    attached.close()
+    again = TargetEnv(TargetEnvConfig(link=link(pool, 1), episode_s=1.0))
+    try:
+        again.reset(seed=0)  # the pool's server still answers
+        again.step(np.zeros(4, np.float32))
+    finally:
+        again.close()
+
+
+def test_bad_configs_are_refused() -> None:
+    with pytest.raises(ValueError, match="n_trackers"):
+        SwarmEnvConfig(n_trackers=9)
+    with pytest.raises(ValueError, match="slots"):
+        SwarmEnvConfig(n_trackers=3, slots=SwarmEnvConfig().tracker_slots())
+    with pytest.raises(ValueError, match="action_mode"):
+        TargetEnvConfig(action_mode="joystick")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="learner"):
+        TrackerEnvConfig(learner=2)

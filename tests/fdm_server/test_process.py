@@ -1,0 +1,288 @@
+"""Whole servers over real loopback UDP, through agents.servers and agents.fdm_client."""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+
+import pytest
+
+import protocol
+import protocol.generic as generic
+from agents.aircraft_state import Controls
+from agents.fdm_client import FdmError, FdmTimeout, LockstepClient, RealtimeClient, subscribe_to
+from agents.servers import ServerProcess, start_server
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[ServerProcess]:
+    with start_server(["--seed", "7"]) as srv:
+        yield srv
+
+
+@pytest.fixture
+def client(server: ServerProcess) -> Iterator[LockstepClient]:
+    with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.3, retries=3) as c:
+        yield c
+
+
+def raw_socket() -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.3)
+    return sock
+
+
+def ctrl_bytes(seq: int, episode: int, controls: Controls | None = None) -> bytes:
+    direction = generic.load(protocol.xml_path("testbed-ctrls")).input
+    assert direction is not None
+    return direction.encode((controls or Controls()).to_wire(seq, episode))
+
+
+def test_ready_line_and_ping(server: ServerProcess, client: LockstepClient) -> None:
+    assert server.ready["mode"] == "lockstep" and server.ready["aircraft"] == "c172p"
+    assert server.ready["pid"] == server.pid
+    reply = client.mgmt("ping")
+    assert reply["ok"] and reply["pid"] == server.pid
+
+
+def test_reset_flies_trimmed(client: LockstepClient) -> None:
+    state = client.reset({"alt_ft": 4000.0, "heading_deg": 90.0, "speed_kt": 95.0, "trim": True})
+    assert client.last_reset["trimmed"] is True
+    assert client.trim_controls.throttle > 0.3 and state.engine_running and state.engine_rpm > 1500
+    for _ in range(50):  # 5 s on the trimmed controls
+        state = client.step(client.trim_controls)
+    assert state.time_s == pytest.approx(5.1)
+    assert state.alt_m == pytest.approx(4000 * 0.3048, abs=5.0)
+    assert math.degrees(state.heading_rad) == pytest.approx(90.0, abs=2.0)
+    assert state.airspeed_mps == pytest.approx(95 * 1852 / 3600, abs=1.0)
+
+
+def test_lockstep_determinism_same_bytes() -> None:
+    """Two servers with the same seed, fed the same controls, send byte-identical states."""
+    sock = raw_socket()
+    with start_server(["--seed", "7"]) as one, start_server(["--seed", "7"]) as other:
+        streams = []
+        for srv in (one, other):
+            received = []
+            for seq in range(1, 31):
+                controls = Controls(aileron=0.3 * math.sin(seq / 5), elevator=-0.1, rudder=0.2)
+                sock.sendto(ctrl_bytes(seq, 1000 + srv.pid, controls), srv.ctrl_addr)
+                received.append(sock.recvfrom(4096)[0][:-12])  # strip echoed episode + footer
+            streams.append(received)
+    assert streams[0] == streams[1]
+    assert len(set(streams[0])) == 30  # and the aircraft did move
+
+
+def test_retransmit_duplicate_and_old(server: ServerProcess, client: LockstepClient) -> None:
+    client.reset()
+    sock = raw_socket()
+    episode = client.episode + 1
+    first = [None, None]
+    for seq in (1, 2):
+        sock.sendto(ctrl_bytes(seq, episode), server.ctrl_addr)
+        first[seq - 1] = sock.recvfrom(4096)[0]
+    before = client.mgmt("counters")
+    sock.sendto(ctrl_bytes(2, episode, Controls(aileron=1.0)), server.ctrl_addr)  # lost reply: resend
+    assert sock.recvfrom(4096)[0] == first[1]
+    sock.sendto(ctrl_bytes(1, episode), server.ctrl_addr)  # a late duplicate: dropped
+    with pytest.raises(TimeoutError):
+        sock.recvfrom(4096)
+    after = client.mgmt("counters")
+    assert after["duplicates"] == before["duplicates"] + 1
+    assert after["rejected"]["old"] == before["rejected"]["old"] + 1
+    assert after["frames"] == before["frames"]
+
+
+def test_client_resends_on_a_lost_datagram(server: ServerProcess) -> None:
+    with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.2, retries=3) as c:
+        c.reset()
+        c.mgmt("pause")  # the server drops controls: the client's first tries go unanswered
+        c.send(Controls())
+        c.mgmt("resume")
+        state = c.receive()
+        assert state.seq == c.seq and state.episode == c.episode
+
+
+def test_timeout_raises_fdm_timeout(server: ServerProcess) -> None:
+    with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.05, retries=1) as c:
+        c.reset()
+        c.mgmt("pause")
+        try:
+            with pytest.raises(FdmTimeout, match="seq"):
+                c.step(Controls())
+        finally:
+            c.mgmt("resume")
+
+
+def test_episode_reset_returns_to_ic(client: LockstepClient) -> None:
+    first = client.reset({"alt_ft": 3500.0, "heading_deg": 0.0, "speed_kt": 100.0})
+    for _ in range(20):
+        client.step(Controls(aileron=0.5, throttle=1.0))
+    again = client.reset()
+    assert again.episode == first.episode + 1
+    assert replace(again, episode=first.episode) == first  # same IC and seed: the same state
+
+
+@pytest.mark.parametrize(
+    ("reason", "payload"),
+    [
+        ("short", b"{not json"),
+        ("short", b""),
+        ("long", ctrl_bytes(999, 1) + b"\x00\x00"),
+        ("nan", struct.pack(">f", math.nan) + ctrl_bytes(999, 1)[4:]),
+    ],
+    ids=["junk", "empty", "long", "nan"],
+)
+def test_bad_input_is_counted_and_harmless(server: ServerProcess, client: LockstepClient,
+                                           reason: str, payload: bytes) -> None:
+    client.reset()
+    state = client.step(Controls())
+    before = client.mgmt("counters")
+    sock = raw_socket()
+    sock.sendto(payload, server.ctrl_addr)
+    with pytest.raises(TimeoutError):
+        sock.recvfrom(4096)
+    after = client.mgmt("counters")
+    assert after["rejected"][reason] == before["rejected"][reason] + 1
+    assert after["frames"] == before["frames"]
+    client.seq -= 1  # resend the last step: the aircraft has not moved
+    assert client.step(Controls()) == state
+
+
+def test_disallowed_sender_is_dropped() -> None:
+    with start_server(["--allow", "192.0.2.0/24"]) as srv:
+        sock = raw_socket()
+        sock.sendto(ctrl_bytes(1, 1), srv.ctrl_addr)
+        with pytest.raises(TimeoutError):
+            sock.recvfrom(4096)
+        sock.sendto(b'{"op": "ping"}', srv.mgmt_addr)
+        with pytest.raises(TimeoutError):
+            sock.recvfrom(4096)
+    assert srv.poll() == 0  # it kept serving and stopped cleanly on SIGTERM
+
+
+def test_management_errors_are_replies(client: LockstepClient) -> None:
+    with pytest.raises(FdmError, match="unknown op"):
+        client.mgmt("fly_to_the_moon")
+    with pytest.raises(FdmError, match="lat_deg"):
+        client.mgmt("set_ic", ic={"lat_deg": "north"})
+    with pytest.raises(FdmError, match="seed"):
+        client.mgmt("seed", seed=-1)
+    assert client.mgmt("seed", seed=7)["seed"] == 7
+    sock = raw_socket()
+    sock.sendto(b"\xff\xfe", client.mgmt_addr)
+    reply = json.loads(sock.recvfrom(4096)[0])
+    assert reply["ok"] is False and "JSON" in reply["error"]
+
+
+def test_fan_out_to_two_destinations() -> None:
+    a, b = raw_socket(), raw_socket()
+    args = []
+    for sock in (a, b):
+        args += ["--state-to", f"127.0.0.1:{sock.getsockname()[1]}"]
+    with start_server(args) as srv, LockstepClient(srv.ctrl_addr, srv.mgmt_addr) as c:
+        state = c.reset()
+        got = [sock.recvfrom(4096)[0] for sock in (a, b)]
+    assert got[0] == got[1]
+    decoded = generic.load(protocol.xml_path("testbed-state")).output.decode(got[0])  # type: ignore[union-attr]
+    assert decoded["/testbed/lockstep/seq"] == state.seq
+
+
+def test_realtime_rate_and_subscribers() -> None:
+    with start_server(["--state-hz", "30"], mode="realtime") as srv:
+        with RealtimeClient(srv.ctrl_addr, srv.mgmt_addr) as rt:
+            rt.subscribe()
+            watcher = subscribe_to(srv.mgmt_addr)
+            start = rt.wait_state(2.0)
+            sub = rt._own
+            assert sub is not None
+            count0, t0 = sub.received, time.monotonic()
+            time.sleep(2.0)
+            end = rt.latest()
+            count1, t1 = sub.received, time.monotonic()
+            rt.send(Controls(aileron=0.1))
+            rt.send(Controls(aileron=0.2))
+            echoed = rt.wait_state(1.0)
+            while echoed.seq != rt.seq:
+                echoed = rt.wait_state(1.0)
+            counters = rt.mgmt("counters")
+            watched = watcher.latest()
+            watcher.close()
+    assert end is not None
+    rate = (count1 - count0) / (t1 - t0)
+    assert 25.0 < rate < 35.0  # 30 Hz, give or take a loaded machine
+    assert (end.time_s - start.time_s) == pytest.approx(t1 - t0, abs=0.3)  # 1x real time
+    assert watched is not None and watched.time_s >= end.time_s
+    assert counters["lateness"]["frames"] > 200 and counters["frames_skipped"] == 0
+
+
+def test_startup_errors_exit_2_with_one_line() -> None:
+    import subprocess
+    import sys
+
+    taken = raw_socket()
+    port = taken.getsockname()[1]
+    cases = {
+        "unknown aircraft": ["--aircraft", "no_such_plane"],
+        "protocol file": ["--state-protocol", "/nonexistent/state.xml"],
+        "bind": ["--listen", f"127.0.0.1:{port}"],
+    }
+    for what, args in cases.items():
+        proc = subprocess.run([sys.executable, "-m", "fdm_server", "--mgmt", "127.0.0.1:0", *args],
+                              capture_output=True, timeout=30)
+        lines = proc.stderr.decode().strip().splitlines()
+        assert proc.returncode == 2, what
+        assert len(lines) == 1 and lines[0].startswith("fdm_server: error: "), (what, lines)
+        assert proc.stdout == b"", what
+
+
+def test_visual_outputs_decode_with_our_codecs() -> None:
+    from protocol import multiplayer, net_fdm
+
+    native, mp = raw_socket(), raw_socket()
+    native.settimeout(3.0)
+    mp.settimeout(3.0)
+    args = ["--native-fdm-to", f"127.0.0.1:{native.getsockname()[1]}",
+            "--mp-to", f"127.0.0.1:{mp.getsockname()[1]}", "--callsign", "TRK1",
+            "--alt-ft", "4500", "--heading-deg", "45"]
+    with start_server(args, mode="realtime") as srv:
+        watcher = subscribe_to(srv.mgmt_addr)
+        state = watcher.wait_state(3.0)
+        fdm = net_fdm.decode(native.recvfrom(4096)[0])
+        msg = multiplayer.decode(mp.recvfrom(4096)[0])
+        watcher.close()
+    assert math.degrees(fdm.lat_rad) == pytest.approx(state.lat_deg, abs=1e-3)
+    assert fdm.alt_m == pytest.approx(state.alt_m, abs=10.0)
+    assert math.degrees(fdm.psi_rad) == pytest.approx(45.0, abs=2.0)
+    assert fdm.num_engines == 1 and fdm.eng_state[0] == 2 and fdm.rpm[0] > 1500
+    lat, lon, alt = msg.geodetic()
+    assert msg.callsign == "TRK1" and msg.model_path == "Aircraft/c172p/Models/c172p.xml"
+    assert (lat, lon) == pytest.approx((state.lat_deg, state.lon_deg), abs=1e-3)
+    assert alt == pytest.approx(4500 * 0.3048, abs=10.0)
+    assert msg.euler_deg()[2] == pytest.approx(45.0, abs=2.0)
+
+
+def test_ascii_protocol_files_and_their_bad_input() -> None:
+    ctrls = str(protocol.xml_path("testbed-ctrls-ascii"))
+    state_path = str(protocol.xml_path("testbed-state-ascii"))
+    with start_server(["--ctrls-protocol", ctrls, "--state-protocol", state_path]) as srv:
+        with LockstepClient(srv.ctrl_addr, srv.mgmt_addr, ctrls_protocol=ctrls,
+                            state_protocol=state_path) as c:
+            state = c.reset()
+            assert state.engine_running and state.seq == 1
+            sock = raw_socket()
+            junk_lines = (b"1,2,3\n", b"0,0,0,0,0,0,0,0.8,1,0,0,0,2,1,99\n",
+                          b"0,0,0,0,0,0,0,0.8,1,0,0,0,zz,1\n", b"0,0,0,0,0,0,0,0.8,1,0,0,0,2,nan\n")
+            for junk in junk_lines:
+                sock.sendto(junk, srv.ctrl_addr)
+                with pytest.raises(TimeoutError):
+                    sock.recvfrom(4096)
+            rejected = c.mgmt("counters")["rejected"]
+            assert (rejected["short"], rejected["long"], rejected["malformed"]) == (1, 1, 2)
+            assert c.step(Controls()).time_s == pytest.approx(0.2)

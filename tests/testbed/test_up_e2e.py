@@ -1,0 +1,161 @@
+"""End to end: ``testbed up`` as a real process with real fdm_servers and agents on loopback.
+
+Each run is about 20 s of real time (realtime mode cannot go faster): the default scenario, free
+ports (``--base-port 0``) so parallel runs do not clash.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from testbed import runfolder
+
+pytestmark = pytest.mark.slow
+
+CONTRACT_TRACKER_KEYS = {"callsign", "mean_slot_distance_m", "p95_slot_distance_m", "time_within_150m_frac"}
+
+
+def alive(pid: int) -> bool:
+    """True while ``pid`` exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def up(run_dir: Path, *args: str) -> subprocess.Popen[str]:
+    argv = [sys.executable, "-m", "testbed.cli", "up", "--base-port", "0", "--run-dir", str(run_dir), *args]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def started(run_dir: Path) -> dict[str, list[int]]:
+    """Pids of every start of every process, from events.log."""
+    pids: dict[str, list[int]] = {}
+    path = run_dir / "events.log"
+    if path.exists():
+        for line in path.read_text().splitlines():
+            parts = line.split()
+            if len(parts) >= 5 and parts[2] == "started":
+                pids.setdefault(parts[1], []).append(int(parts[4]))
+    return pids
+
+
+def wait_for(predicate: object, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():  # type: ignore[operator]
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.1)
+
+
+def metres(a: dict[str, str], b: dict[str, str]) -> float:
+    dn = (float(b["lat_deg"]) - float(a["lat_deg"])) * 111_320.0
+    de = (float(b["lon_deg"]) - float(a["lon_deg"])) * 111_320.0 * math.cos(math.radians(float(a["lat_deg"])))
+    return math.hypot(dn, de)
+
+
+def assert_nothing_left(run_dir: Path) -> None:
+    pids = [pid for runs in started(run_dir).values() for pid in runs]
+    assert len(pids) >= 6
+    deadline = time.monotonic() + 3.0
+    while any(alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert [p for p in pids if alive(p)] == []
+
+
+def test_up_flies_the_default_scenario_and_cleans_up(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    proc = up(run_dir, "--duration", "20", "--quiet")
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    lines = out.splitlines()
+    assert len(lines) == 1  # quiet: one line, naming the summary
+    assert json.loads(lines[0]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
+
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert 19.0 <= summary["duration_s"] < 30.0
+    assert {a["callsign"] for a in summary["aircraft"]} == {"TGT", "TRK1", "TRK2"}
+    assert [t["callsign"] for t in summary["trackers"]] == ["TRK1", "TRK2"]
+    assert all(CONTRACT_TRACKER_KEYS <= set(t) for t in summary["trackers"])
+    assert summary["restarts"] == dict.fromkeys(
+        ["fdm-TGT", "fdm-TRK1", "fdm-TRK2", "agent-TGT", "agent-TRK1", "agent-TRK2"], 0)
+    for a in summary["aircraft"]:
+        rows = runfolder.read_flight_log(run_dir / a["flight_log"])
+        assert len(rows) > 15 * 30  # ~30 Hz for most of the run
+        assert metres(rows[0], rows[-1]) > 500.0  # it flew (~50 m/s)
+        assert float(rows[-1]["alt_m"]) > 500.0  # and stayed in the air
+    for t in summary["trackers"]:
+        rows = runfolder.read_flight_log(run_dir / "flight" / f"{t['callsign']}.csv")
+        d = [float(r["slot_distance_m"]) for r in rows if r["slot_distance_m"]]
+        first, last = sum(d[:30]) / 30, sum(d[-30:]) / 30
+        assert last < first - 50.0, (t["callsign"], first, last)
+        assert 0.0 <= t["time_within_150m_frac"] <= 1.0
+        assert t["p95_slot_distance_m"] >= t["mean_slot_distance_m"] * 0.9
+    resolved = json.loads((run_dir / "scenario.json").read_text())
+    assert all(set(a["ports"]) >= {"ctrl", "mgmt", "agent", "recorder"} for a in resolved["aircraft"])
+    assert sorted(p.name for p in (run_dir / "logs").iterdir()) == sorted(
+        f"{kind}-{cs}.log" for kind in ("fdm", "agent") for cs in ("TGT", "TRK1", "TRK2"))
+    assert_nothing_left(run_dir)
+
+
+def test_killed_server_and_agent_are_restarted(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    proc = up(run_dir, "--duration", "20", "--quiet")
+    try:
+        wait_for(lambda: "agent-TRK2" in started(run_dir), 30)
+        time.sleep(3.0)
+        pids = started(run_dir)
+        os.kill(pids["fdm-TRK1"][0], signal.SIGKILL)
+        os.kill(pids["agent-TRK2"][0], signal.SIGKILL)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["restarts"]["fdm-TRK1"] == 1 and summary["restarts"]["agent-TRK2"] == 1
+    assert summary["restarts"]["fdm-TGT"] == 0
+    pids = started(run_dir)
+    assert len(pids["fdm-TRK1"]) == 2 and pids["fdm-TRK1"][0] != pids["fdm-TRK1"][1]
+    # The restarted server streams again, and the stand-in flew TRK2 while its agent was down.
+    rows = runfolder.read_flight_log(run_dir / "flight" / "TRK1.csv")
+    exited_s = next(float(line.split()[0][:-1]) for line in (run_dir / "events.log").read_text().splitlines()
+                    if "fdm-TRK1 exited" in line)  # seconds into the run, the flight logs' clock
+    after = [r for r in rows if float(r["time_s"]) > exited_s + 2.0]
+    assert len(after) > 5 * 30
+    sim_times = [float(r["sim_time_s"]) for r in rows]
+    # The new server's clock started again from 0.
+    assert any(b < a for a, b in zip(sim_times, sim_times[1:], strict=False))
+    # It resumed where the old one was, not at the scenario's start: no jump of more than 200 m.
+    jumps = [metres(a, b) for a, b in zip(rows, rows[1:], strict=False)]
+    assert max(jumps) < 200.0
+    trk2 = next(a for a in summary["aircraft"] if a["callsign"] == "TRK2")
+    assert trk2["stand_in_datagrams"] > 10
+    assert "agent-TRK2 exited" in (run_dir / "events.log").read_text()
+    assert_nothing_left(run_dir)
+
+
+def test_sigterm_stops_everything_cleanly(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    proc = up(run_dir)
+    try:
+        wait_for(lambda: "agent-TRK2" in started(run_dir), 30)
+        time.sleep(2.0)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["stop_reason"] == "signal SIGTERM"
+    assert "run folder:" in out and "summary.json" in out
+    assert out.count("\n") < 20  # not a TTY: no live redraws
+    assert_nothing_left(run_dir)
