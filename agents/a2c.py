@@ -154,9 +154,9 @@ def network_config(envs: EnvSet, args: Args) -> NetworkConfig:
     obs_space, act_space = envs.envs[0].observation_space, envs.envs[0].action_space
     if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
         raise ValueError(f"A2C needs a flat Box observation space, got {obs_space}")
-    box = isinstance(act_space, gym.spaces.Box)
-    if not (box and np.all(act_space.low == -1) and np.all(act_space.high == 1)):
-        raise ValueError(f"A2C needs a Box(-1, 1) action space (rescale it), got {act_space}")
+    if not (isinstance(act_space, gym.spaces.Box) and len(act_space.shape) == 1
+            and np.all(act_space.low == -1) and np.all(act_space.high == 1)):
+        raise ValueError(f"A2C needs a flat Box(-1, 1) action space (rescale it), got {act_space}")
     return NetworkConfig(obs_dim=obs_space.shape[0], act_dim=act_space.shape[0], hidden=tuple(args.hidden),
                          log_std_init=args.log_std_init)
 

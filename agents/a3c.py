@@ -113,6 +113,9 @@ class Args:
     """Continue from ``run_dir/checkpoint.pt``: networks, optimiser state, SRCW state, step count."""
     init_policy: str | None = None
     """Start the global actor-critic from this tracker policy file (a warm start; ignored on resume)."""
+    freeze_obs_norm: bool = False
+    """Keep the observation statistics fixed (fine-tuning a warm start: moving statistics would shift
+    every input of a policy that was fitted to the old ones)."""
     tensorboard: bool = True
     """Write TensorBoard events (off in the unit tests to save a second)."""
 
@@ -385,8 +388,9 @@ class Worker:
         grad_norm = self._apply(self.local, loss, self.g.policy_opt, hp.grad_clip_norm, None)
         if icm_loss is not None and self.local_icm is not None:
             self._apply(self.local_icm, icm_loss, self.g.icm_opt, hp.grad_clip_norm, hp.icm_learning_rate)
-        with self.g.policy_opt.lock:  # the normaliser's buffers are shared too; one writer at a time
-            self.g.policy.obs_norm.update(obs[m.bool()])
+        if not a.freeze_obs_norm:
+            with self.g.policy_opt.lock:  # the normaliser's buffers are shared too; one writer at a time
+                self.g.policy.obs_norm.update(obs[m.bool()])
         self.out.put(UpdateReport(
             self.id, self.g.policy_opt.steps, int(self.g.env_steps.value), float(policy_loss.detach()),
             float(value_loss.detach()), float(entropy.detach()) / self.view.act_dim, grad_norm, inv_l, fwd_l,
@@ -446,6 +450,7 @@ class TrainResult:
     srcw_changes: list[dict[str, Any]] = field(default_factory=list)
     hyper_history: list[tuple[int, dict[str, float]]] = field(default_factory=list)
     env_steps_per_s: float = 0.0
+    """Environment steps per second from the moment every worker was ready (start-up excluded)."""
 
 
 def probe_spaces(env_factory: EnvFactory, seed: int) -> tuple[int, int]:
@@ -490,6 +495,7 @@ class Learner:
         self._window: list[UpdateReport] = []
         self._failures: list[WorkerFailed] = []
         self._started: set[int] = set()
+        self._t_go = math.nan  # when every worker was ready: throughput is measured from here
         self._tb: Any = None
         self._start_steps = 0
         if args.resume:
@@ -561,7 +567,8 @@ class Learner:
             self.result.updates = self.g.policy_opt.steps
             self.result.hyper = self.g.hyper.read()
             done = self.result.env_steps - self._start_steps
-            self.result.env_steps_per_s = done / max(self.result.wall_s, 1e-9)
+            collecting_s = time.monotonic() - self._t_go  # nan if the workers never all started
+            self.result.env_steps_per_s = done / collecting_s if collecting_s > 0 else math.nan
             self.checkpoint()
             if self._tb is not None:
                 self._tb.close()
@@ -617,6 +624,7 @@ class Learner:
             self._started.add(msg.worker_id)
             if len(self._started) == self.args.workers:
                 self.g.go.set()
+                self._t_go = time.monotonic()
 
     def _log_update(self, u: UpdateReport) -> None:
         if self._tb is None:

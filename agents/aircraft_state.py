@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 FT_TO_M = 0.3048
 KT_TO_MPS = 1852.0 / 3600.0
@@ -58,46 +59,17 @@ class AircraftState:
     @classmethod
     def from_wire(cls, values: Mapping[str, object]) -> AircraftState:
         """Build from a decoded state datagram keyed by FlightGear property path."""
-
-        def f(path: str) -> float:
-            return float(values[path])  # type: ignore[arg-type]
-
+        v: Mapping[str, float] = values  # type: ignore[assignment]  # numbers, as the codec decodes
         # FlightGear's normalised aileron positions share one sign (c172p: both +1 at full right
         # stick, the right one's deflection range is reversed in the FCS), so the mean is the command.
-        left = f("/surface-positions/left-aileron-pos-norm")
-        right = f("/surface-positions/right-aileron-pos-norm")
-        return cls(
-            time_s=f("/sim/time/elapsed-sec"),
-            lat_deg=f("/position/latitude-deg"),
-            lon_deg=f("/position/longitude-deg"),
-            alt_m=f("/position/altitude-ft") * FT_TO_M,
-            agl_m=f("/position/altitude-agl-ft") * FT_TO_M,
-            roll_rad=f("/orientation/roll-deg") * DEG_TO_RAD,
-            pitch_rad=f("/orientation/pitch-deg") * DEG_TO_RAD,
-            heading_rad=f("/orientation/heading-deg") * DEG_TO_RAD,
-            alpha_rad=f("/orientation/alpha-deg") * DEG_TO_RAD,
-            beta_rad=f("/orientation/side-slip-deg") * DEG_TO_RAD,
-            p_radps=f("/orientation/p-body") * BODY_RATE_TO_RADPS,
-            q_radps=f("/orientation/q-body") * BODY_RATE_TO_RADPS,
-            r_radps=f("/orientation/r-body") * BODY_RATE_TO_RADPS,
-            v_north_mps=f("/velocities/speed-north-fps") * FT_TO_M,
-            v_east_mps=f("/velocities/speed-east-fps") * FT_TO_M,
-            v_down_mps=f("/velocities/speed-down-fps") * FT_TO_M,
-            u_mps=f("/velocities/uBody-fps") * FT_TO_M,
-            v_mps=f("/velocities/vBody-fps") * FT_TO_M,
-            w_mps=f("/velocities/wBody-fps") * FT_TO_M,
-            airspeed_mps=f("/velocities/airspeed-kt") * KT_TO_MPS,
-            groundspeed_mps=f("/velocities/groundspeed-kt") * KT_TO_MPS,
-            climb_mps=f("/velocities/vertical-speed-fps") * FT_TO_M,
-            aileron_pos_norm=0.5 * (left + right),
-            elevator_pos_norm=f("/surface-positions/elevator-pos-norm"),
-            rudder_pos_norm=f("/surface-positions/rudder-pos-norm"),
-            flap_pos_norm=f("/surface-positions/flap-pos-norm"),
-            engine_rpm=f("/engines/engine/rpm"),
-            engine_running=bool(values["/engines/engine/running"]),
-            seq=int(f(SEQ)),
-            episode=int(f(EPISODE)),
-        )
+        aileron = 0.5 * (float(v["/surface-positions/left-aileron-pos-norm"])
+                         + float(v["/surface-positions/right-aileron-pos-norm"]))
+        # Positional, in field order: this runs once per step in every environment.
+        args: list[Any] = [float(v[path]) * scale for path, scale in _WIRE_HEAD]
+        args.append(aileron)
+        args += [float(v[path]) * scale for path, scale in _WIRE_TAIL]
+        args += [bool(v["/engines/engine/running"]), int(float(v[SEQ])), int(float(v[EPISODE]))]
+        return cls(*args)
 
 
 # FlightGear publishes /orientation/p-body, q-body, r-body in rad/s: FGInterface::bind
@@ -105,6 +77,38 @@ class AircraftState:
 # Propagate->GetPQR() (rad/s) unconverted; the deg/s rates are /orientation/*-rate-degps.
 # fdm_server/properties.py is the authority; keep the two in step.
 BODY_RATE_TO_RADPS = 1.0
+
+# (FlightGear path, factor to SI) for the fields before and after aileron_pos_norm, in field order.
+_WIRE_HEAD: tuple[tuple[str, float], ...] = (
+    ("/sim/time/elapsed-sec", 1.0),
+    ("/position/latitude-deg", 1.0),
+    ("/position/longitude-deg", 1.0),
+    ("/position/altitude-ft", FT_TO_M),
+    ("/position/altitude-agl-ft", FT_TO_M),
+    ("/orientation/roll-deg", DEG_TO_RAD),
+    ("/orientation/pitch-deg", DEG_TO_RAD),
+    ("/orientation/heading-deg", DEG_TO_RAD),
+    ("/orientation/alpha-deg", DEG_TO_RAD),
+    ("/orientation/side-slip-deg", DEG_TO_RAD),
+    ("/orientation/p-body", BODY_RATE_TO_RADPS),
+    ("/orientation/q-body", BODY_RATE_TO_RADPS),
+    ("/orientation/r-body", BODY_RATE_TO_RADPS),
+    ("/velocities/speed-north-fps", FT_TO_M),
+    ("/velocities/speed-east-fps", FT_TO_M),
+    ("/velocities/speed-down-fps", FT_TO_M),
+    ("/velocities/uBody-fps", FT_TO_M),
+    ("/velocities/vBody-fps", FT_TO_M),
+    ("/velocities/wBody-fps", FT_TO_M),
+    ("/velocities/airspeed-kt", KT_TO_MPS),
+    ("/velocities/groundspeed-kt", KT_TO_MPS),
+    ("/velocities/vertical-speed-fps", FT_TO_M),
+)
+_WIRE_TAIL: tuple[tuple[str, float], ...] = (
+    ("/surface-positions/elevator-pos-norm", 1.0),
+    ("/surface-positions/rudder-pos-norm", 1.0),
+    ("/surface-positions/flap-pos-norm", 1.0),
+    ("/engines/engine/rpm", 1.0),
+)
 
 
 @dataclass(frozen=True, slots=True)

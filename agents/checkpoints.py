@@ -84,7 +84,7 @@ def _atomic_file(path: Path) -> Iterator[IO[bytes]]:
     _fsync_dir(path.parent)
 
 
-def atomic_write(path: Path | str, write: Callable[[IO[bytes]], None]) -> None:
+def atomic_write(path: Path | str, write: Callable[[IO[bytes]], object]) -> None:
     """Call ``write(file)`` on a temp file beside ``path``, then atomically replace ``path`` with it."""
     with _atomic_file(Path(path)) as f:
         write(f)

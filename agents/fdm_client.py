@@ -66,6 +66,10 @@ def _udp_socket(peer: Addr, *, timeout_s: float | None) -> socket.socket:
     return sock
 
 
+def _format(addr: Addr) -> str:
+    return f"[{addr[0]}]:{addr[1]}" if ":" in addr[0] else f"{addr[0]}:{addr[1]}"
+
+
 def _is_loopback(host: str) -> bool:
     return host in ("localhost", "::1") or host.startswith("127.")
 
@@ -79,6 +83,7 @@ class _Management:
         self._retries = retries
         self._sock = _udp_socket(mgmt_addr, timeout_s=None)
         self._sock.connect(mgmt_addr)
+        self.local_addr: Addr = self._sock.getsockname()[:2]
         self._ids = itertools.count(1)
 
     def request(self, op: str, fields: Mapping[str, Any]) -> dict[str, Any]:
@@ -235,10 +240,15 @@ class StateSubscription:
             raise ValueError("the state protocol needs an <output> section")
         self._decode = state.decode
         self._mgmt = _Management(mgmt_addr, timeout_s, retries)
-        self._sock = _udp_socket(mgmt_addr, timeout_s=None)
+        # Bind to the local address the server sees us from (the connected management socket's),
+        # so the subscription names a reachable address on another host too.
+        local_host = self._mgmt.local_addr[0]
+        family = socket.AF_INET6 if ":" in local_host else socket.AF_INET
+        self._sock = socket.socket(family, socket.SOCK_DGRAM)
+        self._sock.bind((local_host, 0))
         self._sock.setblocking(False)
         self.addr: Addr = self._sock.getsockname()[:2]
-        self._mgmt.request("subscribe", {"addr": f"{self.addr[0]}:{self.addr[1]}"})
+        self._mgmt.request("subscribe", {"addr": _format(self.addr)})
         self._latest: AircraftState | None = None
         self.received = 0
         self.bad = 0
@@ -277,7 +287,7 @@ class StateSubscription:
     def close(self) -> None:
         """Unsubscribe (best effort) and close."""
         try:
-            self._mgmt.request("unsubscribe", {"addr": f"{self.addr[0]}:{self.addr[1]}"})
+            self._mgmt.request("unsubscribe", {"addr": _format(self.addr)})
         except (FdmError, FdmTimeout, OSError):
             pass
         self._sock.close()

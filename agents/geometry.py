@@ -48,14 +48,20 @@ class GeodeticPoint:
 
 
 def default_slots(n: int, spacing_m: float = 60.0, aft_m: float = 60.0) -> tuple[Slot, ...]:
-    """``n`` slots in an echelon "V" behind the target: alternately right and left, each row further aft."""
+    """``n`` slots in two columns behind the target: right and left in turn, each pair ``aft_m`` further aft.
+
+    The columns stay ``spacing_m`` either side of the target's track however many trackers there
+    are: in a turn a slot ``y`` metres to the side must fly ``1 + y / R`` times the target's speed
+    (R the turn radius, ~430 m in a 6 deg/s evasive turn at 45 m/s), and a c172p's 42-68 m/s
+    leaves room for ~70 m on the inside of such a turn, not for a wide "V".
+    """
     if n < 0:
         raise ValueError(f"number of slots must be >= 0, got {n}")
     slots = []
     for i in range(n):
         row = i // 2 + 1
         side = 1.0 if i % 2 == 0 else -1.0
-        slots.append(Slot(aft_m=aft_m * row, right_m=side * spacing_m * row, up_m=0.0))
+        slots.append(Slot(aft_m=aft_m * row, right_m=side * spacing_m, up_m=0.0))
     return tuple(slots)
 
 

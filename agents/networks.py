@@ -83,6 +83,10 @@ class ObsNormalizer(nn.Module):
     observations, just before the gradient step (as SB3's ``VecNormalize`` folds in what it has seen).
     """
 
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
+
     def __init__(self, dim: int, clip: float = 10.0, eps: float = 1e-8) -> None:
         super().__init__()
         self.clip = clip

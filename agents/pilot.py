@@ -12,6 +12,7 @@ what flies an aircraft whose agent has died, so it never raises on odd states: i
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,7 @@ from agents.course import Setpoint
 from agents.geometry import (
     GRAVITY_MPS2,
     Slot,
+    relative_ned_m,
     slot_relative_ned_m,
     slot_velocity_ned_mps,
     turn_rate_radps,
@@ -51,7 +53,7 @@ class AutopilotGains:
     """Pitch attitude of level flight near 50 m/s, the integrator's starting point."""
     bank_pitch_rad: float = math.radians(4.0)
     """Extra pitch per unit of (1/cos(bank) - 1): a banked wing needs more lift."""
-    speed_p: float = 0.08
+    speed_p: float = 0.16
     """Throttle per m/s of airspeed error."""
     speed_i: float = 0.02
     """Throttle per m of integrated airspeed error."""
@@ -128,7 +130,7 @@ def _wind(
 class GuidanceGains:
     """Formation-guidance law parameters."""
 
-    position_gain_per_s: float = 0.18
+    position_gain_per_s: float = 0.24
     """Velocity correction (m/s) per metre of predicted horizontal slot error."""
     max_correction_mps: float = 40.0
     """Largest correction: beyond ~ this / gain metres the law is pure pursuit of the lead point."""
@@ -142,6 +144,12 @@ class GuidanceGains:
     """Fastest (full throttle in level flight)."""
     min_alt_m: float = 150.0
     """Never commanded below this altitude, whatever the target does."""
+    avoid_radius_m: float = 45.0
+    """Other aircraft closer than this push the tracker away (c172p span: 11 m)."""
+    avoid_speed_mps: float = 12.0
+    """Horizontal push at zero distance, fading linearly to 0 at ``avoid_radius_m``."""
+    avoid_alt_m: float = 25.0
+    """Vertical step-away at zero distance: the lower aircraft goes down, the higher one up."""
 
 
 @dataclass(slots=True)
@@ -156,8 +164,12 @@ class FormationGuidance:
         """Forget the autopilot's integrators."""
         self.autopilot.reset()
 
-    def setpoint(self, own: AircraftState, target: AircraftState) -> Setpoint:
-        """The heading, altitude and speed that bring ``own`` onto the slot and keep it there."""
+    def setpoint(self, own: AircraftState, target: AircraftState, others: Sequence[AircraftState] = ()
+                 ) -> Setpoint:
+        """The heading, altitude and speed that bring ``own`` onto the slot and keep it there.
+
+        ``others``: aircraft to keep clear of (the other trackers; the target is always avoided).
+        """
         g = self.gains
         to_slot = slot_relative_ned_m(target, own, self.slot)
         v_slot = slot_velocity_ned_mps(target, self.slot)[:2]
@@ -169,18 +181,37 @@ class FormationGuidance:
         if norm > g.max_correction_mps:
             correction *= g.max_correction_mps / norm
         omega = turn_rate_radps(target)
-        v_des = _rotate_ne(v_slot, omega * g.turn_lead_s) + correction
+        push, step_up = self._avoidance(own, (target, *others))
+        v_des = _rotate_ne(v_slot, omega * g.turn_lead_s) + correction + push
         heading = math.atan2(float(v_des[1]), float(v_des[0]))
         # Ground speed wanted -> airspeed command (they differ only by the wind).
         speed = float(np.linalg.norm(v_des)) + (own.airspeed_mps - own.groundspeed_mps)
         airspeed = clip(speed, g.min_speed_mps, g.max_speed_mps)
-        alt = max(own.alt_m - float(to_slot[2]), g.min_alt_m)
+        alt = max(own.alt_m - float(to_slot[2]) + step_up, g.min_alt_m)
         # Feedforward: the slot turns and climbs with the target.
         return Setpoint(heading, alt, airspeed, turn_rate_radps=omega, climb_mps=target.climb_mps)
 
-    def command(self, own: AircraftState, target: AircraftState, dt_s: float) -> Controls:
-        """Controls for ``own`` over the next ``dt_s`` seconds."""
-        return self.autopilot.command(own, self.setpoint(own, target), dt_s)
+    def _avoidance(self, own: AircraftState, others: Sequence[AircraftState]) -> tuple[np.ndarray, float]:
+        """Horizontal velocity push and altitude step away from every aircraft inside the radius."""
+        g = self.gains
+        push, step_up = np.zeros(2), 0.0
+        for other in others:
+            away = -relative_ned_m(own, other)  # from the other aircraft to us
+            distance = float(np.linalg.norm(away))
+            if distance >= g.avoid_radius_m or distance < 1e-6:
+                continue
+            weight = 1.0 - distance / g.avoid_radius_m
+            horizontal = float(np.linalg.norm(away[:2]))
+            if horizontal > 1e-6:
+                push += g.avoid_speed_mps * weight * away[:2] / horizontal
+            # NED down is positive: the one above (away[2] < 0) climbs; a tie goes up.
+            step_up += g.avoid_alt_m * weight * (1.0 if away[2] <= 0.0 else -1.0)
+        return push, step_up
+
+    def command(self, own: AircraftState, target: AircraftState, dt_s: float,
+                others: Sequence[AircraftState] = ()) -> Controls:
+        """Controls for ``own`` over the next ``dt_s`` seconds, keeping clear of ``others``."""
+        return self.autopilot.command(own, self.setpoint(own, target, others), dt_s)
 
 
 def _rotate_ne(vec_ne: np.ndarray, angle_rad: float) -> np.ndarray:

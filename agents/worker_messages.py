@@ -45,7 +45,9 @@ class EpisodeReport:
     env_steps: int  # global environment steps when the episode ended
     length: int  # decision steps in the episode
     ext_return: float  # mean over trackers of the summed extrinsic reward
-    int_return: float  # mean over trackers of the summed intrinsic reward (before icm_beta)
+    # Mean over trackers of the summed intrinsic reward (before icm_beta). Curiosity is computed per
+    # rollout, so a rollout that straddles the episode's end is credited to the next episode.
+    int_return: float
     mean_slot_distance_m: float  # nan when the environment reports no slot distance
     time_within_150m_frac: float  # nan likewise
 

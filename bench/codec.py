@@ -9,6 +9,11 @@ over ``--number`` calls, in microseconds. Goal (issue 2): ratio <= 3 and value <
 
     python bench/codec.py [--json] [--repeats 7] [--number 5000]
 
+Where the time goes (FGNetFDM, CPython 3.11): ``struct`` unpacks the 108 values in C; turning them
+into a 58-field frozen dataclass (17 tuple slices plus one instance dict, filled from a pre-sized
+template in one C-level ``update``) costs about three times that again, so decode lands near 4x
+the floor while encode (one compiled ``pack(m.a, *m.b, ...)`` call) stays under 3x.
+
 ``run()`` returns the rows as ``{name, value, unit, baseline, baseline_value, ratio}`` dicts (the
 ``testbed bench --json`` shape).
 """

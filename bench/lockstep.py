@@ -4,11 +4,15 @@
 Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
 
 * ``in-process JSBSim``: the baseline. One ``FGFDMExec`` stepped in this process: set the controls,
-  ``run()`` 12 times, read the state properties (``fdm_server.sim.Sim``, no sockets).
+  ``run()`` 12 times, read the state file's properties (``fdm_server.sim.Sim``, no sockets).
 * ``lockstep over UDP``: an ``fdm_server`` process started with ``agents.servers.start_server``,
   driven from this process (the client is another process than the server) with
   ``agents.fdm_client.LockstepClient.step``: encode, send, server decodes, applies, steps 12 frames,
   encodes, replies, client decodes into ``AircraftState``.
+
+* ``lockstep over UDP, N servers together`` (extra row): ``--fleet`` servers stepped by one client
+  the way the environments do it (``send`` to every server, then ``receive`` from each), aggregate
+  steps per second: the servers step in parallel on the machine's cores.
 
 Value: median over ``--runs`` runs of steps per second over ``--steps`` steps; baseline and UDP
 runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8. For scale,
@@ -53,12 +57,22 @@ def _quiet_stdout() -> Iterator[None]:
         os.close(devnull)
 
 
+def _state_keys() -> frozenset[str]:
+    import protocol
+    import protocol.generic
+
+    direction = protocol.generic.load(protocol.xml_path("testbed-state")).output
+    assert direction is not None
+    return direction.keys
+
+
 def _in_process(steps: int) -> float:
     from fdm_server.config import InitialConditions
     from fdm_server.sim import Sim
 
     with _quiet_stdout():  # JSBSim's banner and trim report would spoil --json
         sim = Sim("c172p", 1.0 / 120.0)
+        sim.select_state(_state_keys())  # read what the server reads: the state file's properties
         controls = dict(sim.reset(InitialConditions(), 0).controls)
     start = time.perf_counter()
     for i in range(steps):
@@ -81,24 +95,47 @@ def _over_udp(client: Any, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def run(runs: int = 5, steps: int = 2000) -> list[dict[str, Any]]:
+def _fleet_over_udp(clients: list[Any], steps: int) -> float:
+    """Aggregate steps/s of several servers stepped together: send to all, then gather."""
+    for c in clients:
+        c.reset()
+    start = time.perf_counter()
+    for _ in range(steps):
+        for c in clients:
+            c.send(c.trim_controls)
+        for c in clients:
+            c.receive()
+    return steps * len(clients) / (time.perf_counter() - start)
+
+
+def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]]:
     """Measure; returns the rows (see the module docstring)."""
     from agents.fdm_client import LockstepClient
-    from agents.servers import start_server
+    from agents.servers import start_servers
 
     baseline: list[float] = []
     udp: list[float] = []
-    with start_server(["--frames-per-step", "12"]) as server:
-        with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=1.0) as client:
-            _over_udp(client, 200)  # warm up both ends
-            _in_process(200)
-            for _ in range(runs):
-                baseline.append(_in_process(steps))
-                udp.append(_over_udp(client, steps))
-            resends = client.resends
+    parallel: list[float] = []
+    servers = start_servers([["--frames-per-step", "12"]] * max(1, fleet))
+    clients = [LockstepClient(s.ctrl_addr, s.mgmt_addr, timeout_s=1.0) for s in servers]
+    try:
+        client = clients[0]
+        _over_udp(client, 200)  # warm up both ends
+        _in_process(200)
+        for _ in range(runs):
+            baseline.append(_in_process(steps))
+            udp.append(_over_udp(client, steps))
+            if fleet > 1:
+                parallel.append(_fleet_over_udp(clients, steps // fleet))
+        resends = sum(c.resends for c in clients)
+    finally:
+        for c in clients:
+            c.close()
+        for s in servers:
+            s.close()
     base = statistics.median(baseline)
     ours = statistics.median(udp)
-    return [
+    rows = [
         {"name": "in-process JSBSim (12 frames/step)", "value": base, "unit": "steps/s",
          "baseline": "jsbgym in-process (issue 3, not re-run)", "baseline_value": JSBGYM_STEPS_PER_S,
          "ratio": base / JSBGYM_STEPS_PER_S},
@@ -106,6 +143,12 @@ def run(runs: int = 5, steps: int = 2000) -> list[dict[str, Any]]:
          "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base, "ratio": ours / base,
          "resends": resends, "runs": runs, "steps": steps},
     ]
+    if parallel:
+        together = statistics.median(parallel)
+        rows.append({"name": f"lockstep over UDP, {fleet} servers together", "value": together,
+                     "unit": "steps/s", "baseline": "in-process JSBSim (12 frames/step)",
+                     "baseline_value": base, "ratio": together / base})
+    return rows
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
@@ -122,8 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON list")
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--fleet", type=int, default=4, help="servers stepped together in the extra row")
     args = parser.parse_args(argv)
-    rows = run(args.runs, args.steps)
+    rows = run(args.runs, args.steps, args.fleet)
     print(json.dumps(rows) if args.json else _table(rows))
     return 0
 

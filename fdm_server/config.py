@@ -133,6 +133,8 @@ class ServerConfig:
             raise ValueError("frames_per_step and max_catchup_frames must be at least 1")
         if not self.callsign or len(self.callsign) > 7:
             raise ValueError(f"callsign {self.callsign!r} must be 1 to 7 characters (FlightGear MP)")
+        if self.mgmt is None and self.listen[1] > 65535 - 100:
+            raise ValueError(f"--listen port {self.listen[1]} + 100 is no port: give --mgmt explicitly")
         for net in self.allow:
             try:
                 ipaddress.ip_network(net, strict=False)

@@ -12,7 +12,8 @@ A datagram whose episode number differs from the current one resets to the curre
 conditions, then (like a new sequence number) applies its controls, advances exactly
 ``frames_per_step`` frames and queues one state datagram for the sender, every ``--state-to`` and
 every subscriber. A repeated sequence number re-sends the last state datagram to its sender only
-(counted in ``duplicates``); a lower one is dropped (``rejected["old"]``). While paused, control
+(counted in ``duplicates``); a lower one is dropped (``rejected["old"]``), and so is any datagram
+of the episode that just ended (a late duplicate must not reset the new episode). While paused, control
 datagrams are dropped (``rejected["paused"]``). The very first reset happens at construction; a new
 episode right after a reset with nothing flown since does not reset a second time (resets are
 deterministic, so the state is the same either way).
@@ -157,6 +158,7 @@ class ServerCore:
         self.last_reset = self._reset_sim()
         # lockstep
         self._episode: float | None = None
+        self._retired: float | None = None  # the episode before the current one
         self._last_reply: bytes | None = None
         # realtime
         self._dt = config.dt_s
@@ -202,10 +204,13 @@ class ServerCore:
             return
         episode = values.get(properties.EPISODE, 0.0)
         seq = values.get(properties.SEQ, 0.0)
+        if episode == self._retired:  # a late datagram of the episode that just ended
+            self.counters.reject("old")
+            return
         if self._episode is None or episode != self._episode:
             if not self._pristine:
                 self._reset_sim()
-            self._episode = episode
+            self._retired, self._episode = self._episode, episode
         elif seq == self._echo[properties.SEQ] and self._last_reply is not None:
             self.counters.duplicates += 1
             self._send(self._last_reply, [addr])

@@ -24,7 +24,6 @@ from fdm_server.core import ServerCore
 from fdm_server.management import Management
 
 MAX_DATAGRAM = 65535
-_EARLY_S = 0.001  # wake this much before a deadline and sleep the rest (see _loop)
 DRAIN_LIMIT = 256  # datagrams read from one socket per wake-up, so a flood cannot starve the clock
 
 Clock = Callable[[], float]
@@ -122,24 +121,25 @@ class UdpServer:
                         self._drain_mgmt()
                     else:
                         self._drain_wake()
-                if not events and deadline is not None:
-                    # epoll rounds its timeout up to whole milliseconds; the poll above woke up to
-                    # 1 ms early on purpose, and the last stretch is slept with ns resolution.
-                    left = deadline - clock()
-                    if left > 0:
-                        time.sleep(left)
                 self._flush(clock())
         finally:
             poller.close()
 
     def _poll_timeout(self, deadline: float | None) -> float:
+        # epoll rounds up to whole milliseconds: a frame runs up to 1 ms after its due time, with
+        # one wake-up per frame (waking early and sleeping the rest would double the wake-ups,
+        # which costs more capacity on a busy machine than the lateness it saves).
         if deadline is None:
             return -1.0
-        return max(0.0, deadline - self._clock() - _EARLY_S)
+        return max(0.0, deadline - self._clock())
 
     def _drain_ctrl(self) -> None:
         recv, core, clock = self._ctrl.recvfrom, self._core, self._clock
-        for _ in range(DRAIN_LIMIT):
+        # Lockstep reads one datagram per wake-up and answers at once: the client waits for exactly
+        # that reply, and a second recvfrom would only fail with EAGAIN (epoll is level-triggered,
+        # so anything else queued wakes the loop again straight away).
+        lockstep = self._config.mode == "lockstep"
+        for _ in range(1 if lockstep else DRAIN_LIMIT):
             try:
                 data, addr = recv(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -147,8 +147,8 @@ class UdpServer:
             except OSError:  # e.g. ECONNREFUSED echoed from an earlier send; nothing to read
                 continue
             core.receive_datagram(data, addr, clock())
-            if self._config.mode == "lockstep":
-                self._flush(clock())  # answer at once: the client is waiting for exactly this
+            if lockstep:
+                self._flush(clock())
 
     def _drain_mgmt(self) -> None:
         for _ in range(DRAIN_LIMIT):

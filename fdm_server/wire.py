@@ -93,6 +93,11 @@ class GenericState:
 
     def encode(self, values: Mapping[str, float]) -> bytes:
         """One state datagram from a superset of the file's properties."""
+        if len(values) == len(self.keys):  # the core reads exactly these: skip the filtering copy
+            try:
+                return self._direction.encode(values)
+            except ProtocolError:
+                pass  # not the same keys after all: filter below
         return self._direction.encode({k: values[k] for k in self.keys})
 
 

@@ -3,7 +3,7 @@
 Every aircraft is a real ``python -m fdm_server`` (JSBSim c172p, 120 Hz, lockstep, 10 Hz decisions)
 reached over UDP through ``SwarmEnv``: the target flies a generated evasive course with the PID
 ``Autopilot``; every tracker is left out of the actions, so ``FormationGuidance`` flies it. The
-trackers start ``--start-aft-m`` behind their slots (give or take 30 m) and 5 m/s faster.
+trackers start ``--start-aft-m`` behind their slots (give or take 10 m) and 5 m/s faster.
 
     python scripts/eval_scripted.py --seeds 0 1 2 3 4 --trackers 2 --duration 120
 

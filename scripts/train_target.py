@@ -37,13 +37,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from agents.a2c import Args, config_dict, train
 from agents.envs import TargetEnv, TargetEnvConfig
+from agents.geometry import GRAVITY_MPS2
 from agents.pilot import Autopilot
 from agents.policies import TARGET_POLICY_PATH, load_target_policy, save_policy
-from agents.rewards import TargetRewardConfig
+from agents.rewards import TargetRewardConfig, target_reward
 
 HEADING_BAND_DEG = 5.0
 ALT_BAND_M = 15.0
@@ -158,6 +160,10 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--heading-scale-deg", type=float, default=None,
                    help="training reward's heading scale (default: TargetRewardConfig's)")
     p.add_argument("--alt-scale-m", type=float, default=None, help="training reward's altitude scale")
+    p.add_argument("--wide-weight", type=float, default=0.0, help="weight of the wide-scale reward (0: off)")
+    p.add_argument("--wide-heading-deg", type=float, default=30.0, help="heading scale of the wide reward")
+    p.add_argument("--wide-alt-m", type=float, default=60.0, help="altitude scale of the wide reward")
+    p.add_argument("--episode-s", type=float, default=120.0, help="training episode length (s)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--run-dir", default="runs/target_a2c")
     p.add_argument("--resume", action="store_true")
@@ -167,13 +173,48 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+class BlendedReward(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
+    """Training only: ``(1 - w) * env reward + w * the same score at wider scales``.
+
+    The env's score (5 deg, 15 m scales) is ~0 once the aircraft is 30 deg or 60 m off, so a fresh
+    policy that has lost the course gets no gradient back to it; the wide score (``wide`` scales)
+    still slopes there. Evaluation always uses the plain env and its true errors.
+    """
+
+    def __init__(self, env: TargetEnv, wide: TargetRewardConfig, weight: float) -> None:
+        super().__init__(env)
+        self.wide, self.weight = wide, weight
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, term, trunc, info = self.env.step(action)
+        env: TargetEnv = self.env.unwrapped  # type: ignore[assignment]
+        sp, s = env.setpoint(), env.state
+        bank_ff = math.atan(sp.turn_rate_radps * max(s.groundspeed_mps, 1.0) / GRAVITY_MPS2)
+        wide = target_reward(self.wide, math.radians(info["heading_error_deg"]), info["alt_error_m"],
+                             info["speed_error_mps"], s.roll_rad - bank_ff)
+        return obs, (1.0 - self.weight) * float(reward) + self.weight * wide, term, trunc, info
+
+
+def make_train_env(opts: argparse.Namespace) -> Callable[[], gym.Env[np.ndarray, np.ndarray]]:
+    """Factory of training envs (TargetEnv, blended reward when ``--wide-weight`` > 0)."""
+    cfg = train_env_config(opts)
+    wide = TargetRewardConfig(heading_scale_rad=math.radians(opts.wide_heading_deg),
+                              alt_scale_m=opts.wide_alt_m)
+
+    def make() -> gym.Env[np.ndarray, np.ndarray]:
+        env = TargetEnv(cfg)
+        return BlendedReward(env, wide, opts.wide_weight) if opts.wide_weight > 0 else env
+
+    return make
+
+
 def train_env_config(opts: argparse.Namespace) -> TargetEnvConfig:
     reward = TargetRewardConfig()
     if opts.heading_scale_deg is not None:
         reward = replace(reward, heading_scale_rad=math.radians(opts.heading_scale_deg))
     if opts.alt_scale_m is not None:
         reward = replace(reward, alt_scale_m=opts.alt_scale_m)
-    return TargetEnvConfig(reward=reward)
+    return TargetEnvConfig(reward=reward, episode_s=opts.episode_s)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -191,9 +232,11 @@ def main(argv: list[str] | None = None) -> int:
                 total_timesteps=10**9)
     cfg = train_env_config(opts)
     env_desc = {"name": "TargetEnv", "reward": {k: getattr(cfg.reward, k) for k in cfg.reward.__slots__},
-                "episode_s": cfg.episode_s, "action_mode": cfg.action_mode}
+                "episode_s": cfg.episode_s, "action_mode": cfg.action_mode,
+                "wide_reward": {"weight": opts.wide_weight, "heading_deg": opts.wide_heading_deg,
+                                "alt_m": opts.wide_alt_m}}
     started = datetime.now(UTC)
-    result = train(args, [lambda: TargetEnv(cfg)] * args.num_envs, env_config=env_desc)
+    result = train(args, [make_train_env(opts)] * args.num_envs, env_config=env_desc)
     policy_path = Path(opts.run_dir) / "policy.pt"
     save_policy(policy_path, result.model)
     results = {"a2c": evaluate(policy_pilot(policy_path), opts.eval_seeds, eval_config),

@@ -208,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
         print("warm start:", card["warm_start"], flush=True)
     lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if bc_path else base.learning_rate)
     remaining = cli.minutes * 60.0 - (time.monotonic() - t_start)
-    args = replace(base, max_seconds=max(remaining, 10.0), init_policy=bc_path, learning_rate=lr)
+    args = replace(base, max_seconds=max(remaining, 10.0), init_policy=bc_path, learning_rate=lr,
+                   freeze_obs_norm=bc_path is not None)
     import functools
 
     learner = Learner(args, functools.partial(make_swarm_env, spec=spec))

@@ -154,8 +154,9 @@ def _learned(build: Callable[[], Pilot]) -> Pilot:
     """Load a learned pilot; a bad policy file is a one-line error (exit 2)."""
     try:
         return build()
-    except (OSError, ValueError, RuntimeError) as exc:  # PolicyFileError, CheckpointError, shape errors
-        _fail(" ".join(str(exc).split()))
+    except Exception as exc:  # noqa: BLE001 - PolicyFileError, CheckpointError, torch's own, shape errors
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        _fail(first if len(first) <= 240 else first[:237] + "...")
 
 
 @dataclass

@@ -149,7 +149,7 @@ class PolicyTracker:
 
         if target is None:
             return None
-        others = list(peers)[: self.max_trackers - 1]  # a policy for a smaller swarm sees the nearest slots
+        others = list(peers)[: self.max_trackers - 1]  # a policy for fewer trackers sees the first ones
         obs = tracker_observation(own, target, self.slot, others, self.max_trackers)
         return action_to_controls(self.policy(obs), self.mode, own, self.stabiliser, dt_s)  # type: ignore[arg-type]
 

@@ -190,7 +190,8 @@ class Supervisor:
     @staticmethod
     def last_words(child: Child) -> str:
         """The child's most telling recent output line (an error line if there is one)."""
-        lines = [line for line in child.tail if line.strip()]
+        prefix = child.spec.ready_prefix
+        lines = [line for line in child.tail if line.strip() and not (prefix and line.startswith(prefix))]
         errors = [line for line in lines if "error" in line.lower()]
         return (errors or lines or ["(no output)"])[-1]
 

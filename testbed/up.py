@@ -89,30 +89,32 @@ def wiring_addr(text: str) -> tuple[str, int]:
     return parse_addr(text)
 
 
+def shipped_policy(role: str) -> Path:
+    """Where the shipped policy of a role lives (``agents/policies``)."""
+    import agents.policies as shipped
+
+    if role == "target":
+        return shipped.TARGET_POLICY_PATH
+    return Path(getattr(shipped, "TRACKER_POLICY_PATH", shipped.POLICY_DIR / "tracker_a3c.pt"))
+
+
 def resolve_policy(spec: AircraftSpec) -> tuple[str, str]:
     """(policy the agent runs, the sentence that says so).
 
-    ``auto``: the target flies the shipped A2C policy when ``agents/policies/target_a2c.pt`` exists,
-    else the scripted pilot; trackers fly the scripted pilot (realtime agents cannot run learned
-    tracker policies yet). A policy file path is checked to exist (its content is checked by the
-    agent, whose one-line error ``testbed up`` reports).
+    ``auto``: the shipped policy of the aircraft's role (``agents/policies/target_a2c.pt``, A2C;
+    ``tracker_a3c.pt``, A3C) when it exists, else the scripted pilot. A policy file path is checked
+    to exist; its content is checked by the agent, whose one-line error ``testbed up`` reports.
     """
     scripted = "the scripted pilot (" + ("autopilot on the course" if spec.role == "target"
                                          else "FormationGuidance on its slot") + ")"
     if spec.policy == "scripted":
         return "scripted", f"{spec.callsign}: {scripted}, as the scenario asks"
-    if spec.role == "tracker":
-        if spec.policy == "auto":
-            return "scripted", f"{spec.callsign}: {scripted} (no learned tracker policy in realtime yet)"
-        raise UpError(f"{spec.callsign}: policy {spec.policy!r}: learned tracker policies are not available "
-                      "in realtime agents yet; use policy = \"scripted\" or \"auto\"")
     if spec.policy == "auto":
-        from agents.policies import TARGET_POLICY_PATH
-
-        if not TARGET_POLICY_PATH.exists():
-            missing = TARGET_POLICY_PATH.name
-            return "scripted", f"{spec.callsign}: no shipped policy ({missing} missing): {scripted}"
-        return str(TARGET_POLICY_PATH), f"{spec.callsign}: the shipped A2C policy {TARGET_POLICY_PATH.name}"
+        path = shipped_policy(spec.role)
+        if not path.exists():
+            return "scripted", f"{spec.callsign}: no shipped policy ({path.name} missing): {scripted}"
+        algo = "A2C" if spec.role == "target" else "A3C"
+        return str(path), f"{spec.callsign}: the shipped {algo} policy {path.name}"
     path = Path(spec.policy)
     if not path.is_file():
         raise UpError(f"{spec.callsign}: policy file {path} does not exist")
@@ -124,13 +126,14 @@ class Run:
 
     def __init__(self, opts: UpOptions, s: Scenario, view: StatusView) -> None:
         self.opts, self.scenario, self.view = opts, s, view
+        self.policies = {a.callsign: resolve_policy(a) for a in s.aircraft}
+        learned_trackers = any(self.policies[a.callsign][0] != "scripted" for a in s.trackers)
         try:
-            self.plan = wiring.plan(s, opts.viewer)
+            self.plan = wiring.plan(s, opts.viewer, peer_routes=learned_trackers)
             wiring.check_free(self.plan)
             self.folder = runfolder.create(opts.run_dir)
         except (wiring.PortError, FileExistsError) as exc:
             raise UpError(str(exc)) from None
-        self.policies = {a.callsign: resolve_policy(a) for a in s.aircraft}
         self.t0_epoch, self.t0 = time.time(), time.monotonic()
         self.supervisor = Supervisor(on_event=self._on_event)
         self._events = open(self.folder.events_path, "a", encoding="utf-8")  # noqa: SIM115
@@ -248,7 +251,8 @@ class Run:
         server = self.supervisor.children.get(wiring.server_name(a.callsign))
         agent = self.supervisor.children.get(wiring.agent_name(a.callsign))
         restarts = (server.restarts if server else 0) + (agent.restarts if agent else 0)
-        pilot = "stand-in" if self.standin.engaged(a.callsign) else self.policies[a.callsign][0]
+        policy = self.policies[a.callsign][0]
+        pilot = "stand-in" if self.standin.engaged(a.callsign) else Path(policy).stem
         if s is None:
             return AircraftRow(a.callsign, a.role, None, None, None, None, None, None, seen.rate_hz, pilot,
                                server.state if server else "-", restarts)

@@ -88,7 +88,7 @@ class SwarmEnvConfig:
     """Target start calibrated airspeed (100 kt)."""
     start_aft_m: float = 240.0
     """Trackers start this far behind their slots ..."""
-    start_jitter_m: float = 30.0
+    start_jitter_m: float = 10.0
     """... give or take this much (uniform, along and across; a third of it in height)."""
     start_speed_margin_mps: float = 5.0
     """Trackers start this much faster than the target."""
@@ -137,7 +137,9 @@ class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
         self._autopilot = Autopilot(cfg.autopilot)
         self._target_stabiliser = Stabiliser()
         self._stabilisers = [Stabiliser() for _ in self.possible_agents]
-        self._guidance = [FormationGuidance(slot, cfg.guidance, Autopilot(cfg.autopilot)) for slot in self.slots]
+        self._guidance = [
+            FormationGuidance(slot, cfg.guidance, Autopilot(cfg.autopilot)) for slot in self.slots
+        ]
         self._rewards = [TrackerReward(cfg.reward) for _ in self.possible_agents]
         self._rng = np.random.default_rng()
         self._course: Course | None = None
@@ -238,7 +240,8 @@ class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
         for i, (agent, own) in enumerate(zip(self.possible_agents, self.tracker_states, strict=True)):
             action = actions.get(agent) if agent in live else None
             if action is None:
-                controls.append(self._guidance[i].command(own, self.target_state, dt))
+                others = [s for j, s in enumerate(self.tracker_states) if j != i]
+                controls.append(self._guidance[i].command(own, self.target_state, dt, others))
             else:
                 controls.append(
                     action_to_controls(

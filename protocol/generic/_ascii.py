@@ -8,18 +8,20 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from protocol.errors import LocalProtocolError, RemoteProtocolError
-from protocol.generic._binary import MAX_MSG_SIZE, check_keys, lookup, value_keys
 from protocol.generic._cnum import INT32_MAX, INT32_MIN, atoi, f32, strtod, strtod_prefix, trunc_int
-from protocol.generic._config import Chunk, ChunkType, Section
+from protocol.generic._config import MAX_MSG_SIZE, Chunk, ChunkType, Section
 from protocol.generic._printf import Format, Spec, format_float, format_int, format_str, parse, value_pattern
 from protocol.generic._values import (
     Value,
+    check_keys,
     decode_string,
     get_bool,
     get_double,
     get_float,
     get_string,
+    lookup,
     update,
+    value_keys,
 )
 
 FIELD_MAX = 254  # snprintf(tmp, 255, ...) keeps at most 254 bytes of a field

@@ -1,10 +1,8 @@
 """Binary mode: FlightGear's ``gen_message_binary`` / ``parse_message_binary`` and their inverses.
 
-Each direction has a readable per-chunk reference path (``*_slow``), which states FlightGear's rule
-for every type, and, when it has no string chunk, a generated fast path over one precompiled
-``struct.Struct`` that the tests check against the reference path. The fast path falls back to the
-reference path for anything unusual (a missing or extra key, a str value, an overflow), so errors
-always come from one place.
+This is the readable per-chunk reference path (``encode_slow`` / ``decode_slow``): each function
+states FlightGear's rule for one type. ``_binary_fast`` replaces ``encode`` / ``decode`` with code
+generated over one precompiled ``struct.Struct``, checked against these by the tests.
 """
 
 from __future__ import annotations
@@ -15,23 +13,22 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from protocol.errors import LocalProtocolError, RemoteProtocolError
-from protocol.generic._cnum import cvtt_int32, f32, trunc_int
-from protocol.generic._codegen import compile_function
-from protocol.generic._config import WIRE_SIZE, Chunk, ChunkType, FooterKind, Section
+from protocol.generic._cnum import f32, trunc_int
+from protocol.generic._config import MAX_MSG_SIZE, WIRE_SIZE, Chunk, ChunkType, FooterKind, Section
 from protocol.generic._values import (
     Value,
+    check_keys,
     decode_string,
     get_bool,
     get_double,
     get_float,
     get_string,
-    normalize_periodic,
+    lookup,
+    required_keys,
     update,
+    value_keys,
 )
 from protocol.generic._wrappers import UNWRAP, WRAP
-
-MAX_MSG_SIZE = 16384  # FG_MAX_MSG_SIZE: FlightGear's whole message buffer
-FAST_ERRORS = (KeyError, TypeError, ValueError, OverflowError, struct.error)
 
 # struct codes; word is special-cased (host order on output, unsigned big-endian on network input).
 CODE = {
@@ -49,7 +46,6 @@ INT_RANGE = {
     ChunkType.BYTE: (-128, 127, "int8"),
     ChunkType.WORD: (-32768, 32767, "int16"),
 }
-_ROOT_VALUE = ""  # an empty <node/> is the root node: reads as 0, false or ""
 
 
 def is_identity(chunk: Chunk) -> bool:
@@ -64,38 +60,6 @@ def swap16(v: int) -> int:
 
 def signed16(v: int) -> int:
     return v - 0x10000 if v >= 0x8000 else v
-
-
-def value_keys(section: Section) -> frozenset[str]:
-    """Property paths that encode accepts (every non-const chunk's node)."""
-    return frozenset(c.node for c in section.chunks if c.const is None)
-
-
-def required_keys(section: Section) -> frozenset[str]:
-    """Property paths that encode needs (the root node ``""`` is optional: it reads as 0)."""
-    return frozenset(k for k in value_keys(section) if k != "")
-
-
-def lookup(section: Section, chunk: Chunk, values: Mapping[str, Value]) -> Value:
-    """The value FlightGear's chunk reads: its const, the root's empty value, or the property."""
-    if chunk.const is not None:
-        return chunk.const
-    if chunk.node == "":
-        return values.get("", _ROOT_VALUE)
-    try:
-        return values[chunk.node]
-    except KeyError:
-        raise LocalProtocolError(f"{section.direction}: missing value for {chunk.label}") from None
-
-
-def check_keys(section: Section, values: Mapping[str, Value], known: frozenset[str]) -> None:
-    """Unknown property paths are our misuse: say which, and what the direction carries."""
-    extra = sorted(str(k) for k in values if k not in known)
-    if extra:
-        raise LocalProtocolError(
-            f"{section.source} {section.direction}: unknown propert{'ies' if len(extra) > 1 else 'y'} "
-            f"{', '.join(map(repr, extra))}; this direction carries {sorted(known)}"
-        )
 
 
 def wire_int(chunk: Chunk, x: float, scale: float = 1.0) -> int:
@@ -136,17 +100,15 @@ class BinaryOutput:
     def __init__(self, section: Section) -> None:
         self.section = section
         self.keys = value_keys(section)
-        self._required = required_keys(section)
-        self._e = _header(section)
-        self._footer = section.footer is not FooterKind.NONE
-        self._wrap = WRAP.get(section.wrapper or "")
-        self._unwrap = UNWRAP.get(section.wrapper or "")
+        self.required = required_keys(section)
+        self.e = _header(section)  # struct byte-order prefix
+        self.has_footer = section.footer is not FooterKind.NONE
+        self.wrap = WRAP.get(section.wrapper or "")
+        self.unwrap = UNWRAP.get(section.wrapper or "")
         self.has_strings = any(c.type is ChunkType.STRING for c in section.chunks)
         self.record_size: int | None = None if self.has_strings else section.chunk_bytes
         self.encode: Callable[[Mapping[str, Value]], bytes] = self.encode_slow
         self.decode: Callable[[bytes], dict[str, Value]] = self.decode_slow
-        if not self.has_strings:
-            self._compile()
 
     # -- reference path -------------------------------------------------------------------------
     def chunk_bytes(self, chunk: Chunk, value: Value) -> bytes:
@@ -158,20 +120,20 @@ class BinaryOutput:
                     f"{chunk.label}: FlightGear copies a byte-swapped length for a string in network "
                     f"byte order and overruns its buffer; use <byte_order>host</byte_order>"
                 )
-            return struct.pack(self._e + "i", len(data)) + data
+            return struct.pack(self.e + "i", len(data)) + data
         if chunk.type is ChunkType.WORD:
             return struct.pack("<h", out_item(chunk, value))  # never swapped: host order
-        return struct.pack(self._e + CODE[chunk.type], out_item(chunk, value))
+        return struct.pack(self.e + CODE[chunk.type], out_item(chunk, value))
 
     def finish(self, payload: bytes) -> bytes:
         """Footer (same byte order as the chunks), then the wrapper, as gen_message_binary ends."""
         section = self.section
         if section.footer is FooterKind.LENGTH:
-            payload += struct.pack(self._e + "i", len(payload))
+            payload += struct.pack(self.e + "i", len(payload))
         elif section.footer is FooterKind.MAGIC:
-            payload += struct.pack(self._e + "i", section.footer_value)
-        if self._wrap is not None:
-            payload = self._wrap(payload)
+            payload += struct.pack(self.e + "i", section.footer_value)
+        if self.wrap is not None:
+            payload = self.wrap(payload)
         if len(payload) > MAX_MSG_SIZE:
             raise LocalProtocolError(
                 f"{section.source} output: {len(payload)} bytes overflow "
@@ -186,15 +148,15 @@ class BinaryOutput:
         return self.finish(b"".join(parts))
 
     def _unframe(self, data: bytes) -> bytes:
-        if self._unwrap is not None:
-            data = self._unwrap(data)
-        if not self._footer:
+        if self.unwrap is not None:
+            data = self.unwrap(data)
+        if not self.has_footer:
             return data
         if len(data) < 4:
             raise RemoteProtocolError(
                 f"{self.section.source} output: {len(data)} bytes cannot hold the footer"
             )
-        payload, (footer,) = data[:-4], struct.unpack(self._e + "i", data[-4:])
+        payload, (footer,) = data[:-4], struct.unpack(self.e + "i", data[-4:])
         expected = len(payload) if self.section.footer is FooterKind.LENGTH else self.section.footer_value
         if footer != expected:
             what = "length footer" if self.section.footer is FooterKind.LENGTH else "magic"
@@ -206,7 +168,7 @@ class BinaryOutput:
 
     def _size_error(self, got: int) -> RemoteProtocolError:
         assert self.record_size is not None
-        footer = " + 4-byte footer" if self._footer else ""
+        footer = " + 4-byte footer" if self.has_footer else ""
         return RemoteProtocolError(
             f"{self.section.source} output: expected {self.record_size} bytes{footer}, received {got}"
         )
@@ -231,113 +193,16 @@ class BinaryOutput:
         if chunk.type is ChunkType.STRING:
             if pos + 4 > len(payload):
                 raise RemoteProtocolError(f"{chunk.label}: datagram ends inside the string length")
-            (n,) = struct.unpack_from(self._e + "i", payload, pos)
+            (n,) = struct.unpack_from(self.e + "i", payload, pos)
             if n < 0 or pos + 4 + n > len(payload):
                 raise RemoteProtocolError(f"{chunk.label}: string length {n} overruns the datagram")
             return decode_string(payload[pos + 4 : pos + 4 + n]), pos + 4 + n
         size = WIRE_SIZE[chunk.type]
         if pos + size > len(payload):
             raise RemoteProtocolError(f"{chunk.label}: datagram ends inside this chunk")
-        code = "<h" if chunk.type is ChunkType.WORD else self._e + CODE[chunk.type]
+        code = "<h" if chunk.type is ChunkType.WORD else self.e + CODE[chunk.type]
         (raw,) = struct.unpack_from(code, payload, pos)
         return invert_output(chunk, raw), pos + size
-
-    # -- fast path ------------------------------------------------------------------------------
-    def _compile(self) -> None:
-        section = self.section
-        codes = "".join(
-            ("H" if section.network_order else "h") if c.type is ChunkType.WORD else CODE[c.type]
-            for c in section.chunks
-        )
-        ns: dict[str, Any] = {
-            "_pack": struct.Struct(self._e + codes).pack,
-            "_unpack_from": struct.Struct(self._e + codes).unpack_from,
-            "_slow_encode": self.encode_slow,
-            "_slow_decode": self.decode_slow,
-            "_finish": self.finish,
-            "_f32": f32,
-            "_swap16": swap16,
-            "_signed16": signed16,
-            "_unwrap": self._unwrap,
-            "_ERRORS": FAST_ERRORS,
-        }
-        self.encode = self._compile_encode(ns)
-        self.decode = self._compile_decode(ns)
-
-    def _compile_encode(self, ns: dict[str, Any]) -> Callable[[Mapping[str, Value]], bytes]:
-        args = []
-        for i, c in enumerate(self.section.chunks):
-            ns[f"_o{i}"], ns[f"_f{i}"] = c.offset, c.factor
-            ns[f"_c{i}"] = lambda v, c=c: out_item(c, v)
-            # A const chunk or the root node reads a fixed value, not one from the mapping.
-            ns[f"_v{i}"] = c.const if c.const is not None else _ROOT_VALUE
-            v = f"v[{c.node!r}]" if c.const is None and c.node != "" else f"_v{i}"
-            args.append(_encode_expr(c, i, v, self.section.network_order))
-        pack = f"_pack({', '.join(args)})" if args else "b''"
-        body = [
-            f"if len(v) == {len(self._required)}:",
-            "    try:",
-            f"        payload = {pack}",
-            "    except _ERRORS:",
-            "        pass",
-        ]
-        if any(c.type is ChunkType.FLOAT for c in self.section.chunks):
-            # A tiny negative double rounds to float32 -0.0, which FlightGear's "0 + x" makes +0.0;
-            # such a datagram (or any holding the -0.0f pattern) takes the exact reference path.
-            ns["_NEGZ"] = struct.pack(self._e + "f", -0.0)
-            body += ["    else:", "        if _NEGZ not in payload:", "            return _finish(payload)"]
-        else:
-            body += ["    else:", "        return _finish(payload)"]
-        body.append("return _slow_encode(v)")
-        return compile_function("encode", "v", body, ns)
-
-    def _compile_decode(self, ns: dict[str, Any]) -> Callable[[bytes], dict[str, Value]]:
-        size = self.section.chunk_bytes
-        items = [
-            f"{c.key!r}: {_decode_expr(c, i, self.section.network_order)}"
-            for i, c in enumerate(self.section.chunks)
-            if c.key is not None and c.factor != 0.0
-        ]
-        if self._footer:
-            magic = self.section.footer is FooterKind.MAGIC
-            ns["_FOOT"] = struct.pack(self._e + "i", self.section.footer_value if magic else size)
-            check = f"len(p) != {size + 4} or p[{size}:] != _FOOT"
-        else:
-            check = f"len(p) != {size}"
-        body = [
-            "p = _unwrap(d)" if self._unwrap is not None else "p = d",
-            f"if {check}:",
-            "    return _slow_decode(d)",  # says precisely what is wrong
-            "w = _unpack_from(p)",
-            "return {" + ", ".join(items) + "}",
-        ]
-        return compile_function("decode", "d", body, ns)
-
-
-def _encode_expr(c: Chunk, i: int, v: str, network: bool) -> str:
-    """Inline expression for one chunk's packed value; equal to :func:`out_item` (tests check)."""
-    if c.const is None and c.type is ChunkType.DOUBLE:
-        return f"_o{i} + {v} * _f{i}"
-    if c.const is None and c.type is ChunkType.FLOAT:
-        # float32(0 + float32(x) * 1) is float32(x) but for -0.0; the struct's 'f' does the rounding.
-        return f"{v} + 0.0" if is_identity(c) else f"_o{i} + _f32({v}) * _f{i}"
-    if c.const is None and c.type is ChunkType.BOOL:
-        return f"({v} if {v}.__class__ is bool else _c{i}({v}))"
-    if c.type is ChunkType.WORD and network:
-        return f"_swap16(_c{i}({v}) & 0xFFFF)"  # FlightGear never swaps a word: write host order
-    return f"_c{i}({v})"
-
-
-def _decode_expr(c: Chunk, i: int, network: bool) -> str:
-    """Inline expression for one chunk's recovered value; equal to :func:`invert_output`."""
-    raw = f"w[{i}]"
-    if c.type is ChunkType.WORD and network:
-        raw = f"_signed16(_swap16(w[{i}]))"
-    elif c.type is ChunkType.FIXED:
-        raw = f"w[{i}] / 65536.0"
-    if c.type is ChunkType.BOOL or is_identity(c):
-        return raw
-    return f"({raw} - _o{i}) / _f{i}"
 
 
 def invert_output(chunk: Chunk, raw: float | int | bool) -> Value:
@@ -385,17 +250,15 @@ class BinaryInput:
     def __init__(self, section: Section) -> None:
         self.section = section
         self.keys = value_keys(section)
-        self._required = required_keys(section)
-        self._e = _header(section)
+        self.required = required_keys(section)
+        self.e = _header(section)  # struct byte-order prefix
         self.record_size = section.record_length
-        self._fields = tuple(c for c in section.chunks if c.type is not ChunkType.STRING)
+        self.fields = tuple(c for c in section.chunks if c.type is not ChunkType.STRING)
         pad = self.record_size - section.chunk_bytes
-        codes = "".join(self._code(c) for c in self._fields) + (f"{pad}x" if pad else "")
-        self._struct = struct.Struct(self._e + codes)
-        self._relative = any(c.relative for c in section.chunks)
+        codes = "".join(self._code(c) for c in self.fields) + (f"{pad}x" if pad else "")
+        self.struct = struct.Struct(self.e + codes)
         self.encode: Callable[[Mapping[str, Value]], bytes] = self.encode_slow
         self.decode: Callable[[bytes, Mapping[str, Value] | None], dict[str, Value]] = self.decode_slow
-        self._compile()
 
     def _code(self, chunk: Chunk) -> str:
         if chunk.type is ChunkType.WORD and self.section.network_order:
@@ -406,15 +269,15 @@ class BinaryInput:
         """Reference path of :meth:`encode` (string chunks carry nothing: FlightGear skips them)."""
         check_keys(self.section, values, self.keys)
         net = self.section.network_order
-        items = [in_item(c, lookup(self.section, c, values), net) for c in self._fields]
-        return self._struct.pack(*items)
+        items = [in_item(c, lookup(self.section, c, values), net) for c in self.fields]
+        return self.struct.pack(*items)
 
     def decode_slow(self, data: bytes, current: Mapping[str, Value] | None = None) -> dict[str, Value]:
         """Reference path of :meth:`decode`: ``parse_message_binary`` then ``updateValue`` per chunk."""
-        raw = self._unpack(data)
+        raw = self.unpack(data)
         state: dict[str, Value] = {}
         cur = current or {}
-        for chunk, wire in zip(self._fields, raw, strict=True):
+        for chunk, wire in zip(self.fields, raw, strict=True):
             received: float | int | bool = wire
             if chunk.type is ChunkType.FIXED:
                 received = f32(float(wire)) / 65536.0  # (float)tmp32 / 65536.0f
@@ -425,7 +288,7 @@ class BinaryInput:
                 state[node] = new
         return state
 
-    def _unpack(self, data: bytes) -> tuple[Any, ...]:
+    def unpack(self, data: bytes) -> tuple[Any, ...]:
         n = len(data)
         if n < self.record_size:
             raise RemoteProtocolError(
@@ -433,79 +296,4 @@ class BinaryInput:
                 f"expected: {self.record_size} but received: {n}"
             )
         # A longer UDP datagram is cut to the record length by recv() and accepted.
-        return self._struct.unpack_from(data)
-
-    def _compile(self) -> None:
-        ns: dict[str, Any] = {
-            "_pack": self._struct.pack,
-            "_unpack": self._unpack,
-            "_slow_encode": self.encode_slow,
-            "_slow_decode": self.decode_slow,
-            "_f32": f32,
-            "_ERRORS": FAST_ERRORS,
-        }
-        args = []
-        net = self.section.network_order
-        for i, c in enumerate(self._fields):
-            ns[f"_c{i}"] = lambda v, c=c: in_item(c, v, net)
-            ns[f"_v{i}"] = c.const if c.const is not None else _ROOT_VALUE
-            v = f"v[{c.node!r}]" if c.const is None and c.node != "" else f"_v{i}"
-            if c.type in (ChunkType.DOUBLE, ChunkType.FLOAT) and is_identity(c) and c.const is None:
-                args.append(v)  # FlightGear reads x back as 0 + 0 + 1*x
-            else:
-                args.append(f"_c{i}({v})")
-        pack = f"_pack({', '.join(args)})"
-        body = [
-            f"if len(v) == {len(self._required)}:",
-            "    try:",
-            f"        return {pack}",
-            "    except _ERRORS:",
-            "        pass",
-            "return _slow_encode(v)",
-        ]
-        self.encode = compile_function("encode", "v", body, ns)
-        if not self._relative:
-            self.decode = self._compile_decode(ns)
-
-    def _compile_decode(self, ns: dict[str, Any]) -> Callable[[bytes, Mapping[str, Value] | None], Any]:
-        body = ["w = _unpack(d)"]
-        items: dict[str, str] = {}
-        for i, c in enumerate(self._fields):
-            body += _update_lines(c, i, ns)
-            if c.key is not None:
-                items[c.key] = f"r{i}"  # a later chunk on the same node wins, as in FlightGear
-        body.append("return {" + ", ".join(f"{k!r}: {r}" for k, r in items.items()) + "}")
-        return compile_function("decode", "d, current=None", body, ns)
-
-
-def _update_lines(c: Chunk, i: int, ns: dict[str, Any]) -> list[str]:
-    """Inline ``updateValue`` for a non-relative chunk; equal to :func:`_values.update`."""
-    t = c.type
-    if t is ChunkType.BOOL:
-        return [f"r{i} = w[{i}]"]
-    base = 0.0 + c.offset  # (relative ? current : 0) + offset, computed once
-    ns[f"_b{i}"], ns[f"_f{i}"], ns["_norm"] = base, c.factor, normalize_periodic
-    if t is ChunkType.DOUBLE:
-        lines = [f"x = _b{i} + _f{i} * w[{i}]"]
-        lo, hi = c.min, c.max
-    elif t is ChunkType.FLOAT and is_identity(c):
-        lines = [f"x = 0.0 + w[{i}]"]  # exact: w is already a float32
-        lo, hi = f32(c.min), f32(c.max)
-    elif t in (ChunkType.FLOAT, ChunkType.FIXED):
-        received = f"_f32(float(w[{i}])) / 65536.0" if t is ChunkType.FIXED else f"w[{i}]"
-        lines = [f"x = _f32(_b{i} + _f{i} * {received})"]
-        lo, hi = f32(c.min), f32(c.max)
-    else:
-        ns["_cvtt"] = cvtt_int32
-        lines = [f"x = w[{i}]" if is_identity(c) else f"x = _cvtt(_b{i} + _f{i} * w[{i}])"]
-        lo, hi = cvtt_int32(c.min), cvtt_int32(c.max)
-    if c.max > c.min:
-        ns[f"_lo{i}"], ns[f"_hi{i}"], ns[f"_mn{i}"], ns[f"_mx{i}"] = lo, hi, c.min, c.max
-        if c.wrap:
-            conv = {ChunkType.DOUBLE: "", ChunkType.FLOAT: "_f32", ChunkType.FIXED: "_f32"}.get(t, "_cvtt")
-            lines.append(f"x = {conv}(_norm(_mn{i}, _mx{i}, float(x)))")
-        else:
-            # SGMisc::clip = max(lo, min(hi, x)) with C's ?: comparisons, so NaN passes through.
-            lines += [f"if _hi{i} < x: x = _hi{i}", f"if _lo{i} > x: x = _lo{i}"]
-    lines.append(f"r{i} = x")
-    return lines
+        return self.struct.unpack_from(data)

@@ -62,6 +62,9 @@ WIRE_SIZE = {
 }
 
 
+MAX_MSG_SIZE = 16384  # FG_MAX_MSG_SIZE: FlightGear's whole message buffer
+
+
 class FooterKind(enum.Enum):
     """``binary_footer``: none, the payload length, or a magic number."""
 

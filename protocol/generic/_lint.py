@@ -7,8 +7,7 @@ from typing import Literal
 
 from protocol.errors import LocalProtocolError
 from protocol.generic._ascii import argument_kind, chunk_format
-from protocol.generic._binary import MAX_MSG_SIZE
-from protocol.generic._config import Chunk, ChunkType, Section
+from protocol.generic._config import MAX_MSG_SIZE, Chunk, ChunkType, Section
 from protocol.generic._protocol import Protocol
 
 Severity = Literal["error", "warning", "info"]

@@ -34,6 +34,7 @@ class Spec:
     precision: int | None
     length: str
     conv: str
+    python: str = ""  # the equivalent Python %-format for finite floats
 
     @property
     def kind(self) -> str:
@@ -84,6 +85,8 @@ def parse(fmt: bytes) -> Format:
             length=length or "",
             conv=conv or "",
         )
+        if spec.conv in FLOAT_CONVS:
+            spec = _with_python_format(spec)
         problem = problem or _spec_problem(spec, width, precision)
         specs.append(spec)
         literal.append(b"")
@@ -97,6 +100,21 @@ def parse(fmt: bytes) -> Format:
         spec=specs[0] if specs else None,
         suffix=b"".join(literal[1:]) if len(specs) <= 1 else b"",
         problem=problem,
+    )
+
+
+def _with_python_format(spec: Spec) -> Spec:
+    flags = "".join(f for f in "-+ #0" if f in spec.flags)
+    width = str(spec.width) if spec.width else ""
+    precision = "" if spec.precision is None else f".{spec.precision}"
+    return Spec(
+        spec.text,
+        spec.flags,
+        spec.width,
+        spec.precision,
+        spec.length,
+        spec.conv,
+        f"%{flags}{width}{precision}{spec.conv}",
     )
 
 
@@ -164,10 +182,7 @@ def format_int(spec: Spec, value: int) -> bytes:
 def format_float(spec: Spec, value: float) -> bytes:
     """A floating conversion of a C ``double`` (``%e %E %f %F %g %G``)."""
     if math.isfinite(value):
-        flags = "".join(f for f in "-+ #0" if f in spec.flags)
-        width = str(spec.width) if spec.width else ""
-        precision = "" if spec.precision is None else f".{spec.precision}"
-        return (f"%{flags}{width}{precision}{spec.conv}" % value).encode("ascii")
+        return (spec.python % value).encode("ascii")
     negative = math.copysign(1.0, value) < 0
     word = "nan" if math.isnan(value) else "inf"
     if spec.conv in "EFG":

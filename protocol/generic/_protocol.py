@@ -9,6 +9,7 @@ from pathlib import Path
 from protocol.errors import LocalProtocolError
 from protocol.generic._ascii import AsciiInput, AsciiOutput, LineReader
 from protocol.generic._binary import BinaryInput, BinaryOutput
+from protocol.generic._binary_fast import accelerate
 from protocol.generic._config import Chunk, Section, parse_root, read_section
 from protocol.generic._layout import LayoutEntry, describe, layout
 from protocol.generic._values import Value
@@ -31,6 +32,7 @@ class Direction:
         codec: BinaryOutput | BinaryInput | AsciiOutput | AsciiInput
         if self.binary:
             codec = BinaryOutput(section) if self.name == "output" else BinaryInput(section)
+            accelerate(codec)
         else:
             codec = AsciiOutput(section) if self.name == "output" else AsciiInput(section)
         self._codec = codec
@@ -60,10 +62,27 @@ class Direction:
             )
 
     def encode(self, values: Mapping[str, Value]) -> bytes:
-        """One datagram for ``values`` (see the class docstring for the direction's meaning).
+        """One datagram for ``values`` (property path -> number, bool or str, as FlightGear's
+        getters read them: a str goes through strtod/atoi, "true" is true).
 
-        Raises LocalProtocolError for an unknown or missing property, a value outside its wire
-        type, or a configuration FlightGear rejects.
+        ``output`` reproduces gen_message_*: ``offset + value * factor``; int, fixed, byte and word
+        read the property as float32 (16777217 is sent as 16777216), then truncate; bool is one byte
+        with no factor; a word is written little-endian even in network order; strings are an i32
+        length and the bytes; then the footer and the wrapper. ASCII fields are snprintf'd with the
+        chunk's format (``%d`` by default for every type), cut at 254 bytes, joined by var_separator
+        (empty for ``carriagereturn``, FlightGear's bug) and ended by line_separator. Where C is
+        undefined — ``%d`` with a float (we print the truncated value), an integer conversion out
+        of range, a string in network order, a second conversion — lint says so and we either
+        print the obvious value (``%d``/``%f`` mismatches) or raise LocalProtocolError.
+
+        ``input`` builds what FlightGear reads back as ``values``: ``(value - offset) / factor``
+        on the wire (a ``relative`` value is the increment), record padded to ``record_length``;
+        ASCII fields in their shortest exact text.
+
+        Const chunks and the root node (``<node/>``) need no value; every other chunk's node must
+        be present and no other key may be. Raises LocalProtocolError naming file and chunk for an
+        unknown or missing property, a value outside its wire type, or a configuration
+        FlightGear rejects.
         """
         if self.section.rejected:
             self._check_usable()

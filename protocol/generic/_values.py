@@ -11,16 +11,17 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from protocol.errors import LocalProtocolError
 from protocol.generic._cnum import atoi, cvtt_int32, f32, strtod, wrap_int32
-from protocol.generic._config import Chunk, ChunkType
+from protocol.generic._config import Chunk, ChunkType, Section
 
 Value = float | int | bool | str
 
 STRING_ENCODING = "utf-8"
 STRING_ERRORS = "surrogateescape"  # lossless for any byte string a peer sends
+ROOT_VALUE = ""  # an empty <node/> is the root node: reads as 0, false or ""
 
 
 def _check(value: object, chunk: Chunk) -> None:
@@ -87,12 +88,45 @@ def decode_string(data: bytes) -> str:
     return data.decode(STRING_ENCODING, STRING_ERRORS)
 
 
+def value_keys(section: Section) -> frozenset[str]:
+    """Property paths that encode accepts (every non-const chunk's node)."""
+    return frozenset(c.node for c in section.chunks if c.const is None)
+
+
+def required_keys(section: Section) -> frozenset[str]:
+    """Property paths that encode needs (the root node ``""`` is optional: it reads as 0)."""
+    return frozenset(k for k in value_keys(section) if k != "")
+
+
+def lookup(section: Section, chunk: Chunk, values: Mapping[str, Value]) -> Value:
+    """The value FlightGear's chunk reads: its const, the root's empty value, or the property."""
+    if chunk.const is not None:
+        return chunk.const
+    if chunk.node == "":
+        return values.get("", ROOT_VALUE)
+    try:
+        return values[chunk.node]
+    except KeyError:
+        raise LocalProtocolError(f"{section.direction}: missing value for {chunk.label}") from None
+
+
+def check_keys(section: Section, values: Mapping[str, Value], known: frozenset[str]) -> None:
+    """Unknown property paths are our misuse: say which, and what the direction carries."""
+    extra = sorted(str(k) for k in values if k not in known)
+    if extra:
+        raise LocalProtocolError(
+            f"{section.source} {section.direction}: unknown propert{'ies' if len(extra) > 1 else 'y'} "
+            f"{', '.join(map(repr, extra))}; this direction carries {sorted(known)}"
+        )
+
+
 def normalize_periodic(lo: float, hi: float, value: float) -> float:
     """SimGear ``SGMisc<double>::normalizePeriodic``: value into [lo, hi[."""
     span = hi - lo
     if span < 2.2250738585072014e-308:  # SGLimits<double>::min()
         return lo
-    normalized = value - span * math.floor((value - lo) / span) if math.isfinite(value) else math.nan
+    q = (value - lo) / span
+    normalized = value - span * (float(math.floor(q)) if math.isfinite(q) else q)  # C floor keeps inf/NaN
     if normalized <= lo or hi <= normalized:
         return lo
     return normalized

@@ -16,16 +16,28 @@ MAX_CALLSIGN = 7  # the header holds 8 bytes including the terminating NUL
 
 def _check_port(name: str, port: int) -> None:
     if not 1 <= port <= PORT_MAX:
-        raise ValueError(f"{name}={port}: FlightGear multiplayer ports must be in 1..{PORT_MAX} "
-                         "(they are stored in a signed short)")
+        raise ValueError(
+            f"{name}={port}: FlightGear multiplayer ports must be in 1..{PORT_MAX} "
+            "(they are stored in a signed short)"
+        )
 
 
-def viewer_command(mp_in_port: int, mp_out_port: int, *, host: str = "127.0.0.1",
-                   callsign: str = "viewer", rate_hz: int = 10, aircraft: str = "ufo",
-                   airport: str | None = "KSFO", lat_deg: float | None = None,
-                   lon_deg: float | None = None, altitude_ft: float | None = None,
-                   heading_deg: float | None = None, fgfs: str = DEFAULT_FGFS,
-                   headless: bool = False) -> list[str]:
+def viewer_command(
+    mp_in_port: int,
+    mp_out_port: int,
+    *,
+    host: str = "127.0.0.1",
+    callsign: str = "viewer",
+    rate_hz: int = 10,
+    aircraft: str = "ufo",
+    airport: str | None = "KSFO",
+    lat_deg: float | None = None,
+    lon_deg: float | None = None,
+    altitude_ft: float | None = None,
+    heading_deg: float | None = None,
+    fgfs: str = DEFAULT_FGFS,
+    headless: bool = False,
+) -> list[str]:
     """fgfs argv for a multiplayer viewer receiving on ``host:mp_in_port``.
 
     ``mp_out_port`` is where the viewer sends its own (ignored) position, on ``host``. Give
@@ -49,8 +61,12 @@ def viewer_command(mp_in_port: int, mp_out_port: int, *, host: str = "127.0.0.1"
     ]
     if airport:
         argv.append(f"--airport={airport}")
-    for name, value in (("lat", lat_deg), ("lon", lon_deg), ("altitude", altitude_ft),
-                        ("heading", heading_deg)):
+    for name, value in (
+        ("lat", lat_deg),
+        ("lon", lon_deg),
+        ("altitude", altitude_ft),
+        ("heading", heading_deg),
+    ):
         if value is not None:
             argv.append(f"--{name}={value}")
     if headless:

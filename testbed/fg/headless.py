@@ -70,12 +70,21 @@ class FlightGearNotFound(FlightGearError):
 
 
 def find_programs(fgfs: str = DEFAULT_FGFS) -> dict[str, str]:
-    """Absolute paths of fgfs, xvfb-run, xauth and dbus-run-session; FlightGearNotFound if any lack."""
+    """Absolute paths of fgfs, xvfb-run, xauth and dbus-run-session; FlightGearNotFound if any lack.
+
+    Programs are looked up on $PATH plus /usr/games (where Debian puts fgfs); an explicit ``fgfs``
+    path other than the default is used as given, with no fallback.
+    """
+    search = os.pathsep.join([os.environ.get("PATH", ""), "/usr/games"])
     found: dict[str, str] = {}
     missing: list[str] = []
     for name in APT_PACKAGES:
-        wanted = fgfs if name == "fgfs" else name
-        path = shutil.which(wanted) or shutil.which(name, path=os.pathsep.join(["/usr/games", "/usr/bin"]))
+        if name == "fgfs":
+            path = shutil.which(fgfs, path=search) or (
+                shutil.which("fgfs", path=search) if fgfs == DEFAULT_FGFS else None
+            )
+        else:
+            path = shutil.which(name, path=search)
         if path is None:
             missing.append(name)
         else:
@@ -173,8 +182,16 @@ class FlightGear:
         """The full command: dbus-run-session -- xvfb-run ... fgfs OPTIONS."""
         w, h = self.config.geometry
         p = self.programs
-        return [p["dbus-run-session"], "--", p["xvfb-run"], "-a", "-s", f"-screen 0 {w}x{h}x24",
-                p["fgfs"], *self.fgfs_options()]
+        return [
+            p["dbus-run-session"],
+            "--",
+            p["xvfb-run"],
+            "-a",
+            "-s",
+            f"-screen 0 {w}x{h}x24",
+            p["fgfs"],
+            *self.fgfs_options(),
+        ]
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> FlightGear:
@@ -186,8 +203,14 @@ class FlightGear:
         t0 = time.monotonic()
         with open(self.log_path, "wb") as log:
             # start_new_session: own process group, so stop() reaches Xvfb and dbus-daemon too.
-            self.process = subprocess.Popen(self.command(), env=env, stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, start_new_session=True)
+            self.process = subprocess.Popen(
+                self.command(),
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
         try:
             self._wait_ready(t0 + self.config.startup_timeout_s)
         except BaseException:
@@ -199,24 +222,29 @@ class FlightGear:
     def _check_alive(self) -> None:
         assert self.process is not None
         if self.process.poll() is not None:
-            raise FlightGearError(f"fgfs exited with code {self.process.returncode} during start-up; "
-                                  f"log {self.log_path}:\n{self.log_tail()}")
+            raise FlightGearError(
+                f"fgfs exited with code {self.process.returncode} during start-up; "
+                f"log {self.log_path}:\n{self.log_tail()}"
+            )
 
     def _wait_ready(self, deadline: float) -> None:
         while time.monotonic() < deadline:
             self._check_alive()
-            if self._telnet is None:
-                self._telnet = self._connect()
-            try:
-                if self._telnet is not None and self.get(READY_PROPERTY) == "true":
-                    return
-            except (OSError, FlightGearError):
-                # the server can drop an early connection while FlightGear initialises: reconnect
-                self._telnet.sock.close()
-                self._telnet = None
+            client = self._telnet or self._connect()
+            self._telnet = client
+            if client is not None:
+                try:
+                    if self.get(READY_PROPERTY) == "true":
+                        return
+                except (OSError, FlightGearError):
+                    # the server can drop an early connection while FlightGear initialises: reconnect
+                    client.sock.close()
+                    self._telnet = None
             time.sleep(0.5)
-        raise FlightGearError(f"FlightGear not ready after {self.config.startup_timeout_s:.0f} s "
-                              f"({READY_PROPERTY} never true); log {self.log_path}:\n{self.log_tail()}")
+        raise FlightGearError(
+            f"FlightGear not ready after {self.config.startup_timeout_s:.0f} s "
+            f"({READY_PROPERTY} never true); log {self.log_path}:\n{self.log_tail()}"
+        )
 
     def _connect(self) -> _Telnet | None:
         try:
@@ -242,8 +270,9 @@ class FlightGear:
     def __enter__(self) -> FlightGear:
         return self.start()
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.stop()
 
     def log_tail(self, lines: int = 30) -> str:

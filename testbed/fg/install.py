@@ -49,8 +49,10 @@ def install_protocols(fg_root: Path | None = None) -> list[Copied]:
         target_dir.mkdir(exist_ok=True)
         return [_copy_one(src, target_dir / src.name) for src in protocol_files()]
     except PermissionError as exc:
-        raise PermissionError(f"cannot write to {target_dir}: {exc.strerror}; run as root (sudo) or "
-                              "give --fg-root DIR and start fgfs with --data=DIR") from exc
+        raise PermissionError(
+            f"cannot write to {target_dir}: {exc.strerror}; run as root (sudo) or "
+            "give --fg-root DIR and start fgfs with --data=DIR"
+        ) from exc
 
 
 def _copy_one(source: Path, target: Path) -> Copied:

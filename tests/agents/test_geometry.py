@@ -139,8 +139,9 @@ def test_slot_velocity_in_a_right_turn() -> None:
 
 
 def test_default_slots_alternate_sides_and_step_aft() -> None:
-    slots = default_slots(4, spacing_m=50.0, aft_m=40.0)
-    assert slots == (Slot(40.0, 50.0), Slot(40.0, -50.0), Slot(80.0, 100.0), Slot(80.0, -100.0))
+    slots = default_slots(5, spacing_m=50.0, aft_m=40.0)
+    assert slots[:4] == (Slot(40.0, 50.0), Slot(40.0, -50.0), Slot(80.0, 50.0), Slot(80.0, -50.0))
+    assert slots[4] == Slot(120.0, 50.0)
     with pytest.raises(ValueError, match="number of slots"):
         default_slots(-1)
 

@@ -43,7 +43,8 @@ def test_orthogonal_init_gains() -> None:
     np.testing.assert_allclose((first.T @ first).numpy(), 2.0 * np.eye(5), atol=1e-5)
     head = model.actor[-1].weight.detach()  # (3, 16): rows orthogonal, norm 0.01
     np.testing.assert_allclose((head @ head.T).numpy(), 1e-4 * np.eye(3), atol=1e-9)
-    assert all(float(m.bias.detach().abs().max()) == 0.0 for m in model.modules() if isinstance(m, torch.nn.Linear))
+    linears = [m for m in model.modules() if isinstance(m, torch.nn.Linear)]
+    assert all(float(m.bias.detach().abs().max()) == 0.0 for m in linears)
     np.testing.assert_allclose(model.log_std.detach().numpy(), -0.5)
 
 

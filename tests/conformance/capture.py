@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import socket
 import struct
-import xml.etree.ElementTree as ET
 import subprocess
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,8 +61,13 @@ def collect(sinks: list[UdpSink], seconds: float) -> None:
 def fg_package_version() -> str:
     """The installed Debian flightgear package version (for PROVENANCE.md)."""
     try:
-        out = subprocess.run(["dpkg-query", "-W", "-f=${Version}", FG_PACKAGE], capture_output=True,
-                             text=True, timeout=10, check=False)
+        out = subprocess.run(
+            ["dpkg-query", "-W", "-f=${Version}", FG_PACKAGE],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
         return out.stdout.strip() or "unknown"
     except OSError:
         return "unknown"
@@ -70,16 +75,34 @@ def fg_package_version() -> str:
 
 # -- generic output capture ---------------------------------------------------------------------
 
-SHIPPED_OUTPUT = ("bintest", "f1serial", "foreflight-xatt", "foreflight-xgps", "avare", "fgcom",
-                  "aura-gps", "aura-pilot", "insgns-gps")
+SHIPPED_OUTPUT = (
+    "bintest",
+    "f1serial",
+    "foreflight-xatt",
+    "foreflight-xgps",
+    "avare",
+    "fgcom",
+    "aura-gps",
+    "aura-pilot",
+    "insgns-gps",
+)
 """Shipped Protocol/*.xml whose output is well defined (every format matches its type's argument)."""
 
 SHIPPED_STATE_OPTIONS = (
-    "--lat=37.5", "--lon=-122.25", "--altitude=1500", "--heading=123.5", "--pitch=2.5", "--roll=-7.25",
-    "--prop:double:/velocities/airspeed-kt=87.5", "--prop:double:/environment/temperature-degf=59",
-    "--prop:double:/controls/flight/aileron=0.25", "--prop:double:/controls/flight/elevator=-0.125",
-    "--prop:double:/controls/flight/rudder=0.0625", "--prop:double:/controls/engines/engine[0]/throttle=0.75",
-    "--prop:double:/engines/engine[0]/rpm=2350", "--prop:bool:/controls/flight/auto-coordination=true",
+    "--lat=37.5",
+    "--lon=-122.25",
+    "--altitude=1500",
+    "--heading=123.5",
+    "--pitch=2.5",
+    "--roll=-7.25",
+    "--prop:double:/velocities/airspeed-kt=87.5",
+    "--prop:double:/environment/temperature-degf=59",
+    "--prop:double:/controls/flight/aileron=0.25",
+    "--prop:double:/controls/flight/elevator=-0.125",
+    "--prop:double:/controls/flight/rudder=0.0625",
+    "--prop:double:/controls/engines/engine[0]/throttle=0.75",
+    "--prop:double:/engines/engine[0]/rpm=2350",
+    "--prop:bool:/controls/flight/auto-coordination=true",
     "--prop:int:/instrumentation/transponder/id-code=7421",
 )
 """Start state for the shipped files: still values FlightGear keeps while frozen with --fdm=null."""
@@ -114,8 +137,10 @@ def shipped_nodes(path: Path) -> list[tuple[str, str]]:
 def probe_xml(nodes: list[str]) -> str:
     """A binary network-order output protocol of doubles: reads FlightGear's exact values of nodes."""
     chunks = "".join(f"<chunk><node>{n}</node><type>double</type></chunk>" for n in nodes)
-    return (f'<?xml version="1.0"?><PropertyList><generic><output><binary_mode>true</binary_mode>'
-            f"{chunks}</output></generic></PropertyList>\n")
+    return (
+        f'<?xml version="1.0"?><PropertyList><generic><output><binary_mode>true</binary_mode>'
+        f"{chunks}</output></generic></PropertyList>\n"
+    )
 
 
 def decode_probe(datagram: bytes, nodes: list[str]) -> dict[str, float]:

@@ -1,7 +1,8 @@
 """Shared fixtures of the FlightGear conformance suite.
 
 * ``fg_home`` (session): one private FG_HOME for every FlightGear start of the run, so only the
-  first start pays for the navigation-cache build (~25 s idle, up to ~2 min on a loaded machine).
+  first start pays for the navigation-cache build (~25 s idle, up to ~2 min on a loaded machine);
+  ``$TESTBED_FG_HOME=DIR`` reuses a warm one across runs.
 * Each test module owns one FlightGear start in a module-scoped fixture: pytest finishes a module
   (and stops its FlightGear) before the next begins, so at most one FlightGear runs at a time.
 * Nothing here skips: when fgfs, xvfb-run, xauth or dbus-run-session is missing, the fixtures fail
@@ -28,8 +29,14 @@ _ARTEFACTS: list[Path] = []
 
 @pytest.fixture(scope="session")
 def fg_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """A session FG_HOME; ``$TESTBED_FG_HOME`` keeps a warm one across runs (skips the nav-cache build)."""
     find_programs()  # fail (not skip) at once, naming the missing packages
-    yield tmp_path_factory.mktemp("fg-home")
+    env = os.environ.get("TESTBED_FG_HOME")
+    if env:
+        Path(env).mkdir(parents=True, exist_ok=True)
+        yield Path(env)
+    else:
+        yield tmp_path_factory.mktemp("fg-home")
 
 
 @pytest.fixture(scope="session")

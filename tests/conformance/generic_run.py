@@ -78,15 +78,24 @@ def capture_generic(work: Path, fg_home: Path, seed: int = SEED, count: int = CO
         channels.append((f"probe-{name}", UdpSink.bind(free_port(taken=taken))))
     options += [f"--generic=socket,out,{RATE_HZ},127.0.0.1,{sink.port},udp,{name}" for name, sink in channels]
     options += ["--enable-freeze"]
-    config = FlightGearConfig(fg_home=fg_home, airport=None, data_dirs=(data,), options=tuple(options),
-                              log_path=work / "fgfs-generic.log")
+    config = FlightGearConfig(
+        fg_home=fg_home,
+        airport=None,
+        data_dirs=(data,),
+        options=tuple(options),
+        log_path=work / "fgfs-generic.log",
+    )
     sinks = [sink for _, sink in channels]
     try:
         with FlightGear(config) as fg:
             record_start("generic output (frozen ufo)", fg.startup_s)
             collect(sinks, CAPTURE_S)
-            strings = {n: fg.get(n) for name in SHIPPED_OUTPUT
-                       for n, t in shipped_nodes(FG_ROOT / "Protocol" / f"{name}.xml") if t == "string"}
+            strings = {
+                n: fg.get(n)
+                for name in SHIPPED_OUTPUT
+                for n, t in shipped_nodes(FG_ROOT / "Protocol" / f"{name}.xml")
+                if t == "string"
+            }
     finally:
         for sink in sinks:
             sink.close()
@@ -99,12 +108,20 @@ def capture_generic(work: Path, fg_home: Path, seed: int = SEED, count: int = CO
 def _generated_vector(proto: GeneratedProtocol, datagrams: list[bytes]) -> Vector:
     preamble = datagrams[0] if _preamble_of(proto) is not None and datagrams else None
     records = datagrams[1:] if preamble is not None else datagrams
-    return Vector(proto.name, "generated", proto.xml(), {p: v.python() for p, v in proto.values.items()},
-                  tuple(v.option(p) for p, v in proto.values.items()), preamble, tuple(records))
+    return Vector(
+        proto.name,
+        "generated",
+        proto.xml(),
+        {p: v.python() for p, v in proto.values.items()},
+        tuple(v.option(p) for p, v in proto.values.items()),
+        preamble,
+        tuple(records),
+    )
 
 
-def _shipped_vector(name: str, datagrams: list[bytes], probe: list[bytes], nodes: list[str],
-                    strings: dict[str, str]) -> Vector:
+def _shipped_vector(
+    name: str, datagrams: list[bytes], probe: list[bytes], nodes: list[str], strings: dict[str, str]
+) -> Vector:
     """Pair each record with the probe record of the same tick: both run in the same frame."""
     path = FG_ROOT / "Protocol" / f"{name}.xml"
     if not probe:

@@ -34,7 +34,9 @@ def _probe_nodes(case: InputCase) -> list[str]:
     return [c.node for c in case.chunks if c.type != "string"]
 
 
-def run_inputs(work: Path, fg_home: Path, cases: list[InputCase], datagrams: dict[str, list[bytes | None]]) -> InputRun:
+def run_inputs(
+    work: Path, fg_home: Path, cases: list[InputCase], datagrams: dict[str, list[bytes | None]]
+) -> InputRun:
     """Send ``datagrams[case.name][k]`` at step k to every case at once, recording the state between.
 
     A None datagram is not sent (our encoder failed; the case's test reports that).
@@ -50,11 +52,14 @@ def run_inputs(work: Path, fg_home: Path, cases: list[InputCase], datagrams: dic
         (proto_dir / f"probe-in-{case.name}.xml").write_text(probe_xml(_probe_nodes(case)))
         in_ports[case.name] = free_port(taken=taken)
         probes[case.name] = UdpSink.bind(free_port(taken=taken))
-        options += [f"--generic=socket,in,{RATE_HZ},127.0.0.1,{in_ports[case.name]},udp,in-{case.name}",
-                    f"--generic=socket,out,{RATE_HZ},127.0.0.1,{probes[case.name].port},udp,probe-in-{case.name}"]
+        options += [
+            f"--generic=socket,in,{RATE_HZ},127.0.0.1,{in_ports[case.name]},udp,in-{case.name}",
+            f"--generic=socket,out,{RATE_HZ},127.0.0.1,{probes[case.name].port},udp,probe-in-{case.name}",
+        ]
         options += [f"--prop:{t}:{node}={value}" for t, node, value in case.initial]
-    config = FlightGearConfig(fg_home=fg_home, data_dirs=(work / "data",), options=tuple(options),
-                              log_path=work / "fgfs-input.log")
+    config = FlightGearConfig(
+        fg_home=fg_home, data_dirs=(work / "data",), options=tuple(options), log_path=work / "fgfs-input.log"
+    )
     states: dict[str, list[Observed]] = {c.name: [] for c in cases}
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -75,8 +80,9 @@ def run_inputs(work: Path, fg_home: Path, cases: list[InputCase], datagrams: dic
     return InputRun(states)
 
 
-def _observe(fg: FlightGear, cases: list[InputCase], probes: dict[str, UdpSink],
-             states: dict[str, list[Observed]]) -> None:
+def _observe(
+    fg: FlightGear, cases: list[InputCase], probes: dict[str, UdpSink], states: dict[str, list[Observed]]
+) -> None:
     """Let a few frames pass, then record each case's latest probe record and its strings."""
     time.sleep(SETTLE_S)
     for case in cases:

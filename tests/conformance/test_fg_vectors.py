@@ -43,8 +43,9 @@ def test_generic_vector_encodes_byte_for_byte(path: Path) -> None:
     assert out.encode(values).hex() == doc["record_hex"]
 
 
-@pytest.mark.parametrize("path", [p for p in GENERIC if generic.load(p.with_suffix(".xml")).output.binary],
-                         ids=lambda p: p.stem)
+@pytest.mark.parametrize(
+    "path", [p for p in GENERIC if generic.load(p.with_suffix(".xml")).output.binary], ids=lambda p: p.stem
+)
 def test_generic_binary_vector_damaged(path: Path) -> None:
     doc, out = _load(path)
     record = bytes.fromhex(str(doc["record_hex"]))

@@ -85,7 +85,7 @@ def test_flightgear_sets_what_our_decode_predicts(run: InputRun, name: str) -> N
     states = run.states[name]
     assert len(states) >= len(case.steps) + 1
     # cases with fewer steps than the longest get no datagram later: FlightGear must not move
-    assert all(s == states[len(case.steps)] for s in states[len(case.steps):])
+    assert all(s == states[len(case.steps)] for s in states[len(case.steps) :])
     problems = []
     for k, step in enumerate(case.steps):
         before = _typed(case, states[k])
@@ -105,4 +105,6 @@ def test_flightgear_sets_what_our_decode_predicts(run: InputRun, name: str) -> N
 def test_every_step_changed_something_or_was_meant_not_to(run: InputRun, name: str) -> None:
     """Guards the harness: a channel that never opened would make every prediction 'unchanged'."""
     states = run.states[name]
-    assert any(states[k] != states[k + 1] for k in range(len(states) - 1)), f"{name}: FlightGear never changed"
+    assert any(states[k] != states[k + 1] for k in range(len(states) - 1)), (
+        f"{name}: FlightGear never changed"
+    )

@@ -45,7 +45,7 @@ def test_live_output_equals_our_encode(live: dict[str, Vector], name: str) -> No
     for record in set(v.records):
         assert record == ours, f"{name}: FlightGear {record!r} != ours {ours!r}"
     if v.preamble is not None:
-        assert v.preamble == out.section.preamble.encode("latin-1")
+        assert v.preamble == out.preamble
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -10,8 +10,13 @@ back through its telnet server; a screenshot of the swarm is saved as an artefac
 from __future__ import annotations
 
 import math
+import os
+import signal
 import socket
+import subprocess
+import sys
 import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,8 +56,11 @@ def _ahead(north_m: float, east_m: float, up_m: float) -> tuple[float, float, fl
 
 
 def _swarm() -> list[Sent]:
-    rows = (("TARGET", 90.0, 16.0, 2.0, 0.0, 0.0, 15.0), ("TRK1", 70.0, -4.0, -6.0, -10.0, 3.0, 20.0),
-            ("TRK2", 75.0, 35.0, -8.0, 12.0, -2.0, 350.0))
+    rows = (
+        ("CONFTGT", 90.0, 16.0, 2.0, 0.0, 0.0, 15.0),
+        ("CONF1", 70.0, -4.0, -6.0, -10.0, 3.0, 20.0),
+        ("CONF2", 75.0, 35.0, -8.0, 12.0, -2.0, 350.0),
+    )
     out = []
     for callsign, north, east, up, roll, pitch, hdg in rows:
         lat, lon, alt = _ahead(north, east, up)
@@ -67,15 +75,25 @@ class _Sender(threading.Thread):
         super().__init__(daemon=True)
         self.stop_event = threading.Event()
         self.fdm_addr, self.mp_addr = ("127.0.0.1", fdm_port), ("127.0.0.1", mp_port)
-        self.fdm = net_fdm.encode(net_fdm.NetFDM(
-            lon_rad=math.radians(VIEW_LON), lat_rad=math.radians(VIEW_LAT), alt_m=VIEW_ALT_M, agl_m=VIEW_ALT_M,
-            phi_rad=VIEW_PHI, theta_rad=VIEW_THETA, psi_rad=VIEW_PSI, vcas_kt=80.0))
+        self.fdm = net_fdm.encode(
+            net_fdm.NetFDM(
+                lon_rad=math.radians(VIEW_LON),
+                lat_rad=math.radians(VIEW_LAT),
+                alt_m=VIEW_ALT_M,
+                agl_m=VIEW_ALT_M,
+                phi_rad=VIEW_PHI,
+                theta_rad=VIEW_THETA,
+                psi_rad=VIEW_PSI,
+                vcas_kt=80.0,
+            )
+        )
         self.swarm = swarm
         self.errors: list[BaseException] = []
 
     def _mp(self, s: Sent, t: float) -> bytes:
-        return multiplayer.position_message(s.callsign, C172, t, s.lat_deg, s.lon_deg, s.alt_m,
-                                            s.roll_deg, s.pitch_deg, s.heading_deg)
+        return multiplayer.position_message(
+            s.callsign, C172, t, s.lat_deg, s.lon_deg, s.alt_m, s.roll_deg, s.pitch_deg, s.heading_deg
+        )
 
     def run(self) -> None:
         t = 1000.0
@@ -96,6 +114,7 @@ class Viewer:
     fg: FlightGear
     swarm: list[Sent]
     sender: _Sender
+    mp_in_port: int
 
     def ai_index(self, callsign: str) -> int:
         text = self.fg.get(f"/ai/models/callsigns/{callsign}")
@@ -110,10 +129,16 @@ def viewer(tmp_path_factory: pytest.TempPathFactory, fg_home: Path) -> Iterator[
     mp_in, mp_out, fdm_in = (free_port(taken=taken) for _ in range(3))
     argv = viewer_command(mp_in, mp_out, callsign="viewer")
     mp_options = tuple(a for a in argv if a.startswith(("--multiplay", "--callsign")))
-    options = (*mp_options, f"--native-fdm=socket,in,30,127.0.0.1,{fdm_in},udp",
-               f"--lat={VIEW_LAT}", f"--lon={VIEW_LON}", f"--altitude={VIEW_ALT_M / FT}")
-    config = FlightGearConfig(fg_home=fg_home, airport=None, options=options, geometry=(640, 480),
-                              log_path=work / "fgfs-viewer.log")
+    options = (
+        *mp_options,
+        f"--native-fdm=socket,in,30,127.0.0.1,{fdm_in},udp",
+        f"--lat={VIEW_LAT}",
+        f"--lon={VIEW_LON}",
+        f"--altitude={VIEW_ALT_M / FT}",
+    )
+    config = FlightGearConfig(
+        fg_home=fg_home, airport=None, options=options, geometry=(640, 480), log_path=work / "fgfs-viewer.log"
+    )
     swarm = _swarm()
     with FlightGear(config) as fg:
         record_start("viewer: native-fdm in + MP in (ufo)", fg.startup_s)
@@ -121,7 +146,7 @@ def viewer(tmp_path_factory: pytest.TempPathFactory, fg_home: Path) -> Iterator[
         sender.start()
         try:
             fg.wait_for(f"/ai/models/multiplayer[{len(swarm) - 1}]/valid", "true", 20.0)  # tests assert
-            yield Viewer(fg, swarm, sender)
+            yield Viewer(fg, swarm, sender, mp_in)
         finally:
             sender.stop_event.set()
             sender.join(5.0)
@@ -146,7 +171,9 @@ def test_native_fdm_in_moves_flightgears_aircraft(viewer: Viewer) -> None:
 
 def test_our_mp_aircraft_appear_with_callsign_position_and_orientation(viewer: Viewer) -> None:
     fg = viewer.fg
-    assert viewer.fg.wait_for("/ai/models/multiplayer[2]/valid", "true", 20.0), "three MP aircraft never appeared"
+    assert viewer.fg.wait_for("/ai/models/multiplayer[2]/valid", "true", 20.0), (
+        "three MP aircraft never appeared"
+    )
     indices = set()
     for s in viewer.swarm:
         i = viewer.ai_index(s.callsign)
@@ -171,3 +198,62 @@ def test_headless_screenshot_of_the_swarm(viewer: Viewer, fg_artefacts: Path) ->
     data = png.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     assert len(data) > 10_000, "screenshot is suspiciously small (blank window?)"
+
+
+DEFAULT_SWARM = {
+    "TGT": (37.6189, -122.3750),
+    "TRK1": (37.619458, -122.372455),
+    "TRK2": (37.617686, -122.372849),
+}
+
+
+def test_testbed_up_viewer_shows_the_whole_default_swarm_at_once(viewer: Viewer, tmp_path: Path) -> None:
+    """``testbed up --viewer``: the default scenario's three aircraft are in FlightGear together."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "testbed.cli",
+        "up",
+        "--viewer",
+        f"127.0.0.1:{viewer.mp_in_port}",
+        "--duration",
+        "25",
+        "--quiet",
+        "--run-dir",
+        str(tmp_path / "run"),
+    ]
+    log = (tmp_path / "up.log").open("wb")
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    seen: dict[str, tuple[float, float]] = {}
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            seen = _visible(viewer.fg, list(DEFAULT_SWARM))
+            if len(seen) == len(DEFAULT_SWARM):
+                break
+            time.sleep(0.5)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(30)
+        log.close()
+    assert set(seen) == set(DEFAULT_SWARM), (tmp_path / "up.log").read_text()[-2000:]
+    for callsign, (lat, lon) in seen.items():
+        want_lat, want_lon = DEFAULT_SWARM[callsign]
+        assert abs(lat - want_lat) < 0.05 and abs(lon - want_lon) < 0.05, callsign
+
+
+def _visible(fg: FlightGear, callsigns: list[str]) -> dict[str, tuple[float, float]]:
+    """Callsigns FlightGear currently shows as valid MP aircraft, with their lat/lon."""
+    out = {}
+    for callsign in callsigns:
+        index = fg.get(f"/ai/models/callsigns/{callsign}")
+        if index == "":
+            continue
+        base = f"/ai/models/multiplayer[{int(float(index))}]"
+        if fg.get(f"{base}/callsign") == callsign and fg.get_bool(f"{base}/valid"):
+            out[callsign] = (
+                fg.get_float(f"{base}/position/latitude-deg"),
+                fg.get_float(f"{base}/position/longitude-deg"),
+            )
+    return out

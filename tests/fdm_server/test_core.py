@@ -80,6 +80,16 @@ def test_new_episode_resets_to_the_current_ic(make_core: Core, encode_ctrl: Enc,
     assert core.counters.resets == 2  # the one at construction plus episode 2
 
 
+def test_late_datagram_of_the_previous_episode_is_old(make_core: Core, encode_ctrl: Enc) -> None:
+    core = make_core()
+    for episode, seq in ((1, 1), (1, 2), (2, 1)):
+        core.receive_datagram(encode_ctrl(seq, episode), CLIENT, 100.0)
+        one_reply(core)
+    core.receive_datagram(encode_ctrl(2, episode=1), CLIENT, 100.0)  # a resend that arrived late
+    assert core.datagrams_to_send(100.0) == [] and core.counters.rejected["old"] == 1
+    assert core.counters.resets == 2 and core.episode == 2.0
+
+
 def test_episodes_with_same_controls_give_identical_bytes(make_core: Core, encode_ctrl: Enc) -> None:
     core = make_core()
     runs = []

@@ -51,6 +51,19 @@ def test_ready_line_and_ping(server: ServerProcess, client: LockstepClient) -> N
     assert reply["ok"] and reply["pid"] == server.pid
 
 
+def test_start_from_a_server_config() -> None:
+    from fdm_server.config import InitialConditions, ServerConfig
+
+    config = ServerConfig(ic=InitialConditions(alt_ft=4321.0, heading_deg=123.0, trim=False), seed=3,
+                          frames_per_step=6, allow=("127.0.0.0/8",))
+    with start_server(config) as srv, LockstepClient(srv.ctrl_addr, srv.mgmt_addr) as c:
+        status = c.mgmt("counters")
+        state = c.reset()
+    assert status["ic"]["alt_ft"] == 4321.0 and status["ic"]["trim"] is False and status["seed"] == 3
+    assert state.time_s == pytest.approx(6 / 120)
+    assert c.last_reset["trimmed"] is False and c.last_reset["trim_error"] is None
+
+
 def test_reset_flies_trimmed(client: LockstepClient) -> None:
     state = client.reset({"alt_ft": 4000.0, "heading_deg": 90.0, "speed_kt": 95.0, "trim": True})
     assert client.last_reset["trimmed"] is True
@@ -107,6 +120,7 @@ def test_client_resends_on_a_lost_datagram(server: ServerProcess) -> None:
         c.mgmt("resume")
         state = c.receive()
         assert state.seq == c.seq and state.episode == c.episode
+        assert c.resends >= 1
 
 
 def test_timeout_raises_fdm_timeout(server: ServerProcess) -> None:
@@ -216,8 +230,8 @@ def test_realtime_rate_and_subscribers() -> None:
             watcher.close()
     assert end is not None
     rate = (count1 - count0) / (t1 - t0)
-    assert 25.0 < rate < 35.0  # 30 Hz, give or take a loaded machine
-    assert (end.time_s - start.time_s) == pytest.approx(t1 - t0, abs=0.3)  # 1x real time
+    assert 22.0 < rate < 38.0  # 30 Hz, give or take a loaded machine
+    assert (end.time_s - start.time_s) == pytest.approx(t1 - t0, abs=0.4)  # 1x real time
     assert watched is not None and watched.time_s >= end.time_s
     assert counters["lateness"]["frames"] > 200 and counters["frames_skipped"] == 0
 

@@ -13,12 +13,35 @@ from tests.protocol.test_generic_config import FG_FILES, TESTBED
 
 VECTOR_FILES = sorted((Path(__file__).resolve().parents[1] / "vectors" / "generic").glob("*.xml"))
 FILES = FG_FILES + [xml_path(n) for n in TESTBED] + VECTOR_FILES
+EVERY_RULE = "".join(
+    f"<chunk><node>/{t}/{rule}</node><type>{t}</type>{extra}</chunk>"
+    for t in ("int", "bool", "float", "double", "string", "fixed", "byte", "word")
+    for rule, extra in [
+        ("plain", ""),
+        ("scaled", "<factor>1e30</factor><offset>-1e300</offset>"),
+        ("clip", "<min>-1</min><max>1</max>"),
+        ("wrap", "<min>-1e308</min><max>1e308</max><wrap>true</wrap>"),
+        ("narrow", "<min>0</min><max>1e-300</max><wrap>true</wrap><relative>true</relative>"),
+        ("relative", "<relative>true</relative><factor>-3</factor>"),
+    ]
+)
+SYNTHETIC = [
+    generic.loads(
+        f"<PropertyList><generic><input>{mode}{EVERY_RULE}</input></generic></PropertyList>", name=name
+    )
+    for name, mode in [
+        ("every-rule-binary", "<binary_mode>true</binary_mode>"),
+        ("every-rule-binary-host", "<binary_mode>true</binary_mode><byte_order>host</byte_order>"),
+        ("every-rule-ascii", "<var_separator>,</var_separator>"),
+    ]
+]
 DIRECTIONS = [
     (f"{path.name}:{d.name}", d)
     for path in FILES
     for d in (generic.load(path).output, generic.load(path).input)
     if d is not None
 ]
+FUZZED = DIRECTIONS + [(p.name, p.input) for p in SYNTHETIC if p.input is not None]
 VALUES = st.one_of(st.floats(), st.integers(-(2**40), 2**40), st.booleans(), st.text(max_size=8))
 
 
@@ -34,7 +57,7 @@ def _decode(d: generic.Direction, data: bytes, current: dict[str, generic.Value]
     assert isinstance(got, dict) and set(got) <= d.keys
 
 
-@pytest.mark.parametrize(("name", "d"), DIRECTIONS, ids=[n for n, _ in DIRECTIONS])
+@pytest.mark.parametrize(("name", "d"), FUZZED, ids=[n for n, _ in FUZZED])
 @settings(max_examples=60, deadline=None)
 @given(data=st.binary(max_size=600), draw=st.data())
 def test_arbitrary_bytes(name: str, d: generic.Direction, data: bytes, draw: st.DataObject) -> None:

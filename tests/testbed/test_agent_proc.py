@@ -113,3 +113,33 @@ def test_bad_arguments_exit_2_with_one_line() -> None:
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2
     assert proc.stderr.strip() == "agent_proc: error: a tracker needs --slot and --target-listen"
+
+
+def test_policy_file_tracker_sees_its_neighbours(tmp_path: Path) -> None:
+    import torch
+
+    from agents.a3c import save_tracker_policy
+    from agents.envs.observations import tracker_observation_size
+    from agents.networks import ActorCritic, NetworkConfig
+
+    torch.manual_seed(0)
+    net = ActorCritic(NetworkConfig(obs_dim=tracker_observation_size(3), act_dim=4))
+    path = save_tracker_policy(tmp_path / "k.pt", net, {"action_mode": "surface"})
+    own, tgt, peers = free_port(), free_port(), free_port()
+    args = ["--role", "tracker", "--callsign", "K1", "--state-listen", f"127.0.0.1:{own}",
+            "--target-listen", f"127.0.0.1:{tgt}", "--slot", "60,40,0", "--policy", str(path),
+            "--peers-listen", f"127.0.0.1:{peers}", "--peer-ports", "1,2"]
+    got, _ = fly(args, {own: state(37.6, 0.0), tgt: state(37.609, 45.0, lon_deg=-122.39)}, seconds=4.0)
+    assert len(got) > 10
+    assert any(abs(g["/controls/flight/aileron"]) > 1e-4 for g in got)
+
+
+def test_bad_policy_file_is_a_one_line_error(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a policy")
+    proc = subprocess.run([sys.executable, "-m", "testbed.agent_proc", "--role", "target", "--callsign", "T",
+                           "--ctrl", "127.0.0.1:9", "--mgmt", "127.0.0.1:9", "--state-listen", "127.0.0.1:0",
+                           "--policy", str(junk)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("agent_proc: error: ") and "junk.pt" in lines[0]

@@ -66,3 +66,21 @@ def test_missing_scenario_file(tmp_path: Path) -> None:
     result = CliRunner().invoke(main, ["up", "--scenario", str(tmp_path / "none.toml")])
     assert result.exit_code == 2
     assert "none.toml: cannot read" in one_line_error(result)
+
+
+def test_unreadable_policy_file_stops_the_run_with_the_agents_error(tmp_path: Path) -> None:
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a policy")
+    toml = scenario.default_path().read_text().replace('policy = "auto"', f'policy = "{junk}"', 1)
+    path = tmp_path / "s.toml"
+    path.write_text(toml.replace("base = 5500", "base = 0"))
+    result = CliRunner().invoke(main, ["up", "--scenario", str(path), "--run-dir", str(tmp_path / "run"),
+                                       "--duration", "30"])
+    assert result.exit_code == 2
+    line = one_line_error(result)
+    assert line.startswith("testbed up: error: agent-TGT exited with code 2: agent_proc: error: ")
+    assert "junk.pt is not a readable policy file" in line
+    # The servers it had started were stopped, and the run folder says what happened.
+    events = (tmp_path / "run" / "events.log").read_text()
+    assert "fdm-TGT started" in events and "fdm-TGT stopped" in events
+    assert (tmp_path / "run" / "summary.json").exists()

@@ -116,3 +116,20 @@ def test_port_plan_fixed_and_automatic() -> None:
 
 def _with_base(base: int) -> str:
     return scenario.default_path().read_text().replace("base = 5500", f"base = {base}")
+
+
+def test_learned_trackers_get_their_neighbours_routed() -> None:
+    s = scenario.with_trackers(scenario.load(), 3)
+    plan = wiring.plan(s, peer_routes=True)
+    trk1 = s.trackers[0]
+    argv = wiring.server_argv(plan, trk1, trk1.initial, 1)
+    routes = [argv[i + 1] for i, a in enumerate(argv) if a == "--state-to"]
+    assert routes == [f"127.0.0.1:{plan.of('TRK1').agent}", f"127.0.0.1:{plan.of('TRK1').recorder}",
+                      f"127.0.0.1:{plan.of('TRK2').peers}", f"127.0.0.1:{plan.of('TRK3').peers}"]
+    agent = wiring.agent_argv(plan, s.trackers[1], "/p.pt", 0.0)
+    assert agent[agent.index("--peer-ports") + 1] == f"{plan.of('TRK1').ctrl},{plan.of('TRK3').ctrl}"
+    assert agent[agent.index("--peers-listen") + 1] == f"127.0.0.1:{plan.of('TRK2').peers}"
+    # Scripted trackers need no neighbours: no extra routes.
+    plain = wiring.plan(s)
+    assert "--peers-listen" not in wiring.agent_argv(plain, s.trackers[1], "scripted", 0.0)
+    assert plain.of("TRK1").peers is None

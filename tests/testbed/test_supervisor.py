@@ -36,6 +36,14 @@ def run_ticks(sup: Supervisor, seconds: float) -> None:
         time.sleep(0.02)
 
 
+def tick_until(sup: Supervisor, done: object, timeout_s: float = 20.0) -> None:
+    """Tick until ``done()``; generous timeouts because a loaded machine starts interpreters slowly."""
+    deadline = time.monotonic() + timeout_s
+    while not done():  # type: ignore[operator]
+        assert time.monotonic() < deadline, "timed out"
+        run_ticks(sup, 0.05)
+
+
 READY = "import time; print('READY {\"x\": 1}', flush=True); time.sleep(60)"
 
 
@@ -69,7 +77,7 @@ def test_dying_child_is_restarted_with_growing_back_off(tmp_path: Path) -> None:
     sup = Supervisor(policy, on_event=events.append)
     try:
         sup.start(spec(tmp_path, "flaky", "import time; time.sleep(0.1)"))
-        run_ticks(sup, 2.5)
+        tick_until(sup, lambda: sup.restarts()["flaky"] >= 3)
         delays = [float(e.detail.split()[1]) for e in events if e.kind == "restarting"]
         assert sup.restarts()["flaky"] >= 3
         assert delays[:4] == [0.2, 0.4, 0.8, 0.8][: len(delays[:4])]
@@ -85,7 +93,7 @@ def test_killed_child_comes_back_with_a_new_pid(tmp_path: Path) -> None:
         first = child.pid
         assert first is not None
         os.kill(first, signal.SIGKILL)
-        run_ticks(sup, 1.5)
+        tick_until(sup, lambda: child.restarts == 1 and child.state == "running")
         assert child.state == "running" and child.restarts == 1
         assert child.pid is not None and child.pid != first and alive(child.pid)
     finally:
@@ -101,9 +109,9 @@ def test_child_failing_its_health_check_is_killed_and_restarted(tmp_path: Path) 
         run_ticks(sup, 0.6)
         assert child.pid == first  # healthy: left alone
         healthy["ok"] = False
-        run_ticks(sup, 0.6)
+        tick_until(sup, lambda: child.restarts == 1)
         healthy["ok"] = True
-        run_ticks(sup, 0.6)
+        run_ticks(sup, 0.3)
         assert child.restarts == 1 and child.pid != first
         assert first is not None and not alive(first)
         assert any(e.kind == "unhealthy" for e in sup.events)
@@ -114,7 +122,7 @@ def test_child_failing_its_health_check_is_killed_and_restarted(tmp_path: Path) 
 def test_gives_up_after_max_restarts(tmp_path: Path) -> None:
     sup = Supervisor(Backoff(initial_s=0.05, max_s=0.05, max_restarts=2))
     sup.start(spec(tmp_path, "dies", "raise SystemExit(3)"))
-    run_ticks(sup, 1.0)
+    tick_until(sup, sup.failed)
     assert sup.failed() == ["dies"] and sup.restarts()["dies"] == 2
     sup.stop_all()
 

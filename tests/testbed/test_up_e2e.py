@@ -10,6 +10,7 @@ import json
 import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -159,3 +160,44 @@ def test_sigterm_stops_everything_cleanly(tmp_path: Path) -> None:
     assert "run folder:" in out and "summary.json" in out
     assert out.count("\n") < 20  # not a TTY: no live redraws
     assert_nothing_left(run_dir)
+
+
+def test_viewer_receives_every_aircraft_as_multiplayer_traffic(tmp_path: Path) -> None:
+    from protocol import multiplayer
+
+    viewer = _low_port_socket()  # FlightGear MP ports are signed shorts: the testbed refuses > 32767
+    port = viewer.getsockname()[1]
+    run_dir = tmp_path / "run"
+    proc = up(run_dir, "--duration", "12", "--quiet", "--viewer", f"127.0.0.1:{port}")
+    callsigns: set[str] = set()
+    try:
+        deadline = time.monotonic() + 60
+        while callsigns != {"TGT", "TRK1", "TRK2"} and time.monotonic() < deadline:
+            try:
+                data = viewer.recv(65536)
+            except TimeoutError:
+                continue
+            callsigns.add(multiplayer.decode_header(data).callsign)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+        viewer.close()
+    assert callsigns == {"TGT", "TRK1", "TRK2"}
+    assert proc.returncode == 0, err
+    assert_nothing_left(run_dir)
+
+
+def _low_port_socket() -> socket.socket:
+    """A UDP socket bound to a random free port in [20000, 32767], timeout 0.5 s."""
+    import random
+
+    for _ in range(100):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.bind(("127.0.0.1", random.randint(20000, 32767)))
+        except OSError:
+            sock.close()
+            continue
+        sock.settimeout(0.5)
+        return sock
+    raise OSError("no free port below 32768")

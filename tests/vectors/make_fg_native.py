@@ -37,8 +37,11 @@ def _three(datagrams: tuple[bytes, ...]) -> list[str]:
 
 def write(capture: NativeCapture) -> None:
     OUT.mkdir(parents=True, exist_ok=True)
-    for name, data in (("native-fdm", capture.fdm), ("native-ctrls", capture.ctrls),
-                       ("multiplay-position", capture.mp)):
+    for name, data in (
+        ("native-fdm", capture.fdm),
+        ("native-ctrls", capture.ctrls),
+        ("multiplay-position", capture.mp),
+    ):
         if not data:
             raise RuntimeError(f"FlightGear sent no {name} datagram")
         (OUT / f"{name}.bin").write_bytes(data[-1])
@@ -49,15 +52,18 @@ def write(capture: NativeCapture) -> None:
         "native_fdm_hex": _three(capture.fdm),
         "native_ctrls_hex": _three(capture.ctrls),
         "multiplay_hex": _three(capture.mp),
-        "counts": {"native_fdm": len(capture.fdm), "native_ctrls": len(capture.ctrls),
-                   "multiplay": len(capture.mp)},
+        "counts": {
+            "native_fdm": len(capture.fdm),
+            "native_ctrls": len(capture.ctrls),
+            "multiplay": len(capture.mp),
+        },
     }
     (OUT / "fg-native.json").write_text(json.dumps(doc, indent=1) + "\n")
     (OUT / "PROVENANCE.md").write_text(f"""# Provenance of the FlightGear native / multiplayer golden vectors
 
 * FlightGear: Debian package `flightgear` {fg_package_version()} (`/usr/games/fgfs`), headless:
   `dbus-run-session -- xvfb-run -a -s "-screen 0 320x240x24" fgfs --fdm=null --aircraft=ufo
-  {' '.join(capture.options)}` plus the light options of `testbed/fg/headless.py`.
+  {" ".join(capture.options)}` plus the light options of `testbed/fg/headless.py`.
 * Made by `python tests/vectors/make_fg_native.py`; datagrams received on UDP sockets bound to
   127.0.0.1, at 10 Hz, for 1.5 s. The `.bin` files are the last datagram of each kind.
 * `fg_properties` in `fg-native.json`: read through FlightGear's telnet property server right after
@@ -69,7 +75,9 @@ def write(capture: NativeCapture) -> None:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--fg-home", type=Path, default=None, help="reuse an FG_HOME (warm nav cache)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="fg-native-") as tmp:

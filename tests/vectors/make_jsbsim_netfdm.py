@@ -27,7 +27,7 @@ import sys
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -124,7 +124,6 @@ class Case:
     keep: tuple[int, ...] = (-1,)  # indices into the received datagrams
     notes: str = ""
     running: bool = True
-    extra: dict[str, float] = field(default_factory=dict)
 
 
 CASES: tuple[Case, ...] = (

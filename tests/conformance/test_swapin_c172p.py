@@ -1,0 +1,176 @@
+"""The testbed's own protocol files work in FlightGear unchanged (``--fdm=jsb``, c172p in the air).
+
+``testbed.fg.install`` copies protocol/xml/*.xml into a data directory given to fgfs as
+``--data=DIR``; FlightGear then reads our testbed-ctrls datagrams (30 Hz, from a sender thread)
+and sends testbed-state datagrams, which our codec decodes to a sensible flight. Controls must
+move FlightGear's control surfaces; the lockstep numbers are echoed as ordinary properties.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+import protocol
+from agents.aircraft_state import AircraftState, Controls
+from protocol import generic
+from testbed.fg.headless import FlightGear, FlightGearConfig
+from testbed.fg.install import install_protocols
+from testbed.fg.ports import free_port
+from tests.conformance.capture import UdpSink, record_start
+
+pytestmark = pytest.mark.flightgear
+LAT, LON, ALT_FT = 37.7, -122.6, 3000.0
+CTRLS = generic.load(protocol.xml_path("testbed-ctrls")).input
+STATE = generic.load(protocol.xml_path("testbed-state")).output
+
+
+class _Pilot(threading.Thread):
+    """Sends the current controls to FlightGear's testbed-ctrls input at 30 Hz."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(daemon=True)
+        self.port = port
+        self.controls = Controls()
+        self.seq, self.episode = 1, 1
+        self.stop_event = threading.Event()
+
+    def run(self) -> None:
+        assert CTRLS is not None
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            while not self.stop_event.wait(1 / 30):
+                sock.sendto(
+                    CTRLS.encode(self.controls.to_wire(self.seq, self.episode)), ("127.0.0.1", self.port)
+                )
+
+
+@dataclass
+class Flight:
+    fg: FlightGear
+    pilot: _Pilot
+    state: UdpSink
+    installed: list[str]
+
+    def latest(self, settle_s: float = 0.0) -> dict[str, object]:
+        """The newest state datagram (after ``settle_s``), decoded with our codec."""
+        assert STATE is not None
+        time.sleep(settle_s)
+        self.state.datagrams.clear()
+        deadline = time.monotonic() + 5.0
+        while not self.state.datagrams and time.monotonic() < deadline:
+            time.sleep(0.02)
+            self.state.drain()
+        assert self.state.datagrams, "FlightGear sent no testbed-state datagram"
+        return STATE.decode(self.state.datagrams[-1])
+
+    def fly(self, controls: Controls, settle_s: float = 1.5) -> dict[str, object]:
+        self.pilot.controls = controls
+        return self.latest(settle_s)
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory: pytest.TempPathFactory, fg_home: Path) -> Iterator[Flight]:
+    work = tmp_path_factory.mktemp("fg-c172p")
+    (work / "data").mkdir()
+    copied = install_protocols(work / "data")
+    again = install_protocols(work / "data")
+    assert {c.status for c in again} == {"unchanged"}
+    taken: set[int] = set()
+    ctrl_port = free_port(taken=taken)
+    state = UdpSink.bind(free_port(taken=taken))
+    options = (
+        f"--lat={LAT}",
+        f"--lon={LON}",
+        f"--altitude={ALT_FT}",
+        "--vc=95",
+        "--heading=280",
+        "--prop:int:/controls/engines/engine/magnetos=3",
+        "--prop:bool:/engines/engine/running=true",
+        f"--generic=socket,in,30,127.0.0.1,{ctrl_port},udp,testbed-ctrls",
+        f"--generic=socket,out,30,127.0.0.1,{state.port},udp,testbed-state",
+    )
+    config = FlightGearConfig(
+        fg_home=fg_home,
+        fdm="jsb",
+        aircraft="c172p",
+        airport=None,
+        options=options,
+        data_dirs=(work / "data",),
+        log_path=work / "fgfs-c172p.log",
+    )
+    pilot = _Pilot(ctrl_port)
+    try:
+        with FlightGear(config) as fg:
+            record_start("c172p --fdm=jsb with testbed protocols", fg.startup_s)
+            pilot.start()
+            yield Flight(fg, pilot, state, [f"{c.status} {c.target.name}" for c in copied])
+            pilot.stop_event.set()
+            pilot.join(5.0)
+    finally:
+        pilot.stop_event.set()
+        state.close()
+
+
+def test_install_copied_every_testbed_protocol(flight: Flight) -> None:
+    assert sorted(flight.installed) == sorted(
+        f"copied {p.name}"
+        for p in [
+            protocol.xml_path(n)
+            for n in ("testbed-ctrls", "testbed-ctrls-ascii", "testbed-state", "testbed-state-ascii")
+        ]
+    )
+
+
+def test_state_decodes_to_a_sensible_flight(flight: Flight) -> None:
+    first = flight.latest(1.0)
+    second = flight.latest(1.0)
+    s = AircraftState.from_wire(second)
+    assert abs(float(second["/position/latitude-deg"]) - LAT) < 0.05  # type: ignore[arg-type]
+    assert abs(float(second["/position/longitude-deg"]) - LON) < 0.05  # type: ignore[arg-type]
+    assert 1500.0 < float(second["/position/altitude-ft"]) < 4500.0  # type: ignore[arg-type]
+    assert s.alt_m == pytest.approx(float(second["/position/altitude-ft"]) * 0.3048)  # type: ignore[arg-type]
+    assert 50.0 < float(second["/velocities/airspeed-kt"]) < 160.0  # type: ignore[arg-type]
+    assert float(second["/sim/time/elapsed-sec"]) > float(first["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
+    assert abs(float(second["/orientation/roll-deg"])) < 60.0  # type: ignore[arg-type]
+
+
+def test_lockstep_numbers_are_echoed(flight: Flight) -> None:
+    flight.pilot.seq, flight.pilot.episode = 123456789, 42
+    state = flight.latest(1.0)
+    assert state["/testbed/lockstep/seq"] == 123456789.0
+    assert state["/testbed/lockstep/episode"] == 42.0
+
+
+def test_controls_move_the_surfaces(flight: Flight) -> None:
+    right = flight.fly(Controls(aileron=0.6, elevator=0.4, throttle=0.9))
+    left = flight.fly(Controls(aileron=-0.6, elevator=-0.4, throttle=0.9))
+    assert flight.fg.get_float("/controls/flight/aileron") == pytest.approx(-0.6, abs=1e-6)
+
+    def val(d: dict[str, object], key: str) -> float:
+        return float(d[f"/surface-positions/{key}-pos-norm"])  # type: ignore[arg-type]
+
+    # FlightGear's c172p reports both ailerons with the command's sign (not mirrored).
+    for key in ("left-aileron", "right-aileron", "elevator"):
+        assert abs(val(right, key)) > 0.2 and abs(val(left, key)) > 0.2, key
+        assert (val(right, key) > 0) != (val(left, key) > 0), f"{key} did not reverse"
+    flight.fly(Controls())
+
+
+def test_flightgear_clips_controls_to_the_files_limits(flight: Flight) -> None:
+    assert CTRLS is not None
+    wire = Controls().to_wire(5, 1)
+    wire["/controls/flight/rudder"] = 1.7
+    flight.pilot.stop_event.set()
+    flight.pilot.join(5.0)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        for _ in range(5):
+            sock.sendto(CTRLS.encode(wire), ("127.0.0.1", flight.pilot.port))
+            time.sleep(0.1)
+    assert flight.fg.wait_for("/controls/flight/rudder", "1", 3.0), flight.fg.get("/controls/flight/rudder")
+    assert CTRLS.decode(CTRLS.encode(wire))["/controls/flight/rudder"] == 1.0
