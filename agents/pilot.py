@@ -2,11 +2,14 @@
 
 ``Autopilot`` flies a ``Setpoint``: heading error -> bank command, altitude error -> climb-rate
 command -> pitch command, speed error -> throttle, all with limits and anti-windup, inner loops in
-``Stabiliser``. ``FormationGuidance`` turns the target's state into a setpoint for a tracker -- a
-velocity field around the slot (fly the slot's own velocity, plus a correction toward the slot
-that shrinks as the tracker closes), aimed at where the slot will be a few seconds ahead -- and
-flies it with an ``Autopilot``. It is the baseline every learned tracker is compared with and
-what flies an aircraft whose agent has died, so it never raises on odd states: it clips.
+``Stabiliser``; the setpoint's turn and climb rates are fed forward. ``FormationGuidance`` turns
+the target's state into a setpoint for a tracker -- a velocity field around the slot: fly the
+slot's own velocity (the target's, plus the slot's swing as the target turns), plus a correction
+proportional to the slot error predicted ``lead_s`` ahead from the relative velocity (a PD law,
+saturating into pure pursuit far out), plus a push away from any aircraft within
+``avoid_radius_m`` -- and flies it with an ``Autopilot``. It is the baseline every learned tracker
+is compared with and what flies an aircraft whose agent has died, so it never raises on odd
+states: it clips.
 """
 
 from __future__ import annotations
@@ -137,7 +140,8 @@ class GuidanceGains:
     lead_s: float = 3.0
     """The slot error is predicted this far ahead from the relative velocity (the law's damping)."""
     turn_lead_s: float = 0.0
-    """The slot's velocity is turned with the target this far ahead (the heading loop's lag)."""
+    """Turn the slot's velocity with the target this far ahead (0: off; the turn-rate feedforward
+    does this job better, measured)."""
     min_speed_mps: float = 42.0
     """Slowest airspeed the tracker is asked to fly (c172p stall ~25 m/s, 2 g margin)."""
     max_speed_mps: float = 68.0

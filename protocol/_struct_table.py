@@ -138,24 +138,108 @@ class StructTable:
     def compile_builder(self, cls: type, skip: Sequence[str] = ()) -> Callable[[tuple[Any, ...]], Any]:
         """Build ``flat tuple -> cls instance`` that bypasses ``cls.__init__``.
 
-        For decoders that have validated the values already. The instance ``__dict__`` is a copy
-        of a pre-sized template filled in one C-level ``update``: a 60-field frozen dataclass then
-        costs one allocation instead of 60 ``object.__setattr__`` calls (or four dict resizes).
+        For decoders that have validated the values already; see :meth:`compile_decoder` for how
+        the instance is made.
         """
-        pairs = [(f.name, key) for f, key in zip((f for f in self.fields if f.name), self._keys, strict=True)]
-        names = tuple(name for name, _ in pairs if name not in skip)
-        getter = _tuple_getter([key for name, key in pairs if name not in skip])
-        template = dict.fromkeys(names)
-        new, set_attr = object.__new__, object.__setattr__
-
-        def build(flat: tuple[Any, ...]) -> Any:
-            values = template.copy()
-            values.update(zip(names, getter(flat), strict=False))  # same length by construction
-            obj: Any = new(cls)
-            set_attr(obj, "__dict__", values)
-            return obj
-
+        body = [f"{self._flat_locals()} = flat", *self._build_lines(cls, skip)]
+        build: Callable[[tuple[Any, ...]], Any] = _define("build", "flat", body, self._build_namespace(cls, skip))
         return build
+
+    def compile_decoder(
+        self, cls: type, guard: str, fallback: Callable[[bytes], Any], skip: Sequence[str] = ()
+    ) -> Callable[[bytes], Any]:
+        """Build ``bytes -> cls instance``: the whole fast decoder as one generated function.
+
+        ``guard`` is a Python expression over the field names (array elements are ``name_0``,
+        ``name_1``...) that is true for a datagram the fast path may accept; for any other (wrong
+        size, guard false) the result is ``fallback(data)``, the readable path that raises the
+        precise error. The function is generated from the table, as ``dataclasses`` generates
+        ``__init__``: one ``unpack`` into locals, the guard on those locals, arrays as tuple
+        displays, and an instance ``__dict__`` copied from a pre-sized template and filled by one
+        store per field. On CPython 3.11 that is about twice as fast as ``itemgetter`` +
+        ``dict.update(zip(...))`` (nothing resized or re-hashed, no slice or pair tuples), and a
+        dict display of more than 15 items compiles to one ``MAP_ADD`` per item, slower still.
+        The frozen ``__init__`` (and its ``__post_init__`` checks) is bypassed: the guard stands
+        for them.
+        """
+        if self._swaps:
+            raise ValueError("compile_decoder needs a table without little-endian fields")
+        namespace = self._build_namespace(cls, skip)
+        namespace.update(_unpack=self.struct.unpack, _fallback=fallback)
+        body = [
+            f"if len(data) != {self.size}:",
+            "    return _fallback(data)",
+            f"{self._flat_locals()} = _unpack(data)",
+            f"if not ({_checked_expression(guard, self._local_names())}):",
+            "    return _fallback(data)",
+            *self._build_lines(cls, skip),
+        ]
+        decode: Callable[[bytes], Any] = _define("decode", "data", body, namespace)
+        return decode
+
+    def compile_encoder(self, guard: str, fallback: Callable[[Any], bytes]) -> Callable[[Any], bytes]:
+        """Build ``obj -> bytes``: ``guard`` (an expression over scalar field names, read from
+        ``obj``) true and the values packable, else ``fallback(obj)`` (which raises the precise
+        error). One generated function: the guard's attributes are read once into locals, then one
+        ``pack(m.a, *m.b, ...)`` call."""
+        if self._swaps:
+            raise ValueError("compile_encoder needs a table without little-endian fields")
+        scalars = {f.name for f in self.fields if f.name and not f.is_array}
+        used = sorted(_names_in(_checked_expression(guard, scalars)))
+        args = []
+        for f in self.fields:
+            if f.name:
+                ref = f.name if f.name in used else f"m.{f.name}"
+                args.append(f"*{ref}" if f.is_array else ref)
+        body = [f"{name} = m.{name}" for name in used] + [
+            f"if not ({guard}):",
+            "    return _fallback(m)",
+            "try:",
+            f"    return _pack({', '.join(args)})",
+            "except _error:",
+            "    return _fallback(m)",
+        ]
+        namespace = {"_pack": self.struct.pack, "_fallback": fallback, "_error": struct.error}
+        encode: Callable[[Any], bytes] = _define("encode", "m", body, namespace)
+        return encode
+
+    def _local_names(self) -> list[str]:
+        """One local per flat value: a scalar's name, or ``name_i`` for array element i."""
+        names: list[str] = []
+        for f in self.fields:
+            if f.code == "x":
+                continue
+            if not f.name.isidentifier():
+                raise ValueError(f"field name {f.name!r} is not an identifier")
+            names += [f"{f.name}_{i}" for i in range(f.count)] if f.is_array else [f.name]
+        if len(names) != len(set(names)) or any(n.startswith("_") for n in names):
+            raise ValueError("field names collide with array element names or private names")
+        return names
+
+    def _flat_locals(self) -> str:
+        names = self._local_names()
+        return ", ".join(names) + ("," if len(names) == 1 else "")
+
+    def _build_namespace(self, cls: type, skip: Sequence[str]) -> dict[str, Any]:
+        kept = [n for n in self.names if n not in skip]
+        return {
+            "_template": dict.fromkeys(kept),
+            "_new": object.__new__,
+            "_set_attr": object.__setattr__,
+            "_cls": cls,
+        }
+
+    def _build_lines(self, cls: type, skip: Sequence[str]) -> list[str]:
+        lines = ["r = _template.copy()"]
+        for f in self.fields:
+            if not f.name or f.name in skip:
+                continue
+            if f.is_array:
+                value = "(" + "".join(f"{f.name}_{i}, " for i in range(f.count)) + ")"
+            else:
+                value = f.name
+            lines.append(f"r[{f.name!r}] = {value}")
+        return lines + ["obj = _new(_cls)", "_set_attr(obj, '__dict__', r)", "return obj"]
 
     def compile_finite_check(self, names: Sequence[str]) -> Callable[[tuple[Any, ...]], bool]:
         """Compile ``flat tuple -> True if every named scalar is finite`` (``x - x`` is 0.0 only then)."""
@@ -193,6 +277,28 @@ def check_dataclass_matches(cls: type, table: StructTable, constants: Sequence[s
         missing = sorted(set(expected) - set(declared))
         extra = sorted(set(declared) - set(expected))
         raise TypeError(f"{cls.__name__} does not match its wire table: missing {missing}, extra {extra}")
+
+
+def _checked_expression(expr: str, allowed: Sequence[str] | set[str]) -> str:
+    """``expr`` if it is one Python expression naming only ``allowed`` names (ValueError if not)."""
+    unknown = _names_in(expr) - set(allowed)
+    if unknown:
+        raise ValueError(f"guard {expr!r} names unknown fields {sorted(unknown)}")
+    return expr
+
+
+def _names_in(expr: str) -> set[str]:
+    return set(compile(expr, "<guard>", "eval").co_names)
+
+
+def _define(name: str, params: str, body: list[str], namespace: dict[str, Any]) -> Callable[..., Any]:
+    """``def name(params): body`` compiled in ``namespace`` (no builtins); the source holds only
+    identifiers from a field table, ``repr()`` of field names and the caller's guard expression."""
+    source = f"def {name}({params}):\n" + "".join(f"    {line}\n" for line in body)
+    namespace["__builtins__"] = {"len": len}
+    exec(compile(source, f"<struct table {name}>", "exec"), namespace)
+    fn: Callable[..., Any] = namespace[name]
+    return fn
 
 
 def _tuple_getter(keys: Sequence[int | slice]) -> Callable[[tuple[Any, ...]], tuple[Any, ...]]:

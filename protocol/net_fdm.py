@@ -34,6 +34,7 @@ Decoding arbitrary bytes raises only :class:`RemoteProtocolError`.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 from operator import attrgetter, itemgetter
 from typing import ClassVar
@@ -213,18 +214,17 @@ _placement_flat = itemgetter(*(TABLE.flat_index(n) for n in _PLACEMENT))
 _placement_attrs = attrgetter(*_PLACEMENT)
 _placement_finite = TABLE.compile_finite_check(_PLACEMENT)
 _finite_attrs = TABLE.compile_finite_attr_check(_PLACEMENT)
-# No little-endian fields in FGNetFDM: the plain struct and the compiled packer are the codec.
-if TABLE.has_little_endian:
-    raise TypeError("FGNetFDM has no little-endian fields; the fast path below relies on it")
 _unpack = TABLE.struct.unpack
-_pack = TABLE.raw_packer
-# Decode has validated everything __post_init__ would, so it builds the instance directly.
-_build = TABLE.compile_builder(NetFDM, skip=("version",))
+_pack = TABLE.pack
+
+# The fast paths accept exactly what the checked paths below accept: counts within bounds and a
+# finite position/attitude ("x - x" is 0.0 only for a finite x); decode also needs version 24.
+_COUNTS_OK = f"num_engines <= {MAX_ENGINES} and num_tanks <= {MAX_TANKS} and num_wheels <= {MAX_WHEELS}"
+_FINITE = " + ".join(f"({n} - {n})" for n in _PLACEMENT) + " == 0.0"
 
 
-def encode(msg: NetFDM) -> bytes:
-    """The 408-byte datagram for ``msg`` (LocalProtocolError on counts above the bounds or a
-    non-finite position/attitude)."""
+def _encode_checked(msg: NetFDM) -> bytes:
+    """Reference path of :func:`encode`, which falls back to it for anything it does not accept."""
     if msg.num_engines > MAX_ENGINES or msg.num_tanks > MAX_TANKS or msg.num_wheels > MAX_WHEELS:
         _check_counts(msg.num_engines, msg.num_tanks, msg.num_wheels, LocalProtocolError)
     if not _finite_attrs(msg):
@@ -235,8 +235,8 @@ def encode(msg: NetFDM) -> bytes:
         raise LocalProtocolError(f"FGNetFDM field out of range for its wire type: {exc}") from exc
 
 
-def decode(data: bytes) -> NetFDM:
-    """Decode one datagram; anything but a valid v24 frame raises :class:`RemoteProtocolError`."""
+def _decode_checked(data: bytes) -> NetFDM:
+    """Reference path of :func:`decode`, which falls back to it for anything it does not accept."""
     if len(data) != SIZE:
         _raise_bad_length(data)
     flat = _unpack(data)
@@ -249,6 +249,24 @@ def decode(data: bytes) -> NetFDM:
         raise RemoteProtocolError(f"FGNetFDM position/attitude not finite: {placement}")
     msg: NetFDM = _build(flat)
     return msg
+
+
+# Decode has validated everything __post_init__ would, so it builds the instance directly.
+_build = TABLE.compile_builder(NetFDM, skip=("version",))
+
+#: ``encode(msg: NetFDM) -> bytes``: one generated function (see StructTable.compile_encoder).
+encode: Callable[[NetFDM], bytes] = TABLE.compile_encoder(f"{_COUNTS_OK} and {_FINITE}", _encode_checked)
+encode.__doc__ = """The 408-byte datagram for ``msg`` (LocalProtocolError on counts above the bounds, a
+    non-finite position/attitude or a value out of range for its wire type)."""
+
+#: ``decode(data: bytes) -> NetFDM``: one generated function (see StructTable.compile_decoder).
+decode: Callable[[bytes], NetFDM] = TABLE.compile_decoder(
+    NetFDM, f"version == {VERSION} and {_COUNTS_OK} and {_FINITE}", _decode_checked, skip=("version",)
+)
+decode.__doc__ = """Decode one datagram; anything but a valid v24 frame raises :class:`RemoteProtocolError`."""
+for _fn in (encode, decode):
+    _fn.__module__ = __name__
+    _fn.__qualname__ = _fn.__name__
 
 
 def _raise_bad_length(data: bytes) -> None:

@@ -1,25 +1,52 @@
-"""Run the benchmark scripts in ``bench/`` and collect their rows.
+"""Run the benchmark scripts in ``bench/`` and collect their rows (``testbed bench``).
 
 Every ``bench/NAME.py`` exposes ``run(...) -> list[dict]`` with rows
-``{name, value, unit, baseline, baseline_value, ratio}``; this module finds the scripts beside the
-installed packages (the repository checkout), loads them by path and concatenates their rows.
+``{name, value, unit, baseline, baseline_value, ratio}`` (extra keys are kept); this module finds
+the scripts beside the installed packages (the repository checkout), loads them by path and
+concatenates their rows, each tagged with ``bench`` (the script's name).
+
+``quick``: a script whose ``run`` takes ``quick`` gets ``quick=True``; otherwise the smaller
+arguments in ``QUICK_ARGS`` are passed, keeping only the parameters its ``run`` really has (so a
+script that renames one still runs, with its own default). ``REQUIRED_ARGS`` fills parameters that
+a ``run`` declares without a default (the values of that script's own ``main``).
 """
 
 from __future__ import annotations
 
 import importlib.util
 import inspect
+import math
 import sys
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 BENCH_DIR = Path(__file__).resolve().parent.parent / "bench"
+BENCHMARKS = ("codec", "lockstep", "realtime", "a2c_throughput", "a3c_throughput")
+"""Every benchmark, in the order ``testbed bench`` runs them (cheap first)."""
+CONTRACT_KEYS = ("name", "value", "unit", "baseline", "baseline_value", "ratio")
+
+QUICK_ARGS: Mapping[str, Mapping[str, Any]] = {
+    "codec": {"repeats": 3, "number": 500},
+    "lockstep": {"runs": 2, "steps": 300, "fleet": 2},
+    "realtime": {"samples": 50, "max_servers": 10, "step": 5, "window_s": 1.0},
+    "a2c_throughput": {"steps": 800, "repeats": 1},
+    "a3c_throughput": {"steps": 600, "repeats": 1},
+}
+"""Smaller workloads for ``--quick`` (a smoke test of the wiring, not a measurement)."""
+REQUIRED_ARGS: Mapping[str, Mapping[str, Any]] = {
+    "a3c_throughput": {"steps": 6000, "repeats": 3, "seed": 0},
+}
 
 
 class BenchError(Exception):
     """A benchmark script is missing or does not follow the ``run() -> list[dict]`` contract."""
+
+
+def available() -> list[str]:
+    """Names of the ``bench/*.py`` scripts present in the checkout."""
+    return sorted(p.stem for p in BENCH_DIR.glob("*.py") if not p.stem.startswith("_"))
 
 
 def load(name: str) -> ModuleType:
@@ -38,18 +65,52 @@ def load(name: str) -> ModuleType:
     return module
 
 
-def run_benchmarks(names: Iterable[str], *, quick: bool = False, progress: bool = True) -> list[dict[str, Any]]:
-    """Run each named benchmark (``quick`` is passed to those whose ``run`` accepts it)."""
+def run_arguments(name: str, run: Callable[..., Any], quick: bool) -> dict[str, Any]:
+    """The keyword arguments to call ``run`` with (see the module docstring)."""
+    params = inspect.signature(run).parameters
+    wanted: dict[str, Any] = {}
+    for key, value in REQUIRED_ARGS.get(name, {}).items():
+        if key in params and params[key].default is inspect.Parameter.empty:
+            wanted[key] = value
+    if quick:
+        if "quick" in params:
+            wanted["quick"] = True
+        else:
+            wanted |= {k: v for k, v in QUICK_ARGS.get(name, {}).items() if k in params}
+    return wanted
+
+
+def check_rows(name: str, result: object) -> list[dict[str, Any]]:
+    """The rows of one script, checked against the contract (``ratio`` etc. may be None)."""
+    if not isinstance(result, list) or not all(isinstance(r, dict) for r in result):
+        raise BenchError(f"bench/{name}.py run() returned {type(result).__name__}, not a list of dicts")
+    rows = []
+    for row in result:
+        missing = {"name", "value", "unit"} - set(row)
+        if missing:
+            raise BenchError(f"bench/{name}.py returned a row without {sorted(missing)}: {row}")
+        ordered = {key: row.get(key) for key in CONTRACT_KEYS} | row | {"bench": name}
+        rows.append({k: _json_number(v) for k, v in ordered.items()})
+    return rows
+
+
+def _json_number(value: Any) -> Any:
+    """NaN and infinities are not JSON: they become None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def run_benchmarks(names: Iterable[str], *, quick: bool = False,
+                   on_start: Callable[[str], None] = lambda _name: None,
+                   on_done: Callable[[str, list[dict[str, Any]]], None] = lambda _name, _rows: None,
+                   ) -> list[dict[str, Any]]:
+    """Run each named benchmark in turn and return every row."""
     rows: list[dict[str, Any]] = []
     for name in names:
-        if progress:
-            print(f"bench: running {name} ...", file=sys.stderr, flush=True)
+        on_start(name)
         module = load(name)
-        kwargs = {"quick": True} if quick and "quick" in inspect.signature(module.run).parameters else {}
-        result = module.run(**kwargs)
-        for row in result:
-            missing = {"name", "value", "unit"} - set(row)
-            if missing:
-                raise BenchError(f"bench/{name}.py returned a row without {sorted(missing)}: {row}")
-            rows.append({"baseline": None, "baseline_value": None, "ratio": None, **row})
+        mine = check_rows(name, module.run(**run_arguments(name, module.run, quick)))
+        rows += mine
+        on_done(name, mine)
     return rows

@@ -128,12 +128,34 @@ class Supervisor:
         ``health`` is polled while it runs (False for ``unhealthy_s`` gets it killed and restarted);
         ``respawn`` gives the spec of every restart (default: the same spec again).
         """
-        child = Child(spec=spec, health=health, respawn=respawn)
-        self.children[spec.name] = child
-        self._launch(child)
-        return child
+        return self.start_many([(spec, health, respawn)])[0]
+
+    def start_many(self, items: list[tuple[ProcessSpec, HealthCheck | None, Callable[[], ProcessSpec] | None]]
+                   ) -> list[Child]:
+        """Start several children at once, then wait until every one is ready (``StartError`` if not).
+
+        They load in parallel (JSBSim start-up and trim take most of a second each), so a big swarm
+        is up in about the time of its slowest member.
+        """
+        children = [Child(spec=spec, health=health, respawn=respawn) for spec, health, respawn in items]
+        for child in children:
+            self.children[child.spec.name] = child
+        waits = [(child, self._spawn(child)) for child in children]
+        for child, ready in waits:
+            self._ready(child, ready)
+        return children
 
     def _launch(self, child: Child) -> None:
+        self._ready(child, self._spawn(child))
+
+    def _ready(self, child: Child, ready: threading.Event) -> None:
+        assert child.proc is not None
+        if child.spec.ready_prefix is not None:
+            self._wait_ready(child, child.proc, ready)
+        child.started_at = time.monotonic()
+        self._emit(child.spec.name, "started", f"pid {child.proc.pid}")
+
+    def _spawn(self, child: Child) -> threading.Event:
         spec = child.spec
         spec.log_path.parent.mkdir(parents=True, exist_ok=True)
         log = open(spec.log_path, "ab")  # noqa: SIM115 - owned by the reader thread
@@ -152,9 +174,7 @@ class Supervisor:
         ready = threading.Event()
         threading.Thread(target=self._pump, args=(child, proc, log, ready), daemon=True,
                          name=f"log-{spec.name}").start()
-        if spec.ready_prefix is not None:
-            self._wait_ready(child, proc, ready)
-        self._emit(spec.name, "started", f"pid {proc.pid}")
+        return ready
 
     def _wait_ready(self, child: Child, proc: subprocess.Popen[bytes], ready: threading.Event) -> None:
         deadline = time.monotonic() + child.spec.ready_timeout_s

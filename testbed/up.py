@@ -27,7 +27,7 @@ from testbed.status import AircraftRow, StatusView
 from testbed.supervisor import Event, ProcessSpec, StartError, Supervisor
 
 SERVER_SILENT_S = 3.0  # a server whose state stops for this long is unhealthy
-HANDOVER_S = 1.0  # the stand-in keeps flying this long after an agent (re)starts
+HANDOVER_S = 0.5  # the stand-in keeps flying this long after an agent (re)starts
 
 
 class UpError(RuntimeError):
@@ -59,6 +59,8 @@ def prepare(opts: UpOptions) -> Scenario:
     except scenario.ScenarioError as exc:
         raise UpError(str(exc)) from None
     if opts.base_port is not None:
+        if 0 < opts.base_port < 1024:
+            raise UpError(f"--base-port {opts.base_port}: a privileged port; use >= 1024 or 0 (automatic)")
         s = replace(s, ports=replace(s.ports, base=opts.base_port))
     if opts.server is not None:
         s = replace(s, aircraft=tuple(replace(a, server=opts.server) for a in s.aircraft))
@@ -180,14 +182,17 @@ class Run:
         return code
 
     def _start_all(self) -> None:
+        """Every server (in parallel, each until READY), then every agent."""
+        self.supervisor.start_many([
+            (self._server_spec(a, a.initial), self._server_health(a.callsign),
+             functools.partial(self._respawn_server, a)) for a in self.scenario.aircraft])
+        agents = []
         for a in self.scenario.aircraft:
-            self.supervisor.start(self._server_spec(a, a.initial), health=self._server_health(a.callsign),
-                                  respawn=functools.partial(self._respawn_server, a))
-        for a in self.scenario.aircraft:
+            name = wiring.agent_name(a.callsign)
             argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.t0_epoch)
-            self.supervisor.start(ProcessSpec(wiring.agent_name(a.callsign), argv,
-                                              self.folder.process_log(wiring.agent_name(a.callsign)),
-                                              ready_prefix="READY ", ready_timeout_s=30.0))
+            agents.append((ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
+                                       ready_timeout_s=60.0), None, None))
+        self.supervisor.start_many(agents)
 
     def _server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
         argv = wiring.server_argv(self.plan, a, ic, self.scenario.course.seed)

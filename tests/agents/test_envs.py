@@ -213,6 +213,22 @@ def test_env_stops_the_servers_it_started_but_not_attached_ones(pool: list[tuple
         again.close()
 
 
+def test_lost_trackers_terminate_and_leave_the_agents(pool: list[tuple[Addr, Addr]]) -> None:
+    # Trackers start ~240 m from their slots: with a 200 m leash they are lost at once.
+    env = SwarmEnv(replace(swarm_config(pool, 2), max_slot_distance_m=200.0))
+    try:
+        env.reset(seed=0)
+        _, rewards, terms, truncs, _ = env.step({})
+        assert terms == {"tracker_0": True, "tracker_1": True} and not any(truncs.values())
+        assert env.agents == [] and set(rewards) == {"tracker_0", "tracker_1"}
+        with pytest.raises(RuntimeError, match="reset"):
+            env.step({})
+        env.reset(seed=0)
+        assert env.agents == ["tracker_0", "tracker_1"]
+    finally:
+        env.close()
+
+
 def test_bad_configs_are_refused() -> None:
     with pytest.raises(ValueError, match="n_trackers"):
         SwarmEnvConfig(n_trackers=9)

@@ -237,3 +237,20 @@ def test_guidance_recovers_from_a_head_on_start() -> None:
         distances.append(slot_distance_m(target.state, tracker.state, g.slot))
     assert max(distances[-300:]) < 60.0
     assert tracker.state.agl_m > 300.0
+
+
+def test_guidance_steps_away_from_a_close_neighbour() -> None:
+    target = level_state()
+    g = FormationGuidance(Slot(aft_m=60.0, right_m=0.0))
+    lat, lon, _ = pymap3d.ned2geodetic(-60.0, 0.0, 0.0, LAT0, LON0, ALT0_M)
+    own = level_state(lat_deg=float(lat), lon_deg=float(lon))
+    alone = g.setpoint(own, target)
+    # A neighbour 15 m to our right (east) and 5 m above: turn left, go down.
+    lat, lon, alt = pymap3d.ned2geodetic(-60.0, 15.0, -5.0, LAT0, LON0, ALT0_M)
+    neighbour = level_state(lat_deg=float(lat), lon_deg=float(lon), alt_m=float(alt))
+    crowded = g.setpoint(own, target, [neighbour])
+    assert crowded.heading_rad < alone.heading_rad - math.radians(5.0)
+    assert crowded.alt_m < alone.alt_m - 10.0
+    # Outside the avoidance radius nothing changes.
+    lat, lon, _ = pymap3d.ned2geodetic(-60.0, 80.0, 0.0, LAT0, LON0, ALT0_M)
+    assert g.setpoint(own, target, [level_state(lat_deg=float(lat), lon_deg=float(lon))]) == alone

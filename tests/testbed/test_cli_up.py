@@ -56,7 +56,8 @@ def test_pieces_not_available_yet_say_so(tmp_path: Path) -> None:
     for args, what in ((["--server", "flightgear"], "--server flightgear: not available yet"),
                        (["--learn"], "--learn: not available yet"),
                        (["--viewer", "127.0.0.1:40000"], "must be below 32768"),
-                       (["--viewer", "nowhere"], "--viewer: 'nowhere' is not HOST:PORT")):
+                       (["--viewer", "nowhere"], "--viewer: 'nowhere' is not HOST:PORT"),
+                       (["--base-port", "80"], "--base-port 80: a privileged port")):
         result = runner.invoke(main, ["up", "--run-dir", str(tmp_path / "r"), *args])
         assert result.exit_code == 2, args
         assert what in one_line_error(result)

@@ -56,8 +56,9 @@ def provenance(seed: int, count: int, vectors: list[Vector]) -> str:
   --enable-freeze --lat=37.5 --lon=-122.25 ... --data=DIR --generic=socket,out,10,127.0.0.1,PORT,udp,NAME ...`
   (the full option set: `testbed/fg/headless.py` and `tests/conformance/generic_run.py`).
 * Made by `python tests/vectors/make_fg_generic.py --seed {seed} --count {count}`
-  ({len(vectors)} protocols: {sum(v.source == "generated" for v in vectors)} generated from the seed
-  plus hand-made quirk files, {sum(v.source == "shipped" for v in vectors)} shipped Protocol/*.xml).
+  ({len(vectors)} protocols: {count} generated from the seed,
+  {sum(v.name.startswith("quirk-") for v in vectors)} hand-made quirk files,
+  {sum(v.source == "shipped" for v in vectors)} shipped Protocol/*.xml).
 * Every datagram was captured on a UDP socket bound to 127.0.0.1. `record_hex` is the datagram
   FlightGear sent each tick (all ticks were identical unless `records_distinct` > 1), `preamble_hex`
   the first datagram when the file has a preamble.
