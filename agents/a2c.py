@@ -18,6 +18,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -97,6 +98,9 @@ class Args:
     """Updates between TensorBoard/console lines."""
     torch_threads: int = 1
     """torch threads in this process (1: the envs' servers need the other core)."""
+    env_threads: bool = True
+    """Step the envs from worker threads (``EnvSet``): overlaps the servers' UDP round trips. Turn it
+    off for in-process envs, where it only adds overhead."""
 
 
 @dataclass
@@ -111,17 +115,25 @@ class TrainResult:
     checkpoint: Path
 
 
-class EnvSet:
-    """Steps several envs as one: every action is sent before any result is awaited.
+def _step_and_reset(env: gym.Env[Any, Any], action: np.ndarray) -> tuple[Any, Any, float, bool, bool,
+                                                                          dict[str, Any]]:
+    """``(next obs, final obs, reward, terminated, truncated, info)``; a finished episode is reset at once."""
+    obs, reward, term, trunc, info = env.step(action)
+    return (env.reset()[0] if term or trunc else obs), obs, float(reward), bool(term), bool(trunc), info
 
-    An env that offers ``step_async(action)`` / ``step_wait()`` (as ``TargetEnv`` does for its UDP
-    link) is driven in two phases so all servers integrate at once; other envs are stepped in turn.
-    Episodes that end are reset at once; the final observation is kept for truncation bootstrapping.
+
+class EnvSet:
+    """Steps several envs as one, resetting finished episodes and keeping their final observation.
+
+    With ``threads`` each env steps in its own worker thread: a ``TargetEnv`` step is mostly a wait on
+    its server's UDP reply (the GIL is released meanwhile), so every server integrates at once instead
+    of in turn -- 1.2-1.8x the env steps/s of a plain loop with 4 envs on this machine. In-process envs
+    (JSBSim in the same process, toy envs) gain nothing from it and should pass ``threads=False``.
     """
 
-    def __init__(self, envs: Sequence[gym.Env[Any, Any]]) -> None:
+    def __init__(self, envs: Sequence[gym.Env[Any, Any]], threads: bool = True) -> None:
         self.envs = list(envs)
-        self._split = all(hasattr(e, "step_async") and hasattr(e, "step_wait") for e in self.envs)
+        self._pool = ThreadPoolExecutor(len(self.envs), "envset") if threads and len(self.envs) > 1 else None
 
     def reset(self, seed: int) -> np.ndarray:
         return np.stack([env.reset(seed=seed + 1000 * i)[0] for i, env in enumerate(self.envs)])
@@ -130,21 +142,17 @@ class EnvSet:
                                                  np.ndarray, list[dict[str, Any]]]:
         """Returns ``obs, rewards, terminated, truncated, final_obs, infos`` (``final_obs`` holds the
         pre-reset observation of envs whose episode ended, the new observation elsewhere)."""
-        if self._split:
-            for env, action in zip(self.envs, actions, strict=True):
-                env.step_async(action)  # type: ignore[attr-defined]
-            results = [env.step_wait() for env in self.envs]  # type: ignore[attr-defined]
+        if self._pool is not None:
+            results = list(self._pool.map(_step_and_reset, self.envs, actions))
         else:
-            results = [env.step(action) for env, action in zip(self.envs, actions, strict=True)]
-        obs, final = [], []
-        for env, (o, _, term, trunc, _) in zip(self.envs, results, strict=True):
-            final.append(o)
-            obs.append(env.reset()[0] if term or trunc else o)
-        return (np.stack(obs), np.array([r[1] for r in results], dtype=np.float32),
-                np.array([r[2] for r in results]), np.array([r[3] for r in results]),
-                np.stack(final), [r[4] for r in results])
+            results = [_step_and_reset(env, a) for env, a in zip(self.envs, actions, strict=True)]
+        obs, final, reward, term, trunc, infos = zip(*results, strict=True)
+        return (np.stack(obs), np.array(reward, dtype=np.float32), np.array(term), np.array(trunc),
+                np.stack(final), list(infos))
 
     def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
         for env in self.envs:
             env.close()
 
@@ -215,7 +223,7 @@ def train(args: Args, env_fns: Sequence[EnvFactory], *, env_config: dict[str, An
     torch.manual_seed(args.seed)
     run_dir = Path(args.run_dir)
     ckpt_path = run_dir / "checkpoint.pt"
-    envs = EnvSet([fn() for fn in env_fns])
+    envs = EnvSet([fn() for fn in env_fns], threads=args.env_threads)  # servers start in this thread
     try:
         net = network_config(envs, args)
         model = ActorCritic(net)

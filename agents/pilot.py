@@ -168,8 +168,9 @@ class FormationGuidance:
         """Forget the autopilot's integrators."""
         self.autopilot.reset()
 
-    def setpoint(self, own: AircraftState, target: AircraftState, others: Sequence[AircraftState] = ()
-                 ) -> Setpoint:
+    def setpoint(
+        self, own: AircraftState, target: AircraftState, others: Sequence[AircraftState] = ()
+    ) -> Setpoint:
         """The heading, altitude and speed that bring ``own`` onto the slot and keep it there.
 
         ``others``: aircraft to keep clear of (the other trackers; the target is always avoided).
@@ -212,8 +213,9 @@ class FormationGuidance:
             step_up += g.avoid_alt_m * weight * (1.0 if away[2] <= 0.0 else -1.0)
         return push, step_up
 
-    def command(self, own: AircraftState, target: AircraftState, dt_s: float,
-                others: Sequence[AircraftState] = ()) -> Controls:
+    def command(
+        self, own: AircraftState, target: AircraftState, dt_s: float, others: Sequence[AircraftState] = ()
+    ) -> Controls:
         """Controls for ``own`` over the next ``dt_s`` seconds, keeping clear of ``others``."""
         return self.autopilot.command(own, self.setpoint(own, target, others), dt_s)
 

@@ -90,10 +90,8 @@ def plot_run(run_dir: Path, out_dir: Path | None = None) -> list[Path]:
     out = out_dir or run_dir
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
-    try:
-        tracks = read_tracks(run_dir)
-    except PlotError:
-        tracks = []
+    has_logs = any((run_dir / "flight").glob("*.csv")) if (run_dir / "flight").is_dir() else False
+    tracks = read_tracks(run_dir) if has_logs else []  # a damaged log is an error, not "nothing to plot"
     if tracks:
         written += [_plot_trajectories(tracks, out / "trajectories.png"),
                     _plot_slot_distance(tracks, out / "slot_distance.png")]

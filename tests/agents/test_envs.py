@@ -135,6 +135,23 @@ def test_seeding_reproduces_episodes_exactly(pool: list[tuple[Addr, Addr]]) -> N
     assert not np.array_equal(obs_a[0], obs_c[0])
 
 
+def test_target_env_seeding_reproduces_episodes(pool: list[tuple[Addr, Addr]]) -> None:
+    env = TargetEnv(TargetEnvConfig(link=link(pool, 1), episode_s=5.0))
+    try:
+        runs = []
+        for seed in (11, 11, 12):
+            obs, _ = env.reset(seed=seed)
+            trace = [obs]
+            for k in range(15):
+                trace.append(env.step(np.array([0.2, 0.05 * (k % 3), 0.0, 0.4], np.float32))[0])
+            runs.append((np.asarray(trace), env.course))
+    finally:
+        env.close()
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    assert runs[0][1] == runs[1][1] and runs[0][1] != runs[2][1]
+    assert not np.array_equal(runs[0][0], runs[2][0])
+
+
 def rewards_of(env: SwarmEnv, steps: int) -> np.ndarray:
     env.reset(seed=3)
     out = []
