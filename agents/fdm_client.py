@@ -9,6 +9,9 @@ Lockstep (``LockstepClient``)::
     state = client.reset({"alt_ft": 4000})       # new episode; trimmed controls in client.trim_controls
     state = client.step(Controls(aileron=0.1))   # one decision: N physics frames on the server
 
+Management requests (``mgmt``, and the first half of ``reset``) wait ``mgmt_timeout_s`` per try
+(default: ``timeout_s``, at least 1 s, since a reset reloads and trims JSBSim).
+
 ``send`` + ``receive`` split ``step`` so a caller can send to several servers first and then gather
 the replies (the servers step in parallel). A reply is matched by its echoed (episode, seq); a
 timeout resends the *same* datagram (same seq, so the server re-sends its last state instead of
@@ -44,6 +47,7 @@ from agents.aircraft_state import EPISODE, SEQ, AircraftState, Controls
 from protocol.errors import RemoteProtocolError
 
 Addr = tuple[str, int]
+MGMT_TIMEOUT_FLOOR_S = 1.0
 
 
 class FdmError(RuntimeError):
@@ -119,6 +123,12 @@ class _Management:
         self._sock.close()
 
 
+def _mgmt_timeout(timeout_s: float, mgmt_timeout_s: float | None) -> float:
+    # A reset reloads and trims JSBSim (tens of ms, more on a busy machine): management requests
+    # get at least a second unless told otherwise, however short the per-step timeout is.
+    return mgmt_timeout_s if mgmt_timeout_s is not None else max(timeout_s, MGMT_TIMEOUT_FLOOR_S)
+
+
 def _load(path: str | Path | None, default: str) -> generic.Protocol:
     return generic.load(path if path is not None else protocol.xml_path(default))
 
@@ -127,7 +137,8 @@ class LockstepClient:
     """Drive one lockstep fdm_server (see the module docstring)."""
 
     def __init__(self, ctrl_addr: Addr, mgmt_addr: Addr, *, ctrls_protocol: str | Path | None = None,
-                 state_protocol: str | Path | None = None, timeout_s: float = 0.5, retries: int = 5) -> None:
+                 state_protocol: str | Path | None = None, timeout_s: float = 0.5, retries: int = 5,
+                 mgmt_timeout_s: float | None = None) -> None:
         ctrls = _load(ctrls_protocol, "testbed-ctrls").input
         state = _load(state_protocol, "testbed-state").output
         if ctrls is None or state is None:
@@ -137,7 +148,7 @@ class LockstepClient:
         self.timeout_s, self.retries = timeout_s, retries
         self._sock = _udp_socket(ctrl_addr, timeout_s=timeout_s)
         self._sock.connect(ctrl_addr)  # the kernel drops datagrams from anyone but the server
-        self._mgmt = _Management(mgmt_addr, timeout_s, retries)
+        self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s), retries)
         self.episode = 0
         self.seq = 0
         self._pending: bytes | None = None
@@ -239,7 +250,7 @@ class StateSubscription:
         if state is None:
             raise ValueError("the state protocol needs an <output> section")
         self._decode = state.decode
-        self._mgmt = _Management(mgmt_addr, timeout_s, retries)
+        self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, None), retries)
         # Bind to the local address the server sees us from (the connected management socket's),
         # so the subscription names a reachable address on another host too.
         local_host = self._mgmt.local_addr[0]
@@ -304,7 +315,8 @@ class RealtimeClient:
     """Fly one realtime fdm_server (see the module docstring)."""
 
     def __init__(self, ctrl_addr: Addr, mgmt_addr: Addr, *, ctrls_protocol: str | Path | None = None,
-                 state_protocol: str | Path | None = None, timeout_s: float = 0.5, retries: int = 5) -> None:
+                 state_protocol: str | Path | None = None, timeout_s: float = 0.5, retries: int = 5,
+                 mgmt_timeout_s: float | None = None) -> None:
         ctrls = _load(ctrls_protocol, "testbed-ctrls").input
         if ctrls is None:
             raise ValueError("the controls protocol needs an <input> section")
@@ -314,7 +326,7 @@ class RealtimeClient:
         self.timeout_s, self.retries = timeout_s, retries
         self._sock = _udp_socket(ctrl_addr, timeout_s=None)
         self._sock.connect(ctrl_addr)
-        self._mgmt = _Management(mgmt_addr, timeout_s, retries)
+        self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s), retries)
         self._subscriptions: list[StateSubscription] = []
         self._own: StateSubscription | None = None
         self.seq = 0

@@ -12,7 +12,9 @@ ratio; then
 3. reward *stalled* with entropy too high -> lower ``icm_beta`` and ``entropy_coefficient``;
    stalled with entropy too low -> raise both (``icm_beta`` only while curiosity does not already
    dominate the extrinsic reward);
-4. curiosity dominating (``icm_beta * |r_int| > ratio_high * |r_ext|``) -> lower ``icm_beta``;
+4. curiosity dominating (``icm_beta * |r_int| > ratio_high * |r_ext|``) -> lower ``icm_beta``,
+   except in an episode whose extrinsic return is below ``ext_silent`` (a sparse reward that has
+   paid nothing yet: curiosity is meant to dominate then);
 
 every value clamped to its range, every change recorded with its reason (``SRCW.changes`` and the
 ``agents.srcw`` logger), and the new values written to a ``SharedHyperparams`` block that the live
@@ -106,6 +108,9 @@ class SRCWThresholds:
     """Mean value loss of the last window above loss_rise x that of the window before = unstable."""
     ratio_high: float = 1.0
     """icm_beta * |intrinsic return| above ratio_high * |extrinsic return| = curiosity dominates."""
+    ext_silent: float = 1.0
+    """|extrinsic return| below this = the episode paid (almost) nothing; the ratio rule skips it
+    (1.0 = one step of the sparse mode's capture bonus)."""
     up: float = 1.25
     """Multiplier for a raise."""
     down: float = 0.8
@@ -178,7 +183,10 @@ class SRCW:
         if z is not None:
             made += self._reward_rules(z, m.entropy_per_dim, self._curiosity_ratio(m))
         ratio = self._curiosity_ratio(m)
-        if ratio > self.th.ratio_high and not any(c.name == "icm_beta" for c in made):
+        # An episode whose task reward paid (almost) nothing -- a sparse reward before the first
+        # capture -- has no extrinsic signal for curiosity to drown: curiosity is meant to lead then.
+        silent = abs(m.ext_return) < self.th.ext_silent
+        if not silent and ratio > self.th.ratio_high and not any(c.name == "icm_beta" for c in made):
             made += self._scale("icm_beta", self.th.down,
                                 f"curiosity dominates: beta*|r_int|/|r_ext| = {ratio:.3g} "
                                 f"> {self.th.ratio_high}")

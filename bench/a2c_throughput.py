@@ -10,7 +10,7 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, 4 envs, one t
 * ``a2c_jsbgym``: our A2C (``agents.a2c.train``, default ``Args``) on the same jsbgym env: the
   learner's own overhead, like for like.
 * ``a2c_target_env``: our A2C on ``TargetEnv`` (each env its own fdm_server over UDP, lockstep,
-  every control sent before any state is read): the testbed as it trains.
+  the envs stepped from worker threads so the servers integrate at once): the testbed as it trains.
 
 Each row's ratio is against ``sb3_a2c_jsbgym``. Needs the ``bench`` extra (stable-baselines3, jsbgym).
 
@@ -74,13 +74,13 @@ def sb3_steps_per_s(steps: int, n_steps: int, seed: int) -> float:
     return model.num_timesteps / elapsed
 
 
-def ours_steps_per_s(steps: int, seed: int, factory: Callable[[], Any]) -> float:
+def ours_steps_per_s(steps: int, seed: int, factory: Callable[[], Any], threads: bool) -> float:
     """Our A2C's training-loop throughput (env construction excluded, as for SB3)."""
     from agents.a2c import Args, train
 
     with tempfile.TemporaryDirectory(prefix="a2c-bench-") as run_dir:
         args = replace(Args(), seed=seed, total_timesteps=steps, run_dir=run_dir, log_every=10**9,
-                       checkpoint_every_s=float("inf"), num_envs=NUM_ENVS)
+                       checkpoint_every_s=float("inf"), num_envs=NUM_ENVS, env_threads=threads)
         result = train(args, [factory] * NUM_ENVS, log=lambda _: None)
     return (result.global_step) / result.elapsed_s
 
@@ -100,10 +100,10 @@ def run(steps: int = 8000, repeats: int = 3, seed: int = 0) -> list[dict[str, An
     cases: dict[str, Callable[[int], float]] = {
         "sb3_a2c_jsbgym": lambda s: sb3_steps_per_s(steps, 5, s),
         "sb3_a2c_jsbgym_n16": lambda s: sb3_steps_per_s(steps, 16, s),
-        "a2c_jsbgym": lambda s: ours_steps_per_s(steps, s, jsbgym),
+        "a2c_jsbgym": lambda s: ours_steps_per_s(steps, s, jsbgym, False),
     }
     if target is not None:
-        cases["a2c_target_env"] = lambda s: ours_steps_per_s(steps, s, target)
+        cases["a2c_target_env"] = lambda s: ours_steps_per_s(steps, s, target, True)
     samples: dict[str, list[float]] = {name: [] for name in cases}
     for r in range(repeats):  # interleaved, so a noisy neighbour hurts every row alike
         for name, case in cases.items():

@@ -14,6 +14,11 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
   the way the environments do it (``send`` to every server, then ``receive`` from each), aggregate
   steps per second: the servers step in parallel on the machine's cores.
 
+* ``CPU-time bound of UDP/in-process``: CPU time per step in-process divided by server + client
+  CPU time per step over UDP (from /proc and ``process_time``). Client and server alternate, so on
+  an idle machine the throughput ratio cannot beat this bound; unlike wall time it hardly depends on
+  what else the machine runs.
+
 Value: median over ``--runs`` runs of steps per second over ``--steps`` steps; baseline and UDP
 runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8. For scale,
 jsbgym's in-process env was measured at about 7.8k steps/s on this machine (issue 3, not re-run).
@@ -95,6 +100,25 @@ def _over_udp(client: Any, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_per_step(client: Any, server_pid: int, steps: int) -> tuple[float, float, float]:
+    """CPU microseconds per step: (in-process, server over UDP, client over UDP)."""
+    start = time.process_time()
+    _in_process(steps)
+    in_process = time.process_time() - start
+    server0, client0 = _cpu_s(server_pid), time.process_time()
+    _over_udp(client, steps)
+    server = _cpu_s(server_pid) - server0
+    client_cpu = time.process_time() - client0
+    return in_process / steps * 1e6, server / steps * 1e6, client_cpu / steps * 1e6
+
+
 def _fleet_over_udp(clients: list[Any], steps: int) -> float:
     """Aggregate steps/s of several servers stepped together: send to all, then gather."""
     for c in clients:
@@ -127,6 +151,7 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
             udp.append(_over_udp(client, steps))
             if fleet > 1:
                 parallel.append(_fleet_over_udp(clients, steps // fleet))
+        cpu = _cpu_per_step(client, servers[0].pid, max(steps, 2000))
         resends = sum(c.resends for c in clients)
     finally:
         for c in clients:
@@ -143,6 +168,11 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
          "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base, "ratio": ours / base,
          "resends": resends, "runs": runs, "steps": steps},
     ]
+    cpu_in, cpu_server, cpu_client = cpu
+    rows.append({"name": "CPU-time bound of UDP/in-process", "value": cpu_in / (cpu_server + cpu_client),
+                 "unit": "ratio", "baseline": "goal", "baseline_value": GOAL_RATIO,
+                 "ratio": cpu_in / (cpu_server + cpu_client) / GOAL_RATIO,
+                 "cpu_us_per_step": {"in_process": cpu_in, "server": cpu_server, "client": cpu_client}})
     if parallel:
         together = statistics.median(parallel)
         rows.append({"name": f"lockstep over UDP, {fleet} servers together", "value": together,
@@ -154,8 +184,13 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
 def _table(rows: list[dict[str, Any]]) -> str:
     lines = [f"{'name':40} {'value':>10} {'unit':8} {'baseline':>10} {'ratio':>7}"]
     for r in rows:
-        lines.append(f"{r['name']:40} {r['value']:10.0f} {r['unit']:8} {r['baseline_value']:10.0f} "
-                     f"{r['ratio']:7.2f}")
+        digits = 2 if r["unit"] == "ratio" else 0
+        lines.append(f"{r['name']:40} {r['value']:10.{digits}f} {r['unit']:8} "
+                     f"{r['baseline_value']:10.{digits}f} {r['ratio']:7.2f}")
+        if "cpu_us_per_step" in r:
+            cpu = r["cpu_us_per_step"]
+            lines.append(f"  CPU us/step: in-process {cpu['in_process']:.0f}, server {cpu['server']:.0f}, "
+                         f"client {cpu['client']:.0f}")
     lines.append(f"goal: lockstep over UDP / in-process >= {GOAL_RATIO}")
     return "\n".join(lines)
 

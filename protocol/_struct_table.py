@@ -142,7 +142,8 @@ class StructTable:
         the instance is made.
         """
         body = [f"{self._flat_locals()} = flat", *self._build_lines(cls, skip)]
-        build: Callable[[tuple[Any, ...]], Any] = _define("build", "flat", body, self._build_namespace(cls, skip))
+        namespace = self._build_namespace(cls, skip)
+        build: Callable[[tuple[Any, ...]], Any] = _define("build", "flat", body, namespace)
         return build
 
     def compile_decoder(

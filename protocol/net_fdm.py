@@ -217,10 +217,12 @@ _finite_attrs = TABLE.compile_finite_attr_check(_PLACEMENT)
 _unpack = TABLE.struct.unpack
 _pack = TABLE.pack
 
-# The fast paths accept exactly what the checked paths below accept: counts within bounds and a
-# finite position/attitude ("x - x" is 0.0 only for a finite x); decode also needs version 24.
+# The fast paths accept only what the checked paths below accept: counts within bounds and a finite
+# position/attitude; decode also needs version 24. Anything else goes to the checked path.
 _COUNTS_OK = f"num_engines <= {MAX_ENGINES} and num_tanks <= {MAX_TANKS} and num_wheels <= {MAX_WHEELS}"
-_FINITE = " + ".join(f"({n} - {n})" for n in _PLACEMENT) + " == 0.0"
+# (a + b + ...) * 0.0 is 0.0 only when every term is finite (or the sum overflowed: then the checked
+# path decides); fewer float operations than summing each (x - x).
+_FINITE = "(" + " + ".join(_PLACEMENT) + ") * 0.0 == 0.0"
 
 
 def _encode_checked(msg: NetFDM) -> bytes:
@@ -263,7 +265,7 @@ encode.__doc__ = """The 408-byte datagram for ``msg`` (LocalProtocolError on cou
 decode: Callable[[bytes], NetFDM] = TABLE.compile_decoder(
     NetFDM, f"version == {VERSION} and {_COUNTS_OK} and {_FINITE}", _decode_checked, skip=("version",)
 )
-decode.__doc__ = """Decode one datagram; anything but a valid v24 frame raises :class:`RemoteProtocolError`."""
+decode.__doc__ = """Decode one datagram; anything but a valid v24 frame raises RemoteProtocolError."""
 for _fn in (encode, decode):
     _fn.__module__ = __name__
     _fn.__qualname__ = _fn.__name__

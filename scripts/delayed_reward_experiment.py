@@ -19,6 +19,7 @@ import math
 import platform
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -107,7 +108,10 @@ def plot(runs: list[dict[str, Any]], cli: argparse.Namespace, path: Path) -> Non
                 curves.append(np.interp(grid, s[cli.smooth - 1:], sm, left=np.nan))
                 ax.plot(s[cli.smooth - 1:], sm, lw=0.5, alpha=0.35, color=_colour(algo))
             if curves:
-                ax.plot(grid, np.nanmean(np.vstack(curves), axis=0), lw=2, color=_colour(algo), label=algo)
+                with np.errstate(all="ignore"), warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # grid points before any episode
+                    mean = np.nanmean(np.vstack(curves), axis=0)
+                ax.plot(grid, mean, lw=2, color=_colour(algo), label=algo)
         ax.axhline(cli.threshold_m, ls="--", color="grey", lw=1)
         ax.set(title=f"reward mode: {mode}", xlabel="environment steps (all workers)",
                ylabel=f"slot distance, m ({cli.smooth}-episode mean)")
@@ -136,6 +140,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--threshold-m", type=float, default=150.0, help="tracking threshold (slot distance)")
     p.add_argument("--smooth", type=int, default=3, help="episodes in the trailing mean")
     p.add_argument("--out", default="runs/delayed_reward")
+    p.add_argument("--keep", default=None,
+                   help="results.json of an earlier run: its runs of other configurations join the table")
     p.add_argument("--small", action="store_true", help="smoke size: 1 seed, 2000 steps, 20 s episodes")
     cli = p.parse_args(argv)
     if cli.small:
@@ -149,6 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(cli.out)
     out.mkdir(parents=True, exist_ok=True)
     runs: list[dict[str, Any]] = []
+    if cli.keep:
+        todo = {(m, a, sd) for m in cli.modes for a in cli.algos for sd in cli.seeds}
+        kept = json.loads(Path(cli.keep).read_text())["runs"]
+        runs = [r for r in kept if (r["reward_mode"], r["algo"], r["seed"]) not in todo]
     for mode in cli.modes:
         for seed in cli.seeds:
             for algo in cli.algos:
@@ -162,6 +172,9 @@ def main(argv: list[str] | None = None) -> int:
                         "machine": f"{platform.node()} {platform.processor() or platform.machine()}",
                         "cli": {k: v for k, v in vars(replace_ns(cli)).items()}}
                 (out / "results.json").write_text(json.dumps({"meta": meta, "runs": runs}, indent=1))
+    # report over every configuration present (kept ones included), in the canonical order
+    cli.modes = [m for m in ("dense", "delayed", "sparse") if any(r["reward_mode"] == m for r in runs)]
+    cli.algos = [a for a in ALGOS if any(r["algo"] == a for r in runs)]
     plot(runs, cli, out / "learning_curves.png")
     print(table(runs, cli))
     return 0

@@ -116,6 +116,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--peers-listen", help="HOST:PORT where other trackers' state arrives")
     p.add_argument("--peer-ports", default="", help="other trackers' server ctrl ports, in order")
     p.add_argument("--policy", default="scripted", help="scripted, or a policy file")
+    p.add_argument("--learn", default=None, metavar="HOST:PORT",
+                   help="trackers: learn online, sending gradients to this testbed.learner (TCP)")
     p.add_argument("--agent-hz", type=float, default=10.0)
     p.add_argument("--t0-epoch", type=float, default=None, help="run start (UNIX time); default now")
     p.add_argument("--course-seed", type=int, default=1)
@@ -139,6 +141,8 @@ def _pilot(args: argparse.Namespace) -> Pilot:
         if not args.slot or not args.target_listen:
             _fail("a tracker needs --slot and --target-listen")
         aft, right, up = _floats(args.slot, 3, "--slot")
+        if args.learn:
+            return _learned(lambda: _learning_tracker(Slot(aft, right, up), args))
         if args.policy == "scripted":
             return ScriptedTracker(Slot(aft, right, up))
         return _learned(lambda: PolicyTracker(Slot(aft, right, up), args.policy))
@@ -148,6 +152,14 @@ def _pilot(args: argparse.Namespace) -> Pilot:
     if args.policy == "scripted":
         return ScriptedTarget(course, t0)
     return _learned(lambda: PolicyTarget(course, t0, args.policy))
+
+
+def _learning_tracker(slot: Slot, args: argparse.Namespace) -> Pilot:
+    """A tracker that learns online (``testbed.learn_tracker``); its link thread starts here."""
+    from testbed.learn_tracker import LearningTracker, LearnLink
+
+    link = LearnLink(parse_addr(args.learn), args.callsign).start()
+    return LearningTracker(slot, link, args.agent_hz, args.callsign)
 
 
 def _learned(build: Callable[[], Pilot]) -> Pilot:
@@ -201,6 +213,10 @@ def run(argv: Sequence[str] | None = None) -> int:
                                  "state": args.state_listen, "ctrl": args.ctrl}), flush=True)
     sent = _fly(pilot, links, 1.0 / args.agent_hz, stop)
     print(f"agent_proc: {args.callsign} stopping after {sent} control datagrams", flush=True)
+    summary = getattr(pilot, "summary", None)
+    if summary is not None:  # a learning tracker: what it sent the learner
+        print(f"agent_proc: {args.callsign} {summary()}", flush=True)
+        pilot.link.close()  # type: ignore[attr-defined]
     return 0
 
 

@@ -50,10 +50,18 @@ def available() -> list[str]:
 
 
 def load(name: str) -> ModuleType:
-    """Import ``bench/<name>.py`` by path."""
+    """Import ``bench/<name>.py`` by path, as module ``bench.<name>``.
+
+    The checkout's root goes onto ``sys.path`` too: a benchmark that starts spawned worker
+    processes hands them functions by module name, and the workers (which inherit ``sys.path``)
+    must be able to import ``bench.<name>`` again.
+    """
     path = BENCH_DIR / f"{name}.py"
     if not path.is_file():
         raise BenchError(f"no benchmark {name!r}: {path} does not exist")
+    root = str(BENCH_DIR.parent)
+    if root not in sys.path:
+        sys.path.insert(0, root)
     spec = importlib.util.spec_from_file_location(f"bench.{name}", path)
     if spec is None or spec.loader is None:
         raise BenchError(f"cannot load {path}")

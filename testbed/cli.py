@@ -27,12 +27,17 @@ def main() -> None:
               help="Also send every aircraft as FlightGear multiplayer traffic to this viewer.")
 @click.option("--server", type=click.Choice(["fdm", "flightgear"]), default=None,
               help="Server for every aircraft (default: each aircraft's `server` key).")
-@click.option("--learn", is_flag=True, help="Trackers keep learning online (A3C-ICM-SRCW).")
+@click.option("--learn", is_flag=True,
+              help="Trackers keep learning online (A3C-ICM-SRCW); checkpoints go to RUN/learn/.")
+@click.option("--learn-from", type=click.Path(path_type=Path), default=None, metavar="FILE",
+              help="With --learn: resume from a learner checkpoint (e.g. an earlier RUN/learn/checkpoint.pt) "
+                   "or warm-start from a tracker policy file.")
 @click.option("--base-port", type=click.IntRange(min=0, max=65535), default=None,
               help="Override the scenario's ports.base (0: automatic free ports).")
 @click.option("--quiet", "-q", is_flag=True, help="Print nothing but a final JSON line naming summary.json.")
 def up_cmd(scenario_path: Path | None, trackers: int | None, duration_s: float | None, run_dir: Path | None,
-           viewer: str | None, server: str | None, learn: bool, base_port: int | None, quiet: bool) -> None:
+           viewer: str | None, server: str | None, learn: bool, learn_from: Path | None, base_port: int | None,
+           quiet: bool) -> None:
     """Fly a scenario in realtime: one fdm_server per aircraft, the target and tracker agents.
 
     Shows a live table (position, speed, distance to slot, packet rates, restarts) and writes a run
@@ -43,11 +48,14 @@ def up_cmd(scenario_path: Path | None, trackers: int | None, duration_s: float |
       testbed up                                  # the built-in scenario, until Ctrl-C
       testbed up --trackers 4 --duration 60       # a bigger swarm for a minute
       testbed up --viewer 127.0.0.1:5000 --quiet  # watch in FlightGear; print only the summary path
+      testbed up --learn --duration 600           # trackers learn online; see RUN/learn/
+      testbed up --learn --learn-from runs/X/learn/checkpoint.pt   # continue that learning
     """
     from testbed.up import UpError, UpOptions, up
 
     opts = UpOptions(scenario_path=scenario_path, trackers=trackers, duration_s=duration_s, run_dir=run_dir,
-                     viewer=viewer, server=server, learn=learn, quiet=quiet, base_port=base_port)
+                     viewer=viewer, server=server, learn=learn, quiet=quiet, base_port=base_port,
+                     learn_from=learn_from)
     try:
         code = up(opts)
     except UpError as exc:

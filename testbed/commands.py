@@ -38,7 +38,17 @@ def fdm_cmd(ctx: click.Context) -> None:
     """
     from fdm_server.__main__ import main as fdm_main
 
-    sys.exit(fdm_main(list(ctx.args)))
+    args = list(ctx.args)
+    code = fdm_main(args)
+    if code == 0 and ("-h" in args or "--help" in args):  # the server's argparse help, then ours
+        click.echo("\n" + FDM_EXAMPLES)
+    sys.exit(code)
+
+
+FDM_EXAMPLES = """examples (testbed fdm is python -m fdm_server):
+  testbed fdm --mode lockstep --listen 127.0.0.1:5600
+  testbed fdm --mode lockstep --listen 127.0.0.1:0 --mgmt 127.0.0.1:0     # ephemeral ports, see READY
+  testbed fdm --mode realtime --state-to 127.0.0.1:5601 --mp-to 127.0.0.1:5000 --callsign T1"""
 
 
 # ----------------------------------------------------------------------------------------- protocol
@@ -199,15 +209,14 @@ def _stdout_to_stderr() -> Iterator[None]:
 @contextlib.contextmanager
 def _progress(description: str, total: float | None) -> Iterator[Callable[..., None]]:
     """A rich progress bar on stderr; yields ``update(advance=1, description=None)``."""
+    from rich import progress as rp
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, SpinnerColumn, TaskProgressColumn, TextColumn
-    from rich.progress import TimeElapsedColumn, TimeRemainingColumn
 
     console = Console(stderr=True)
-    columns = [SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(),
-               TimeElapsedColumn(), TimeRemainingColumn()]
+    columns = [rp.SpinnerColumn(), rp.TextColumn("{task.description}"), rp.BarColumn(),
+               rp.TaskProgressColumn(), rp.TimeElapsedColumn(), rp.TimeRemainingColumn()]
     # Lines printed meanwhile go above the bar when stdout is the same terminal; else leave them be.
-    with Progress(*columns, console=console, redirect_stdout=sys.stdout.isatty()) as bar:
+    with rp.Progress(*columns, console=console, redirect_stdout=sys.stdout.isatty()) as bar:
         task = bar.add_task(description, total=total)
 
         def update(advance: float = 1.0, description: str | None = None) -> None:
@@ -333,7 +342,8 @@ def _policy_spec(value: str | None) -> str:
               help="Seeded episodes to fly.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Seed set: episode k flies course seed 900000 + 1000*SEED + k (never used in training).")
-@click.option("--trackers", type=click.IntRange(1, 8), default=2, show_default=True, help="Trackers in the swarm.")
+@click.option("--trackers", type=click.IntRange(1, 8), default=2, show_default=True,
+              help="Trackers in the swarm.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0, min_open=True), default=120.0,
               show_default=True, help="Episode length, simulated seconds.")
 @click.option("--tracker-policy", default=None, metavar="scripted|PATH",
@@ -344,7 +354,8 @@ def _policy_spec(value: str | None) -> str:
                    "Default: agents/policies/target_a2c.pt if present, else scripted.")
 @click.option("--reward-mode", type=click.Choice(["dense", "delayed", "sparse"]), default="dense",
               show_default=True, help="Tracker reward whose episode sums are reported.")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON document on stdout (progress on stderr).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON document on stdout (progress on stderr).")
 def eval_cmd(episodes: int, seed: int, trackers: int, duration_s: float, tracker_policy: str | None,
              target_policy: str | None, reward_mode: str, as_json: bool) -> None:
     """Fly N seeded lockstep episodes of the swarm on unseen evasive courses and report slot keeping.
@@ -360,22 +371,22 @@ def eval_cmd(episodes: int, seed: int, trackers: int, duration_s: float, tracker
       testbed eval --tracker-policy scripted --target-policy scripted
       testbed eval --tracker-policy runs/trackers/tracker_a3c.pt --reward-mode sparse
     """
-    from testbed.evaluate import EvalError, EvalOptions, decision_dt_s, evaluate, format_table, steps_per_episode
+    from testbed import evaluate as ev
 
     try:
-        opts = EvalOptions(episodes=episodes, seed=seed, trackers=trackers, duration_s=duration_s,
+        opts = ev.EvalOptions(episodes=episodes, seed=seed, trackers=trackers, duration_s=duration_s,
                            tracker_policy=_policy_spec(tracker_policy),
                            target_policy=_policy_spec(target_policy), reward_mode=reward_mode)
-        total = episodes * steps_per_episode(duration_s, decision_dt_s())
+        total = episodes * ev.steps_per_episode(duration_s, ev.decision_dt_s())
         redirect = _stdout_to_stderr() if as_json else contextlib.nullcontext()
         with redirect, _progress(f"eval {episodes} episode(s)", total) as update:
-            result = evaluate(opts, on_step=update, say=lambda msg: click.echo(msg, err=True))
-    except EvalError as exc:
+            result = ev.evaluate(opts, on_step=update, say=lambda msg: click.echo(msg, err=True))
+    except ev.EvalError as exc:
         raise click.UsageError(str(exc)) from exc
     if as_json:
         click.echo(json.dumps(result, indent=1))
     else:
-        click.echo(format_table(result))
+        click.echo(ev.format_table(result))
 
 
 # -------------------------------------------------------------------------------------------- train
@@ -414,12 +425,14 @@ _budget = click.option("--budget-s", type=click.FloatRange(min=0.0, min_open=Tru
 _run_dir = click.option("--run-dir", type=click.Path(path_type=Path, file_okay=False), default=None,
                         help="Checkpoints, TensorBoard events and the policy go here.")
 _resume = click.option("--resume", is_flag=True, help="Continue from RUN_DIR/checkpoint.pt.")
-_seed = click.option("--seed", type=int, default=None, help="Seeds torch and the training courses (default 1).")
+_seed = click.option("--seed", type=int, default=None,
+                     help="Seeds torch and the training courses (default 1).")
 _episode = click.option("--episode-s", type=click.FloatRange(min=0.0, min_open=True), default=None,
                         help="Training episode length, simulated seconds.")
 _eval_eps = click.option("--eval-episodes", type=click.IntRange(min=1), default=None,
                          help="Episodes of the evaluation after training (unseen seeds).")
-_ship = click.option("--ship", is_flag=True, help="Also write the policy to agents/policies/ (the shipped one).")
+_ship = click.option("--ship", is_flag=True,
+                     help="Also write the policy to agents/policies/ (the shipped one).")
 
 
 @train_group.command("target")
@@ -429,7 +442,8 @@ _ship = click.option("--ship", is_flag=True, help="Also write the policy to agen
 @_seed
 @click.option("--num-envs", type=click.IntRange(min=1), default=None,
               help="TargetEnvs (fdm_servers) stepped together (default 4).")
-@click.option("--num-steps", type=click.IntRange(min=1), default=None, help="Rollout length per env (default 16).")
+@click.option("--num-steps", type=click.IntRange(min=1), default=None,
+              help="Rollout length per env (default 16).")
 @click.option("--lr", "learning_rate", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Initial learning rate (default 7e-4, linearly annealed).")
 @_episode
@@ -476,9 +490,9 @@ def train_target_cmd(budget_s: float | None, run_dir: Path | None, resume: bool,
               help="Policy file to write (default: RUN_DIR/tracker_a3c.pt).")
 @_ship
 def train_trackers_cmd(budget_s: float | None, run_dir: Path | None, resume: bool, seed: int | None,
-                       mode: str | None, workers: int | None, reward_mode: str | None, episode_s: float | None,
-                       warm_start_steps: int | None, learning_rate: float | None, eval_episodes: int | None,
-                       out: Path | None, ship: bool) -> None:
+                       mode: str | None, workers: int | None, reward_mode: str | None,
+                       episode_s: float | None, warm_start_steps: int | None, learning_rate: float | None,
+                       eval_episodes: int | None, out: Path | None, ship: bool) -> None:
     """Train the trackers' shared policy with A3C-ICM-SRCW on SwarmEnv (scripts/train_trackers.py).
 
     The budget includes the optional warm start; the evaluation of the policy against the

@@ -64,7 +64,8 @@ class EvalOptions:
         if self.seed < 0:
             raise EvalError(f"seed must be >= 0, got {self.seed}")
         if not 1 <= self.trackers <= 8:
-            raise EvalError(f"trackers must be within 1..8 (the observation is padded for 8), got {self.trackers}")
+            raise EvalError(f"trackers must be within 1..8 (observations are padded for 8), "
+                            f"got {self.trackers}")
         if not (self.duration_s > 0.0 and math.isfinite(self.duration_s)):
             raise EvalError(f"duration must be a positive number of seconds, got {self.duration_s}")
         if self.reward_mode not in REWARD_MODES:
@@ -89,7 +90,8 @@ class PilotChoice:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON form."""
-        return {"kind": self.kind, "path": None if self.path is None else str(self.path), "reason": self.reason}
+        path = None if self.path is None else str(self.path)
+        return {"kind": self.kind, "path": path, "reason": self.reason}
 
 
 def shipped_tracker_policy() -> Path:
@@ -112,11 +114,14 @@ def choose_pilot(role: str, spec: str, shipped: Path, learned_kind: str, scripte
         return PilotChoice(role, SCRIPTED, None, f"the scripted {scripted_name} (asked for)")
     if spec == AUTO:
         if shipped.is_file():
-            return PilotChoice(role, learned_kind, shipped, f"the shipped {learned_kind.upper()} policy {shipped}")
-        return PilotChoice(role, SCRIPTED, None, f"the scripted {scripted_name} (no shipped policy at {shipped})")
+            return PilotChoice(role, learned_kind, shipped,
+                               f"the shipped {learned_kind.upper()} policy {shipped}")
+        return PilotChoice(role, SCRIPTED, None,
+                           f"the scripted {scripted_name} (no shipped policy at {shipped})")
     path = Path(spec)
     if not path.is_file():
-        raise EvalError(f"{role} policy {path}: no such file (give a policy file, 'scripted' or leave it out)")
+        raise EvalError(f"{role} policy {path}: no such file "
+                        "(give a policy file, 'scripted', or leave the option out)")
     return PilotChoice(role, learned_kind, path, f"the {learned_kind.upper()} policy {path}")
 
 
@@ -318,7 +323,8 @@ def format_table(result: dict[str, Any]) -> str:
              f"{'tracker':<12} {'mean m':>9} {'p95 m':>9} {'<=150 m':>8} {'ep. reward':>11} {'lost':>5}"]
     for row in [*result["trackers"], {"tracker": "all", **result["overall"]}]:
         lines.append(f"{row['tracker']:<12} {_num(row['mean_slot_distance_m'], '9.1f')} "
-                     f"{_num(row['p95_slot_distance_m'], '9.1f')} {_num(row['time_within_150m_frac'], '8.3f')} "
+                     f"{_num(row['p95_slot_distance_m'], '9.1f')} "
+                     f"{_num(row['time_within_150m_frac'], '8.3f')} "
                      f"{_num(row['mean_episode_reward'], '11.2f')} {row['episodes_terminated']:>5}")
     return "\n".join(lines)
 

@@ -53,11 +53,12 @@ def _roles(scenario_json: Path) -> dict[str, str]:
     except (OSError, ValueError):
         return {}
     aircraft = data.get("aircraft", []) if isinstance(data, dict) else []
-    return {a["callsign"]: a.get("role", "tracker") for a in aircraft if isinstance(a, dict) and "callsign" in a}
+    return {a["callsign"]: a.get("role", "tracker")
+            for a in aircraft if isinstance(a, dict) and "callsign" in a}
 
 
 def _read_track(path: Path, role: str) -> Track:
-    cols: dict[str, list[float | None]] = {k: [] for k in ("time_s", "lat_deg", "lon_deg", "alt_m")}
+    cols: dict[str, list[float]] = {k: [] for k in ("time_s", "lat_deg", "lon_deg", "alt_m")}
     slot: list[float | None] = []
     try:
         with path.open(newline="") as fh:
@@ -70,7 +71,7 @@ def _read_track(path: Path, role: str) -> Track:
         raise PlotError(f"{path}: unreadable flight log ({exc})") from exc
     if not cols["time_s"]:
         raise PlotError(f"{path}: empty flight log")
-    return Track(path.stem, role, *(list(map(float, cols[k])) for k in cols), slot)  # type: ignore[arg-type]
+    return Track(path.stem, role, cols["time_s"], cols["lat_deg"], cols["lon_deg"], cols["alt_m"], slot)
 
 
 def local_enu(track: Track, lat0_deg: float, lon0_deg: float, alt0_m: float) -> tuple[list[float], ...]:

@@ -111,6 +111,23 @@ class CourseSpec:
     duration_s: float = 600.0
 
 
+REWARD_MODES = ("dense", "delayed", "sparse")  # agents.rewards.REWARD_MODES, without importing agents
+
+
+@dataclass(frozen=True)
+class LearnSpec:
+    """``testbed up --learn``: how the trackers learn online (``testbed.learner``)."""
+
+    reward_mode: str = "dense"
+    """Extrinsic tracker reward (``agents.rewards``): dense, delayed or sparse."""
+    t_max: int = 20
+    """Decisions per rollout, i.e. per gradient a tracker sends (2 s at 10 Hz)."""
+    checkpoint_every: int = 20
+    """Learner checkpoint every this many applied updates (and always at shutdown)."""
+    episode_s: float = 30.0
+    """Flight time that counts as one episode for SRCW and the episode curves."""
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A whole scenario, validated."""
@@ -121,6 +138,7 @@ class Scenario:
     ports: Ports
     course: CourseSpec
     source: str
+    learn: LearnSpec = LearnSpec()
 
     @property
     def target(self) -> AircraftSpec:
@@ -216,7 +234,7 @@ class _Parser:
         return ScenarioError(f"{self.source}: {key}: {problem}")
 
     def scenario(self, doc: Mapping[str, Any]) -> Scenario:
-        self.known(doc, "", {"name", "aircraft", "rates", "ports", "course"})
+        self.known(doc, "", {"name", "aircraft", "rates", "ports", "course", "learn"})
         name = self.string(doc, "name", "", "scenario")
         raw = doc.get("aircraft")
         if not isinstance(raw, list) or not raw:
@@ -230,6 +248,7 @@ class _Parser:
             ports=self.ports(self.table(doc, "ports", "")),
             course=self.course(self.table(doc, "course", "")),
             source=self.source,
+            learn=self.learn(self.table(doc, "learn", "")),
         )
 
     def check_swarm(self, aircraft: tuple[AircraftSpec, ...]) -> None:
@@ -326,6 +345,15 @@ class _Parser:
         return CourseSpec(
             seed=self.integer(table, "seed", "course", 1, 0, 2**31 - 1),
             duration_s=self.number(table, "duration_s", "course", 600.0, 1.0, 86400.0),
+        )
+
+    def learn(self, table: Mapping[str, Any]) -> LearnSpec:
+        self.known(table, "learn", {"reward_mode", "t_max", "checkpoint_every", "episode_s"})
+        return LearnSpec(
+            reward_mode=self.choice(table, "reward_mode", "learn", REWARD_MODES, "dense"),
+            t_max=self.integer(table, "t_max", "learn", 20, 1, 1000),
+            checkpoint_every=self.integer(table, "checkpoint_every", "learn", 20, 1, 100000),
+            episode_s=self.number(table, "episode_s", "learn", 30.0, 1.0, 86400.0),
         )
 
     # -- typed accessors ---------------------------------------------------------------------

@@ -6,6 +6,11 @@ agents, then supervise until ``--duration`` elapses or SIGINT/SIGTERM arrives; s
 (process groups, SIGTERM then SIGKILL) and write ``summary.json``. A server that dies is restarted
 from its aircraft's last known position; an agent that dies is restarted while the stand-in pilot
 flies its aircraft.
+
+``--learn`` adds one process, ``testbed.learner`` (started with the servers, before the agents):
+the global A3C-ICM-SRCW learner. Every tracker agent then flies a local copy of its policy and
+sends it gradients over TCP (``testbed.learn_tracker``); it checkpoints into ``<run>/learn/``
+and, if it dies, is restarted from its last checkpoint like any other process.
 """
 
 from __future__ import annotations
@@ -48,6 +53,8 @@ class UpOptions:
     quiet: bool = False
     base_port: int | None = None
     """Overrides ``ports.base`` of the scenario (0: automatic free ports)."""
+    learn_from: Path | None = None
+    """``--learn``: start the learner from this checkpoint (resume) or tracker policy (warm start)."""
 
 
 def prepare(opts: UpOptions) -> Scenario:
@@ -67,9 +74,12 @@ def prepare(opts: UpOptions) -> Scenario:
     if any(a.server == "flightgear" for a in s.aircraft):
         raise UpError("--server flightgear: not available yet (a headless FlightGear as an aircraft's "
                       "server is not wired into testbed up); use --server fdm")
-    if opts.learn:
-        raise UpError("--learn: not available yet (online A3C-ICM-SRCW learning in realtime agents is "
-                      "not wired into testbed up)")
+    if opts.learn_from is not None and not opts.learn:
+        raise UpError("--learn-from: only with --learn")
+    if opts.learn and not s.trackers:
+        raise UpError("--learn: the scenario has no trackers to learn")
+    if opts.learn_from is not None and not opts.learn_from.is_file():
+        raise UpError(f"--learn-from {opts.learn_from}: no such file")
     if opts.viewer is not None:
         _check_viewer(opts.viewer)
     return s
@@ -129,9 +139,14 @@ class Run:
     def __init__(self, opts: UpOptions, s: Scenario, view: StatusView) -> None:
         self.opts, self.scenario, self.view = opts, s, view
         self.policies = {a.callsign: resolve_policy(a) for a in s.aircraft}
+        self.learn_init = learn_init(opts, s, self.policies) if opts.learn else None
+        if opts.learn:
+            self.policies.update({a.callsign: ("learn", f"{a.callsign}: learns online (A3C-ICM-SRCW) with the "
+                                               f"run's learner; scripted guidance until its first parameters")
+                                  for a in s.trackers})
         learned_trackers = any(self.policies[a.callsign][0] != "scripted" for a in s.trackers)
         try:
-            self.plan = wiring.plan(s, opts.viewer, peer_routes=learned_trackers)
+            self.plan = wiring.plan(s, opts.viewer, peer_routes=learned_trackers, learner=opts.learn)
             wiring.check_free(self.plan)
             self.folder = runfolder.create(opts.run_dir)
         except (wiring.PortError, FileExistsError) as exc:
@@ -182,17 +197,44 @@ class Run:
         return code
 
     def _start_all(self) -> None:
-        """Every server (in parallel, each until READY), then every agent."""
-        self.supervisor.start_many([
+        """Every server and the learner (in parallel, each until READY), then every agent."""
+        first: list[tuple[ProcessSpec, Any, Any]] = [
             (self._server_spec(a, a.initial), self._server_health(a.callsign),
-             functools.partial(self._respawn_server, a)) for a in self.scenario.aircraft])
+             functools.partial(self._respawn_server, a)) for a in self.scenario.aircraft]
+        if self.opts.learn:
+            first.append((self._learner_spec(), None, None))
+        self.supervisor.start_many(first)
+        if self.opts.learn:
+            self._announce_learner()
+        threads = (("OMP_NUM_THREADS", "1"),)  # torch in every agent: one thread each (2 cores, many procs)
         agents = []
         for a in self.scenario.aircraft:
             name = wiring.agent_name(a.callsign)
             argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.t0_epoch)
             agents.append((ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
-                                       ready_timeout_s=60.0), None, None))
+                                       ready_timeout_s=60.0, env=threads), None, None))
         self.supervisor.start_many(agents)
+
+    def _learner_spec(self) -> ProcessSpec:
+        # The same spec serves every restart: the learner resumes from <run>/learn/checkpoint.pt itself.
+        argv = wiring.learner_argv(self.plan, str(self.learn_dir), self.learn_init)
+        return ProcessSpec(wiring.LEARNER_NAME, argv, self.folder.process_log(wiring.LEARNER_NAME),
+                           ready_prefix="READY ", ready_timeout_s=90.0, env=(("OMP_NUM_THREADS", "1"),))
+
+    @property
+    def learn_dir(self) -> Path:
+        """``<run>/learn``: the learner's checkpoints, status.json and TensorBoard events."""
+        return self.folder.root / "learn"
+
+    def _announce_learner(self) -> None:
+        child = self.supervisor.children[wiring.LEARNER_NAME]
+        try:
+            ready = json.loads(child.ready_line.split(" ", 1)[1])
+            start = ready["start"]
+        except (IndexError, ValueError, KeyError):
+            start = "?"
+        self.view.announce(f"learner: A3C-ICM-SRCW on {self.plan.addr(self.plan.learner or 0)}, "
+                           f"starting from {start}; checkpoints in {self.learn_dir}")
 
     def _server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
         argv = wiring.server_argv(self.plan, a, ic, self.scenario.course.seed)
@@ -289,7 +331,34 @@ class Run:
                          for a in self.scenario.trackers],
             "restarts": self.supervisor.restarts(),
         }
+        if self.opts.learn:
+            summary["learn"] = self._learn_summary()
         runfolder.write_json(self.folder.summary_path, summary)
+
+    def _learn_summary(self) -> dict[str, Any]:
+        status_path = self.learn_dir / "status.json"
+        try:
+            status = json.loads(status_path.read_text())
+        except (OSError, ValueError):
+            status = {}
+        return {"checkpoint": str(self.learn_dir / "checkpoint.pt"),
+                "tracker_policy": str(self.learn_dir / "tracker_policy.pt"),
+                "tensorboard": str(self.learn_dir / "tb"), "init": self.learn_init,
+                "start": status.get("start"), "updates": status.get("updates"),
+                "env_steps": status.get("env_steps"), "rejected": status.get("rejected"),
+                "episodes": status.get("episodes"), "hyper": status.get("hyper")}
+
+
+def learn_init(opts: UpOptions, s: Scenario, policies: dict[str, tuple[str, str]]) -> str | None:
+    """What the learner starts from: ``--learn-from``, else the first tracker's policy file (the
+    shipped one with ``policy = "auto"``), else None (fresh weights)."""
+    if opts.learn_from is not None:
+        return str(opts.learn_from.resolve())
+    files = [policies[a.callsign][0] for a in s.trackers if policies[a.callsign][0] not in ("scripted", "learn")]
+    if files:
+        return files[0]
+    shipped = shipped_policy("tracker")
+    return str(shipped) if shipped.exists() else None
 
 
 @contextmanager

@@ -4,6 +4,10 @@ Routes (all UDP): aircraft i's server listens for controls on ``ctrl`` and manag
 and streams its state (``--state-to``) to its agent (``agent``), to the recorder (``recorder``) and,
 for the target, to every tracker agent's ``target`` port. Fixed ``--state-to`` routes, not
 subscriptions, so a restarted server streams to the same places without anyone re-subscribing.
+
+With ``--learn`` one more process, ``testbed.learner``, listens on a TCP port (``Plan.learner``:
+``base + n_aircraft * stride`` with fixed ports, a free one otherwise) and every tracker agent
+connects to it (``--learn HOST:PORT``).
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ class Plan:
     peer_routes: bool = False
     """Every tracker's server also streams to every other tracker agent (a learned tracker policy
     observes its neighbours; the scripted pilot does not need them)."""
+    learner: int | None = None
+    """TCP port of the online learner (``testbed up --learn``), or None."""
 
     def of(self, callsign: str) -> AircraftPorts:
         """Ports of one aircraft."""
@@ -67,8 +73,15 @@ def _free_udp_ports(host: str, count: int) -> list[int]:
             s.close()
 
 
-def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = False) -> Plan:
-    """Resolve the ports (``ports.base = 0``: free ports picked now) of every aircraft."""
+def _free_tcp_port(host: str) -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = False,
+         learner: bool = False) -> Plan:
+    """Resolve the ports (``ports.base = 0``: free ports picked now) of every aircraft (and the learner's)."""
     p = scenario.ports
     fixed = p.base != 0
     free = iter([] if fixed else _free_udp_ports(p.host, 6 * len(scenario.aircraft)))
@@ -81,8 +94,12 @@ def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = Fals
         tracker = a.role == "tracker"
         out.append((a.callsign, AircraftPorts(ctrl, mgmt, agent, rec, tgt if tracker else None,
                                               peers if tracker and peer_routes else None)))
-    resolved = Plan(scenario, p.host, tuple(out), viewer, peer_routes)
+    learner_port = None
+    if learner:
+        learner_port = p.port(len(scenario.aircraft), 0) if fixed else _free_tcp_port(p.host)
+    resolved = Plan(scenario, p.host, tuple(out), viewer, peer_routes, learner_port)
     top = max(max(pt.ctrl, pt.mgmt, pt.agent, pt.recorder, pt.target or 0, pt.peers or 0) for _, pt in out)
+    top = max(top, learner_port or 0)
     if top > 65535:
         raise PortError(f"{scenario.source}: ports: base + stride * aircraft reaches {top}, above 65535")
     return resolved
@@ -101,6 +118,13 @@ def check_free(plan: Plan) -> None:
                 except OSError as exc:
                     raise PortError(f"UDP port {port} ({callsign} {role}) on {plan.host} is not free: "
                                     f"{exc.strerror}") from None
+    if plan.learner is not None:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind((plan.host, plan.learner))
+            except OSError as exc:
+                raise PortError(f"TCP port {plan.learner} (learner) on {plan.host} is not free: "
+                                f"{exc.strerror}") from None
 
 
 def server_name(callsign: str) -> str:
@@ -156,10 +180,31 @@ def server_argv(plan: Plan, spec: AircraftSpec, initial: InitialConditions, seed
     return tuple(argv)
 
 
+LEARNER_NAME = "learner"
+"""Process name of the online learner."""
+
+
+def learner_argv(plan: Plan, learn_dir: str, init: str | None, python: str = sys.executable) -> tuple[str, ...]:
+    """``python -m testbed.learner ...`` (``testbed up --learn``); ``init``: policy/checkpoint or None."""
+    from agents.envs.observations import tracker_observation_size
+
+    s = plan.scenario
+    assert plan.learner is not None
+    argv = [python, "-m", "testbed.learner", "--listen", plan.addr(plan.learner), "--learn-dir", learn_dir,
+            "--obs-dim", str(tracker_observation_size(max(1, len(s.trackers)))),
+            "--reward-mode", s.learn.reward_mode, "--t-max", str(s.learn.t_max),
+            "--checkpoint-every", str(s.learn.checkpoint_every), "--episode-s", f"{s.learn.episode_s:g}",
+            "--seed", str(s.course.seed)]
+    if init is not None:
+        argv += ["--init", init]
+    return tuple(argv)
+
+
 def agent_argv(plan: Plan, spec: AircraftSpec, policy: str, t0_epoch: float | None,
                python: str = sys.executable, host_of: HostOf | None = None) -> tuple[str, ...]:
-    """``python -m testbed.agent_proc ...`` for one aircraft (``policy``: scripted or a file).
+    """``python -m testbed.agent_proc ...`` for one aircraft (``policy``: scripted, a file, or ``learn``).
 
+    ``policy = "learn"``: a tracker that learns online with the run's learner (``plan.learner``).
     ``t0_epoch`` None: the agent takes its own start as the course's time 0.
     """
     s, ports, host = plan.scenario, plan.of(spec.callsign), host_of or local_hosts(plan)
@@ -167,9 +212,12 @@ def agent_argv(plan: Plan, spec: AircraftSpec, policy: str, t0_epoch: float | No
     argv = [
         python, "-m", "testbed.agent_proc", "--role", spec.role, "--callsign", spec.callsign,
         "--ctrl", f"{server}:{ports.ctrl}", "--mgmt", f"{server}:{ports.mgmt}",
-        "--state-listen", f"{bind}:{ports.agent}", "--policy", policy,
+        "--state-listen", f"{bind}:{ports.agent}", "--policy", "scripted" if policy == "learn" else policy,
         "--agent-hz", str(s.rates.agent_hz),
     ]
+    if policy == "learn" and spec.role == "tracker":
+        assert plan.learner is not None, "policy 'learn' needs a plan with a learner port"
+        argv += ["--learn", plan.addr(plan.learner)]
     if t0_epoch is not None:
         argv += ["--t0-epoch", f"{t0_epoch:.3f}"]
     if spec.role == "tracker":

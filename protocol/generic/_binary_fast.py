@@ -13,8 +13,10 @@ from one place; the tests check the two paths against each other.
 
 from __future__ import annotations
 
+import re
 import struct
 from collections.abc import Callable, Mapping
+from operator import itemgetter
 from typing import Any
 
 from protocol.generic._binary import (
@@ -28,7 +30,7 @@ from protocol.generic._binary import (
     swap16,
 )
 from protocol.generic._cnum import cvtt_int32, f32
-from protocol.generic._config import Chunk, ChunkType, FooterKind
+from protocol.generic._config import MAX_MSG_SIZE, Chunk, ChunkType, FooterKind
 from protocol.generic._values import ROOT_VALUE, Value, normalize_periodic
 
 FAST_ERRORS = (KeyError, TypeError, ValueError, OverflowError, struct.error)
@@ -65,76 +67,125 @@ class _Output:
             ("H" if section.network_order else "h") if c.type is ChunkType.WORD else CODE[c.type]
             for c in section.chunks
         )
-        record = struct.Struct(self.codec.e + codes)  # the one Struct both directions use
+        # Decode reads the footer as one more "i" of the record; encode appends its fixed bytes.
+        footer = self.codec.has_footer
+        record = struct.Struct(self.codec.e + codes + ("i" if footer else ""))
+        magic = section.footer is FooterKind.MAGIC
+        foot = (section.footer_value if magic else section.chunk_bytes) if footer else None
         ns: dict[str, Any] = {
             "_pack": record.pack,
-            "_unpack_from": record.unpack_from,
+            "_pack_body": struct.Struct(self.codec.e + codes).pack,
+            "_unpack": record.unpack,
             "_slow_encode": self.codec.encode_slow,
             "_slow_decode": self.codec.decode_slow,
-            "_finish": self.codec.finish,
             "_f32": f32,
             "_swap16": swap16,
             "_signed16": signed16,
             "_unwrap": self.codec.unwrap,
+            "_wrap": self.codec.wrap,
+            "_FOOT": foot,
             "_ERRORS": FAST_ERRORS,
         }
-        self.codec.encode = self._compile_encode(ns)
-        self.codec.decode = self._compile_decode(ns)
+        try:
+            ns["_FOOT_BYTES"] = struct.pack(self.codec.e + "i", foot) if footer else b""
+        except struct.error:
+            return  # a footer value outside int32: the reference path says so on every call
+        self.codec.encode = self._compile_encode(ns, record.size)
+        self.codec.decode = self._compile_decode(ns, record.size)
 
-    def _compile_encode(self, ns: dict[str, Any]) -> Callable[[Mapping[str, Value]], bytes]:
-        args = []
-        for i, c in enumerate(self.section.chunks):
+    def _compile_encode(self, ns: dict[str, Any], size: int) -> Callable[[Mapping[str, Value]], bytes]:
+        chunks = self.section.chunks
+        args, looked_up = [], []
+        for i, c in enumerate(chunks):
             ns[f"_o{i}"], ns[f"_f{i}"] = c.offset, c.factor
             ns[f"_c{i}"] = lambda v, c=c: out_item(c, v)
             # A const chunk or the root node reads a fixed value, not one from the mapping.
             ns[f"_v{i}"] = c.const if c.const is not None else ROOT_VALUE
-            v = f"v[{c.node!r}]" if c.const is None and c.node != "" else f"_v{i}"
+            if c.const is None and c.node != "":
+                looked_up.append((f"a{i}", c.node))
+                v = f"a{i}"
+            else:
+                v = f"_v{i}"
             args.append(_encode_expr(c, i, v, self.section.network_order))
-        pack = f"_pack({', '.join(args)})" if args else "b''"
+        if self.codec.has_footer:
+            args.append("_FOOT")
+        # One C-level itemgetter call reads every value (KeyError for a missing one, like v[k]).
+        if looked_up:
+            ns["_get"] = itemgetter(*(node for _, node in looked_up))
+        if looked_up and len(looked_up) == len(chunks) and all(map(_is_raw, chunks)):
+            # Every chunk sends its value unchanged (identity float/double, bool): the values go to
+            # struct as they are, after one C-level sum that raises TypeError for exactly what
+            # "x + 0.0" would (a str, None, a list...), so those take the reference path as before.
+            # The footer goes on by concatenation: "_pack(*t, _FOOT)" builds a list and costs more.
+            ns["_sum"] = sum
+            tail = " + _FOOT_BYTES" if self.codec.has_footer else ""
+            if len(chunks) > 1:
+                fetch, pack = ["        t = _get(v)", "        _sum(t, 0.0)"], f"_pack_body(*t){tail}"
+            else:  # itemgetter of one key returns the bare value
+                fetch, pack = ["        t = _get(v)", "        _sum((t,), 0.0)"], f"_pack_body(t){tail}"
+        else:
+            names = ", ".join(name for name, _ in looked_up)
+            fetch = [f"        {names} = _get(v)"] if looked_up else []  # one key: a bare value
+            pack = f"_pack({', '.join(args)})" if args else "b''"
+        # Only a wrapped datagram needs more than the one pack (wrap: after the -0.0 check).
+        framed = "payload" if self.codec.wrap is None else "_wrap(payload)"
+        if size > MAX_MSG_SIZE or (self.codec.wrap is not None and size * 2 + 4 > MAX_MSG_SIZE):
+            framed = "_slow_encode(v)"  # the reference path names the overflow
         body = [
             f"if len(v) == {len(self.codec.required)}:",
             "    try:",
+            *fetch,
             f"        payload = {pack}",
             "    except _ERRORS:",
             "        pass",
         ]
-        if any(c.type is ChunkType.FLOAT for c in self.section.chunks):
-            # A tiny negative double rounds to float32 -0.0, which FlightGear's "0 + x" makes +0.0;
-            # such a datagram (or any holding the -0.0f pattern) takes the exact reference path.
-            ns["_NEGZ"] = struct.pack(self.codec.e + "f", -0.0)
-            body += ["    else:", "        if _NEGZ not in payload:", "            return _finish(payload)"]
+        if any(c.type in (ChunkType.FLOAT, ChunkType.DOUBLE) for c in chunks):
+            # FlightGear sends "offset + x * factor", never -0.0: a -0.0, or a tiny negative double
+            # that rounds to float32 -0.0, must go out as +0.0. Rather than an operation per value,
+            # one C-level search for the -0.0f pattern (also the top half of a -0.0 double) sends
+            # such a datagram, and the rare one merely holding that pattern, to the reference path.
+            # A regex: its literal search skips on the leading 0x80 byte, where bytes.find keys
+            # on the trailing 0x00 and crawls through zero-filled fields (3x slower measured).
+            ns["_negz"] = re.compile(re.escape(struct.pack(self.codec.e + "f", -0.0))).search
+            body += ["    else:", "        if _negz(payload) is None:", f"            return {framed}"]
         else:
-            body += ["    else:", "        return _finish(payload)"]
+            body += ["    else:", f"        return {framed}"]
         body.append("return _slow_encode(v)")
         return compile_function("encode", "v", body, ns)
 
-    def _compile_decode(self, ns: dict[str, Any]) -> Callable[[bytes], dict[str, Value]]:
-        size = self.section.chunk_bytes
-        items = [
-            f"{c.key!r}: {_decode_expr(c, i, self.section.network_order)}"
-            for i, c in enumerate(self.section.chunks)
-            if c.key is not None and c.factor != 0.0
-        ]
-        if self.codec.has_footer:
-            magic = self.section.footer is FooterKind.MAGIC
-            ns["_FOOT"] = struct.pack(self.codec.e + "i", self.section.footer_value if magic else size)
-            check = f"len(p) != {size + 4} or p[{size}:] != _FOOT"
-        else:
-            check = f"len(p) != {size}"
+    def _compile_decode(self, ns: dict[str, Any], size: int) -> Callable[..., dict[str, Value]]:
+        chunks = self.section.chunks
+        local = [f"w{i}" for i in range(len(chunks))] + (["foot"] if self.codec.has_footer else [])
+        kept = [(i, c) for i, c in enumerate(chunks) if c.key is not None and c.factor != 0.0]
+        # A pre-sized copy filled by one store per chunk beats a dict display (over 15 items it
+        # compiles to one MAP_ADD each, with resizes) and dict(zip()); a later chunk on the same
+        # node overwrites an earlier one in the first one's place, as the display did.
+        ns["_template"] = dict.fromkeys(c.key for _, c in kept)
         body = [
             "p = _unwrap(d)" if self.codec.unwrap is not None else "p = d",
-            f"if {check}:",
+            f"if len(p) != {size}:",
             "    return _slow_decode(d)",  # says precisely what is wrong
-            "w = _unpack_from(p)",
-            "return {" + ", ".join(items) + "}",
+            f"{', '.join(local)}, = _unpack(p)" if local else "_unpack(p)",
         ]
-        return compile_function("decode", "d", body, ns)
+        if self.codec.has_footer:
+            body += ["if foot != _FOOT:", "    return _slow_decode(d)"]
+        body.append("r = _template.copy()")
+        body += [f"r[{c.key!r}] = {_decode_expr(c, i, self.section.network_order)}" for i, c in kept]
+        body.append("return r")
+        # ``current`` is accepted and ignored, as Direction.decode does for an output section.
+        return compile_function("decode", "d, current=None", body, ns)
+
+
+def _is_raw(c: Chunk) -> bool:
+    """True when the chunk's wire value is its property value unchanged but for -0.0."""
+    return c.type is ChunkType.BOOL or (c.type in (ChunkType.FLOAT, ChunkType.DOUBLE) and is_identity(c))
 
 
 def _encode_expr(c: Chunk, i: int, v: str, network: bool) -> str:
     """Inline expression for one chunk's packed value; equal to :func:`out_item` (tests check)."""
     if c.const is None and c.type is ChunkType.DOUBLE:
-        return f"_o{i} + {v} * _f{i}"
+        # 0 + x * 1 is x + 0.0 exactly (for ints and bools too, and both reject a str).
+        return f"{v} + 0.0" if is_identity(c) else f"_o{i} + {v} * _f{i}"
     if c.const is None and c.type is ChunkType.FLOAT:
         # float32(0 + float32(x) * 1) is float32(x) but for -0.0; the struct's 'f' does the rounding.
         return f"{v} + 0.0" if is_identity(c) else f"_o{i} + _f32({v}) * _f{i}"
@@ -146,12 +197,13 @@ def _encode_expr(c: Chunk, i: int, v: str, network: bool) -> str:
 
 
 def _decode_expr(c: Chunk, i: int, network: bool) -> str:
-    """Inline expression for one chunk's recovered value; equal to :func:`invert_output`."""
-    raw = f"w[{i}]"
+    """Inline expression for one chunk's recovered value (local ``w{i}`` holds the wire value);
+    equal to :func:`invert_output`."""
+    raw = f"w{i}"
     if c.type is ChunkType.WORD and network:
-        raw = f"_signed16(_swap16(w[{i}]))"
+        raw = f"_signed16(_swap16(w{i}))"
     elif c.type is ChunkType.FIXED:
-        raw = f"w[{i}] / 65536.0"
+        raw = f"w{i} / 65536.0"
     if c.type is ChunkType.BOOL or is_identity(c):
         return raw
     return f"({raw} - _o{i}) / _f{i}"

@@ -50,6 +50,9 @@ LIGHT_OPTIONS: tuple[str, ...] = (
     "--disable-hud",
     "--ignore-autosave",
     "--timeofday=noon",
+    # No AI scenarios: the default nimitz_demo loads a carrier near KSFO and stalls the sim for
+    # seconds. The AI subsystem itself stays on (multiplayer aircraft are AI models).
+    "--prop:bool:/sim/ai/scenarios-enabled=false",
 )
 
 
@@ -130,7 +133,7 @@ class _Telnet:
     sock: socket.socket
     buffer: bytes = field(default=b"")
 
-    def command(self, line: str, timeout_s: float = 10.0) -> str:
+    def command(self, line: str, timeout_s: float = 30.0) -> str:
         if "\n" in line or "\r" in line:
             raise ValueError(f"a property-server command cannot hold a line break: {line!r}")
         self.sock.settimeout(timeout_s)

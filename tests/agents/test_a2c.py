@@ -60,7 +60,7 @@ def evaluate(model: ActorCritic, seeds: range) -> float:
 
 
 FAST = Args(num_envs=4, num_steps=8, total_timesteps=12_000, learning_rate=1e-3, gamma=0.95, seed=3,
-            log_every=25, hidden=(32, 32), checkpoint_every_s=1e9)
+            log_every=25, hidden=(32, 32), checkpoint_every_s=1e9, env_threads=False)
 
 
 def test_a2c_learns_reach_far_beyond_its_untrained_self(tmp_path: Path) -> None:
@@ -105,8 +105,9 @@ def test_spaces_are_checked_and_env_counts_must_match(tmp_path: Path) -> None:
         train(replace(FAST, run_dir=str(tmp_path)), [Reach] * 2, log=lambda _: None)
 
 
-def test_envset_resets_finished_episodes_and_keeps_the_final_observation() -> None:
-    envs = EnvSet([Reach(), Reach()])
+@pytest.mark.parametrize("threads", [False, True])
+def test_envset_resets_finished_episodes_and_keeps_the_final_observation(threads: bool) -> None:
+    envs = EnvSet([Reach(), Reach()], threads=threads)
     envs.reset(seed=0)
     for _ in range(24):
         obs, _, term, trunc, final, _ = envs.step(np.zeros((2, 1), dtype=np.float32))
@@ -115,6 +116,7 @@ def test_envset_resets_finished_episodes_and_keeps_the_final_observation() -> No
     assert trunc.all() and not term.any()
     np.testing.assert_allclose(final[:, 0], 0.25)  # where the step left the point
     np.testing.assert_allclose(obs[:, 0], 0.0)  # the next episode's start
+    envs.close()
 
 
 def test_policy_file_round_trip_and_shape_errors(tmp_path: Path) -> None:

@@ -112,15 +112,20 @@ def test_steady_improvement_decays_beta_and_entropy_coefficient() -> None:
     assert t.current.grad_clip_norm == MID.grad_clip_norm
 
 
-def test_dominant_curiosity_lowers_beta() -> None:
+def test_dominant_curiosity_lowers_beta_unless_the_task_paid_nothing() -> None:
     t = SRCW(initial=MID)
-    made = t.observe(_m(-1.0, int_ret=100.0))  # 0.05 * 100 = 5 > 1 * |-1|
+    made = t.observe(_m(-2.0, int_ret=100.0))  # 0.05 * 100 = 5 > 1 * |-2|
     assert [c.name for c in made] == ["icm_beta"]
     assert "curiosity dominates" in made[0].reason
-    # a stalled low-entropy run does not raise beta while curiosity dominates
+    # a sparse reward that has paid nothing yet: curiosity is meant to dominate, beta left alone
     t2 = SRCW(initial=MID)
-    _feed(t2, [_m(r, entropy=-1.0, int_ret=10000.0) for r in _noisy(10, -50.0)])
-    assert t2.current.icm_beta < MID.icm_beta
+    _feed(t2, [_m(0.0, int_ret=50.0) for _ in range(30)])
+    assert t2.changes == []
+    # a stalled low-entropy run does not raise beta while curiosity dominates
+    t3 = SRCW(initial=MID)
+    _feed(t3, [_m(r, entropy=-1.0, int_ret=10000.0) for r in _noisy(10, -50.0)])
+    assert t3.current.icm_beta < MID.icm_beta
+    assert t3.current.entropy_coefficient > MID.entropy_coefficient
 
 
 def test_values_clamped_to_range_and_nothing_logged_at_the_bound() -> None:

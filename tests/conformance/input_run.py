@@ -1,7 +1,7 @@
 """One FlightGear start with a generic input channel per case; our datagrams in, properties out.
 
 FlightGear's state after each step is read back exactly through a second channel: a generic output
-of binary doubles of the same nodes (the telnet server prints doubles to six digits only); strings
+of binary doubles of the same nodes (the telnet server rounds doubles to 10 significant digits); strings
 go through the telnet property server.
 """
 

@@ -79,7 +79,7 @@ def capture_native(work: Path, fg_home: Path) -> NativeCapture:
     """Start FlightGear (--fdm=null, ufo, frozen) with the three outputs; capture, read back, stop.
 
     Numbers are read back exactly by a probe channel (a generic output of binary doubles), since the
-    telnet server prints doubles with six significant digits only.
+    telnet server rounds doubles to 10 significant digits (37.59999794).
     """
     numbers = [p for p in READ_BACK if p not in STRINGS]
     (work / "data" / "Protocol").mkdir(parents=True, exist_ok=True)

@@ -8,6 +8,7 @@ move FlightGear's control surfaces; the lockstep numbers are echoed as ordinary 
 
 from __future__ import annotations
 
+import math
 import socket
 import threading
 import time
@@ -19,6 +20,9 @@ import pytest
 
 import protocol
 from agents.aircraft_state import AircraftState, Controls
+from agents.course import Setpoint
+from agents.geometry import wrap_pi
+from agents.pilot import Autopilot
 from protocol import generic
 from testbed.fg.headless import FlightGear, FlightGearConfig
 from testbed.fg.install import install_protocols
@@ -62,9 +66,10 @@ class Flight:
         assert STATE is not None
         time.sleep(settle_s)
         self.state.datagrams.clear()
-        deadline = time.monotonic() + 5.0
+        self.state.drain()  # everything queued since the last call: the last one is the newest
+        deadline = time.monotonic() + 15.0  # a loaded machine can stall FlightGear for seconds
         while not self.state.datagrams and time.monotonic() < deadline:
-            time.sleep(0.02)
+            time.sleep(0.01)
             self.state.drain()
         assert self.state.datagrams, "FlightGear sent no testbed-state datagram"
         return STATE.decode(self.state.datagrams[-1])
@@ -90,8 +95,7 @@ def flight(tmp_path_factory: pytest.TempPathFactory, fg_home: Path) -> Iterator[
         f"--altitude={ALT_FT}",
         "--vc=95",
         "--heading=280",
-        "--prop:int:/controls/engines/engine/magnetos=3",
-        "--prop:bool:/engines/engine/running=true",
+        "--prop:bool:/sim/presets/running=true",  # FlightGear's JSBSim starts the engines running
         f"--generic=socket,in,30,127.0.0.1,{ctrl_port},udp,testbed-ctrls",
         f"--generic=socket,out,30,127.0.0.1,{state.port},udp,testbed-state",
     )
@@ -160,6 +164,40 @@ def test_controls_move_the_surfaces(flight: Flight) -> None:
         assert abs(val(right, key)) > 0.2 and abs(val(left, key)) > 0.2, key
         assert (val(right, key) > 0) != (val(left, key) > 0), f"{key} did not reverse"
     flight.fly(Controls())
+
+
+FLY_S = 60.0
+
+
+def test_scripted_pilot_flies_flightgear_for_60_seconds(flight: Flight) -> None:
+    """Swap-in: the scripted autopilot (agents.pilot) flies FlightGear's c172p through our codecs.
+
+    Hold 3000 ft and 50 m/s; turn from 280 to 320 degrees after 15 s. The same wire path as an
+    fdm_server in realtime mode: testbed-state decoded to AircraftState, Controls encoded as
+    testbed-ctrls (sent at 30 Hz by the pilot thread, updated here at 10 Hz).
+    """
+    autopilot = Autopilot()
+    alt_m = ALT_FT * 0.3048
+    t0 = time.monotonic()
+    log: list[tuple[float, AircraftState]] = []
+    sim0 = float(flight.latest()["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
+    while (t := time.monotonic() - t0) < FLY_S:
+        wire = flight.latest()
+        state = AircraftState.from_wire(wire)
+        heading = math.radians(280.0 if t < 15.0 else 320.0)
+        flight.pilot.controls = autopilot.command(state, Setpoint(heading, alt_m, 50.0), 0.1)
+        log.append((t, state))
+        time.sleep(0.1)
+    sim1 = float(flight.latest()["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
+    assert sim1 - sim0 > 0.8 * FLY_S, "FlightGear's clock did not advance with the flight"
+    late = [s for t, s in log if t > 35.0]
+    assert all(abs(s.alt_m - alt_m) < 120.0 for _, s in log), "altitude not held"
+    assert all(35.0 < s.airspeed_mps < 70.0 for s in late), "airspeed not held"
+    final = log[-1][1]
+    assert abs(math.degrees(wrap_pi(final.heading_rad - math.radians(320.0)))) < 10.0, "turn not flown"
+    assert flight.fg.get("/sim/crashed") != "true"
+    assert len(log) > FLY_S, "fewer than one decision a second"
+    flight.pilot.controls = Controls()
 
 
 def test_flightgear_clips_controls_to_the_files_limits(flight: Flight) -> None:

@@ -34,8 +34,18 @@ def client(server: ServerProcess) -> Iterator[LockstepClient]:
 def raw_socket() -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
-    sock.settimeout(0.3)
+    sock.settimeout(5.0)  # generous: an answer on a busy machine can take a while
     return sock
+
+
+def assert_no_reply(sock: socket.socket, wait_s: float = 0.3) -> None:
+    """Nothing arrives within ``wait_s`` (the server dropped the datagram)."""
+    sock.settimeout(wait_s)
+    try:
+        with pytest.raises(TimeoutError):
+            sock.recvfrom(4096)
+    finally:
+        sock.settimeout(5.0)
 
 
 def ctrl_bytes(seq: int, episode: int, controls: Controls | None = None) -> bytes:
@@ -104,8 +114,7 @@ def test_retransmit_duplicate_and_old(server: ServerProcess, client: LockstepCli
     sock.sendto(ctrl_bytes(2, episode, Controls(aileron=1.0)), server.ctrl_addr)  # lost reply: resend
     assert sock.recvfrom(4096)[0] == first[1]
     sock.sendto(ctrl_bytes(1, episode), server.ctrl_addr)  # a late duplicate: dropped
-    with pytest.raises(TimeoutError):
-        sock.recvfrom(4096)
+    assert_no_reply(sock)
     after = client.mgmt("counters")
     assert after["duplicates"] == before["duplicates"] + 1
     assert after["rejected"]["old"] == before["rejected"]["old"] + 1
@@ -115,8 +124,12 @@ def test_retransmit_duplicate_and_old(server: ServerProcess, client: LockstepCli
 def test_client_resends_on_a_lost_datagram(server: ServerProcess) -> None:
     with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.2, retries=3) as c:
         c.reset()
-        c.mgmt("pause")  # the server drops controls: the client's first tries go unanswered
+        paused_before = c.mgmt("counters")["rejected"]["paused"]
+        c.mgmt("pause")  # the server drops controls: the client's first try goes unanswered
         c.send(Controls())
+        deadline = time.monotonic() + 5.0  # the two sockets race: wait until the drop is counted
+        while c.mgmt("counters")["rejected"]["paused"] == paused_before and time.monotonic() < deadline:
+            time.sleep(0.01)
         c.mgmt("resume")
         state = c.receive()
         assert state.seq == c.seq and state.episode == c.episode
@@ -160,8 +173,7 @@ def test_bad_input_is_counted_and_harmless(server: ServerProcess, client: Lockst
     before = client.mgmt("counters")
     sock = raw_socket()
     sock.sendto(payload, server.ctrl_addr)
-    with pytest.raises(TimeoutError):
-        sock.recvfrom(4096)
+    assert_no_reply(sock)
     after = client.mgmt("counters")
     assert after["rejected"][reason] == before["rejected"][reason] + 1
     assert after["frames"] == before["frames"]
@@ -173,11 +185,9 @@ def test_disallowed_sender_is_dropped() -> None:
     with start_server(["--allow", "192.0.2.0/24"]) as srv:
         sock = raw_socket()
         sock.sendto(ctrl_bytes(1, 1), srv.ctrl_addr)
-        with pytest.raises(TimeoutError):
-            sock.recvfrom(4096)
+        assert_no_reply(sock)
         sock.sendto(b'{"op": "ping"}', srv.mgmt_addr)
-        with pytest.raises(TimeoutError):
-            sock.recvfrom(4096)
+        assert_no_reply(sock)
     assert srv.poll() == 0  # it kept serving and stopped cleanly on SIGTERM
 
 
@@ -209,31 +219,34 @@ def test_fan_out_to_two_destinations() -> None:
 
 
 def test_realtime_rate_and_subscribers() -> None:
+    """30 Hz state and 1x real time, accounted drift-free: what a loaded machine makes the server
+    skip is counted, so sent + skipped ticks and flown + skipped frames match the wall clock."""
     with start_server(["--state-hz", "30"], mode="realtime") as srv:
         with RealtimeClient(srv.ctrl_addr, srv.mgmt_addr) as rt:
             rt.subscribe()
             watcher = subscribe_to(srv.mgmt_addr)
-            start = rt.wait_state(2.0)
+            rt.wait_state(5.0)
             sub = rt._own
             assert sub is not None
-            count0, t0 = sub.received, time.monotonic()
+            before = rt.mgmt("counters")
+            start, count0, t0 = rt.wait_state(5.0), sub.received, time.monotonic()
             time.sleep(2.0)
-            end = rt.latest()
-            count1, t1 = sub.received, time.monotonic()
+            end, count1, t1 = rt.wait_state(5.0), sub.received, time.monotonic()
+            after = rt.mgmt("counters")
             rt.send(Controls(aileron=0.1))
             rt.send(Controls(aileron=0.2))
-            echoed = rt.wait_state(1.0)
+            echoed = rt.wait_state(5.0)
             while echoed.seq != rt.seq:
-                echoed = rt.wait_state(1.0)
-            counters = rt.mgmt("counters")
+                echoed = rt.wait_state(5.0)
             watched = watcher.latest()
             watcher.close()
-    assert end is not None
-    rate = (count1 - count0) / (t1 - t0)
-    assert 22.0 < rate < 38.0  # 30 Hz, give or take a loaded machine
-    assert (end.time_s - start.time_s) == pytest.approx(t1 - t0, abs=0.4)  # 1x real time
+    wall = t1 - t0
+    ticks = (count1 - count0) + (after["state_ticks_skipped"] - before["state_ticks_skipped"])
+    assert ticks == pytest.approx(30.0 * wall, rel=0.15)
+    skipped_s = (after["frames_skipped"] - before["frames_skipped"]) / 120.0
+    assert (end.time_s - start.time_s) + skipped_s == pytest.approx(wall, abs=0.25)  # 1x real time
     assert watched is not None and watched.time_s >= end.time_s
-    assert counters["lateness"]["frames"] > 200 and counters["frames_skipped"] == 0
+    assert after["lateness"]["frames"] >= 240 + before["lateness"]["frames"]
 
 
 def test_startup_errors_exit_2_with_one_line() -> None:
@@ -295,8 +308,7 @@ def test_ascii_protocol_files_and_their_bad_input() -> None:
                           b"0,0,0,0,0,0,0,0.8,1,0,0,0,zz,1\n", b"0,0,0,0,0,0,0,0.8,1,0,0,0,2,nan\n")
             for junk in junk_lines:
                 sock.sendto(junk, srv.ctrl_addr)
-                with pytest.raises(TimeoutError):
-                    sock.recvfrom(4096)
+                assert_no_reply(sock)
             rejected = c.mgmt("counters")["rejected"]
             assert (rejected["short"], rejected["long"], rejected["malformed"]) == (1, 1, 2)
             assert c.step(Controls()).time_s == pytest.approx(0.2)

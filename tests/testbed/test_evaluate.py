@@ -23,7 +23,8 @@ def test_seeds_are_distinct_per_seed_set_and_far_from_training_seeds() -> None:
 
 @pytest.mark.parametrize(("kwargs", "word"), [
     ({"episodes": 0}, "episodes"), ({"trackers": 9}, "trackers"), ({"duration_s": 0.0}, "duration"),
-    ({"duration_s": math.inf}, "duration"), ({"reward_mode": "shaped"}, "reward mode"), ({"seed": -1}, "seed"),
+    ({"duration_s": math.inf}, "duration"), ({"reward_mode": "shaped"}, "reward mode"),
+    ({"seed": -1}, "seed"),
 ])
 def test_bad_options_name_what_is_wrong(kwargs: dict[str, object], word: str) -> None:
     with pytest.raises(ev.EvalError, match=word):
