@@ -1,18 +1,25 @@
 #!/usr/bin/env python3
 """Encode/decode time per datagram of the testbed's wire codecs, against ``struct`` as the floor.
 
-Rows: the testbed's binary state protocol through ``protocol.generic`` (testbed-state.xml) and
-FGNetFDM v24 through ``protocol.net_fdm``. Each is timed next to a plain ``struct.Struct.pack`` /
-``unpack`` of the same fields (the same byte layout, values already flat), measured in the same
-run, interleaved, so machine noise hits both alike. Value: median over ``--repeats`` runs of the mean
-over ``--number`` calls, in microseconds. Goal (issue 2): ratio <= 3 and value < 5 us.
+Rows: the testbed's binary state protocol through ``protocol.generic`` (testbed-state.xml, 31
+chunks + footer, 149 bytes) and FGNetFDM v24 through ``protocol.net_fdm`` (58 fields, 108 values,
+408 bytes). The floor is a bare ``struct.Struct.pack(*flat)`` / ``unpack(data)`` of the same byte
+layout (footer included), fed a tuple that is already flat and returning one: it does none of the
+work the API has to do (read a dict / build a dict or a dataclass, check footer, counts, version,
+finiteness, -0.0). Ours and the floor are timed alternately, ``--repeats`` times ``--number`` calls
+each, so a noisy neighbour hits both alike.
 
-    python bench/codec.py [--json] [--repeats 7] [--number 5000]
+Columns: ``ours us`` and ``floor us`` are medians over the repeats; ``ratio`` is their quotient (the
+goal, issue 2: ratio <= 3 and ours < 5 us). ``best`` is the ratio of the fastest repeats: on a
+machine shared by other jobs the medians swing with the load, the minima much less, so both are
+shown. Run it niced on a busy machine (``nice -n -5 python bench/codec.py``).
 
-Where the time goes (FGNetFDM, CPython 3.11): ``struct`` unpacks the 108 values in C; turning them
-into a 58-field frozen dataclass (17 tuple slices plus one instance dict, filled from a pre-sized
-template in one C-level ``update``) costs about three times that again, so decode lands near 4x
-the floor while encode (one compiled ``pack(m.a, *m.b, ...)`` call) stays under 3x.
+    python bench/codec.py [--json] [--repeats 15] [--number 2000]
+
+Where the time goes (CPython 3.11): the floor creates the values in C; our decoders also store each
+value into a dict (a pre-sized template copy, one store per key, about 1.5 floor-values' worth of
+time each), so dict-returning decode sits near 3-3.5x; encoders read the dict with one itemgetter
+call, check types with one C-level ``sum`` and -0.0 with one regex search, then ``pack``.
 
 ``run()`` returns the rows as ``{name, value, unit, baseline, baseline_value, ratio}`` dicts (the
 ``testbed bench --json`` shape).
@@ -22,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import struct
 import sys
@@ -72,8 +80,9 @@ def _generic_cases() -> list[Case]:
     chunks = ET.parse(path).getroot().findall("generic/output/chunk")
     nodes = [str(c.findtext("node")) for c in chunks]
     types = [str(c.findtext("type", "int")) for c in chunks]
+    # Irregular values of mixed sign and size, so the bytes are as varied as a real state's.
     values: dict[str, float | bool] = {
-        n: (True if t == "bool" else float(i) + 0.25)
+        n: (True if t == "bool" else math.sin(i + 1.0) * 10.0 ** (i % 4))
         for i, (n, t) in enumerate(zip(nodes, types, strict=True))
     }
     data = out.encode(values)
@@ -113,14 +122,15 @@ def _per_call_us(fn: Callable[[], object], number: int) -> float:
     return timeit.timeit(fn, number=number) / number * 1e6
 
 
-def _measure(case: Case, repeats: int, number: int) -> dict[str, Any]:
+def _measure(case: Case, repeats: int, number: int) -> tuple[dict[str, Any], float]:
+    """The row (medians) and the ratio of the fastest repeats."""
     ours: list[float] = []
     floor: list[float] = []
     for _ in range(repeats):  # interleaved, so a noisy neighbour slows both sides alike
         ours.append(_per_call_us(case.ours, number))
         floor.append(_per_call_us(case.floor, number))
     value, base = statistics.median(ours), statistics.median(floor)
-    return {
+    row = {
         "name": case.name,
         "value": round(value, 3),
         "unit": "us",
@@ -128,44 +138,48 @@ def _measure(case: Case, repeats: int, number: int) -> dict[str, Any]:
         "baseline_value": round(base, 3),
         "ratio": round(value / base, 2),
     }
+    return row, min(ours) / min(floor)
 
 
-def run(repeats: int = 7, number: int = 5000) -> list[dict[str, Any]]:
-    """Measure every case. If ``protocol.generic`` cannot be imported its rows are left out and the
-    reason is kept in :data:`UNAVAILABLE`."""
+def _cases() -> list[Case]:
     UNAVAILABLE.clear()
     cases: list[Case] = []
     try:
         cases += _generic_cases()
     except ImportError as exc:
         UNAVAILABLE["generic.testbed-state"] = f"protocol.generic not importable: {exc}"
-    cases += _net_fdm_cases()
-    return [_measure(case, repeats, number) for case in cases]
+    return cases + _net_fdm_cases()
+
+
+def run(repeats: int = 15, number: int = 2000) -> list[dict[str, Any]]:
+    """Measure every case. If ``protocol.generic`` cannot be imported its rows are left out and the
+    reason is kept in :data:`UNAVAILABLE`."""
+    return [_measure(case, repeats, number)[0] for case in _cases()]
 
 
 #: Rows that could not be measured in the last :func:`run`, with the reason.
 UNAVAILABLE: dict[str, str] = {}
 
 
-def _table(rows: list[dict[str, Any]]) -> str:
+def _table(measured: list[tuple[dict[str, Any], float]]) -> str:
     goal = f"goal (<= {GOAL_RATIO:g}x, < {GOAL_US:g} us)"
-    head = f"{'datagram codec':32} {'ours us':>9} {'floor us':>9} {'ratio':>6}  {goal}"
+    head = f"{'datagram codec':30} {'ours us':>8} {'floor us':>8} {'ratio':>6} {'best':>6}  {goal}"
     lines = [head, "-" * len(head)]
-    for r in rows:
+    for r, best in measured:
         ok = r["ratio"] <= GOAL_RATIO and r["value"] < GOAL_US
-        lines.append(f"{r['name']:32} {r['value']:9.3f} {r['baseline_value']:9.3f} {r['ratio']:6.2f}  "
-                     f"{'met' if ok else 'MISSED'} (floor: {r['baseline']})")  # fmt: skip
+        lines.append(f"{r['name']:30} {r['value']:8.3f} {r['baseline_value']:8.3f} {r['ratio']:6.2f} "
+                     f"{best:6.2f}  {'met' if ok else 'MISSED'} (floor: {r['baseline']})")  # fmt: skip
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON list")
-    parser.add_argument("--repeats", type=int, default=7, help="runs per case (the median is reported)")
-    parser.add_argument("--number", type=int, default=5000, help="calls per run")
+    parser.add_argument("--repeats", type=int, default=15, help="runs per case (the median is reported)")
+    parser.add_argument("--number", type=int, default=2000, help="calls per run")
     args = parser.parse_args(argv)
-    rows = run(args.repeats, args.number)
-    print(json.dumps(rows, indent=2) if args.json else _table(rows))
+    measured = [_measure(case, args.repeats, args.number) for case in _cases()]
+    print(json.dumps([r for r, _ in measured], indent=2) if args.json else _table(measured))
     for name, reason in UNAVAILABLE.items():
         print(f"not measured: {name}: {reason}", file=sys.stderr)
     return 0

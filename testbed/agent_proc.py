@@ -17,6 +17,7 @@ import argparse
 import ctypes
 import json
 import math
+import os
 import signal
 import socket
 import sys
@@ -217,6 +218,10 @@ def run(argv: Sequence[str] | None = None) -> int:
     if summary is not None:  # a learning tracker: what it sent the learner
         print(f"agent_proc: {args.callsign} {summary()}", flush=True)
         pilot.link.close()  # type: ignore[attr-defined]
+        # Skip torch's interpreter teardown (seconds on a loaded machine, past the supervisor's
+        # 5 s SIGTERM grace): nothing of a learning tracker needs flushing but stdout.
+        sys.stdout.flush()
+        os._exit(0)
     return 0
 
 

@@ -488,7 +488,8 @@ def train_target_cmd(budget_s: float | None, run_dir: Path | None, resume: bool,
 @_eval_eps
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=None,
               help="Policy file to write (default: RUN_DIR/tracker_a3c.pt).")
-@_ship
+@click.option("--ship", is_flag=True,
+              help="Write the policy to agents/policies/tracker_a3c.pt (the shipped one) instead.")
 def train_trackers_cmd(budget_s: float | None, run_dir: Path | None, resume: bool, seed: int | None,
                        mode: str | None, workers: int | None, reward_mode: str | None,
                        episode_s: float | None, warm_start_steps: int | None, learning_rate: float | None,

@@ -100,7 +100,7 @@ class LearnLink:
             sock = self._connect()
             if sock is None:
                 self._stop.wait(backoff)
-                backoff = min(5.0, backoff * 2)
+                backoff = min(2.0, backoff * 2)
                 continue
             backoff = 0.2
             try:
@@ -181,10 +181,17 @@ class LearningTracker:
     """The learning pilot of one tracker (see the module docstring)."""
 
     def __init__(self, slot: Slot, link: LearnLink, agent_hz: float, callsign: str) -> None:
+        # Import torch and the learning modules now, before the agent says READY: importing them in
+        # flight would stall the decision loop for seconds (loading torch's library holds the GIL).
         import torch
 
+        import agents.envs.observations
+        import agents.icm
+        import agents.rollout  # noqa: F401
+
         torch.set_num_threads(1)
-        self.torch, self.slot, self.link, self.callsign = torch, slot, link, callsign
+        self.torch: Any = torch
+        self.slot, self.link, self.callsign = slot, link, callsign
         self.agent_hz = agent_hz
         self.fallback = ScriptedTracker(slot)
         self.config: dict[str, Any] | None = None
@@ -214,12 +221,16 @@ class LearningTracker:
         return {k: self.torch.from_numpy(np.array(v)) for k, v in wire.unprefixed(prefix, msg.tensors).items()}
 
     def _build(self, cfg: dict[str, Any]) -> None:
+        import torch
+
         from agents.icm import ICM, CuriosityReward, ICMConfig
         from agents.networks import ActorCritic, NetworkConfig
         from agents.rewards import TrackerReward, TrackerRewardConfig
         from agents.rollout import RolloutStorage
         from agents.stabiliser import Stabiliser
 
+        torch.set_num_threads(1)
+        self.torch = torch
         net_cfg = NetworkConfig.from_dict(cfg["network"])
         self.max_trackers = (net_cfg.obs_dim - 20) // 4 + 1
         self.net = ActorCritic(net_cfg)

@@ -297,9 +297,15 @@ class LearnerServer:
         self._window: list[dict[str, float]] = []
         self._last_ckpt_update = model.updates
         self.tb: Any = None
-        if tensorboard:
+        self._want_tb = tensorboard
+
+    def open_tensorboard(self) -> None:
+        """Start the event file (after READY: importing tensorboard costs seconds on a busy machine)."""
+        if self._want_tb and self.tb is None:
             from agents.logging_tb import TensorBoardLogger
-            self.tb = TensorBoardLogger(cfg.learn_dir / "tb", purge_step=(model.env_steps + 1) if model.env_steps else None)
+
+            purge = (self.model.env_steps + 1) if self.model.env_steps else None
+            self.tb = TensorBoardLogger(self.cfg.learn_dir / "tb", purge_step=purge)
 
     # -- loop --------------------------------------------------------------------------------------
     def serve(self, stop: list[int], max_seconds: float | None = None) -> None:
@@ -557,15 +563,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - CheckpointError, shape mismatches: one line, exit 2
         print(f"learner: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", flush=True)
         return 2
-    server.checkpoint()  # a restart before the first update resumes from exactly this start
     host, port = server.address
     print("READY " + json.dumps({"listen": f"{host}:{port}", "start": model.start, "updates": model.updates,
                                  "mode": model.args.mode, "network": model.policy.config.to_dict()}), flush=True)
-    log.info("learner on %s:%d, %s; mode %s, reward %s", host, port, model.start, model.args.mode, cfg.reward_mode)
+    log.info("learner on %s:%d, %s; mode %s, reward %s", host, port, model.start, model.args.mode,
+             cfg.reward_mode)
+    server.open_tensorboard()  # agents that connect meanwhile wait in the listen backlog
+    server.checkpoint()  # a restart before the first update resumes from exactly this start
     server.serve(stop)
     log.info("stopped after %d updates (%d rejected)", server.stats.updates, server.stats.rejected)
     return 0
 
 
+def _exit_now(code: int) -> None:
+    """Exit without the interpreter's teardown.
+
+    Everything is on disk by now (checkpoints are fsync'ed, the event file closed), and tearing down
+    torch with its shared-memory tensors and the optimiser's multiprocessing lock takes seconds on a
+    loaded machine -- long enough for the supervisor's SIGKILL after 5 s.
+    """
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    _exit_now(main())

@@ -197,23 +197,26 @@ class Run:
         return code
 
     def _start_all(self) -> None:
-        """Every server and the learner (in parallel, each until READY), then every agent."""
-        first: list[tuple[ProcessSpec, Any, Any]] = [
+        """Every server (in parallel, each until READY), then the learner and every agent.
+
+        The learner starts with the agents, not before them: each of them spends seconds importing
+        torch, and a learning tracker flies the scripted guidance until it has reached the learner.
+        """
+        self.supervisor.start_many([
             (self._server_spec(a, a.initial), self._server_health(a.callsign),
-             functools.partial(self._respawn_server, a)) for a in self.scenario.aircraft]
-        if self.opts.learn:
-            first.append((self._learner_spec(), None, None))
-        self.supervisor.start_many(first)
-        if self.opts.learn:
-            self._announce_learner()
+             functools.partial(self._respawn_server, a)) for a in self.scenario.aircraft])
         threads = (("OMP_NUM_THREADS", "1"),)  # torch in every agent: one thread each (2 cores, many procs)
-        agents = []
+        agents: list[tuple[ProcessSpec, Any, Any]] = []
+        if self.opts.learn:
+            agents.append((self._learner_spec(), None, None))
         for a in self.scenario.aircraft:
             name = wiring.agent_name(a.callsign)
             argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.t0_epoch)
             agents.append((ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
                                        ready_timeout_s=60.0, env=threads), None, None))
         self.supervisor.start_many(agents)
+        if self.opts.learn:
+            self._announce_learner()
 
     def _learner_spec(self) -> ProcessSpec:
         # The same spec serves every restart: the learner resumes from <run>/learn/checkpoint.pt itself.

@@ -170,7 +170,11 @@ class _Output:
         if self.codec.has_footer:
             body += ["if foot != _FOOT:", "    return _slow_decode(d)"]
         body.append("r = _template.copy()")
-        body += [f"r[{c.key!r}] = {_decode_expr(c, i, self.section.network_order)}" for i, c in kept]
+        for i, c in kept:
+            # The key by name, not as a literal: the very string object in the template, so each
+            # store's lookup matches by identity (a literal would be an equal copy: a memcmp each).
+            ns[f"_k{i}"] = next(k for k in ns["_template"] if k == c.key)
+            body.append(f"r[_k{i}] = {_decode_expr(c, i, self.section.network_order)}")
         body.append("return r")
         # ``current`` is accepted and ignored, as Direction.decode does for an output section.
         return compile_function("decode", "d, current=None", body, ns)

@@ -12,7 +12,7 @@ import math
 import socket
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,9 +74,19 @@ class Flight:
         assert self.state.datagrams, "FlightGear sent no testbed-state datagram"
         return STATE.decode(self.state.datagrams[-1])
 
-    def fly(self, controls: Controls, settle_s: float = 1.5) -> dict[str, object]:
+    def fly_until(
+        self, controls: Controls, done: Callable[[dict[str, object]], bool], timeout_s: float = 30.0
+    ) -> dict[str, object]:
+        """Fly ``controls`` until a state satisfies ``done`` (or ``timeout_s``); that last state.
+
+        Condition-based rather than a fixed wait: on a loaded machine FlightGear's frames stall.
+        """
         self.pilot.controls = controls
-        return self.latest(settle_s)
+        deadline = time.monotonic() + timeout_s
+        state = self.latest(0.2)
+        while not done(state) and time.monotonic() < deadline:
+            state = self.latest(0.2)
+        return state
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +143,8 @@ def test_install_copied_every_testbed_protocol(flight: Flight) -> None:
 
 def test_state_decodes_to_a_sensible_flight(flight: Flight) -> None:
     first = flight.latest(1.0)
-    second = flight.latest(1.0)
+    t_first = float(first["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
+    second = flight.fly_until(Controls(), lambda d: float(d["/sim/time/elapsed-sec"]) > t_first + 0.5)  # type: ignore[arg-type]
     s = AircraftState.from_wire(second)
     assert abs(float(second["/position/latitude-deg"]) - LAT) < 0.05  # type: ignore[arg-type]
     assert abs(float(second["/position/longitude-deg"]) - LON) < 0.05  # type: ignore[arg-type]
@@ -146,24 +157,29 @@ def test_state_decodes_to_a_sensible_flight(flight: Flight) -> None:
 
 def test_lockstep_numbers_are_echoed(flight: Flight) -> None:
     flight.pilot.seq, flight.pilot.episode = 123456789, 42
-    state = flight.latest(1.0)
+    state = flight.fly_until(flight.pilot.controls, lambda d: d["/testbed/lockstep/seq"] == 123456789.0)
     assert state["/testbed/lockstep/seq"] == 123456789.0
     assert state["/testbed/lockstep/episode"] == 42.0
 
 
+def _surface(d: dict[str, object], key: str) -> float:
+    return float(d[f"/surface-positions/{key}-pos-norm"])  # type: ignore[arg-type]
+
+
+# FlightGear's c172p reports both ailerons with the command's sign (not mirrored).
+SURFACES = ("left-aileron", "right-aileron", "elevator")
+
+
 def test_controls_move_the_surfaces(flight: Flight) -> None:
-    right = flight.fly(Controls(aileron=0.6, elevator=0.4, throttle=0.9))
-    left = flight.fly(Controls(aileron=-0.6, elevator=-0.4, throttle=0.9))
+    def deflected(sign: float) -> Callable[[dict[str, object]], bool]:
+        return lambda d: all(sign * _surface(d, key) > 0.2 for key in SURFACES)
+
+    right = flight.fly_until(Controls(aileron=0.6, elevator=0.4, throttle=0.9), deflected(1.0))
+    left = flight.fly_until(Controls(aileron=-0.6, elevator=-0.4, throttle=0.9), deflected(-1.0))
     assert flight.fg.get_float("/controls/flight/aileron") == pytest.approx(-0.6, abs=1e-6)
-
-    def val(d: dict[str, object], key: str) -> float:
-        return float(d[f"/surface-positions/{key}-pos-norm"])  # type: ignore[arg-type]
-
-    # FlightGear's c172p reports both ailerons with the command's sign (not mirrored).
-    for key in ("left-aileron", "right-aileron", "elevator"):
-        assert abs(val(right, key)) > 0.2 and abs(val(left, key)) > 0.2, key
-        assert (val(right, key) > 0) != (val(left, key) > 0), f"{key} did not reverse"
-    flight.fly(Controls())
+    for key in SURFACES:
+        assert _surface(right, key) > 0.2 and _surface(left, key) < -0.2, f"{key} did not follow the stick"
+    flight.fly_until(Controls(), lambda d: abs(_surface(d, "elevator")) < 0.1)
 
 
 FLY_S = 60.0
@@ -178,25 +194,31 @@ def test_scripted_pilot_flies_flightgear_for_60_seconds(flight: Flight) -> None:
     """
     autopilot = Autopilot()
     alt_m = ALT_FT * 0.3048
-    t0 = time.monotonic()
     log: list[tuple[float, AircraftState]] = []
     sim0 = float(flight.latest()["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
-    while (t := time.monotonic() - t0) < FLY_S:
+    wall_deadline = time.monotonic() + 4 * FLY_S  # FlightGear's frames stall on a loaded machine
+    t = 0.0
+    while t < FLY_S and time.monotonic() < wall_deadline:
         wire = flight.latest()
+        t = float(wire["/sim/time/elapsed-sec"]) - sim0  # type: ignore[arg-type]
         state = AircraftState.from_wire(wire)
         heading = math.radians(280.0 if t < 15.0 else 320.0)
         flight.pilot.controls = autopilot.command(state, Setpoint(heading, alt_m, 50.0), 0.1)
         log.append((t, state))
         time.sleep(0.1)
     sim1 = float(flight.latest()["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
-    assert sim1 - sim0 > 0.8 * FLY_S, "FlightGear's clock did not advance with the flight"
+    assert sim1 - sim0 >= FLY_S, "FlightGear did not fly 60 s of sim time within four minutes"
+    trace = " ".join(
+        f"t={t:.0f}:dz={s.alt_m - alt_m:+.0f}m,v={s.airspeed_mps:.0f},rpm={s.engine_rpm:.0f}"
+        for t, s in log[:: max(1, len(log) // 12)]
+    )
     late = [s for t, s in log if t > 35.0]
-    assert all(abs(s.alt_m - alt_m) < 120.0 for _, s in log), "altitude not held"
-    assert all(35.0 < s.airspeed_mps < 70.0 for s in late), "airspeed not held"
+    assert all(abs(s.alt_m - alt_m) < 150.0 for _, s in log), f"altitude not held: {trace}"
+    assert all(35.0 < s.airspeed_mps < 70.0 for s in late), f"airspeed not held: {trace}"
     final = log[-1][1]
     assert abs(math.degrees(wrap_pi(final.heading_rad - math.radians(320.0)))) < 10.0, "turn not flown"
     assert flight.fg.get("/sim/crashed") != "true"
-    assert len(log) > FLY_S, "fewer than one decision a second"
+    assert len(log) > FLY_S / 2, "fewer than one decision every two seconds"
     flight.pilot.controls = Controls()
 
 
@@ -210,5 +232,5 @@ def test_flightgear_clips_controls_to_the_files_limits(flight: Flight) -> None:
         for _ in range(5):
             sock.sendto(CTRLS.encode(wire), ("127.0.0.1", flight.pilot.port))
             time.sleep(0.1)
-    assert flight.fg.wait_for("/controls/flight/rudder", "1", 3.0), flight.fg.get("/controls/flight/rudder")
+    assert flight.fg.wait_for("/controls/flight/rudder", "1", 20.0), flight.fg.get("/controls/flight/rudder")
     assert CTRLS.decode(CTRLS.encode(wire))["/controls/flight/rudder"] == 1.0

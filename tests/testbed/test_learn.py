@@ -223,9 +223,14 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
 
     from agents.logging_tb import read_scalars
 
+    from testbed import scenario
+
+    # Short rollouts (0.5 s at 10 Hz): start-up on a loaded 2-core machine eats much of the 20 s.
+    toml = tmp_path / "learn.toml"
+    toml.write_text(scenario.default_path().read_text() + "\n[learn]\nt_max = 5\ncheckpoint_every = 5\n")
     run_dir = tmp_path / "run"
     argv = [sys.executable, "-m", "testbed.cli", "up", "--learn", "--duration", "20", "--quiet", "--base-port", "0",
-            "--run-dir", str(run_dir)]
+            "--run-dir", str(run_dir), "--scenario", str(toml)]
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=150)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.splitlines()[-1]) == {"summary": str(run_dir / "summary.json"), "exit": 0}

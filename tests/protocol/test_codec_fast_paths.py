@@ -1,0 +1,133 @@
+"""The generated fast codecs (generic binary output, FGNetFDM) agree with their reference paths.
+
+The fast paths pass values to ``struct`` as they are and leave every unusual case (a -0.0 on the
+wire, a value that is not a number, a bad count, a non-finite placement, a wrong size) to the
+readable reference path; these tests feed exactly those cases.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import struct
+from decimal import Decimal
+from fractions import Fraction
+from typing import Any
+
+import pytest
+
+from protocol import LocalProtocolError, RemoteProtocolError, generic, net_fdm, xml_path
+from tests.protocol.test_generic_config import BINARY, chunk, make
+
+STATE = generic.load(xml_path("testbed-state")).output
+assert STATE is not None
+STATE_VALUES: dict[str, Any] = {
+    c.node: (True if c.type.value == "bool" else float(i) + 0.25) for i, c in enumerate(STATE.chunks)
+}
+FLOAT_NODE = "/orientation/roll-deg"  # a float chunk of testbed-state
+DOUBLE_NODE = "/position/altitude-ft"  # a double chunk
+
+
+def slow(d: generic.Direction) -> Any:
+    return d._codec  # the reference path lives on the codec (encode_slow / decode_slow)
+
+
+@pytest.mark.parametrize("node", [FLOAT_NODE, DOUBLE_NODE])
+@pytest.mark.parametrize("value", [-0.0, -1e-50, -1e-300, 0.0, 5, True, Fraction(-3, 4), "-0", "2.5"])
+def test_state_encode_equals_reference_for_zeros_tiny_negatives_other_types(node: str, value: Any) -> None:
+    values = {**STATE_VALUES, node: value}
+    data = STATE.encode(values)
+    assert data == slow(STATE).encode_slow(values)
+    if value in (-0.0, "-0") or (isinstance(value, float) and value > -1e-40 and node == FLOAT_NODE):
+        assert STATE.decode(data)[node] == 0.0
+        assert str(STATE.decode(data)[node]) == "0.0"  # +0.0, as FlightGear's "0 + x" sends it
+
+
+@pytest.mark.parametrize("bad", [Decimal("1.5"), None, [1.0], b"1"])
+def test_state_encode_rejects_what_the_reference_rejects(bad: Any) -> None:
+    with pytest.raises(LocalProtocolError):
+        slow(STATE).encode_slow({**STATE_VALUES, FLOAT_NODE: bad})
+    with pytest.raises(LocalProtocolError):
+        STATE.encode({**STATE_VALUES, FLOAT_NODE: bad})
+
+
+@pytest.mark.parametrize("value", ["true", "0", 0.0, 2.5, float("nan")])
+def test_state_bool_chunk_reads_non_bools_like_the_reference(value: Any) -> None:
+    values = {**STATE_VALUES, "/engines/engine/running": value}
+    assert STATE.encode(values) == slow(STATE).encode_slow(values)
+
+
+def test_state_decode_is_a_plain_dict_and_ignores_current_like_the_method() -> None:
+    data = STATE.encode(STATE_VALUES)
+    got = STATE.decode(data, {"/position/altitude-ft": 9.0})
+    assert type(got) is dict and got == STATE_VALUES and list(got) == list(STATE_VALUES)
+    assert generic.Direction.decode(STATE, data) == got  # the documented method, same answer
+    with pytest.raises(RemoteProtocolError, match="bad magic"):
+        STATE.decode(data[:-1] + b"\x00")
+    with pytest.raises(RemoteProtocolError, match="expected 145 bytes"):
+        STATE.decode(data[:-5] + data[-4:])
+
+
+RAW = [chunk("/r/d", "double"), chunk("/r/b", "bool"), chunk("/r/f", "float"), chunk("/r/d", "double")]
+
+
+@pytest.mark.parametrize("footer", ["none", "length", "magic,0x1234"])
+@pytest.mark.parametrize("order", ["network", "host"])
+@pytest.mark.parametrize("wrapper", [None, "kiss", "stxetx"])
+def test_raw_chunk_sections_equal_reference(footer: str, order: str, wrapper: str | None) -> None:
+    # Only identity float/double and bool chunks: the path that packs the values unchanged. The
+    # node repeated makes decode's later chunk win, as the reference's does.
+    wrap = f"<wrapper>{wrapper}</wrapper>" if wrapper else ""
+    settings = BINARY + f"<binary_footer>{footer}</binary_footer><byte_order>{order}</byte_order>{wrap}"
+    d = make("output", settings, RAW)
+    for values in ({"/r/d": 0.1, "/r/b": True, "/r/f": -2.75}, {"/r/d": -0.0, "/r/b": 0, "/r/f": -1e-60}):
+        data = d.encode(values)
+        assert data == slow(d).encode_slow(values)
+        assert d.decode(data) == slow(d).decode_slow(data)
+
+
+@pytest.mark.parametrize("type_", ["double", "float", "bool"])
+def test_single_chunk_sections_take_the_fast_path_correctly(type_: str) -> None:
+    d = make("output", BINARY, [chunk("/one", type_)])
+    value = True if type_ == "bool" else 1.5
+    assert d.encode({"/one": value}) == slow(d).encode_slow({"/one": value})
+    assert d.decode(d.encode({"/one": value})) == {"/one": value}
+    with pytest.raises(LocalProtocolError):
+        d.encode({"/one": None})
+
+
+MSG = net_fdm.NetFDM(lon_rad=-2.1, lat_rad=0.65, alt_m=500.0, phi_rad=0.5, vcas_kt=95.0,
+                     rpm=(2400.0, 0.0, 0.0, 0.0), num_engines=1, wow=(1, 1, 0))  # fmt: skip
+
+
+def test_net_fdm_decoded_instance_behaves_like_a_constructed_one() -> None:
+    got = net_fdm.decode(net_fdm.encode(MSG))
+    built = net_fdm.NetFDM(**{f.name: getattr(got, f.name) for f in dataclasses.fields(got)})
+    assert type(got) is net_fdm.NetFDM
+    assert got == built == MSG and hash(got) == hash(built) and repr(got) == repr(built)
+    assert got.version == 24 and "version" not in vars(got)
+    assert isinstance(got.rpm, tuple) and got.rpm == (2400.0, 0.0, 0.0, 0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        got.alt_m = 1.0  # type: ignore[misc]
+    assert dataclasses.replace(got, alt_m=7.0).alt_m == 7.0
+    assert net_fdm.decode(net_fdm.encode(got)) == got
+
+
+def test_net_fdm_fallbacks_raise_the_checked_paths_errors() -> None:
+    data = bytearray(net_fdm.encode(MSG))
+    huge = struct.pack(">d", 1e308)
+    for n in ("lon_rad", "lat_rad"):  # a finite placement whose sum overflows: still accepted
+        off = net_fdm.TABLE.offsets[n]
+        data[off : off + 8] = huge
+    assert net_fdm.decode(bytes(data)).lat_rad == 1e308
+    assert net_fdm.encode(net_fdm.decode(bytes(data))) == bytes(data)
+    with pytest.raises(RemoteProtocolError, match="too short"):
+        net_fdm.decode(bytes(data[:-1]))
+    data[0:4] = struct.pack(">I", 23)
+    with pytest.raises(RemoteProtocolError, match="expected 24, got 23"):
+        net_fdm.decode(bytes(data))
+    with pytest.raises(LocalProtocolError, match="must be finite"):
+        net_fdm.encode(dataclasses.replace(MSG, psi_rad=float("inf")))
+    with pytest.raises(LocalProtocolError, match="out of range"):
+        net_fdm.encode(dataclasses.replace(MSG, cur_time_s=-1))
+    assert net_fdm.decode.__doc__ and net_fdm.encode.__doc__
+    assert net_fdm.decode.__module__ == "protocol.net_fdm"
