@@ -50,9 +50,10 @@ class Args:
     num_envs: int = 4
     """Environments (fdm_server processes) stepped together. 4 keeps both of this machine's 2 cores
     busy while the learner works, and decorrelates the batch 4-fold."""
-    num_steps: int = 16
-    """Rollout length n per env (batch = num_envs * num_steps). Between SB3's 5 and A3C's 20: 1.6 s of
-    flight at 10 Hz gives GAE enough steps to look ahead, yet updates stay frequent."""
+    num_steps: int = 5
+    """Rollout length n per env (batch = num_envs * num_steps). SB3's 5 over A3C's 20: on TargetEnv,
+    with env steps the scarce resource, more (smaller) updates per step learnt faster -- 5-minute
+    runs here reached 9.8 deg heading error with n=5 against 14.5 deg with n=16."""
     total_timesteps: int = 2_000_000
     """Stop after this many env steps (summed over envs); also the horizon of the LR schedule."""
     budget_s: float = math.inf

@@ -722,8 +722,7 @@ def swarm_config(spec: SwarmSpec) -> Any:
     from agents.envs import SwarmEnvConfig
     from agents.rewards import TrackerRewardConfig
 
-    # A target policy file is an actor-critic saved by ``agents.checkpoints`` with its network config,
-    # as both learners write them; the deterministic action is what flies the target.
+    # Policy files share one format (``agents.policies``); the deterministic action flies the target.
     target = load_tracker_policy(spec.target_policy) if spec.target_policy is not None else None
     return SwarmEnvConfig(n_trackers=spec.n_trackers, episode_s=spec.episode_s,
                           action_mode=spec.action_mode,  # type: ignore[arg-type]
@@ -746,31 +745,26 @@ def train_with_spec(args: Args, spec: SwarmSpec, factory: Callable[..., Any] = m
 # ---------------------------------------------------------------------------------------------------
 # Shipping and loading a trained tracker policy
 # ---------------------------------------------------------------------------------------------------
-def save_tracker_policy(path: Path | str, policy: ActorCritic, card: dict[str, Any]) -> Path:
-    """Write the actor-critic alone (small) with a JSON card beside it (``agents.checkpoints``)."""
+def save_warm_start(path: Path | str, policy: ActorCritic, card: dict[str, Any]) -> Path:
+    """Write a whole actor-critic (critic included) for ``Args.init_policy`` (``agents.checkpoints``)."""
     return checkpoints.save_checkpoint(path, model=policy, optimizer=None, step=int(card.get("env_steps", 0)),
                                        config={"network": policy.config.to_dict(), **json_safe(card)})
 
 
+def save_tracker_policy(path: Path | str, policy: ActorCritic, card: dict[str, Any]) -> Path:
+    """Ship a tracker policy in the shared policy format (``agents.policies``), JSON card beside it."""
+    from agents.policies import save_policy
+
+    return save_policy(path, policy, card=json_safe(card))
+
+
 def load_tracker_policy(path: Path | str) -> Callable[[np.ndarray], np.ndarray]:
-    """A deterministic tracker policy: observation(s) -> action(s) in [-1, 1].
+    """A deterministic tracker policy: observation(s) -> action(s) in [-1, 1], for ``testbed up``.
 
     Accepts one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)`` and answers in the same
-    rank. Loaded with ``torch.load(weights_only=True)``; raises ``checkpoints.CheckpointError``.
+    rank. The file format and loader are the shared ones of ``agents.policies`` (loaded with
+    ``torch.load(weights_only=True)``); bad files and shapes raise ``PolicyFileError``.
     """
-    ck = checkpoints.load_checkpoint(path)
-    net_cfg = ck.config.get("network")
-    if not isinstance(net_cfg, dict):
-        raise checkpoints.CheckpointError(f"{path} has no network config; not a tracker policy")
-    policy = ActorCritic(NetworkConfig.from_dict(net_cfg))
-    policy.load_state_dict(ck.model_state)
-    policy.eval()
+    from agents.policies import load_target_policy
 
-    def act(obs: np.ndarray) -> np.ndarray:
-        x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-        if x.shape[-1] != policy.config.obs_dim:
-            raise ValueError(f"tracker policy expects {policy.config.obs_dim} observation values, "
-                             f"got shape {tuple(x.shape)}")
-        return policy.mean_action(x).numpy()
-
-    return act
+    return load_target_policy(path)

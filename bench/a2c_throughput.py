@@ -5,10 +5,8 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, 4 envs, one t
 * ``sb3_a2c_jsbgym``: SB3 2.x ``A2C("MlpPolicy")`` with its defaults (n_steps 5) on jsbgym's
   in-process C172 heading env (``C172-HeadingControlTask-Shaping.STANDARD-NoFG-v0``) in a
   ``DummyVecEnv`` -- the baseline the issue names.
-* ``sb3_a2c_jsbgym_n16``: the same with n_steps 16, our default, so the ratio is not just "fewer
-  updates per step".
-* ``a2c_jsbgym``: our A2C (``agents.a2c.train``, default ``Args``) on the same jsbgym env: the
-  learner's own overhead, like for like.
+* ``a2c_jsbgym``: our A2C (``agents.a2c.train``, default ``Args``: n_steps 5 as SB3, 64-64 MLPs as
+  SB3's ``MlpPolicy``) on the same jsbgym env: the learner's own overhead, like for like.
 * ``a2c_target_env``: our A2C on ``TargetEnv`` (each env its own fdm_server over UDP, lockstep,
   the envs stepped from worker threads so the servers integrate at once): the testbed as it trains.
 
@@ -99,7 +97,6 @@ def run(steps: int = 8000, repeats: int = 3, seed: int = 0) -> list[dict[str, An
     target = _target_factory()
     cases: dict[str, Callable[[int], float]] = {
         "sb3_a2c_jsbgym": lambda s: sb3_steps_per_s(steps, 5, s),
-        "sb3_a2c_jsbgym_n16": lambda s: sb3_steps_per_s(steps, 16, s),
         "a2c_jsbgym": lambda s: ours_steps_per_s(steps, s, jsbgym, False),
     }
     if target is not None:

@@ -9,12 +9,16 @@ work the API has to do (read a dict / build a dict or a dataclass, check footer,
 finiteness, -0.0). Ours and the floor are timed alternately, ``--repeats`` times ``--number`` calls
 each, so a noisy neighbour hits both alike.
 
+Time is this thread's CPU time (``--clock thread``, the default): on a machine shared with other
+jobs a preemption lands in whichever timed block is running, far more often in the longer one (ours),
+so wall-clock numbers (``--clock wall``) are inflated and their ratios biased against ours.
+
 Columns: ``ours us`` and ``floor us`` are medians over the repeats; ``ratio`` is their quotient (the
 goal, issue 2: ratio <= 3 and ours < 5 us). ``best`` is the ratio of the fastest repeats: on a
 machine shared by other jobs the medians swing with the load, the minima much less, so both are
 shown. Run it niced on a busy machine (``nice -n -5 python bench/codec.py``).
 
-    python bench/codec.py [--json] [--repeats 15] [--number 2000]
+    python bench/codec.py [--json] [--repeats 15] [--number 2000] [--clock thread|wall]
 
 Where the time goes (CPython 3.11): the floor creates the values in C; our decoders also store each
 value into a dict (a pre-sized template copy, one store per key, about 1.5 floor-values' worth of
@@ -33,6 +37,7 @@ import math
 import statistics
 import struct
 import sys
+import time
 import timeit
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
@@ -62,11 +67,16 @@ _GENERIC_CODES = {
 
 @dataclass(frozen=True)
 class Case:
-    """One codec direction and its struct floor, both callables of no arguments."""
+    """One codec direction and its struct floor: two statements timed in the same namespace.
+
+    Statements, not lambdas: a wrapper call would add the same ~50 ns to both sides and flatter
+    the ratio. Each side is one call of a pre-bound function, exactly as a caller makes it.
+    """
 
     name: str
-    ours: Callable[[], object]
-    floor: Callable[[], object]
+    ours: str
+    floor: str
+    env: dict[str, Any]
     baseline: str
 
 
@@ -89,20 +99,11 @@ def _generic_cases() -> list[Case]:
     floor = struct.Struct(">" + "".join(_GENERIC_CODES[t] for t in types) + "I")  # + footer magic
     if floor.size != len(data):
         raise RuntimeError(f"floor layout is {floor.size} bytes but the datagram is {len(data)}")
-    flat = floor.unpack(data)
+    env = {"encode": out.encode, "decode": out.decode, "pack": floor.pack, "unpack": floor.unpack,
+           "values": values, "data": data, "flat": floor.unpack(data)}  # fmt: skip
     return [
-        Case(
-            "generic.testbed-state.encode",
-            lambda: out.encode(values),
-            lambda: floor.pack(*flat),
-            "struct.pack",
-        ),
-        Case(
-            "generic.testbed-state.decode",
-            lambda: out.decode(data),
-            lambda: floor.unpack(data),
-            "struct.unpack",
-        ),
+        Case("generic.testbed-state.encode", "encode(values)", "pack(*flat)", env, "struct.pack"),
+        Case("generic.testbed-state.decode", "decode(data)", "unpack(data)", env, "struct.unpack"),
     ]
 
 
@@ -111,24 +112,31 @@ def _net_fdm_cases() -> list[Case]:
                          rpm=(2400.0, 0.0, 0.0, 0.0), num_engines=1, wow=(1, 1, 0))  # fmt: skip
     data = net_fdm.encode(msg)
     floor = net_fdm.TABLE.struct  # the same 408-byte layout, fed an already flat tuple
-    flat = floor.unpack(data)
+    env = {"encode": net_fdm.encode, "decode": net_fdm.decode, "pack": floor.pack, "unpack": floor.unpack,
+           "msg": msg, "data": data, "flat": floor.unpack(data)}  # fmt: skip
     return [
-        Case("net_fdm.encode", lambda: net_fdm.encode(msg), lambda: floor.pack(*flat), "struct.pack"),
-        Case("net_fdm.decode", lambda: net_fdm.decode(data), lambda: floor.unpack(data), "struct.unpack"),
+        Case("net_fdm.encode", "encode(msg)", "pack(*flat)", env, "struct.pack"),
+        Case("net_fdm.decode", "decode(data)", "unpack(data)", env, "struct.unpack"),
     ]
 
 
-def _per_call_us(fn: Callable[[], object], number: int) -> float:
-    return timeit.timeit(fn, number=number) / number * 1e6
+#: ``thread``: CPU time of this thread (time.thread_time), which a preemption by another process
+#: does not inflate; ``wall``: time.perf_counter, which it does -- and more for the side whose
+#: timed block is longer, so on a loaded machine wall-clock ratios are biased against ours.
+CLOCKS: dict[str, Callable[[], float]] = {"thread": time.thread_time, "wall": time.perf_counter}
 
 
-def _measure(case: Case, repeats: int, number: int) -> tuple[dict[str, Any], float]:
+def _per_call_us(stmt: str, env: dict[str, Any], number: int, clock: str) -> float:
+    return timeit.Timer(stmt, timer=CLOCKS[clock], globals=env).timeit(number) / number * 1e6
+
+
+def _measure(case: Case, repeats: int, number: int, clock: str = "thread") -> tuple[dict[str, Any], float]:
     """The row (medians) and the ratio of the fastest repeats."""
     ours: list[float] = []
     floor: list[float] = []
     for _ in range(repeats):  # interleaved, so a noisy neighbour slows both sides alike
-        ours.append(_per_call_us(case.ours, number))
-        floor.append(_per_call_us(case.floor, number))
+        ours.append(_per_call_us(case.ours, case.env, number, clock))
+        floor.append(_per_call_us(case.floor, case.env, number, clock))
     value, base = statistics.median(ours), statistics.median(floor)
     row = {
         "name": case.name,
@@ -151,10 +159,10 @@ def _cases() -> list[Case]:
     return cases + _net_fdm_cases()
 
 
-def run(repeats: int = 15, number: int = 2000) -> list[dict[str, Any]]:
+def run(repeats: int = 15, number: int = 2000, clock: str = "thread") -> list[dict[str, Any]]:
     """Measure every case. If ``protocol.generic`` cannot be imported its rows are left out and the
     reason is kept in :data:`UNAVAILABLE`."""
-    return [_measure(case, repeats, number)[0] for case in _cases()]
+    return [_measure(case, repeats, number, clock)[0] for case in _cases()]
 
 
 #: Rows that could not be measured in the last :func:`run`, with the reason.
@@ -177,8 +185,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the rows as one JSON list")
     parser.add_argument("--repeats", type=int, default=15, help="runs per case (the median is reported)")
     parser.add_argument("--number", type=int, default=2000, help="calls per run")
+    parser.add_argument("--clock", choices=sorted(CLOCKS), default="thread",
+                        help="thread: CPU time of this thread (default); wall: elapsed time")  # fmt: skip
     args = parser.parse_args(argv)
-    measured = [_measure(case, args.repeats, args.number) for case in _cases()]
+    measured = [_measure(case, args.repeats, args.number, args.clock) for case in _cases()]
     print(json.dumps([r for r, _ in measured], indent=2) if args.json else _table(measured))
     for name, reason in UNAVAILABLE.items():
         print(f"not measured: {name}: {reason}", file=sys.stderr)

@@ -166,11 +166,12 @@ class StructTable:
         if self._swaps:
             raise ValueError("compile_decoder needs a table without little-endian fields")
         namespace = self._build_namespace(cls, skip)
-        namespace.update(_unpack=self.struct.unpack, _fallback=fallback)
-        body = [
-            f"if len(data) != {self.size}:",
+        namespace.update(_unpack=self.struct.unpack, _fallback=fallback, _errors=(struct.error, TypeError))
+        body = [  # unpack raises struct.error for any other size: cheaper than len() every time
+            "try:",
+            f"    {self._flat_locals()} = _unpack(data)",
+            "except _errors:",
             "    return _fallback(data)",
-            f"{self._flat_locals()} = _unpack(data)",
             f"if not ({_checked_expression(guard, self._local_names())}):",
             "    return _fallback(data)",
             *self._build_lines(cls, skip),
@@ -223,15 +224,17 @@ class StructTable:
 
     def _build_namespace(self, cls: type, skip: Sequence[str]) -> dict[str, Any]:
         kept = [n for n in self.names if n not in skip]
-        return {
-            "_template": dict.fromkeys(kept),
-            "_new": object.__new__,
-            "_set_attr": object.__setattr__,
-            "_cls": cls,
-        }
+        # The instance-dict descriptor's own setter: cheaper than object.__setattr__(obj, "__dict__", r),
+        # which looks the descriptor up on every call (and bypasses a frozen __setattr__ just the same).
+        owner = next((k for k in cls.__mro__ if "__dict__" in vars(k) and k is not object), None)
+        if owner is None:
+            raise TypeError(f"{cls.__name__} instances have no __dict__ to build")
+        set_dict: Callable[[Any, dict[str, Any]], None] = vars(owner)["__dict__"].__set__
+        template = dict.fromkeys(kept)
+        return {"_copy": template.copy, "_new": object.__new__, "_set_dict": set_dict, "_cls": cls}
 
     def _build_lines(self, cls: type, skip: Sequence[str]) -> list[str]:
-        lines = ["r = _template.copy()"]
+        lines = ["r = _copy()"]  # the template's bound copy: no method lookup per call
         for f in self.fields:
             if not f.name or f.name in skip:
                 continue
@@ -240,7 +243,7 @@ class StructTable:
             else:
                 value = f.name
             lines.append(f"r[{f.name!r}] = {value}")
-        return lines + ["obj = _new(_cls)", "_set_attr(obj, '__dict__', r)", "return obj"]
+        return lines + ["obj = _new(_cls)", "_set_dict(obj, r)", "return obj"]
 
     def compile_finite_check(self, names: Sequence[str]) -> Callable[[tuple[Any, ...]], bool]:
         """Compile ``flat tuple -> True if every named scalar is finite`` (``x - x`` is 0.0 only then)."""
@@ -296,7 +299,7 @@ def _define(name: str, params: str, body: list[str], namespace: dict[str, Any]) 
     """``def name(params): body`` compiled in ``namespace`` (no builtins); the source holds only
     identifiers from a field table, ``repr()`` of field names and the caller's guard expression."""
     source = f"def {name}({params}):\n" + "".join(f"    {line}\n" for line in body)
-    namespace["__builtins__"] = {"len": len}
+    namespace["__builtins__"] = {}
     exec(compile(source, f"<struct table {name}>", "exec"), namespace)
     fn: Callable[..., Any] = namespace[name]
     return fn

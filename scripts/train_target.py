@@ -163,7 +163,10 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--wide-weight", type=float, default=0.0, help="weight of the wide-scale reward (0: off)")
     p.add_argument("--wide-heading-deg", type=float, default=30.0, help="heading scale of the wide reward")
     p.add_argument("--wide-alt-m", type=float, default=60.0, help="altitude scale of the wide reward")
-    p.add_argument("--episode-s", type=float, default=120.0, help="training episode length (s)")
+    p.add_argument("--episode-s", type=float, nargs="+", default=[120.0],
+                   help="training episode lengths (s), cycled over the envs")
+    p.add_argument("--start-alt-m", type=float, nargs="+", default=[TargetEnvConfig().start_alt_m],
+                   help="training start altitudes (m), cycled over the envs")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--run-dir", default="runs/target_a2c")
     p.add_argument("--resume", action="store_true")
@@ -195,17 +198,24 @@ class BlendedReward(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray])
         return obs, (1.0 - self.weight) * float(reward) + self.weight * wide, term, trunc, info
 
 
-def make_train_env(opts: argparse.Namespace) -> Callable[[], gym.Env[np.ndarray, np.ndarray]]:
-    """Factory of training envs (TargetEnv, blended reward when ``--wide-weight`` > 0)."""
-    cfg = train_env_config(opts)
+def make_train_envs(opts: argparse.Namespace) -> list[Callable[[], gym.Env[np.ndarray, np.ndarray]]]:
+    """One factory per training env: env ``i`` takes the ``i``-th (cycled) ``--episode-s`` and
+    ``--start-alt-m``, so the batch mixes fresh starts with late-course states and covers altitudes
+    the courses wander to; blended reward when ``--wide-weight`` > 0."""
     wide = TargetRewardConfig(heading_scale_rad=math.radians(opts.wide_heading_deg),
                               alt_scale_m=opts.wide_alt_m)
 
-    def make() -> gym.Env[np.ndarray, np.ndarray]:
-        env = TargetEnv(cfg)
-        return BlendedReward(env, wide, opts.wide_weight) if opts.wide_weight > 0 else env
+    def factory(i: int) -> Callable[[], gym.Env[np.ndarray, np.ndarray]]:
+        cfg = replace(train_env_config(opts), episode_s=opts.episode_s[i % len(opts.episode_s)],
+                      start_alt_m=opts.start_alt_m[i % len(opts.start_alt_m)])
 
-    return make
+        def make() -> gym.Env[np.ndarray, np.ndarray]:
+            env = TargetEnv(cfg)
+            return BlendedReward(env, wide, opts.wide_weight) if opts.wide_weight > 0 else env
+
+        return make
+
+    return [factory(i) for i in range(opts.num_envs)]
 
 
 def train_env_config(opts: argparse.Namespace) -> TargetEnvConfig:
@@ -214,7 +224,7 @@ def train_env_config(opts: argparse.Namespace) -> TargetEnvConfig:
         reward = replace(reward, heading_scale_rad=math.radians(opts.heading_scale_deg))
     if opts.alt_scale_m is not None:
         reward = replace(reward, alt_scale_m=opts.alt_scale_m)
-    return TargetEnvConfig(reward=reward, episode_s=opts.episode_s)
+    return TargetEnvConfig(reward=reward)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -232,11 +242,11 @@ def main(argv: list[str] | None = None) -> int:
                 total_timesteps=10**9)
     cfg = train_env_config(opts)
     env_desc = {"name": "TargetEnv", "reward": {k: getattr(cfg.reward, k) for k in cfg.reward.__slots__},
-                "episode_s": cfg.episode_s, "action_mode": cfg.action_mode,
+                "episode_s": opts.episode_s, "start_alt_m": opts.start_alt_m, "action_mode": cfg.action_mode,
                 "wide_reward": {"weight": opts.wide_weight, "heading_deg": opts.wide_heading_deg,
                                 "alt_m": opts.wide_alt_m}}
     started = datetime.now(UTC)
-    result = train(args, [make_train_env(opts)] * args.num_envs, env_config=env_desc)
+    result = train(args, make_train_envs(opts), env_config=env_desc)
     policy_path = Path(opts.run_dir) / "policy.pt"
     save_policy(policy_path, result.model)
     results = {"a2c": evaluate(policy_pilot(policy_path), opts.eval_seeds, eval_config),

@@ -30,7 +30,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents.a3c import Args, Learner, SwarmSpec, load_tracker_policy, make_swarm_env, save_tracker_policy
+from agents.a3c import (
+    Args,
+    Learner,
+    SwarmSpec,
+    load_tracker_policy,
+    make_swarm_env,
+    save_tracker_policy,
+    save_warm_start,
+)
 from agents.networks import ActorCritic, NetworkConfig
 
 EVAL_SEED_BASE = 900_000  # far from every training seed (worker seeds are seed * 1000 + id)
@@ -126,12 +134,14 @@ def warm_start(spec: SwarmSpec, cli: argparse.Namespace, base: Args, path: str) 
     net = ActorCritic(NetworkConfig(obs.shape[1], act.shape[1], tuple(base.hidden), base.log_std_init))
     stats = behaviour_clone(net, obs, act, ret, epochs=30, seed=cli.seed, log_std=-1.6)
     for k in range(cli.dagger):
-        save_tracker_policy(path, net, {"what": "warm start in progress"})
+        save_tracker_policy(path + ".actor", net, {"what": "warm start in progress"})
         o2, a2, r2 = collect_demos(spec, per_round, cli.seed + 100 + k, 0.05, base.gamma,
-                                   learner=load_tracker_policy(path))
+                                   learner=load_tracker_policy(path + ".actor"))
         obs, act, ret = np.concatenate([obs, o2]), np.concatenate([act, a2]), np.concatenate([ret, r2])
         stats = behaviour_clone(net, obs, act, ret, epochs=20, seed=cli.seed + k, log_std=-1.6)
-    save_tracker_policy(path, net, {"what": "behaviour-cloned guidance law + DAgger (warm start)"})
+    card = {"what": "behaviour-cloned guidance law + DAgger (warm start)"}
+    save_warm_start(path, net, card)  # with its critic, for the A3C run
+    save_tracker_policy(path + ".actor", net, card)  # the shared format, for evaluation
     return stats | {"dagger_rounds": cli.dagger}
 
 
@@ -231,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
                           "a3c_policy": evaluate(spec, load_tracker_policy(cli.out), seeds),
                           "scripted_guidance": evaluate(spec, None, seeds)}
     if bc_path:
-        card["evaluation"]["warm_start_only"] = evaluate(spec, load_tracker_policy(bc_path), seeds)
+        card["evaluation"]["warm_start_only"] = evaluate(spec, load_tracker_policy(bc_path + ".actor"), seeds)
     print(json.dumps(card["evaluation"], indent=1), flush=True)
     save_tracker_policy(cli.out, learner.g.policy, card | {"env_steps": result.env_steps})
     return 0

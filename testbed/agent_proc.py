@@ -7,6 +7,9 @@ where the target's server streams), decides at ``--agent-hz`` and sends controls
 Course time is wall-clock seconds since ``--t0-epoch``, the same for every process of a run, so a
 restarted target agent (or the stand-in pilot of ``testbed up``) picks the course up where it was.
 
+With ``--learn HOST:PORT`` a tracker learns online (``testbed.learn_tracker``): it flies a local
+copy of the global policy and sends gradients to ``testbed.learner`` at that address.
+
 Prints ``READY {json}`` once its sockets are bound; exits 2 with ``agent_proc: error: ...``
 on bad arguments or a taken port; SIGTERM or SIGINT end it cleanly.
 """

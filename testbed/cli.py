@@ -36,8 +36,8 @@ def main() -> None:
               help="Override the scenario's ports.base (0: automatic free ports).")
 @click.option("--quiet", "-q", is_flag=True, help="Print nothing but a final JSON line naming summary.json.")
 def up_cmd(scenario_path: Path | None, trackers: int | None, duration_s: float | None, run_dir: Path | None,
-           viewer: str | None, server: str | None, learn: bool, learn_from: Path | None, base_port: int | None,
-           quiet: bool) -> None:
+           viewer: str | None, server: str | None, learn: bool, learn_from: Path | None,
+           base_port: int | None, quiet: bool) -> None:
     """Fly a scenario in realtime: one fdm_server per aircraft, the target and tracker agents.
 
     Shows a live table (position, speed, distance to slot, packet rates, restarts) and writes a run

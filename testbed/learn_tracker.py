@@ -95,6 +95,7 @@ class LearnLink:
 
     # -- the thread ----------------------------------------------------------------------------
     def _run(self) -> None:
+        _preload()
         backoff = 0.2
         while not self._stop.is_set():
             sock = self._connect()
@@ -161,6 +162,24 @@ class LearnLink:
                 log.warning("learner rejected our gradients: %s", msg.meta["reason"])
 
 
+def _preload() -> None:
+    """Import torch and the learning modules in the link thread, before it first connects.
+
+    On a busy 2-core machine that takes seconds to tens of seconds. Here the agent is READY and
+    flying the scripted guidance at once, and the decision loop only loses the odd tick while the
+    thread holds the GIL; importing first and flying after would leave the aircraft on held
+    controls for the whole import (and after every restart of the agent)."""
+    import torch
+
+    torch.set_num_threads(1)
+    import agents.envs.observations
+    import agents.icm
+    import agents.networks
+    import agents.rewards
+    import agents.rollout
+    import agents.stabiliser  # noqa: F401
+
+
 @dataclass
 class _Tally:
     """Sums over the current episode (a window of ``episode_s`` of flight)."""
@@ -181,16 +200,7 @@ class LearningTracker:
     """The learning pilot of one tracker (see the module docstring)."""
 
     def __init__(self, slot: Slot, link: LearnLink, agent_hz: float, callsign: str) -> None:
-        # Import torch and the learning modules now, before the agent says READY: importing them in
-        # flight would stall the decision loop for seconds (loading torch's library holds the GIL).
-        import torch
-
-        import agents.envs.observations
-        import agents.icm
-        import agents.rollout  # noqa: F401
-
-        torch.set_num_threads(1)
-        self.torch: Any = torch
+        self.torch: Any = None  # the link thread imports it before any parameters can arrive
         self.slot, self.link, self.callsign = slot, link, callsign
         self.agent_hz = agent_hz
         self.fallback = ScriptedTracker(slot)
@@ -218,7 +228,8 @@ class LearningTracker:
         self.version, self.hyper = int(msg.meta["version"]), dict(msg.meta["hyper"])
 
     def _state(self, prefix: str, msg: wire.Message) -> dict[str, Any]:
-        return {k: self.torch.from_numpy(np.array(v)) for k, v in wire.unprefixed(prefix, msg.tensors).items()}
+        arrays = wire.unprefixed(prefix, msg.tensors)
+        return {k: self.torch.from_numpy(np.array(v)) for k, v in arrays.items()}
 
     def _build(self, cfg: dict[str, Any]) -> None:
         import torch
@@ -350,8 +361,9 @@ class LearningTracker:
             "callsign": self.callsign, "version": self.version, "steps": self.t_max,
             "stats": {"policy_loss": float(policy_loss.detach()), "value_loss": float(value_loss.detach()),
                       "entropy": float(entropy.detach()) / act_dim, "grad_norm": norm, "inverse_loss": inv_l,
-                      "forward_loss": fwd_l, "ext_reward_mean": ext_mean, "int_reward_mean": float(r_int.mean()),
-                      "slot_distance_m": float(self.dist.mean()), "compute_ms": ms}}
+                      "forward_loss": fwd_l, "ext_reward_mean": ext_mean,
+                      "int_reward_mean": float(r_int.mean()), "slot_distance_m": float(self.dist.mean()),
+                      "compute_ms": ms}}
         if self._episode_report is not None:
             meta["episode"], self._episode_report = self._episode_report, None
         self.link.submit(wire.encode(wire.Kind.GRADS, meta, tensors))
@@ -362,7 +374,8 @@ class LearningTracker:
         loss.backward()
         named = [(n, p) for n, p in module.named_parameters() if p.requires_grad]
         norm = float(self.torch.nn.utils.clip_grad_norm_([p for _, p in named], clip))
-        out = {n: (p.grad if p.grad is not None else self.torch.zeros_like(p)).numpy().copy() for n, p in named}
+        zeros = self.torch.zeros_like
+        out = {n: (p.grad if p.grad is not None else zeros(p)).numpy().copy() for n, p in named}
         return out, norm
 
     def summary(self) -> str:

@@ -151,7 +151,8 @@ def decode_payload(kind_byte: int, payload: bytes) -> Message:
                         f"{len(payload) - offset}")
     tensors = {}
     for name, dtype, shape, nbytes in specs:
-        tensors[name] = np.frombuffer(payload, dtype=dtype, count=math.prod(shape), offset=offset).reshape(shape)
+        flat = np.frombuffer(payload, dtype=dtype, count=math.prod(shape), offset=offset)
+        tensors[name] = flat.reshape(shape)
         offset += nbytes
     return Message(kind, meta, tensors)
 

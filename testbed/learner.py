@@ -42,12 +42,16 @@ from typing import Any
 import numpy as np
 
 from testbed import learn_wire as wire
+from testbed.pilots import card_action_mode
 
 log = logging.getLogger("testbed.learner")
 
 MAX_CLIENTS = 64
 MAX_OUTBOX_BYTES = 4 * 1024 * 1024  # a client that stops reading this much is dropped
 MAX_OBS_ROWS = 10_000
+UPDATE_STATS = ("policy_loss", "value_loss", "entropy", "grad_norm", "inverse_loss", "forward_loss",
+                "ext_reward_mean", "int_reward_mean", "slot_distance_m", "compute_ms")
+"""Numbers an agent reports with each gradient (``GRADS`` meta ``stats``)."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +96,49 @@ def _num(d: Any, key: str) -> float:
         return math.nan
 
 
+@dataclass(frozen=True)
+class Start:
+    """What the learner starts from (see the module docstring)."""
+
+    source: str
+    """restart, resume, warm or fresh."""
+    path: str | None
+    network: dict[str, Any] | None
+    card: dict[str, Any]
+    """Config or card of the file (its action mode)."""
+    checkpoint: Any = None
+    """restart/resume: the ``agents.checkpoints.Checkpoint``."""
+    policy_state: dict[str, Any] | None = None
+    """warm: the actor-critic state (a policy file holds no critic)."""
+
+
+def read_init(path: str) -> Start:
+    """``--init``: a learner checkpoint (this module's or ``testbed train trackers``') to resume from,
+    or a tracker policy file (``agents.policies`` format, or an older checkpoint-format one)."""
+    from agents import checkpoints
+    from agents.policies import FORMAT as POLICY_FORMAT
+    from agents.policies import PolicyFileError, load_policy_file, policy_card
+
+    try:
+        ck = checkpoints.load_checkpoint(path)
+    except checkpoints.CheckpointError as exc:
+        try:
+            payload = load_policy_file(path)
+        except PolicyFileError:
+            raise exc from None
+        try:
+            card = policy_card(path)
+        except PolicyFileError:
+            card = {}
+        assert payload["format"] == POLICY_FORMAT
+        return Start("warm", path, dict(payload["network"]), card, policy_state=payload["state_dict"])
+    if "policy_opt" in ck.extra and "network" in ck.extra:
+        return Start("resume", path, ck.extra["network"], ck.config, ck)
+    if isinstance(ck.config.get("network"), dict):
+        return Start("warm", path, ck.config["network"], ck.config, policy_state=ck.model_state)
+    raise checkpoints.CheckpointError(f"{path}: neither a learner checkpoint nor a tracker policy")
+
+
 class GlobalModel:
     """Global actor-critic + ICM, shared optimisers, SRCW; checkpoints. No sockets here."""
 
@@ -108,11 +155,10 @@ class GlobalModel:
         self.cfg, self.args, self.torch = cfg, args, torch
         self.ckpt_path = cfg.learn_dir / "checkpoint.pt"
         self.env_steps = 0
-        source, ck = self._pick_start()
+        start = self._pick_start()
         net_cfg = NetworkConfig(cfg.obs_dim, cfg.act_dim, tuple(args.hidden), args.log_std_init)
-        if ck is not None:
-            net_dict = ck.extra["network"] if "policy_opt" in ck.extra else ck.config["network"]
-            net_cfg = NetworkConfig.from_dict(net_dict)
+        if start.network is not None:
+            net_cfg = NetworkConfig.from_dict(start.network)
         self.policy = ActorCritic(net_cfg)
         self.policy.share_memory()
         self.icm = None if args.mode == "a3c" else ICM(net_cfg.obs_dim, net_cfg.act_dim, args.icm)
@@ -124,35 +170,36 @@ class GlobalModel:
         if self.icm is not None:
             self.icm.share_memory()
             self.icm_opt = make_shared_optimiser("adam", self.icm.parameters(), self.hyper.icm_learning_rate)
-        self.start = self._load(source, ck)
+        self.start = self._load(start)
+        self.action_mode = card_action_mode(start.card, cfg.action_mode)
         self.policy_names = [n for n, p in self.policy.named_parameters() if p.requires_grad]
         self.icm_names = [n for n, p in self.icm.named_parameters()] if self.icm is not None else []
 
     # -- start -------------------------------------------------------------------------------------
-    def _pick_start(self) -> tuple[str, Any]:
+    def _pick_start(self) -> Start:
         from agents import checkpoints
 
         if self.ckpt_path.is_file():
-            return "restart", checkpoints.load_checkpoint(self.ckpt_path)
-        if self.cfg.init is not None:
-            ck = checkpoints.load_checkpoint(self.cfg.init)
-            if "policy_opt" in ck.extra and "network" in ck.extra:
-                return "resume", ck
-            if isinstance(ck.config.get("network"), dict):
-                return "warm", ck
-            raise checkpoints.CheckpointError(f"{self.cfg.init}: neither a learner checkpoint nor a "
-                                              "tracker policy (no network config)")
-        return "fresh", None
+            ck = checkpoints.load_checkpoint(self.ckpt_path)
+            return Start("restart", str(self.ckpt_path), ck.extra["network"], ck.config, ck)
+        if self.cfg.init is None:
+            return Start("fresh", None, None, {})
+        return read_init(self.cfg.init)
 
-    def _load(self, source: str, ck: Any) -> str:
+    def _load(self, start: Start) -> str:
         from agents.shared_optim import load_state_tensors
         from agents.srcw import Hyperparams
 
-        if source == "fresh":
+        if start.source == "fresh":
             return f"fresh weights (seed {self.args.seed})"
-        if source == "warm":
-            self.policy.load_state_dict(ck.model_state)
-            return f"tracker policy {ck.path} (warm start: new optimiser and SRCW)"
+        if start.source == "warm":
+            missing, unexpected = self.policy.load_state_dict(start.policy_state or {}, strict=False)
+            if unexpected or any(not k.startswith("critic.") for k in missing):
+                raise ValueError(f"{start.path}: does not fit its network: missing {missing}, "
+                                 f"unexpected {unexpected}")
+            critic = " and a fresh critic" if missing else ""
+            return f"tracker policy {start.path} (warm start: new optimiser and SRCW{critic})"
+        ck = start.checkpoint
         self._modules().load_state_dict(ck.model_state, strict=self.icm is not None)
         load_state_tensors(self.policy_opt, ck.extra["policy_opt"])
         if self.icm_opt is not None and "icm_opt" in ck.extra:
@@ -161,7 +208,7 @@ class GlobalModel:
             self.srcw.load_state_dict(ck.extra["srcw"])
         self.hyper = self.srcw.current if self.srcw is not None else Hyperparams(**ck.extra["hyper"])
         self.env_steps = ck.step
-        what = "restarted from its checkpoint" if source == "restart" else "resumed from"
+        what = "restarted from its checkpoint" if start.source == "restart" else "resumed from"
         return f"{what} {ck.path} at update {self.updates}, {ck.step} environment steps"
 
     def _modules(self) -> Any:
@@ -181,14 +228,16 @@ class GlobalModel:
         a = self.args
         return {"network": self.policy.config.to_dict(), "mode": a.mode, "t_max": a.t_max, "gamma": a.gamma,
                 "gae_lambda": a.gae_lambda, "value_coef": a.value_coef, "icm": asdict(a.icm),
-                "reward_mode": self.cfg.reward_mode, "action_mode": self.cfg.action_mode,
+                "reward_mode": self.cfg.reward_mode, "action_mode": self.action_mode,
                 "episode_s": self.cfg.episode_s}
 
     def params_frame(self) -> bytes:
         """PARAMS: every parameter and buffer, the config and the live hyperparameters."""
-        tensors = wire.prefixed("policy", {k: v.detach().numpy() for k, v in self.policy.state_dict().items()})
+        policy = {k: v.detach().numpy() for k, v in self.policy.state_dict().items()}
+        tensors = wire.prefixed("policy", policy)
         if self.icm is not None:
-            tensors.update(wire.prefixed("icm", {k: v.detach().numpy() for k, v in self.icm.state_dict().items()}))
+            icm = {k: v.detach().numpy() for k, v in self.icm.state_dict().items()}
+            tensors.update(wire.prefixed("icm", icm))
         return wire.encode(wire.Kind.PARAMS, {"version": self.updates, "config": self.config_doc(),
                                               "hyper": self.hyper.as_dict()}, tensors)
 
@@ -196,7 +245,7 @@ class GlobalModel:
         """Why a GRADS message cannot be applied ('' if it can)."""
         version, now = int(msg.meta["version"]), self.updates
         if version > now:
-            return f"gradient computed on update {version}, newer than the learner's {now} (learner restarted)"
+            return f"gradient computed on update {version}, newer than the learner's {now} (it restarted)"
         if now - version > self.cfg.max_staleness:
             return f"gradient {now - version} updates stale (limit {self.cfg.max_staleness})"
         for prefix, module, names in (("policy", self.policy, self.policy_names),
@@ -206,17 +255,18 @@ class GlobalModel:
                 continue
             if set(got) != set(names):
                 missing, extra = sorted(set(names) - set(got)), sorted(set(got) - set(names))
-                return f"{prefix} gradients do not match the network: missing {missing[:3]}, unexpected {extra[:3]}"
+                return (f"{prefix} gradients do not match the network: missing {missing[:3]}, "
+                        f"unexpected {extra[:3]}")
             params = dict(module.named_parameters())
             for name in names:
                 if tuple(got[name].shape) != tuple(params[name].shape):
                     return f"{prefix}/{name}: shape {tuple(got[name].shape)} != {tuple(params[name].shape)}"
                 if not np.isfinite(got[name]).all():
                     return f"{prefix}/{name}: non-finite gradient"
-        obs = msg.tensors.get("obs_batch")
-        if obs is not None and (obs.ndim != 2 or obs.shape[1] != self.policy.config.obs_dim
+        obs, obs_dim = msg.tensors.get("obs_batch"), self.policy.config.obs_dim
+        if obs is not None and (obs.ndim != 2 or obs.shape[1] != obs_dim
                                 or obs.shape[0] > MAX_OBS_ROWS or not np.isfinite(obs).all()):
-            return f"obs_batch: shape {obs.shape} is not (n <= {MAX_OBS_ROWS}, {self.policy.config.obs_dim}) finite"
+            return f"obs_batch: shape {obs.shape}, not finite (n <= {MAX_OBS_ROWS}, {obs_dim})"
         if not 0 <= int(msg.meta["steps"]) <= MAX_OBS_ROWS:
             return f"steps {msg.meta['steps']} out of range"
         return ""
@@ -258,13 +308,14 @@ class GlobalModel:
             extra["icm_opt"] = state_tensors(self.icm_opt)
         if self.srcw is not None:
             extra["srcw"] = self.srcw.state_dict()
-        config = {**self.args.to_dict(), "online": json_safe({**asdict(self.cfg), "learn_dir": str(self.cfg.learn_dir)}),
-                  "action_mode": self.cfg.action_mode, "updates": self.updates}
-        checkpoints.save_checkpoint(self.ckpt_path, model=self._modules(), optimizer=None, step=self.env_steps,
-                                    config=config, extra=extra)
-        save_tracker_policy(self.cfg.learn_dir / "tracker_policy.pt", self.policy,
-                            {"env_steps": self.env_steps, "updates": self.updates, "action_mode": self.cfg.action_mode,
-                             "source": "testbed up --learn", "reward_mode": self.cfg.reward_mode})
+        online = json_safe({**asdict(self.cfg), "learn_dir": str(self.cfg.learn_dir)})
+        config = {**self.args.to_dict(), "online": online, "action_mode": self.action_mode,
+                  "updates": self.updates}
+        checkpoints.save_checkpoint(self.ckpt_path, model=self._modules(), optimizer=None,
+                                    step=self.env_steps, config=config, extra=extra)
+        card = {"env_steps": self.env_steps, "updates": self.updates, "action_mode": self.action_mode,
+                "source": "testbed up --learn", "reward_mode": self.cfg.reward_mode}
+        save_tracker_policy(self.cfg.learn_dir / "tracker_policy.pt", self.policy, card)
 
 
 class Conn:
@@ -300,7 +351,8 @@ class LearnerServer:
         self._want_tb = tensorboard
 
     def open_tensorboard(self) -> None:
-        """Start the event file (after READY: importing tensorboard costs seconds on a busy machine)."""
+        """Start the event file. Done at the first update, not at start: importing tensorboard costs
+        seconds on a busy machine, and agents should get their first parameters before that."""
         if self._want_tb and self.tb is None:
             from agents.logging_tb import TensorBoardLogger
 
@@ -430,10 +482,9 @@ class LearnerServer:
 
     # -- logging, SRCW -----------------------------------------------------------------------------
     def _log_update(self, stats: dict[str, Any], staleness: int) -> None:
-        s = {k: _num(stats, k) for k in ("policy_loss", "value_loss", "entropy", "grad_norm", "inverse_loss",
-                                         "forward_loss", "ext_reward_mean", "int_reward_mean", "slot_distance_m",
-                                         "compute_ms")}
+        s = {k: _num(stats, k) for k in UPDATE_STATS}
         self._window.append(s)
+        self.open_tensorboard()
         if self.tb is None:
             return
         hp = self.model.hyper
@@ -445,7 +496,8 @@ class LearnerServer:
                          "rollout/extrinsic_reward": s["ext_reward_mean"],
                          "rollout/intrinsic_reward": s["int_reward_mean"],
                          "tracking/slot_distance_m": s["slot_distance_m"],
-                         "learner/staleness_updates": float(staleness), "learner/updates": float(self.model.updates),
+                         "learner/staleness_updates": float(staleness),
+                         "learner/updates": float(self.model.updates),
                          "agent/gradient_compute_ms": s["compute_ms"],
                          **{f"srcw/{k}": v for k, v in hp.as_dict().items()}}, step)
 
@@ -564,11 +616,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"learner: error: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}", flush=True)
         return 2
     host, port = server.address
-    print("READY " + json.dumps({"listen": f"{host}:{port}", "start": model.start, "updates": model.updates,
-                                 "mode": model.args.mode, "network": model.policy.config.to_dict()}), flush=True)
+    ready = {"listen": f"{host}:{port}", "start": model.start, "updates": model.updates,
+             "mode": model.args.mode, "network": model.policy.config.to_dict()}
+    print("READY " + json.dumps(ready), flush=True)
     log.info("learner on %s:%d, %s; mode %s, reward %s", host, port, model.start, model.args.mode,
              cfg.reward_mode)
-    server.open_tensorboard()  # agents that connect meanwhile wait in the listen backlog
     server.checkpoint()  # a restart before the first update resumes from exactly this start
     server.serve(stop)
     log.info("stopped after %d updates (%d rejected)", server.stats.updates, server.stats.rejected)

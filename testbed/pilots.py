@@ -120,26 +120,51 @@ class PolicyTarget(ScriptedTarget):
         self.stabiliser.reset()
 
 
+def card_action_mode(card: dict[str, Any], default: str = "attitude") -> str:
+    """The action mode a tracker policy was trained for: the card's ``action_mode``, or the swarm
+    spec ``testbed train trackers`` records in it (``spec.swarm.action_mode``)."""
+    spec = card.get("spec")
+    swarm = spec.get("swarm") if isinstance(spec, dict) else None
+    mode = card.get("action_mode") or (swarm.get("action_mode") if isinstance(swarm, dict) else None)
+    return str(mode) if mode in ("attitude", "surface") else default
+
+
+def _tracker_policy_description(path: str | Path) -> tuple[int, dict[str, Any]]:
+    """(observation size, card) of a tracker policy file: the ``agents.policies`` format that
+    ``agents.a3c.save_tracker_policy`` writes, or the older checkpoint-format file."""
+    from agents import checkpoints
+    from agents.policies import PolicyFileError, load_policy_file, policy_card
+
+    try:
+        payload = load_policy_file(path)
+    except PolicyFileError:
+        config = checkpoints.load_checkpoint(path).config
+        return int(config["network"]["obs_dim"]), config
+    try:
+        card = policy_card(path)
+    except PolicyFileError:
+        card = {}
+    return int(payload["network"]["obs_dim"]), card
+
+
 class PolicyTracker:
     """A learned tracker policy on its slot (torch is imported here, one thread)."""
 
     def __init__(self, slot: Slot, path: str | Path) -> None:
         import torch
 
-        from agents import checkpoints
         from agents.a3c import load_tracker_policy
         from agents.stabiliser import Stabiliser
 
         torch.set_num_threads(1)
         self.slot = slot
         self.policy = load_tracker_policy(path)
-        config = checkpoints.load_checkpoint(path).config
-        obs_dim = int(config["network"]["obs_dim"])
+        obs_dim, card = _tracker_policy_description(path)
         # tracker_observation_size(n) = 20 + 4 (n - 1): the policy fixes the swarm size it can see.
         self.max_trackers = (obs_dim - 20) // 4 + 1
         if obs_dim != 20 + 4 * (self.max_trackers - 1):
             raise ValueError(f"{path}: observation size {obs_dim} is not a tracker observation")
-        self.mode = str(config.get("action_mode", "attitude"))
+        self.mode = card_action_mode(card)
         self.stabiliser = Stabiliser()
 
     def command(self, own: AircraftState, target: AircraftState | None, dt_s: float,

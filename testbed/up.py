@@ -141,9 +141,9 @@ class Run:
         self.policies = {a.callsign: resolve_policy(a) for a in s.aircraft}
         self.learn_init = learn_init(opts, s, self.policies) if opts.learn else None
         if opts.learn:
-            self.policies.update({a.callsign: ("learn", f"{a.callsign}: learns online (A3C-ICM-SRCW) with the "
-                                               f"run's learner; scripted guidance until its first parameters")
-                                  for a in s.trackers})
+            said = "learns online (A3C-ICM-SRCW) with the run's learner; scripted guidance until its first " \
+                   "parameters"
+            self.policies.update({a.callsign: ("learn", f"{a.callsign}: {said}") for a in s.trackers})
         learned_trackers = any(self.policies[a.callsign][0] != "scripted" for a in s.trackers)
         try:
             self.plan = wiring.plan(s, opts.viewer, peer_routes=learned_trackers, learner=opts.learn)
@@ -197,10 +197,12 @@ class Run:
         return code
 
     def _start_all(self) -> None:
-        """Every server (in parallel, each until READY), then the learner and every agent.
+        """Every server (in parallel, each until READY), then every agent (and the learner).
 
-        The learner starts with the agents, not before them: each of them spends seconds importing
-        torch, and a learning tracker flies the scripted guidance until it has reached the learner.
+        The learner starts with the agents rather than with the servers: its torch import is the
+        long pole of start-up, and run alongside the servers' JSBSim start it only slows both down
+        (measured); the learning trackers import torch in the background while they fly the
+        scripted guidance.
         """
         self.supervisor.start_many([
             (self._server_spec(a, a.initial), self._server_health(a.callsign),
@@ -236,6 +238,11 @@ class Run:
             start = ready["start"]
         except (IndexError, ValueError, KeyError):
             start = "?"
+        shipped = shipped_policy("tracker")
+        if self.learn_init is None:
+            start += f" (no tracker policy file, and no shipped {shipped.name})"
+        elif Path(self.learn_init) == shipped:
+            start = f"the shipped tracker policy: {start}"
         self.view.announce(f"learner: A3C-ICM-SRCW on {self.plan.addr(self.plan.learner or 0)}, "
                            f"starting from {start}; checkpoints in {self.learn_dir}")
 
@@ -357,7 +364,8 @@ def learn_init(opts: UpOptions, s: Scenario, policies: dict[str, tuple[str, str]
     shipped one with ``policy = "auto"``), else None (fresh weights)."""
     if opts.learn_from is not None:
         return str(opts.learn_from.resolve())
-    files = [policies[a.callsign][0] for a in s.trackers if policies[a.callsign][0] not in ("scripted", "learn")]
+    files = [policies[a.callsign][0] for a in s.trackers
+             if policies[a.callsign][0] not in ("scripted", "learn")]
     if files:
         return files[0]
     shipped = shipped_policy("tracker")

@@ -184,7 +184,8 @@ LEARNER_NAME = "learner"
 """Process name of the online learner."""
 
 
-def learner_argv(plan: Plan, learn_dir: str, init: str | None, python: str = sys.executable) -> tuple[str, ...]:
+def learner_argv(plan: Plan, learn_dir: str, init: str | None,
+                 python: str = sys.executable) -> tuple[str, ...]:
     """``python -m testbed.learner ...`` (``testbed up --learn``); ``init``: policy/checkpoint or None."""
     from agents.envs.observations import tracker_observation_size
 

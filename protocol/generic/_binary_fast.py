@@ -7,8 +7,14 @@ list (as ``dataclasses`` and ``namedtuple`` generate theirs). Only ``repr`` of s
 bound in a private namespace reach the source text, never raw file content.
 
 Every generated function falls back to the reference path in ``_binary`` for anything unusual (a
-missing or extra key, a str value, an overflow, a bad size or footer), so results and errors come
-from one place; the tests check the two paths against each other.
+missing or extra key, a str value, an overflow, a bad size or footer, a -0.0 to send), so results
+and errors come from one place; the tests check the two paths against each other.
+
+Costs measured on CPython 3.11 (bench/codec.py) shaped the code: decode fills a copy of a pre-sized
+template dict with one store per chunk (a dict display over 15 items or ``dict(zip())`` is slower),
+keyed by the template's own string objects; encode reads the mapping with one ``itemgetter`` and,
+where every chunk sends its value unchanged, checks types with one ``sum`` instead of an addition
+per value.
 """
 
 from __future__ import annotations
@@ -114,8 +120,10 @@ class _Output:
             ns["_get"] = itemgetter(*(node for _, node in looked_up))
         if looked_up and len(looked_up) == len(chunks) and all(map(_is_raw, chunks)):
             # Every chunk sends its value unchanged (identity float/double, bool): the values go to
-            # struct as they are, after one C-level sum that raises TypeError for exactly what
-            # "x + 0.0" would (a str, None, a list...), so those take the reference path as before.
+            # struct as they are, after one C-level sum whose TypeError on anything "0.0 + x"
+            # rejects (a str, None, a list, a Decimal...) sends those to the reference path, which
+            # reads strings through strtod and names everything else; struct alone would accept a
+            # Decimal, and pack "false" into a bool chunk as true.
             # The footer goes on by concatenation: "_pack(*t, _FOOT)" builds a list and costs more.
             ns["_sum"] = sum
             tail = " + _FOOT_BYTES" if self.codec.has_footer else ""
@@ -160,20 +168,24 @@ class _Output:
         # A pre-sized copy filled by one store per chunk beats a dict display (over 15 items it
         # compiles to one MAP_ADD each, with resizes) and dict(zip()); a later chunk on the same
         # node overwrites an earlier one in the first one's place, as the display did.
-        ns["_template"] = dict.fromkeys(c.key for _, c in kept)
+        template = dict.fromkeys(c.key for _, c in kept)
+        ns["_copy"] = template.copy  # bound: no method lookup per call
+        p = "_unwrap(d)" if self.codec.unwrap is not None else "d"
+        # unpack raises struct.error for any other size: cheaper than a len() call on every datagram.
+        ns["_UNPACK_ERRORS"] = (struct.error, TypeError)
         body = [
-            "p = _unwrap(d)" if self.codec.unwrap is not None else "p = d",
-            f"if len(p) != {size}:",
+            "try:",
+            f"    {', '.join(local)}, = _unpack({p})" if local else f"    _unpack({p})",
+            "except _UNPACK_ERRORS:",
             "    return _slow_decode(d)",  # says precisely what is wrong
-            f"{', '.join(local)}, = _unpack(p)" if local else "_unpack(p)",
         ]
         if self.codec.has_footer:
             body += ["if foot != _FOOT:", "    return _slow_decode(d)"]
-        body.append("r = _template.copy()")
+        body.append("r = _copy()")
         for i, c in kept:
             # The key by name, not as a literal: the very string object in the template, so each
             # store's lookup matches by identity (a literal would be an equal copy: a memcmp each).
-            ns[f"_k{i}"] = next(k for k in ns["_template"] if k == c.key)
+            ns[f"_k{i}"] = next(k for k in template if k == c.key)
             body.append(f"r[_k{i}] = {_decode_expr(c, i, self.section.network_order)}")
         body.append("return r")
         # ``current`` is accepted and ignored, as Direction.decode does for an output section.

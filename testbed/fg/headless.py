@@ -50,9 +50,10 @@ LIGHT_OPTIONS: tuple[str, ...] = (
     "--disable-hud",
     "--ignore-autosave",
     "--timeofday=noon",
-    # No AI scenarios: the default nimitz_demo loads a carrier near KSFO and stalls the sim for
-    # seconds. The AI subsystem itself stays on (multiplayer aircraft are AI models).
-    "--prop:bool:/sim/ai/scenarios-enabled=false",
+    # No AI scenario: the default nimitz_demo loads a carrier near KSFO and stalls the sim for
+    # seconds ("none" names no scenario file; /sim/ai/scenarios-enabled=false does not stop it).
+    # The AI subsystem itself stays on: multiplayer aircraft are AI models.
+    "--prop:string:/sim/ai/scenario=none",
 )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import json
 import os
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ import torch.multiprocessing as mp
 
 from agents.a3c import AgentsView, Args, Learner, WorkerError, load_tracker_policy, save_tracker_policy
 from agents.networks import ActorCritic, NetworkConfig
+from agents.policies import PolicyFileError
 
 
 class PointEnv(gym.Env):  # type: ignore[type-arg]
@@ -179,5 +181,6 @@ def test_tracker_policy_round_trip(tmp_path: Path) -> None:
     out = act(obs)
     assert out.shape == (3, 2) and act(obs[0]).shape == (2,)
     np.testing.assert_allclose(out, net.mean_action(torch.from_numpy(obs)).numpy())
-    with pytest.raises(ValueError, match="expects 4"):
+    with pytest.raises(PolicyFileError, match="expects observations"):
         act(np.zeros(5, np.float32))
+    assert json.loads((tmp_path / "tracker.json").read_text())["command"] == "x"

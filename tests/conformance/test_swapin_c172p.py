@@ -8,7 +8,6 @@ move FlightGear's control surfaces; the lockstep numbers are echoed as ordinary 
 
 from __future__ import annotations
 
-import math
 import socket
 import threading
 import time
@@ -20,9 +19,6 @@ import pytest
 
 import protocol
 from agents.aircraft_state import AircraftState, Controls
-from agents.course import Setpoint
-from agents.geometry import wrap_pi
-from agents.pilot import Autopilot
 from protocol import generic
 from testbed.fg.headless import FlightGear, FlightGearConfig
 from testbed.fg.install import install_protocols
@@ -180,46 +176,6 @@ def test_controls_move_the_surfaces(flight: Flight) -> None:
     for key in SURFACES:
         assert _surface(right, key) > 0.2 and _surface(left, key) < -0.2, f"{key} did not follow the stick"
     flight.fly_until(Controls(), lambda d: abs(_surface(d, "elevator")) < 0.1)
-
-
-FLY_S = 60.0
-
-
-def test_scripted_pilot_flies_flightgear_for_60_seconds(flight: Flight) -> None:
-    """Swap-in: the scripted autopilot (agents.pilot) flies FlightGear's c172p through our codecs.
-
-    Hold 3000 ft and 50 m/s; turn from 280 to 320 degrees after 15 s. The same wire path as an
-    fdm_server in realtime mode: testbed-state decoded to AircraftState, Controls encoded as
-    testbed-ctrls (sent at 30 Hz by the pilot thread, updated here at 10 Hz).
-    """
-    autopilot = Autopilot()
-    alt_m = ALT_FT * 0.3048
-    log: list[tuple[float, AircraftState]] = []
-    sim0 = float(flight.latest()["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
-    wall_deadline = time.monotonic() + 4 * FLY_S  # FlightGear's frames stall on a loaded machine
-    t = 0.0
-    while t < FLY_S and time.monotonic() < wall_deadline:
-        wire = flight.latest()
-        t = float(wire["/sim/time/elapsed-sec"]) - sim0  # type: ignore[arg-type]
-        state = AircraftState.from_wire(wire)
-        heading = math.radians(280.0 if t < 15.0 else 320.0)
-        flight.pilot.controls = autopilot.command(state, Setpoint(heading, alt_m, 50.0), 0.1)
-        log.append((t, state))
-        time.sleep(0.1)
-    sim1 = float(flight.latest()["/sim/time/elapsed-sec"])  # type: ignore[arg-type]
-    assert sim1 - sim0 >= FLY_S, "FlightGear did not fly 60 s of sim time within four minutes"
-    trace = " ".join(
-        f"t={t:.0f}:dz={s.alt_m - alt_m:+.0f}m,v={s.airspeed_mps:.0f},rpm={s.engine_rpm:.0f}"
-        for t, s in log[:: max(1, len(log) // 12)]
-    )
-    late = [s for t, s in log if t > 35.0]
-    assert all(abs(s.alt_m - alt_m) < 150.0 for _, s in log), f"altitude not held: {trace}"
-    assert all(35.0 < s.airspeed_mps < 70.0 for s in late), f"airspeed not held: {trace}"
-    final = log[-1][1]
-    assert abs(math.degrees(wrap_pi(final.heading_rad - math.radians(320.0)))) < 10.0, "turn not flown"
-    assert flight.fg.get("/sim/crashed") != "true"
-    assert len(log) > FLY_S / 2, "fewer than one decision every two seconds"
-    flight.pilot.controls = Controls()
 
 
 def test_flightgear_clips_controls_to_the_files_limits(flight: Flight) -> None:

@@ -50,7 +50,7 @@ def test_state_encode_rejects_what_the_reference_rejects(bad: Any) -> None:
         STATE.encode({**STATE_VALUES, FLOAT_NODE: bad})
 
 
-@pytest.mark.parametrize("value", ["true", "0", 0.0, 2.5, float("nan")])
+@pytest.mark.parametrize("value", ["true", "false", "0", 0.0, 2.5, float("nan")])
 def test_state_bool_chunk_reads_non_bools_like_the_reference(value: Any) -> None:
     values = {**STATE_VALUES, "/engines/engine/running": value}
     assert STATE.encode(values) == slow(STATE).encode_slow(values)

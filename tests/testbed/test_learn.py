@@ -97,7 +97,8 @@ def test_decode_wants_exactly_one_frame() -> None:
 # -- the learner process ------------------------------------------------------------------------------
 
 
-def _state(north_m: float, alt_m: float = 900.0, heading_deg: float = 0.0, speed_mps: float = 50.0) -> AircraftState:
+def _state(north_m: float, alt_m: float = 900.0, heading_deg: float = 0.0,
+           speed_mps: float = 50.0) -> AircraftState:
     values = {f.name: 0.0 for f in dataclasses.fields(AircraftState)}
     h = math.radians(heading_deg)
     values.update(lat_deg=37.6 + north_m / 111_320.0, lon_deg=-122.4, alt_m=alt_m, agl_m=alt_m, heading_rad=h,
@@ -158,8 +159,8 @@ def test_learner_applies_gradients_rejects_junk_and_checkpoints(tmp_path: Path) 
         with socket.create_connection(addr, timeout=5) as bad:  # a bad gradient: REJECT, connection kept
             bad.sendall(wire.hello("BAD", 1))
             _frames_until(bad, wire.Kind.PARAMS)
-            bad.sendall(wire.encode(wire.Kind.GRADS, {"callsign": "BAD", "version": 0, "steps": 5, "stats": {}},
-                                    {"policy/nonsense": np.zeros(3, np.float32)}))
+            meta = {"callsign": "BAD", "version": 0, "steps": 5, "stats": {}}
+            bad.sendall(wire.encode(wire.Kind.GRADS, meta, {"policy/nonsense": np.zeros(3, np.float32)}))
             reject = next(m for m in _frames_until(bad, wire.Kind.REJECT) if m.kind == wire.Kind.REJECT)
             assert "do not match the network" in reject.meta["reason"]
 
@@ -170,7 +171,8 @@ def test_learner_applies_gradients_rejects_junk_and_checkpoints(tmp_path: Path) 
 
         def fly() -> None:
             nonlocal step
-            own = _state(-200.0 + step * 0.5 + 5.0 * math.sin(step / 3.0), heading_deg=2.0 * math.sin(step / 5.0))
+            north = -200.0 + step * 0.5 + 5.0 * math.sin(step / 3.0)
+            own = _state(north, heading_deg=2.0 * math.sin(step / 5.0))
             assert pilot.command(own, target, 0.1, [None]) is not None
             step += 1
             time.sleep(0.01)
@@ -222,15 +224,14 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     import torch
 
     from agents.logging_tb import read_scalars
-
     from testbed import scenario
 
     # Short rollouts (0.5 s at 10 Hz): start-up on a loaded 2-core machine eats much of the 20 s.
     toml = tmp_path / "learn.toml"
     toml.write_text(scenario.default_path().read_text() + "\n[learn]\nt_max = 5\ncheckpoint_every = 5\n")
     run_dir = tmp_path / "run"
-    argv = [sys.executable, "-m", "testbed.cli", "up", "--learn", "--duration", "20", "--quiet", "--base-port", "0",
-            "--run-dir", str(run_dir), "--scenario", str(toml)]
+    argv = [sys.executable, "-m", "testbed.cli", "up", "--learn", "--duration", "20", "--quiet",
+            "--base-port", "0", "--run-dir", str(run_dir), "--scenario", str(toml)]
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=150)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.splitlines()[-1]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
@@ -242,12 +243,20 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     payload = torch.load(run_dir / "learn" / "checkpoint.pt", weights_only=True)
     assert payload["extra"]["updates"] == learn["updates"] > 0
     scalars = read_scalars(run_dir / "learn" / "tb")
-    for tag in ("rollout/extrinsic_reward", "rollout/intrinsic_reward", "train/actor_loss", "train/critic_loss",
-                "icm/forward_loss", "srcw/icm_beta", "srcw/entropy_coefficient", "tracking/slot_distance_m"):
+    for tag in ("rollout/extrinsic_reward", "rollout/intrinsic_reward", "train/actor_loss",
+                "train/critic_loss", "icm/forward_loss", "srcw/icm_beta", "srcw/entropy_coefficient",
+                "tracking/slot_distance_m"):
         assert scalars.get(tag), tag
+    # Both trackers reached the learner (how many gradients each got in depends on the machine's
+    # load: start-up counts against the 20 s); together they made the updates.
+    learner_log = (run_dir / "logs" / "learner.log").read_text()
+    assert "agent TRK1@" in learner_log and "agent TRK2@" in learner_log
+    sent = 0
     for cs in ("TRK1", "TRK2"):
         log = (run_dir / "logs" / f"agent-{cs}.log").read_text()
-        assert "learned online:" in log and " 0 sent" not in log, log[-500:]
+        assert "learned online:" in log, log[-500:]
+        sent += int(log.split("learned online:")[1].split(" sent,")[0].rsplit(" ", 1)[1])
+    assert sent >= learn["updates"]
     pids = [int(line.split()[4]) for line in (run_dir / "events.log").read_text().splitlines()
             if line.split()[2] == "started"]
     assert len(pids) == 7  # 3 servers, 3 agents, the learner
