@@ -590,8 +590,10 @@ def build(ns: argparse.Namespace) -> tuple[GlobalModel, OnlineConfig]:
     cfg = OnlineConfig(learn_dir=ns.learn_dir, listen=parse_addr(ns.listen), obs_dim=ns.obs_dim, init=ns.init,
                        reward_mode=ns.reward_mode, checkpoint_every=max(1, ns.checkpoint_every),
                        episode_s=ns.episode_s)
+    # A warm or resumed start keeps the observation statistics its policy was fitted to (a3c's
+    # freeze_obs_norm); fresh weights learn them. Restarts get the same argv, hence the same choice.
     args = Args(mode=ns.mode, seed=ns.seed, workers=1, t_max=ns.t_max, run_dir=str(ns.learn_dir),
-                tensorboard=not ns.no_tensorboard)
+                tensorboard=not ns.no_tensorboard, freeze_obs_norm=ns.init is not None)
     return GlobalModel(cfg, args), cfg
 
 
