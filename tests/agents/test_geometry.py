@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pymap3d
 import pytest
+from helpers import ALT0_M, LAT0, LON0, at_ned, level_state
 
-from agents.aircraft_state import AircraftState
 from agents.geometry import (
     GeodeticPoint,
     Slot,
@@ -29,55 +28,12 @@ from agents.geometry import (
     wrap_pi,
 )
 
-LAT0, LON0, ALT0 = 37.6189, -122.375, 900.0
-
-
-def state(**kw: float) -> AircraftState:
-    base = AircraftState(
-        time_s=0.0,
-        lat_deg=LAT0,
-        lon_deg=LON0,
-        alt_m=ALT0,
-        agl_m=ALT0,
-        roll_rad=0.0,
-        pitch_rad=0.0,
-        heading_rad=0.0,
-        alpha_rad=0.0,
-        beta_rad=0.0,
-        p_radps=0.0,
-        q_radps=0.0,
-        r_radps=0.0,
-        v_north_mps=50.0,
-        v_east_mps=0.0,
-        v_down_mps=0.0,
-        u_mps=50.0,
-        v_mps=0.0,
-        w_mps=0.0,
-        airspeed_mps=50.0,
-        groundspeed_mps=50.0,
-        climb_mps=0.0,
-        aileron_pos_norm=0.0,
-        elevator_pos_norm=0.0,
-        rudder_pos_norm=0.0,
-        flap_pos_norm=0.0,
-        engine_rpm=2300.0,
-        engine_running=True,
-        seq=0,
-        episode=0,
-    )
-    return replace(base, **kw)
-
-
-def at_ned(n: float, e: float, d: float, **kw: float) -> AircraftState:
-    lat, lon, alt = pymap3d.ned2geodetic(n, e, d, LAT0, LON0, ALT0)
-    return state(lat_deg=float(lat), lon_deg=float(lon), alt_m=float(alt), **kw)
-
 
 def test_ned_offset_of_a_point_100m_north_east_and_below() -> None:
     other = at_ned(100.0, -40.0, 25.0)
-    np.testing.assert_allclose(relative_ned_m(state(), other), [100.0, -40.0, 25.0], atol=1e-6)
-    ref = GeodeticPoint(LAT0, LON0, ALT0)
-    np.testing.assert_allclose(ned_offset_m(ref, LAT0, LON0, ALT0 + 10.0), [0.0, 0.0, -10.0], atol=1e-6)
+    np.testing.assert_allclose(relative_ned_m(level_state(), other), [100.0, -40.0, 25.0], atol=1e-6)
+    ref = GeodeticPoint(LAT0, LON0, ALT0_M)
+    np.testing.assert_allclose(ned_offset_m(ref, LAT0, LON0, ALT0_M + 10.0), [0.0, 0.0, -10.0], atol=1e-6)
 
 
 def test_heading_frame_of_east_heading() -> None:
@@ -104,22 +60,22 @@ def test_body_frame_pitch_and_roll() -> None:
     )
     m = body_matrix(0.3, -0.2, 2.0)
     np.testing.assert_allclose(m @ m.T, np.eye(3), atol=1e-12)
-    s = state(roll_rad=0.0, pitch_rad=0.0, heading_rad=math.pi)
+    s = level_state(roll_rad=0.0, pitch_rad=0.0, heading_rad=math.pi)
     np.testing.assert_allclose(ned_to_body(np.array([-5.0, 0.0, 0.0]), s), [5.0, 0.0, 0.0], atol=1e-12)
 
 
 def test_slot_is_behind_and_right_of_an_east_flying_target() -> None:
-    target = state(heading_rad=math.pi / 2)
+    target = level_state(heading_rad=math.pi / 2)
     slot = Slot(aft_m=60.0, right_m=40.0, up_m=10.0)
     # Flying east, "behind" is west (-e) and "right" is south (-n); up is -d.
     np.testing.assert_allclose(slot_offset_ned_m(target, slot), [-40.0, -60.0, -10.0], atol=1e-9)
     pos = slot_position(target, slot)
-    n, e, d = pymap3d.geodetic2ned(pos.lat_deg, pos.lon_deg, pos.alt_m, LAT0, LON0, ALT0)
+    n, e, d = pymap3d.geodetic2ned(pos.lat_deg, pos.lon_deg, pos.alt_m, LAT0, LON0, ALT0_M)
     np.testing.assert_allclose([n, e, d], [-40.0, -60.0, -10.0], atol=1e-6)
 
 
 def test_slot_distance_zero_on_the_slot_and_exact_off_it() -> None:
-    target = state(heading_rad=0.0)
+    target = level_state(heading_rad=0.0)
     slot = Slot(aft_m=50.0, right_m=-30.0)
     on = at_ned(-50.0, -30.0, 0.0)
     assert slot_distance_m(target, on, slot) == pytest.approx(0.0, abs=1e-6)
@@ -130,7 +86,7 @@ def test_slot_distance_zero_on_the_slot_and_exact_off_it() -> None:
 
 def test_slot_velocity_in_a_right_turn() -> None:
     # Target heading north, banked right: the left slot (outside) moves faster than the target.
-    target = state(roll_rad=math.radians(30.0))
+    target = level_state(roll_rad=math.radians(30.0))
     omega = turn_rate_radps(target)
     assert omega == pytest.approx(9.80665 * math.tan(math.radians(30.0)) / 50.0)
     left = Slot(aft_m=0.0, right_m=-60.0)

@@ -8,11 +8,11 @@ float32 rounding of the wire) and run in well under a second each.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pymap3d
 import pytest
+from helpers import ALT0_M, LAT0, LON0, at_ned, level_state
 
 from agents.aircraft_state import EPISODE, SEQ, AircraftState, Controls
 from agents.course import Course, Setpoint
@@ -23,7 +23,6 @@ from fdm_server.config import InitialConditions
 from fdm_server.properties import clamp_controls
 from fdm_server.sim import Sim
 
-LAT0, LON0, ALT0_M = 37.6189, -122.375, 900.0
 DT_S = 0.1
 
 
@@ -61,42 +60,6 @@ class Aircraft:
 def offset(n: float, e: float, heading_deg: float, speed_mps: float, alt_m: float = ALT0_M) -> Aircraft:
     lat, lon, _ = pymap3d.ned2geodetic(n, e, 0.0, LAT0, LON0, ALT0_M)
     return Aircraft(float(lat), float(lon), alt_m, heading_deg, speed_mps)
-
-
-def level_state(**kw: float) -> AircraftState:
-    base = AircraftState(
-        time_s=0.0,
-        lat_deg=LAT0,
-        lon_deg=LON0,
-        alt_m=ALT0_M,
-        agl_m=ALT0_M,
-        roll_rad=0.0,
-        pitch_rad=0.0,
-        heading_rad=0.0,
-        alpha_rad=0.0,
-        beta_rad=0.0,
-        p_radps=0.0,
-        q_radps=0.0,
-        r_radps=0.0,
-        v_north_mps=50.0,
-        v_east_mps=0.0,
-        v_down_mps=0.0,
-        u_mps=50.0,
-        v_mps=0.0,
-        w_mps=0.0,
-        airspeed_mps=50.0,
-        groundspeed_mps=50.0,
-        climb_mps=0.0,
-        aileron_pos_norm=0.0,
-        elevator_pos_norm=0.0,
-        rudder_pos_norm=0.0,
-        flap_pos_norm=0.0,
-        engine_rpm=2300.0,
-        engine_running=True,
-        seq=0,
-        episode=0,
-    )
-    return replace(base, **kw)
 
 
 # -- pure ---------------------------------------------------------------------------------------
@@ -246,8 +209,7 @@ def test_guidance_steps_away_from_a_close_neighbour() -> None:
     own = level_state(lat_deg=float(lat), lon_deg=float(lon))
     alone = g.setpoint(own, target)
     # A neighbour 15 m to our right (east) and 5 m above: turn left, go down.
-    lat, lon, alt = pymap3d.ned2geodetic(-60.0, 15.0, -5.0, LAT0, LON0, ALT0_M)
-    neighbour = level_state(lat_deg=float(lat), lon_deg=float(lon), alt_m=float(alt))
+    neighbour = at_ned(-60.0, 15.0, -5.0)
     crowded = g.setpoint(own, target, [neighbour])
     assert crowded.heading_rad < alone.heading_rad - math.radians(5.0)
     assert crowded.alt_m < alone.alt_m - 10.0

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-import pymap3d
 import pytest
+from helpers import at_ned
 
 from agents.aircraft_state import AircraftState
 from agents.geometry import Slot
@@ -20,8 +20,6 @@ from agents.rewards import (
     safety_penalty,
     target_reward,
 )
-
-LAT0, LON0, ALT0 = 37.6189, -122.375, 900.0
 
 
 def inputs(**kw: object) -> TrackerRewardInputs:
@@ -37,40 +35,9 @@ def inputs(**kw: object) -> TrackerRewardInputs:
 
 
 def state(n: float = 0.0, e: float = 0.0, d: float = 0.0, **kw: float) -> AircraftState:
-    lat, lon, alt = pymap3d.ned2geodetic(n, e, d, LAT0, LON0, ALT0)
-    base = AircraftState(
-        time_s=0.0,
-        lat_deg=float(lat),
-        lon_deg=float(lon),
-        alt_m=float(alt),
-        agl_m=float(alt),
-        roll_rad=0.0,
-        pitch_rad=0.0,
-        heading_rad=0.0,
-        alpha_rad=0.0,
-        beta_rad=0.0,
-        p_radps=0.0,
-        q_radps=0.0,
-        r_radps=0.0,
-        v_north_mps=50.0,
-        v_east_mps=0.0,
-        v_down_mps=0.0,
-        u_mps=50.0,
-        v_mps=0.0,
-        w_mps=0.0,
-        airspeed_mps=50.0,
-        groundspeed_mps=50.0,
-        climb_mps=0.0,
-        aileron_pos_norm=0.0,
-        elevator_pos_norm=0.0,
-        rudder_pos_norm=0.0,
-        flap_pos_norm=0.0,
-        engine_rpm=2300.0,
-        engine_running=True,
-        seq=0,
-        episode=0,
-    )
-    return replace(base, **kw)
+    """``at_ned`` with the ground at sea level (agl_m = alt_m)."""
+    s = at_ned(n, e, d)
+    return replace(s, **{"agl_m": s.alt_m, **kw})
 
 
 def test_dense_formation_reward_hand_computed() -> None:

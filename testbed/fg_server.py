@@ -1,0 +1,295 @@
+"""``python -m testbed.fg_server``: a headless FlightGear (``--fdm=jsb``) as one aircraft's server.
+
+``testbed up`` starts this in place of ``fdm_server`` for an aircraft with ``server = "flightgear"``
+(or every aircraft with ``--server flightgear``). It speaks the same wire: FlightGear reads the
+testbed-ctrls datagrams on the aircraft's control port (``--listen``) and sends testbed-state to
+every ``--state-to`` (one ``--generic=socket,out`` channel per destination: a FlightGear output
+channel has exactly one address). The protocol files are copied into ``WORK/data/Protocol/`` and
+given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
+
+* **No management channel**: FlightGear has none. Nothing in ``testbed up`` needs one (routes are
+  fixed ``--state-to`` destinations; a restart starts from the aircraft's last known state, passed
+  on the command line like fdm_server's initial conditions).
+* **READY**: one more output channel streams to a probe socket of this process; the first state
+  datagram on it means FlightGear flies, and only then ``READY {json}`` is printed (same line as
+  fdm_server's, plus ``"server": "flightgear"``). Until then FlightGear's start (20-60 s; 2 min more
+  when the navigation cache is built) is waited for up to ``--ready-timeout-s``.
+* **Navigation cache**: each FlightGear gets a private FG_HOME (``WORK/home``; two FlightGears must
+  never share one) seeded with ``navdata_*.cache`` from ``--nav-cache DIR`` (default
+  ``$TESTBED_FG_HOME`` or ``~/.cache/swarm-testbed/fg-home``); a cache FlightGear builds is copied
+  back there, so only the first start on a machine pays for the build.
+* **Process group**: fgfs, Xvfb and dbus-daemon run in this process's own group (the supervisor's
+  SIGTERM/SIGKILL of the group reaches them all). SIGTERM, SIGINT, or the death of the parent
+  (``PR_SET_PDEATHSIG`` = SIGTERM) stop the whole tree: SIGTERM, SIGKILL after 3 s, exit 0.
+* Errors (FlightGear missing, fgfs dying during start, no state in time): one line
+  ``fg_server: error: ...`` on stderr (with the fgfs log's path), exit code 2. fgfs's own output
+  goes to ``WORK/fgfs.log``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import ctypes
+import json
+import os
+import selectors
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
+
+from testbed.scenario import InitialConditions
+
+NAV_CACHE_GLOB = "navdata_*.cache"
+READY_TIMEOUT_S = 300.0
+"""Default wait for the first state datagram: a cold navigation-cache build on a loaded machine."""
+STOP_GRACE_S = 3.0
+
+
+def default_nav_cache() -> Path:
+    """``$TESTBED_FG_HOME`` (shared with the conformance suite) or ``~/.cache/swarm-testbed/fg-home``."""
+    env = os.environ.get("TESTBED_FG_HOME")
+    return Path(env) if env else Path.home() / ".cache" / "swarm-testbed" / "fg-home"
+
+
+def _fail(message: str) -> NoReturn:
+    print(f"fg_server: error: {message}", file=sys.stderr, flush=True)
+    raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fg_server", description=__doc__.split("\n")[0])
+    p.add_argument("--aircraft", default="c172p")
+    p.add_argument("--callsign", required=True, help="also FlightGear's MP callsign (1-7 characters)")
+    p.add_argument("--lat-deg", type=float, required=True)
+    p.add_argument("--lon-deg", type=float, required=True)
+    p.add_argument("--alt-ft", type=float, required=True)
+    p.add_argument("--heading-deg", type=float, default=0.0)
+    p.add_argument("--speed-kt", type=float, default=90.0)
+    p.add_argument("--listen", required=True, help="HOST:PORT where FlightGear reads testbed-ctrls")
+    p.add_argument("--state-to", action="append", default=[], help="HOST:PORT for testbed-state (repeatable)")
+    p.add_argument("--state-hz", type=int, default=30)
+    p.add_argument("--mp-to", default=None, help="HOST:PORT of a FlightGear MP viewer (port < 32768)")
+    p.add_argument("--work-dir", required=True, type=Path, help="data dir, private FG_HOME and fgfs.log")
+    p.add_argument("--nav-cache", type=Path, default=None, help="where a warm navdata cache is kept")
+    p.add_argument("--ready-timeout-s", type=float, default=READY_TIMEOUT_S)
+    p.add_argument("--fgfs", default="/usr/games/fgfs")
+    return p
+
+
+def fgfs_options(args: argparse.Namespace, probe_port: int) -> tuple[str, ...]:
+    """The fgfs options beyond the headless recipe: IC in the air, engine running, channels, MP."""
+    from testbed.wire import parse_addr
+
+    host, port = parse_addr(args.listen)
+    opts = [
+        f"--lat={args.lat_deg:.7f}", f"--lon={args.lon_deg:.7f}", f"--altitude={args.alt_ft:.1f}",
+        f"--vc={args.speed_kt:.1f}", f"--heading={args.heading_deg:.2f}", "--in-air",
+        "--prop:bool:/sim/presets/running=true",  # FlightGear's JSBSim starts the engine running
+        f"--generic=socket,in,{args.state_hz},{host},{port},udp,testbed-ctrls",
+    ]
+    for dest in [*args.state_to, f"127.0.0.1:{probe_port}"]:
+        dest_host, dest_port = parse_addr(dest)
+        opts.append(f"--generic=socket,out,{args.state_hz},{dest_host},{dest_port},udp,testbed-state")
+    if args.mp_to:
+        opts += _multiplay(args.mp_to, args.callsign)
+    return tuple(opts)
+
+
+def _multiplay(viewer: str, callsign: str) -> list[str]:
+    # Without an "in" channel FlightGear binds its MP receive socket on the *transmit* port, which
+    # the viewer on this host already holds: so give it a free one of its own (below 32768).
+    from testbed.fg.ports import free_port
+    from testbed.wire import parse_addr
+
+    host, port = parse_addr(viewer)
+    return [f"--multiplay=out,10,{host},{port}", f"--multiplay=in,10,127.0.0.1,{free_port()}",
+            f"--callsign={callsign}"]
+
+
+def seed_home(home: Path, cache: Path) -> bool:
+    """Copy a warm navigation cache from ``cache`` into the private ``home``; True if there was one."""
+    home.mkdir(parents=True, exist_ok=True)
+    found = False
+    for src in cache.glob(NAV_CACHE_GLOB) if cache.is_dir() else ():
+        if not (home / src.name).exists():
+            shutil.copyfile(src, home / src.name)
+        found = True
+    return found
+
+
+def keep_cache(home: Path, cache: Path) -> None:
+    """Copy a navigation cache FlightGear built in ``home`` back to ``cache`` (atomically), if new there."""
+    for src in home.glob(NAV_CACHE_GLOB):
+        if (cache / src.name).exists():
+            continue
+        with contextlib.suppress(OSError):
+            cache.mkdir(parents=True, exist_ok=True)
+            tmp = cache / f".{src.name}.{os.getpid()}"
+            shutil.copyfile(src, tmp)
+            os.replace(tmp, cache / src.name)
+
+
+class _Tree:
+    """The dbus-run-session / xvfb-run / fgfs tree, in this process's group."""
+
+    def __init__(self, command: list[str], home: Path, log_path: Path) -> None:
+        self.log_path = log_path
+        env = dict(os.environ, FG_HOME=str(home))
+        with open(log_path, "ab") as log:
+            self.proc = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=log,
+                                         stderr=subprocess.STDOUT)
+
+    def others(self) -> list[int]:
+        """Pids of every other process of our group (fgfs, Xvfb, dbus-daemon, ...)."""
+        me, pgid, out = os.getpid(), os.getpgid(0), []
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit() or int(entry) == me:
+                continue
+            with contextlib.suppress(OSError, IndexError, ValueError):
+                stat = Path(f"/proc/{entry}/stat").read_text()
+                fields = stat.rsplit(")", 1)[1].split()
+                if int(fields[2]) == pgid and fields[0] != "Z":
+                    out.append(int(entry))
+        return out
+
+    def stop(self) -> None:
+        """SIGTERM the tree, SIGKILL what is left after STOP_GRACE_S."""
+        for sig, wait_s in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 2.0)):
+            for pid in self.others():
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.kill(pid, sig)
+            deadline = time.monotonic() + wait_s
+            while time.monotonic() < deadline:
+                self.proc.poll()
+                if not self.others():
+                    return
+                time.sleep(0.1)
+
+    def tail(self) -> str:
+        """The fgfs log's last telling line (an error line if there is one)."""
+        try:
+            lines = [ln for ln in self.log_path.read_text(errors="replace").splitlines() if ln.strip()]
+        except OSError:
+            return "(no log)"
+        errors = [ln for ln in lines[-40:] if "error" in ln.lower() or "fatal" in ln.lower()]
+        return (errors or lines or ["(no output)"])[-1].strip()[:200]
+
+
+def _stop_flag() -> list[int]:
+    flag: list[int] = []
+
+    def handler(signum: int, frame: object) -> None:
+        flag.append(signum)
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    if sys.platform.startswith("linux"):
+        # SIGTERM (not the supervisor's SIGKILL) on the parent's death, so the tree is cleaned up.
+        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)
+    return flag
+
+
+def _wait_first_state(probe: socket.socket, tree: _Tree, timeout_s: float, stop: list[int]) -> float:
+    """Seconds until the first state datagram; exits 2 if fgfs dies or stays silent."""
+    t0 = time.monotonic()
+    sel = selectors.DefaultSelector()
+    sel.register(probe, selectors.EVENT_READ)
+    while not stop:
+        if sel.select(0.5):
+            probe.recv(65536)
+            return time.monotonic() - t0
+        if tree.proc.poll() is not None:
+            tree.stop()
+            _fail(f"fgfs exited with code {tree.proc.returncode} before sending state: {tree.tail()} "
+                  f"(log {tree.log_path})")
+        if time.monotonic() - t0 > timeout_s:
+            tree.stop()
+            _fail(f"no state datagram from FlightGear after {timeout_s:g} s: {tree.tail()} "
+                  f"(log {tree.log_path})")
+    tree.stop()
+    raise SystemExit(0)
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """Start FlightGear, print READY on its first state datagram, serve until stopped."""
+    from testbed.fg.headless import FlightGear, FlightGearConfig, FlightGearError
+    from testbed.fg.install import install_protocols
+
+    args = _parser().parse_args(argv)
+    stop = _stop_flag()
+    work: Path = args.work_dir
+    home, data, cache = work / "home", work / "data", args.nav_cache or default_nav_cache()
+    try:
+        data.mkdir(parents=True, exist_ok=True)
+        install_protocols(data)
+        warm = seed_home(home, cache)
+    except OSError as exc:
+        _fail(f"cannot prepare {work}: {exc}")
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    probe.setblocking(False)
+    try:
+        options = fgfs_options(args, probe.getsockname()[1])
+        config = FlightGearConfig(fg_home=home, fdm="jsb", aircraft=args.aircraft, airport=None,
+                                  options=options, data_dirs=(data,), fgfs=args.fgfs, max_fps=30)
+        command = FlightGear(config).command()
+    except (ValueError, FlightGearError) as exc:
+        _fail(str(exc))
+    print(f"fg_server: {args.callsign}: starting FlightGear ({'warm' if warm else 'cold: building the'}"
+          f" navigation cache), fgfs log {work / 'fgfs.log'}", flush=True)
+    tree = _Tree(command, home, work / "fgfs.log")
+    waited = _wait_first_state(probe, tree, args.ready_timeout_s, stop)
+    keep_cache(home, cache)
+    print("READY " + json.dumps({"ctrl": args.listen, "mgmt": None, "pid": os.getpid(), "mode": "realtime",
+                                 "aircraft": args.aircraft, "server": "flightgear",
+                                 "fgfs_pid": tree.proc.pid, "start_s": round(waited, 1)}), flush=True)
+    return _serve(probe, tree, stop)
+
+
+def _serve(probe: socket.socket, tree: _Tree, stop: list[int]) -> int:
+    """Drain the probe (so FlightGear's sends never hit a closed port) until stopped or fgfs dies."""
+    sel = selectors.DefaultSelector()
+    sel.register(probe, selectors.EVENT_READ)
+    while not stop:
+        for _ in sel.select(0.5):
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    probe.recv(65536)
+        if tree.proc.poll() is not None:
+            print(f"fg_server: error: fgfs exited with code {tree.proc.returncode}: {tree.tail()}",
+                  flush=True)
+            tree.stop()
+            return 1
+    tree.stop()
+    return 0
+
+
+def fg_server_argv(callsign: str, model: str, initial: InitialConditions, listen: str,
+                   state_to: Sequence[str], state_hz: int, work_dir: Path, viewer: str | None = None,
+                   nav_cache: Path | None = None, ready_timeout_s: float = READY_TIMEOUT_S,
+                   python: str = sys.executable) -> tuple[str, ...]:
+    """``python -m testbed.fg_server ...`` for one aircraft, starting at ``initial``."""
+    ic = initial
+    out = [python, "-m", "testbed.fg_server", "--aircraft", model, "--callsign", callsign,
+           "--lat-deg", f"{ic.lat_deg:.7f}", "--lon-deg", f"{ic.lon_deg:.7f}", "--alt-ft", f"{ic.alt_ft:.1f}",
+           "--heading-deg", f"{ic.heading_deg:.2f}", "--speed-kt", f"{ic.speed_kt:.1f}", "--listen", listen,
+           "--state-hz", str(state_hz), "--work-dir", str(work_dir),
+           "--ready-timeout-s", f"{ready_timeout_s:g}"]
+    for dest in state_to:
+        out += ["--state-to", dest]
+    if viewer:
+        out += ["--mp-to", viewer]
+    if nav_cache is not None:
+        out += ["--nav-cache", str(nav_cache)]
+    return tuple(out)
+
+
+if __name__ == "__main__":
+    sys.exit(run())
