@@ -57,7 +57,8 @@ class Args:
     total_timesteps: int = 2_000_000
     """Stop after this many env steps (summed over envs); also the horizon of the LR schedule."""
     budget_s: float = math.inf
-    """Stop after this much wall-clock time; the LR schedule follows whichever budget runs out first."""
+    """Stop after this much wall-clock time (of this process: a resumed run gets a fresh budget); the
+    LR schedule follows whichever budget runs out first."""
     learning_rate: float = 7e-4
     """Initial learning rate (SB3's A2C default, the rate RMSprop A2C is known to be stable at)."""
     anneal_lr: bool = True
@@ -173,9 +174,10 @@ def network_config(envs: EnvSet, args: Args) -> NetworkConfig:
 def make_optimizer(args: Args, model: ActorCritic) -> torch.optim.Optimizer:
     if args.optimizer == "rmsprop":
         return torch.optim.RMSprop(model.parameters(), lr=args.learning_rate, alpha=args.rmsprop_alpha,
-                                   eps=args.optimizer_eps)
+                                   eps=args.optimizer_eps, foreach=True)
     if args.optimizer == "adam":
-        return torch.optim.Adam(model.parameters(), lr=args.learning_rate, eps=args.optimizer_eps)
+        return torch.optim.Adam(model.parameters(), lr=args.learning_rate, eps=args.optimizer_eps,
+                                foreach=True)
     raise ValueError(f"optimizer must be 'rmsprop' or 'adam', got {args.optimizer!r}")
 
 
@@ -193,7 +195,7 @@ def a2c_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: Roll
     loss = actor_loss + args.vf_coef * critic_loss + args.ent_coef * entropy_loss
     optimizer.zero_grad()
     loss.backward()
-    torch.nn.utils.clip_grad_norm_(model.parameters(), args.max_grad_norm)
+    torch.nn.utils.clip_grad_norm_(model.parameters(), args.max_grad_norm, foreach=True)
     optimizer.step()
     return {tb.ACTOR_LOSS: actor_loss.item(), tb.CRITIC_LOSS: critic_loss.item(),
             tb.ENTROPY_LOSS: entropy_loss.item(), tb.ENTROPY: -entropy_loss.item()}

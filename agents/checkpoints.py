@@ -75,6 +75,7 @@ def _atomic_file(path: Path) -> Iterator[IO[bytes]]:
         with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
+            os.fchmod(f.fileno(), 0o644)  # mkstemp's 0600 would make shipped policies owner-only
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:

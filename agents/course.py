@@ -150,6 +150,20 @@ class Course:
                 t = seg.start_s + seg.duration_s
         return cls(seed=seed, duration_s=float(duration_s), segments=tuple(segments))
 
+    @classmethod
+    def draw(
+        cls,
+        rng: np.random.Generator,
+        duration_s: float,
+        start_alt_m: float,
+        start_speed_mps: float,
+        config: CourseConfig = CourseConfig(),
+    ) -> tuple[float, Course]:
+        """A start heading (deg, uniform) and a course from it, both drawn from ``rng`` (an episode's)."""
+        heading_deg = float(rng.uniform(0.0, 360.0))
+        seed = int(rng.integers(0, 2**31 - 1))
+        return heading_deg, cls.generate(seed, duration_s, heading_deg, start_alt_m, start_speed_mps, config)
+
     def setpoint_at(self, t_s: float) -> Setpoint:
         """The setpoint at ``t_s`` seconds (before 0: the start; after the end: the last hold)."""
         for seg in self.segments:

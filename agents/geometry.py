@@ -152,6 +152,12 @@ def turn_rate_radps(state: AircraftState) -> float:
     return GRAVITY_MPS2 * math.tan(max(-1.2, min(1.2, state.roll_rad))) / speed
 
 
+def turn_bank_rad(turn_rate_radps: float, groundspeed_mps: float) -> float:
+    """Bank (rad, positive right) of a coordinated turn at ``turn_rate_radps``: the inverse of
+    ``turn_rate_radps`` (ground speed floored at 1 m/s)."""
+    return math.atan(turn_rate_radps * max(groundspeed_mps, 1.0) / GRAVITY_MPS2)
+
+
 def slot_velocity_ned_mps(target: AircraftState, slot: Slot) -> np.ndarray:
     """Velocity of the slot: the target's plus the rotation of the slot offset as the target turns."""
     offset = slot_offset_ned_m(target, slot)

@@ -23,15 +23,15 @@ import numpy as np
 from agents.aircraft_state import AircraftState, Controls
 from agents.course import Setpoint
 from agents.geometry import (
-    GRAVITY_MPS2,
     Slot,
     relative_ned_m,
     slot_relative_ned_m,
     slot_velocity_ned_mps,
+    turn_bank_rad,
     turn_rate_radps,
     wrap_pi,
 )
-from agents.stabiliser import AttitudeCommand, Stabiliser, StabiliserGains, clip
+from agents.stabiliser import AttitudeCommand, Stabiliser, StabiliserGains, clip, integrate_anti_windup
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,7 +93,7 @@ class Autopilot:
         g = self.gains
         heading_err = wrap_pi(setpoint.heading_rad - state.heading_rad)
         # Coordinated-turn bank for the setpoint's own turn rate, plus the correction.
-        bank_ff = math.atan(setpoint.turn_rate_radps * max(state.groundspeed_mps, 1.0) / GRAVITY_MPS2)
+        bank_ff = turn_bank_rad(setpoint.turn_rate_radps, state.groundspeed_mps)
         roll = clip(bank_ff + g.heading_p * heading_err, -g.max_bank_rad, g.max_bank_rad)
 
         climb_wanted = setpoint.climb_mps + g.alt_p * (setpoint.alt_m - state.alt_m)
@@ -101,14 +101,14 @@ class Autopilot:
         climb_err = climb_cmd - state.climb_mps
         pitch_pd = g.pitch_trim_rad + g.climb_p * climb_err + g.bank_pitch_rad * (1.0 / math.cos(roll) - 1.0)
         max_pitch = g.stabiliser.max_pitch_rad
-        self._pitch_int = _wind(
+        self._pitch_int = integrate_anti_windup(
             self._pitch_int, g.climb_i * climb_err * dt_s, pitch_pd, max_pitch, g.integral_limit
         )
         pitch = clip(pitch_pd + self._pitch_int, -max_pitch, max_pitch)
 
         speed_err = setpoint.speed_mps - state.airspeed_mps
         thr_pd = g.throttle_trim + g.speed_p * speed_err
-        self._throttle_int = _wind(
+        self._throttle_int = integrate_anti_windup(
             self._throttle_int, g.speed_i * speed_err * dt_s, thr_pd - 0.5, 0.5, g.integral_limit
         )
         throttle = clip(thr_pd + self._throttle_int, g.min_throttle, 1.0)
@@ -117,16 +117,6 @@ class Autopilot:
     def command(self, state: AircraftState, setpoint: Setpoint, dt_s: float) -> Controls:
         """Surface and throttle commands that fly ``setpoint`` over the next ``dt_s`` seconds."""
         return self.stabiliser.command(state, self.attitude(state, setpoint, dt_s), dt_s)
-
-
-def _wind(
-    integral: float, increment: float, proportional: float, limit_out: float, limit_int: float
-) -> float:
-    """Conditional integration about a symmetric output limit (anti-windup)."""
-    total = proportional + integral
-    if (total >= limit_out and increment > 0.0) or (total <= -limit_out and increment < 0.0):
-        return integral
-    return clip(integral + increment, -limit_int, limit_int)
 
 
 @dataclass(frozen=True, slots=True)

@@ -81,13 +81,15 @@ class Stabiliser:
         pitch_err = pitch_cmd - state.pitch_rad
 
         aileron_pd = g.roll_p * roll_err - g.roll_d * state.p_radps
-        self._roll_int = _integrate(self._roll_int, g.roll_i * roll_err * dt_s, aileron_pd, g.integral_limit)
+        self._roll_int = integrate_anti_windup(
+            self._roll_int, g.roll_i * roll_err * dt_s, aileron_pd, 1.0, g.integral_limit
+        )
         aileron = clip(aileron_pd + self._roll_int, -1.0, 1.0)
 
         # Stick back (negative) pitches up; pitch-rate damping pushes against q.
         elevator_pd = -(g.pitch_p * pitch_err) + g.pitch_d * state.q_radps
-        self._pitch_int = _integrate(
-            self._pitch_int, -g.pitch_i * pitch_err * dt_s, elevator_pd, g.integral_limit
+        self._pitch_int = integrate_anti_windup(
+            self._pitch_int, -g.pitch_i * pitch_err * dt_s, elevator_pd, 1.0, g.integral_limit
         )
         elevator = clip(elevator_pd + self._pitch_int, -1.0, 1.0)
 
@@ -104,9 +106,12 @@ def coordinated_yaw_rate_radps(state: AircraftState) -> float:
     return GRAVITY_MPS2 * math.sin(state.roll_rad) * math.cos(state.pitch_rad) / speed
 
 
-def _integrate(integral: float, increment: float, proportional: float, limit: float) -> float:
-    """Conditional integration: stop winding once the surface saturates in the same direction."""
+def integrate_anti_windup(
+    integral: float, increment: float, proportional: float, limit_out: float, limit_int: float
+) -> float:
+    """Conditional integration about a symmetric output limit (anti-windup): stop winding once the
+    output (``proportional + integral``) saturates in the increment's direction."""
     total = proportional + integral
-    if (total >= 1.0 and increment > 0.0) or (total <= -1.0 and increment < 0.0):
+    if (total >= limit_out and increment > 0.0) or (total <= -limit_out and increment < 0.0):
         return integral
-    return clip(integral + increment, -limit, limit)
+    return clip(integral + increment, -limit_int, limit_int)

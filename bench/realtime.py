@@ -3,6 +3,8 @@
 
 Rows:
 
+* ``scheduler floor``: p99 lateness of a bare Python loop sleeping to a 120 Hz grid in this process,
+  measured first: on a shared machine this, not the server, often sets the lateness.
 * ``control-to-state latency p50`` / ``p99``: one realtime server (c172p, 120 Hz physics, state at
   120 Hz so a state can follow every frame) and this process as its client. Each sample sends a
   control datagram with a new sequence number at a random phase of the frame clock and times the
@@ -12,7 +14,9 @@ Rows:
   at 30 Hz to this process), that *all* hold 1x real time (frames run >= 99 % of wall time x 120,
   nothing skipped) with p99 frame lateness under 5 ms, measured by each server's own counters over
   ``--window-s`` after a warm-up. N steps up by ``--step`` until a round fails or ``--max-servers``;
-  the run stays within a few minutes. Baseline: the goal of 50 servers.
+  the run stays within a few minutes. Baseline: the goal of 50 servers. A second row counts the
+  servers that hold 1x real time (>= 99 %, nothing skipped) whatever their lateness; the rounds go
+  on while that holds.
 
     python bench/realtime.py [--json] [--samples 300] [--max-servers 80] [--step 10] [--window-s 5]
 
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import socket
 import statistics
@@ -71,6 +76,27 @@ def measure_latency(samples: int = 300) -> tuple[float, float]:
     return _percentile(latencies, 0.5), _percentile(latencies, 0.99)
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def measure_sleep_floor(seconds: float = 5.0) -> float:
+    """p99 lateness (ms) of a bare Python loop sleeping to a 120 Hz grid: what the machine's
+    scheduler allows any process right now, the floor under the servers' frame lateness."""
+    late: list[float] = []
+    start, dt = time.monotonic(), 1.0 / PHYSICS_HZ
+    for k in range(1, int(seconds * PHYSICS_HZ) + 1):
+        due = start + k * dt
+        left = due - time.monotonic()
+        if left > 0:
+            time.sleep(left)
+        late.append((time.monotonic() - due) * 1e3)
+    return _percentile(late, 0.99)
+
+
 def _drain(sock: socket.socket) -> None:
     try:
         while True:
@@ -87,23 +113,30 @@ def _capacity_round(servers: list[Any], mgmts: list[Any], sink: socket.socket, w
         time.sleep(0.05)
     for m in mgmts:
         m.request("counters", {"reset": True})
+    cpu0 = sum(_cpu_s(srv.pid) for srv in servers)
     start = time.monotonic()
     while time.monotonic() < start + window_s:
         _drain(sink)
         time.sleep(0.05)
     counters = [m.request("counters", {}) for m in mgmts]
     elapsed = time.monotonic() - start  # the reads are spread over this tail; small against window
+    cpu_pct = (sum(_cpu_s(srv.pid) for srv in servers) - cpu0) / (elapsed * len(servers)) * 100.0
     p99 = [c["lateness"]["p99_ms"] for c in counters]
     speed = [c["frames"] / (PHYSICS_HZ * elapsed) for c in counters]
     skipped = sum(c["frames_skipped"] for c in counters)
-    held = all(s >= 0.99 for s in speed) and skipped == 0 and max(p99) < LATENESS_P99_LIMIT_MS
+    real_time = all(s >= 0.99 for s in speed) and skipped == 0
+    held = real_time and max(p99) < LATENESS_P99_LIMIT_MS
     return {"n": len(servers), "worst_p99_ms": max(p99), "median_p99_ms": statistics.median(p99),
-            "slowest_speed": min(speed), "frames_skipped": skipped, "held": held}
+            "slowest_speed": min(speed), "frames_skipped": skipped, "real_time": real_time, "held": held,
+            "cpu_per_server_pct": cpu_pct}
 
 
 def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.0,
-                     warmup_s: float = 2.0, verbose: bool = False) -> tuple[int, list[dict[str, Any]]]:
-    """(largest N that held, per-round details)."""
+                     warmup_s: float = 2.0, verbose: bool = False) -> tuple[int, int, list[dict[str, Any]]]:
+    """(largest N that held the lateness goal, largest N that held 1x real time, per-round details).
+
+    Rounds go on while 1x real time holds, so a busy machine that spoils the lateness goal early
+    still shows how far the servers keep up."""
     from agents.fdm_client import _Management
     from agents.servers import start_servers
 
@@ -114,7 +147,7 @@ def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.
     servers: list[Any] = []
     mgmts: list[Any] = []
     rounds: list[dict[str, Any]] = []
-    best = 0
+    best = best_real_time = 0
     try:
         n = step
         while n <= max_servers:
@@ -126,9 +159,11 @@ def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.
             rounds.append(result)
             if verbose:
                 print(f"  {result}", file=sys.stderr)
-            if not result["held"]:
+            if not result["real_time"]:
                 break
-            best = n
+            best_real_time = n
+            if result["held"] and best == n - step:
+                best = n
             n += step
     finally:
         for m in mgmts:
@@ -136,22 +171,29 @@ def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.
         for s in servers:
             s.close()
         sink.close()
-    return best, rounds
+    return best, best_real_time, rounds
 
 
 def run(samples: int = 300, max_servers: int = 80, step: int = 10, window_s: float = 5.0,
         verbose: bool = False) -> list[dict[str, Any]]:
     """Measure; returns the rows (see the module docstring)."""
+    floor_ms = measure_sleep_floor()
     p50, p99 = measure_latency(samples)
-    best, rounds = measure_capacity(max_servers, step, window_s, verbose=verbose)
+    best, best_real_time, rounds = measure_capacity(max_servers, step, window_s, verbose=verbose)
     return [
+        {"name": "scheduler floor: bare sleep loop p99 lateness", "value": floor_ms, "unit": "ms",
+         "baseline": "lateness limit", "baseline_value": LATENESS_P99_LIMIT_MS,
+         "ratio": floor_ms / LATENESS_P99_LIMIT_MS},
         {"name": "control-to-state latency p50", "value": p50, "unit": "ms", "baseline": _GOAL,
          "baseline_value": LATENCY_GOAL_MS, "ratio": p50 / LATENCY_GOAL_MS},
         {"name": "control-to-state latency p99", "value": p99, "unit": "ms", "baseline": _GOAL,
          "baseline_value": LATENCY_GOAL_MS, "ratio": p99 / LATENCY_GOAL_MS},
         {"name": "realtime capacity (1x at 120 Hz, p99 lateness < 5 ms)", "value": float(best),
          "unit": "servers", "baseline": "goal", "baseline_value": float(CAPACITY_GOAL),
-         "ratio": best / CAPACITY_GOAL, "rounds": rounds},
+         "ratio": best / CAPACITY_GOAL},
+        {"name": "realtime capacity (1x at 120 Hz, nothing skipped)", "value": float(best_real_time),
+         "unit": "servers", "baseline": "goal", "baseline_value": float(CAPACITY_GOAL),
+         "ratio": best_real_time / CAPACITY_GOAL, "rounds": rounds},
     ]
 
 
@@ -161,9 +203,11 @@ def _table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"{r['name']:56} {r['value']:8.2f} {r['unit']:8} {r['baseline_value']:9.2f} "
                      f"{r['ratio']:6.2f}")
     for r in rows[-1].get("rounds", []):
-        lines.append(f"  N={r['n']:3d}: worst p99 lateness {r['worst_p99_ms']:.2f} ms, median "
+        lines.append(f"  N={r['n']:3d}: CPU {r['cpu_per_server_pct']:.1f} %/server, worst p99 lateness "
+                     f"{r['worst_p99_ms']:.2f} ms, median "
                      f"{r['median_p99_ms']:.2f} ms, slowest {r['slowest_speed']:.3f}x, skipped "
-                     f"{r['frames_skipped']}, {'held' if r['held'] else 'FAILED'}")
+                     f"{r['frames_skipped']}, lateness goal {'held' if r['held'] else 'missed'}, "
+                     f"1x real time {'held' if r['real_time'] else 'missed'}")
     return "\n".join(lines)
 
 

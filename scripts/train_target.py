@@ -1,7 +1,13 @@
 """Train the target's A2C policy on TargetEnv for a wall-clock budget, evaluate it, ship it.
 
-    python scripts/train_target.py --budget-min 14 --ship        # train, evaluate, ship
-    python scripts/train_target.py --eval-only agents/policies/target_a2c.pt
+    # what made the shipped policy (agents/policies/target_a2c.json has the figures):
+    python scripts/train_target.py --budget-min 14.5 --run-dir runs/target_d --num-steps 5 \
+        --wide-weight 0.5 --episode-s 30 --start-alt-m 900 750 1050 1250 --seed 2 --ship
+    python scripts/train_target.py --eval-only agents/policies/target_a2c.pt   # re-evaluate, PID beside
+
+Short training episodes (30 s) and spread start altitudes mattered most: with the default 120 s a
+fresh policy loses the course within seconds and spends the rest of the episode where the reward is
+~0; 30 s episodes keep most experience near the course, and the critic bootstraps the time limit.
 
 Training: ``agents.a2c.train`` on ``--num-envs`` TargetEnvs (each its own fdm_server, lockstep).
 Evaluation: the deterministic policy and the scripted PID ``Autopilot`` fly the same unseen

@@ -11,11 +11,12 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
   fixed ``--state-to`` destinations; a restart starts from the aircraft's last known state, passed
   on the command line like fdm_server's initial conditions).
 * **READY**: one more output channel streams to a probe socket of this process; the first state
-  datagram on it means FlightGear flies, and only then ``READY {json}`` is printed (same line as
-  fdm_server's, plus ``"server": "flightgear"``). Until then FlightGear's start (20-60 s; 2 min more
-  when the navigation cache is built) is waited for up to ``--ready-timeout-s``.
-* **Navigation cache**: each FlightGear gets a private FG_HOME (``WORK/home``; two FlightGears must
-  never share one) seeded with ``navdata_*.cache`` from ``--nav-cache DIR`` (default
+  datagram on it with a running sim clock means FlightGear flies, and only then ``READY {json}``
+  is printed (fdm_server's line, with ``"mgmt": null`` and ``"server": "flightgear"``).
+  FlightGear's start (20-60 s; 2 min more for a navigation-cache build) is waited for up to
+  ``--ready-timeout-s``.
+* **Navigation cache**: each FlightGear gets a private, temporary FG_HOME (removed at exit; two
+  FlightGears must never share one) seeded with ``navdata_*.cache`` from ``--nav-cache DIR`` (default
   ``$TESTBED_FG_HOME`` or ``~/.cache/swarm-testbed/fg-home``); a cache FlightGear builds is copied
   back there, so only the first start on a machine pays for the build.
 * **Process group**: fgfs, Xvfb and dbus-daemon run in this process's own group (the supervisor's
@@ -39,12 +40,16 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
-from testbed.scenario import InitialConditions
+from testbed.scenario import AircraftSpec, InitialConditions
+
+if TYPE_CHECKING:
+    from testbed.wiring import Plan
 
 NAV_CACHE_GLOB = "navdata_*.cache"
 READY_TIMEOUT_S = 300.0
@@ -196,14 +201,23 @@ def _stop_flag() -> list[int]:
     return flag
 
 
+def _flying(datagram: bytes) -> bool:
+    """A state whose sim clock runs: FlightGear's very first datagrams precede its FDM's first frame."""
+    from testbed.wire import state_decoder
+
+    try:
+        return float(state_decoder()(datagram)["/sim/time/elapsed-sec"]) > 0.0
+    except Exception:  # noqa: BLE001 - whatever is not a good state datagram is not "flying"
+        return False
+
+
 def _wait_first_state(probe: socket.socket, tree: _Tree, timeout_s: float, stop: list[int]) -> float:
     """Seconds until the first state datagram; exits 2 if fgfs dies or stays silent."""
     t0 = time.monotonic()
     sel = selectors.DefaultSelector()
     sel.register(probe, selectors.EVENT_READ)
     while not stop:
-        if sel.select(0.5):
-            probe.recv(65536)
+        if sel.select(0.5) and _flying(probe.recv(65536)):
             return time.monotonic() - t0
         if tree.proc.poll() is not None:
             tree.stop()
@@ -219,13 +233,24 @@ def _wait_first_state(probe: socket.socket, tree: _Tree, timeout_s: float, stop:
 
 def run(argv: Sequence[str] | None = None) -> int:
     """Start FlightGear, print READY on its first state datagram, serve until stopped."""
+    args = _parser().parse_args(argv)
+    if os.getpgid(0) != os.getpid():
+        os.setpgid(0, 0)  # our own group (the supervisor gives us one): stop() signals only our tree
+    stop = _stop_flag()
+    work: Path = args.work_dir
+    data, cache = work / "data", args.nav_cache or default_nav_cache()
+    # FG_HOME holds a 170 MB navigation cache: a temporary dir, removed on exit, not the run folder.
+    home = Path(tempfile.mkdtemp(prefix=f"testbed-fg-{args.callsign}-"))
+    try:
+        return _run(args, work, data, home, cache, stop)
+    finally:
+        shutil.rmtree(home, ignore_errors=True)
+
+
+def _run(args: argparse.Namespace, work: Path, data: Path, home: Path, cache: Path, stop: list[int]) -> int:
     from testbed.fg.headless import FlightGear, FlightGearConfig, FlightGearError
     from testbed.fg.install import install_protocols
 
-    args = _parser().parse_args(argv)
-    stop = _stop_flag()
-    work: Path = args.work_dir
-    home, data, cache = work / "home", work / "data", args.nav_cache or default_nav_cache()
     try:
         data.mkdir(parents=True, exist_ok=True)
         install_protocols(data)
@@ -262,7 +287,7 @@ def _serve(probe: socket.socket, tree: _Tree, stop: list[int]) -> int:
             with contextlib.suppress(BlockingIOError):
                 while True:
                     probe.recv(65536)
-        if tree.proc.poll() is not None:
+        if tree.proc.poll() is not None and not stop:
             print(f"fg_server: error: fgfs exited with code {tree.proc.returncode}: {tree.tail()}",
                   flush=True)
             tree.stop()
@@ -289,6 +314,22 @@ def fg_server_argv(callsign: str, model: str, initial: InitialConditions, listen
     if nav_cache is not None:
         out += ["--nav-cache", str(nav_cache)]
     return tuple(out)
+
+
+def plan_argv(plan: Plan, spec: AircraftSpec, initial: InitialConditions, work_dir: Path,
+              nav_cache: Path | None = None, ready_timeout_s: float = READY_TIMEOUT_S) -> tuple[str, ...]:
+    """The FlightGear server of one aircraft of a ``testbed up`` plan, wired like its fdm_server.
+
+    The routes are read off ``wiring.server_argv`` (control port, every ``--state-to``, ``--mp-to``),
+    so both kinds of server always serve the same destinations.
+    """
+    from testbed import wiring
+
+    fdm = wiring.server_argv(plan, spec, initial, plan.scenario.course.seed)
+    state_to = [fdm[i + 1] for i, arg in enumerate(fdm) if arg == "--state-to"]
+    viewer = fdm[fdm.index("--mp-to") + 1] if "--mp-to" in fdm else None
+    return fg_server_argv(spec.callsign, spec.model, initial, fdm[fdm.index("--listen") + 1], state_to,
+                          plan.scenario.rates.state_hz, work_dir, viewer, nav_cache, ready_timeout_s)
 
 
 if __name__ == "__main__":

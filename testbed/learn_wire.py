@@ -1,7 +1,7 @@
 """The learner link of ``testbed up --learn``: gradient and parameter messages (sans-IO codec).
 
 Transport: **TCP on loopback**, length-prefixed frames. A tracker's gradient message is about
-230 kB (actor-critic + ICM, float32), far above a UDP datagram's 65 507-byte limit; over UDP it
+250 kB (actor-critic + ICM, float32), far above a UDP datagram's 65 507-byte limit; over UDP it
 would be ~4 chunks, and one lost chunk loses the whole gradient, so we would be rebuilding TCP's
 reassembly, retransmission and flow control by hand. TCP gives ordered whole frames, and its
 back-pressure (a full send buffer) is exactly the "learner is slow" signal on which an agent drops
@@ -45,7 +45,7 @@ VERSION = 1
 HEADER = struct.Struct("!4sBBxxI")
 META_LEN = struct.Struct("!I")
 MAX_PAYLOAD = 16 * 1024 * 1024
-"""Far above any message of the testbed's networks (~230 kB); a bigger length is junk."""
+"""Far above any message of the testbed's networks (~250 kB); a bigger length is junk."""
 MAX_META = 1024 * 1024
 MAX_TENSORS = 256
 DTYPES = ("<f4", "<f8")

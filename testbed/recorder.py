@@ -55,6 +55,8 @@ class _Track:
         self.distance_m: float | None = None
         self.distances: list[float] = []
         self.first_position: tuple[float, float] | None = None
+        self.preflight = 0
+        """FlightGear servers: datagrams dropped before the sim clock ran."""
 
 
 class Recorder:
@@ -122,6 +124,9 @@ class Recorder:
             return
         with self._lock:
             track = self._tracks[callsign]
+            if track.spec.server == "flightgear" and state.time_s <= 0.0:
+                track.preflight += 1  # FlightGear streams its frozen IC (sim clock 0) until its FDM runs
+                return
             track.state, track.received_at = state, now
             track.packets += 1
             track.arrivals.append(now)

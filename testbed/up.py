@@ -32,6 +32,7 @@ from testbed.status import AircraftRow, StatusView
 from testbed.supervisor import Event, ProcessSpec, StartError, Supervisor
 
 SERVER_SILENT_S = 3.0  # a server whose state stops for this long is unhealthy
+FG_SILENT_S = 15.0  # the same for a FlightGear server: a loaded machine stalls its frames for seconds
 HANDOVER_S = 0.5  # the stand-in keeps flying this long after an agent (re)starts
 
 
@@ -72,8 +73,7 @@ def prepare(opts: UpOptions) -> Scenario:
     if opts.server is not None:
         s = replace(s, aircraft=tuple(replace(a, server=opts.server) for a in s.aircraft))
     if any(a.server == "flightgear" for a in s.aircraft):
-        raise UpError("--server flightgear: not available yet (a headless FlightGear as an aircraft's "
-                      "server is not wired into testbed up); use --server fdm")
+        _check_flightgear()
     if opts.learn_from is not None and not opts.learn:
         raise UpError("--learn-from: only with --learn")
     if opts.learn and not s.trackers:
@@ -83,6 +83,16 @@ def prepare(opts: UpOptions) -> Scenario:
     if opts.viewer is not None:
         _check_viewer(opts.viewer)
     return s
+
+
+def _check_flightgear() -> None:
+    """FlightGear servers need fgfs and the headless recipe's programs: one clear line if any lacks."""
+    from testbed.fg.headless import FlightGearNotFound, find_programs
+
+    try:
+        find_programs()
+    except FlightGearNotFound as exc:
+        raise UpError(f"server = \"flightgear\": {exc}") from None
 
 
 def _check_viewer(text: str) -> None:
@@ -247,10 +257,22 @@ class Run:
                            f"starting from {start}; checkpoints in {self.learn_dir}")
 
     def _server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
+        if a.server == "flightgear":
+            return self._fg_server_spec(a, ic)
         argv = wiring.server_argv(self.plan, a, ic, self.scenario.course.seed)
         name = wiring.server_name(a.callsign)
         return ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
                            ready_timeout_s=60.0)
+
+    def _fg_server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
+        """A headless FlightGear (``testbed.fg_server``) in place of the aircraft's fdm_server."""
+        from testbed import fg_server
+
+        name = wiring.server_name(a.callsign)
+        argv = fg_server.plan_argv(self.plan, a, ic, self.folder.root / "fg" / a.callsign)
+        # READY comes with FlightGear's first flying state datagram: seconds to minutes on a loaded machine.
+        return ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
+                           ready_timeout_s=fg_server.READY_TIMEOUT_S + 30.0)
 
     def _respawn_server(self, a: AircraftSpec) -> ProcessSpec:
         return self._server_spec(a, self._resume_from(a))
@@ -265,7 +287,13 @@ class Run:
                                  speed_kt=max(50.0, last.airspeed_mps / 0.514444))
 
     def _server_health(self, callsign: str) -> Callable[[], bool]:
-        return lambda: self.recorder.snapshot()[callsign].age_s < SERVER_SILENT_S
+        fg = self.scenario_aircraft(callsign).server == "flightgear"
+        silent_s = FG_SILENT_S if fg else SERVER_SILENT_S
+        return lambda: self.recorder.snapshot()[callsign].age_s < silent_s
+
+    def scenario_aircraft(self, callsign: str) -> AircraftSpec:
+        """The scenario's spec of one aircraft."""
+        return next(a for a in self.scenario.aircraft if a.callsign == callsign)
 
     def _agent_down(self, callsign: str) -> bool:
         child = self.supervisor.children.get(wiring.agent_name(callsign))

@@ -147,3 +147,20 @@ class Fleet:
         for server in self.servers:
             server.close()
         self.servers = []
+
+
+class FleetOwner:
+    """Base of the environments: the ``Fleet`` they own until ``close()``."""
+
+    _fleet: Fleet | None
+
+    def _require_fleet(self) -> Fleet:
+        if self._fleet is None:
+            raise RuntimeError(f"{type(self).__name__} is closed")
+        return self._fleet
+
+    def close(self) -> None:
+        """Stop the servers this env started (idempotent)."""
+        if self._fleet is not None:
+            self._fleet.close()
+            self._fleet = None

@@ -28,7 +28,7 @@ from pettingzoo import ParallelEnv  # type: ignore[import-untyped]
 
 from agents.aircraft_state import AircraftState, Controls
 from agents.course import Course, CourseConfig, Setpoint
-from agents.envs.fleet import Fleet, LinkConfig, StartState
+from agents.envs.fleet import Fleet, FleetOwner, LinkConfig, StartState
 from agents.envs.observations import (
     ACTION_MODES,
     ACTION_SIZE,
@@ -119,7 +119,7 @@ class SwarmEnvConfig:
         return self.slots or default_slots(self.n_trackers)
 
 
-class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
+class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
     """One target, N tracker agents; see the module docstring."""
 
     metadata: dict[str, Any] = {"name": "swarm_v0", "render_modes": []}
@@ -190,14 +190,8 @@ class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         cfg = self.config
-        heading_deg = float(self._rng.uniform(0.0, 360.0))
-        self._course = Course.generate(
-            int(self._rng.integers(0, 2**31 - 1)),
-            cfg.episode_s,
-            heading_deg,
-            cfg.start_alt_m,
-            cfg.start_speed_mps,
-            cfg.course,
+        heading_deg, self._course = Course.draw(
+            self._rng, cfg.episode_s, cfg.start_alt_m, cfg.start_speed_mps, cfg.course
         )
         starts = [StartState(cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m, heading_deg, cfg.start_speed_mps)]
         starts += [self._tracker_start(slot, heading_deg) for slot in self.slots]
@@ -240,8 +234,7 @@ class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
         for i, (agent, own) in enumerate(zip(self.possible_agents, self.tracker_states, strict=True)):
             action = actions.get(agent) if agent in live else None
             if action is None:
-                others = [s for j, s in enumerate(self.tracker_states) if j != i]
-                controls.append(self._guidance[i].command(own, self.target_state, dt, others))
+                controls.append(self._guidance[i].command(own, self.target_state, dt, self._others(i)))
             else:
                 controls.append(
                     action_to_controls(
@@ -256,8 +249,7 @@ class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
         for agent in live:
             i = self.possible_agents.index(agent)
             own = self.tracker_states[i]
-            others = [s for j, s in enumerate(self.tracker_states) if j != i]
-            x = measure(self.target_state, own, self.slots[i], others)
+            x = measure(self.target_state, own, self.slots[i], self._others(i))
             terminated = (
                 target_down
                 or own.agl_m < cfg.min_agl_m
@@ -280,9 +272,12 @@ class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
             action, cfg.target_action_mode, self.target_state, self._target_stabiliser, dt, cfg.action_scales
         )
 
+    def _others(self, i: int) -> list[AircraftState]:
+        """Every tracker's last state but tracker ``i``'s."""
+        return [s for j, s in enumerate(self.tracker_states) if j != i]
+
     def _observe(self, i: int) -> np.ndarray:
-        own = self.tracker_states[i]
-        others = [s for j, s in enumerate(self.tracker_states) if j != i]
+        own, others = self.tracker_states[i], self._others(i)
         return tracker_observation(own, self.target_state, self.slots[i], others, self.config.max_trackers)
 
     def _info(self, i: int) -> dict[str, Any]:
@@ -290,14 +285,3 @@ class SwarmEnv(ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
             "slot_distance_m": slot_distance_m(self.target_state, self.tracker_states[i], self.slots[i]),
             "time_s": self.elapsed_s(),
         }
-
-    def _require_fleet(self) -> Fleet:
-        if self._fleet is None:
-            raise RuntimeError("SwarmEnv is closed")
-        return self._fleet
-
-    def close(self) -> None:
-        """Stop the servers this env started (idempotent)."""
-        if self._fleet is not None:
-            self._fleet.close()
-            self._fleet = None

@@ -22,7 +22,7 @@ import numpy as np
 
 from agents.aircraft_state import AircraftState
 from agents.course import Course, CourseConfig, Setpoint
-from agents.envs.fleet import Fleet, LinkConfig, StartState
+from agents.envs.fleet import Fleet, FleetOwner, LinkConfig, StartState
 from agents.envs.observations import (
     ACTION_MODES,
     ACTION_SIZE,
@@ -33,7 +33,7 @@ from agents.envs.observations import (
     action_to_controls,
     target_observation,
 )
-from agents.geometry import GRAVITY_MPS2, wrap_pi
+from agents.geometry import turn_bank_rad, wrap_pi
 from agents.rewards import TargetRewardConfig, target_reward
 from agents.stabiliser import Stabiliser
 
@@ -76,7 +76,7 @@ class TargetEnvConfig:
             raise ValueError(f"episode_s must be positive, got {self.episode_s}")
 
 
-class TargetEnv(gym.Env[np.ndarray, np.ndarray]):
+class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
     """One aircraft, one generated course per episode; see the module docstring."""
 
     metadata: dict[str, Any] = {"render_modes": []}
@@ -119,10 +119,8 @@ class TargetEnv(gym.Env[np.ndarray, np.ndarray]):
         """New course and a fresh aircraft at its start."""
         super().reset(seed=seed)
         cfg = self.config
-        heading_deg = float(self.np_random.uniform(0.0, 360.0))
-        course_seed = int(self.np_random.integers(0, 2**31 - 1))
-        self._course = Course.generate(
-            course_seed, cfg.episode_s, heading_deg, cfg.start_alt_m, cfg.start_speed_mps, cfg.course
+        heading_deg, self._course = Course.draw(
+            self.np_random, cfg.episode_s, cfg.start_alt_m, cfg.start_speed_mps, cfg.course
         )
         start = StartState(cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m, heading_deg, cfg.start_speed_mps)
         self._state = self._require_fleet().reset([start])[0]
@@ -140,7 +138,7 @@ class TargetEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state = self._require_fleet().step([controls])[0]
         sp = self.setpoint()
         s = self._state
-        bank_ff = math.atan(sp.turn_rate_radps * max(s.groundspeed_mps, 1.0) / GRAVITY_MPS2)
+        bank_ff = turn_bank_rad(sp.turn_rate_radps, s.groundspeed_mps)
         heading_err = wrap_pi(sp.heading_rad - s.heading_rad)
         reward = target_reward(
             cfg.reward, heading_err, sp.alt_m - s.alt_m, sp.speed_mps - s.airspeed_mps, s.roll_rad - bank_ff
@@ -162,14 +160,3 @@ class TargetEnv(gym.Env[np.ndarray, np.ndarray]):
             "segment": self.course.segment_at(self.elapsed_s()).kind,
             "time_s": self.elapsed_s(),
         }
-
-    def _require_fleet(self) -> Fleet:
-        if self._fleet is None:
-            raise RuntimeError("TargetEnv is closed")
-        return self._fleet
-
-    def close(self) -> None:
-        """Stop the servers this env started (idempotent)."""
-        if self._fleet is not None:
-            self._fleet.close()
-            self._fleet = None

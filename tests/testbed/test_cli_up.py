@@ -53,8 +53,8 @@ def test_taken_port_is_one_line_and_exit_2(tmp_path: Path) -> None:
 
 def test_pieces_not_available_yet_say_so(tmp_path: Path) -> None:
     runner = CliRunner()
-    for args, what in ((["--server", "flightgear"], "--server flightgear: not available yet"),
-                       (["--learn-from", "x.pt"], "--learn-from: only with --learn"),
+    # (--server flightgear works now: tests/testbed/test_up_flightgear.py)
+    for args, what in ((["--learn-from", "x.pt"], "--learn-from: only with --learn"),
                        (["--learn", "--learn-from", "/none.pt"], "--learn-from /none.pt: no such file"),
                        (["--learn", "--trackers", "0"], "--learn: the scenario has no trackers"),
                        (["--viewer", "127.0.0.1:40000"], "must be below 32768"),

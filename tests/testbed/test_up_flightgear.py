@@ -1,0 +1,216 @@
+"""End to end: ``testbed up`` with the target flown by a real headless FlightGear (``--fdm=jsb``, c172p).
+
+One run: the target's server is FlightGear (``server = "flightgear"``), the tracker's our
+fdm_server; the same agents fly both. Checks the FlightGear aircraft flew (its flight log, from
+the recorder), the tracker closed on its slot behind it (FlightGear's state reached the tracker
+agent), FlightGear's own multiplayer output reached a viewer port, and nothing of the run (fgfs,
+Xvfb, dbus-daemon, agents, servers) is left running. Never skipped: without FlightGear it fails
+with the one-line error naming the packages to install.
+
+The navigation cache is seeded from ``$TESTBED_FG_HOME`` or, when the conformance suite ran first
+in this session, from its session FG_HOME, so the ~2 min cache build is paid once per session.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+
+from protocol import multiplayer
+from testbed import fg_server, runfolder, scenario, wiring
+from testbed.fg.headless import find_programs
+from testbed.recorder import Recorder
+from testbed.wire import state_decoder
+from tests.testbed.test_up_e2e import _low_port_socket, alive, metres, started
+
+DURATION_S = 400  # a ceiling: --duration counts FlightGear's start (20-90 s here, 2 min more when cold)
+FLY_S = 30.0  # the test stops the run (SIGTERM) this long after FlightGear is READY
+
+SCENARIO = """
+name = "fg-target"
+[ports]
+base = 0
+[[aircraft]]
+callsign = "TGT"
+role = "target"
+policy = "scripted"
+server = "flightgear"
+initial = { lat_deg = 37.6189, lon_deg = -122.3750, alt_ft = 3000, heading_deg = 280, speed_kt = 95 }
+[[aircraft]]
+callsign = "TRK1"
+role = "tracker"
+policy = "scripted"
+server = "fdm"
+slot = { aft_m = 60, right_m = 40, up_m = 0 }
+initial = { lat_deg = 37.619458, lon_deg = -122.372455, alt_ft = 3000, heading_deg = 280, speed_kt = 95 }
+"""
+
+
+@pytest.fixture(scope="session")
+def nav_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Where FlightGear's navigation cache is kept for this session (see the module docstring)."""
+    find_programs()  # fail (not skip) at once, naming the missing packages
+    env = os.environ.get("TESTBED_FG_HOME")
+    if env:
+        return Path(env)
+    warm = sorted(tmp_path_factory.getbasetemp().glob("fg-home*/navdata_*.cache"))
+    return warm[0].parent if warm else tmp_path_factory.mktemp("fg-nav-cache")
+
+
+def _run_processes(run_dir: Path) -> list[int]:
+    """Live (non-zombie) processes whose command line or process group belongs to this run."""
+    groups = {pid for pids in started(run_dir).values() for pid in pids}
+    found = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            cmd = Path(f"/proc/{entry}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            pgid = os.getpgid(int(entry))
+        except (OSError, ProcessLookupError):
+            continue
+        if (str(run_dir) in cmd or pgid in groups) and alive(int(entry)):
+            found.append(int(entry))
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.flightgear
+def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_cache: Path) -> None:
+    scenario = tmp_path / "fg.toml"
+    scenario.write_text(SCENARIO)
+    run_dir = tmp_path / "run"
+    viewer = _low_port_socket()
+    t_start = time.time()
+    argv = [sys.executable, "-m", "testbed.cli", "up", "--scenario", str(scenario),
+            "--duration", str(DURATION_S), "--quiet", "--base-port", "0", "--run-dir", str(run_dir),
+            "--viewer", f"127.0.0.1:{viewer.getsockname()[1]}"]
+    env = dict(os.environ, TESTBED_FG_HOME=str(nav_cache))
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    callsigns: set[str] = set()
+    log, flying_since = run_dir / "logs" / "fdm-TGT.log", None
+    try:
+        # Fly FLY_S seconds from FlightGear's READY (its start takes 20-90 s here), then SIGTERM.
+        while proc.poll() is None and (flying_since is None or time.monotonic() - flying_since < FLY_S):
+            if flying_since is None and log.exists() and "\nREADY " in "\n" + log.read_text():
+                flying_since = time.monotonic()
+            try:
+                callsigns.add(multiplayer.decode_header(viewer.recv(65536)).callsign)
+            except TimeoutError:
+                continue
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+        viewer.close()
+    assert proc.returncode == 0, err
+    assert json.loads(out.splitlines()[-1]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
+    assert flying_since is not None
+    assert callsigns == {"TGT", "TRK1"}  # FlightGear's own --multiplay=out reached the viewer
+
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["stop_reason"] == "signal SIGTERM"
+    assert {a["callsign"]: a["server"] for a in summary["aircraft"]} == {"TGT": "flightgear", "TRK1": "fdm"}
+    assert summary["restarts"] == {"fdm-TGT": 0, "fdm-TRK1": 0, "agent-TGT": 0, "agent-TRK1": 0}
+    ready = next(line for line in (run_dir / "logs" / "fdm-TGT.log").read_text().splitlines()
+                 if line.startswith("READY "))
+    assert json.loads(ready[6:])["server"] == "flightgear"
+
+    rows = runfolder.read_flight_log(run_dir / "flight" / "TGT.csv")
+    assert len(rows) > 50, len(rows)
+    assert float(rows[0]["sim_time_s"]) > 0.0  # FlightGear's frozen pre-flight states are not logged
+    assert metres(rows[0], rows[-1]) > 600.0  # FlightGear's c172p flew (~50 m/s for 30 s)
+    sim = [float(r["sim_time_s"]) for r in rows]
+    assert sim[-1] > sim[0] + 5.0
+    for r in rows[len(rows) // 2:]:
+        assert 500.0 < float(r["alt_m"]) < 1400.0, r  # 3000 ft start, the course keeps it in the air
+        assert 25.0 < float(r["airspeed_mps"]) < 80.0, r
+
+    trk = next(t for t in summary["trackers"] if t["callsign"] == "TRK1")
+    d = [float(r["slot_distance_m"]) for r in runfolder.read_flight_log(run_dir / "flight" / "TRK1.csv")
+         if r["slot_distance_m"]]
+    assert len(d) > 60 and trk["samples"] == len(d)
+    first, last = sum(d[:20]) / 20, sum(d[-20:]) / 20
+    assert last < first - 30.0, (first, last)  # it followed FlightGear's aircraft
+
+    deadline = time.monotonic() + 5.0
+    while _run_processes(run_dir) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _run_processes(run_dir) == []
+    homes = Path(tempfile.gettempdir()).glob("testbed-fg-TGT-*")
+    leftover = [p for p in homes if p.stat().st_mtime >= t_start]
+    assert leftover == []  # the temporary FG_HOME went with its FlightGear
+
+
+# -- the wiring of a FlightGear server (no FlightGear needed) ---------------------------------------
+
+def _fg_plan(viewer: str | None = None) -> tuple[wiring.Plan, scenario.Scenario]:
+    s = scenario.loads(SCENARIO, "fg.toml")
+    return wiring.plan(s, viewer), s
+
+
+def _values(argv: tuple[str, ...], flag: str) -> list[str]:
+    return [argv[i + 1] for i, arg in enumerate(argv) if arg == flag]
+
+
+def test_flightgear_server_gets_the_routes_of_the_fdm_server(tmp_path: Path) -> None:
+    plan, s = _fg_plan("127.0.0.1:25000")
+    fdm = wiring.server_argv(plan, s.target, s.target.initial, s.course.seed)
+    fg = fg_server.plan_argv(plan, s.target, s.target.initial, tmp_path)
+    assert fg[1:3] == ("-m", "testbed.fg_server")
+    tgt, trk = plan.of("TGT"), plan.of("TRK1")
+    assert _values(fg, "--state-to") == _values(fdm, "--state-to") == [
+        f"127.0.0.1:{tgt.agent}", f"127.0.0.1:{tgt.recorder}", f"127.0.0.1:{trk.target}"]
+    assert _values(fg, "--listen") == [f"127.0.0.1:{tgt.ctrl}"]
+    assert _values(fg, "--mp-to") == ["127.0.0.1:25000"] and _values(fg, "--callsign") == ["TGT"]
+    assert _values(fg, "--alt-ft") == ["3000.0"] and _values(fg, "--heading-deg") == ["280.00"]
+
+
+def test_fgfs_options_one_output_channel_per_destination_and_multiplayer(tmp_path: Path) -> None:
+    plan, s = _fg_plan("127.0.0.1:25000")
+    argv = fg_server.plan_argv(plan, s.target, s.target.initial, tmp_path)
+    args = fg_server._parser().parse_args(argv[3:])
+    opts = fg_server.fgfs_options(args, probe_port=4242)
+    outs = [o for o in opts if o.startswith("--generic=socket,out,")]
+    dests = [*_values(argv, "--state-to"), "127.0.0.1:4242"]  # every route, then the READY probe
+    assert outs == [f"--generic=socket,out,30,{d.replace(':', ',')},udp,testbed-state" for d in dests]
+    assert f"--generic=socket,in,30,127.0.0.1,{plan.of('TGT').ctrl},udp,testbed-ctrls" in opts
+    assert "--multiplay=out,10,127.0.0.1,25000" in opts and "--callsign=TGT" in opts
+    mp_in = next(o for o in opts if o.startswith("--multiplay=in,"))
+    assert int(mp_in.rsplit(",", 1)[1]) < 32768  # FlightGear keeps MP ports in a signed short
+    assert "--prop:bool:/sim/presets/running=true" in opts and "--altitude=3000.0" in opts
+
+
+def test_recorder_drops_flightgear_preflight_states(tmp_path: Path) -> None:
+    from tests.testbed.test_recorder import datagram
+
+    plan, s = _fg_plan()
+    rec = Recorder(s.aircraft, {cs: (plan.host, 0) for cs, _ in plan.ports}, runfolder.create(tmp_path / "r"),
+                   state_decoder(), time.monotonic())
+    try:
+        for cs in ("TGT", "TRK1"):
+            rec.feed(cs, datagram(37.6, -122.4, 3000, 0.0, 0.0), time.monotonic())  # sim clock 0
+        assert rec.rows("TGT") == 0 and rec.snapshot()["TGT"].state is None  # FlightGear: not flying yet
+        assert rec.rows("TRK1") == 1  # fdm_server: its first state is at t = 0
+        rec.feed("TGT", datagram(37.6, -122.4, 3000, 0.0, 0.5), time.monotonic())
+        assert rec.rows("TGT") == 1
+    finally:
+        rec.close()
+
+
+def test_nav_cache_is_seeded_and_kept(tmp_path: Path) -> None:
+    cache, home = tmp_path / "cache", tmp_path / "home"
+    assert not fg_server.seed_home(home, cache)  # cold: nothing to seed
+    (home / "navdata_2020_3.cache").write_bytes(b"built")
+    fg_server.keep_cache(home, cache)
+    assert (cache / "navdata_2020_3.cache").read_bytes() == b"built"
+    other = tmp_path / "home2"
+    assert fg_server.seed_home(other, cache) and (other / "navdata_2020_3.cache").read_bytes() == b"built"
