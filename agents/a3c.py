@@ -1,9 +1,13 @@
 """A3C for the trackers (Mnih et al. 2016), with the ICM and SRCW, over torch.multiprocessing.
 
-Read top to bottom: ``Args`` (every hyperparameter, documented), the view of one worker's
-environment as N parameter-shared agents, the worker loop (collect ``t_max`` steps, n-step returns,
-gradients applied asynchronously to the global networks, re-synchronise), and the learner ``train``
-that starts the workers, logs, tunes with SRCW, checkpoints and stops.
+Read top to bottom: ``Args`` (every hyperparameter, documented), the worker loop (collect ``t_max``
+steps, n-step returns, gradients applied asynchronously to the global networks, re-synchronise),
+and the learner ``train`` that starts the workers, logs, tunes with SRCW, checkpoints and stops.
+Supporting parts live beside it: ``a3c_swarm_view`` (one worker's environment as N
+parameter-shared agents), ``a3c_global`` (the shared global state and its checkpoints),
+``a3c_logging`` (TensorBoard scalars, SRCW's episode metrics), ``a3c_env`` (the trackers'
+``SwarmEnv`` per worker) and ``policy_io`` (shipping and loading tracker policies); their public
+names are re-exported here.
 
 Process model. Workers are started with the **spawn** method: each is a fresh interpreter, which is
 what a process that goes on to start JSBSim servers and open sockets needs (forking a parent that
@@ -40,12 +44,24 @@ import torch
 import torch.multiprocessing as mp
 from torch import nn
 
-from agents import checkpoints
+from agents.a3c_env import SwarmSpec, make_swarm_env, swarm_config
+from agents.a3c_global import (
+    Shared,
+    TrainResult,
+    build_shared,
+    probe_spaces,
+    resume_run,
+    save_run,
+    warm_start,
+)
+from agents.a3c_logging import episode_metrics, log_episode, log_srcw_change, log_update
+from agents.a3c_procs import died_silently, queue_may_hold, stop_workers
+from agents.a3c_swarm_view import SLOT_DISTANCE_KEYS, AgentsView, EnvFactory, EpisodeTally, StepResult
 from agents.icm import ICM, CuriosityReward, ICMConfig
-from agents.networks import ActorCritic, NetworkConfig, clip_action
+from agents.networks import ActorCritic, clip_action
+from agents.policy_io import json_safe, load_tracker_policy, save_tracker_policy, save_warm_start
 from agents.rollout import RolloutStorage
-from agents.shared_optim import load_state_tensors, make_shared_optimiser, state_tensors
-from agents.srcw import SRCW, EpisodeMetrics, Hyperparams, SharedHyperparams, SRCWRanges, SRCWThresholds
+from agents.srcw import SRCW, Hyperparams, SRCWRanges, SRCWThresholds
 from agents.worker_messages import (
     EpisodeReport,
     UpdateReport,
@@ -55,15 +71,16 @@ from agents.worker_messages import (
     WorkerStarted,
 )
 
+__all__ = [
+    "SLOT_DISTANCE_KEYS", "AgentsView", "Args", "EnvFactory", "Learner", "Mode", "Shared", "StepResult",
+    "SwarmSpec", "TrainResult", "Worker", "WorkerError", "build_shared", "json_safe", "load_tracker_policy",
+    "make_swarm_env", "probe_spaces", "save_tracker_policy", "save_warm_start", "swarm_config", "train",
+    "train_with_spec",
+]
+
 log = logging.getLogger(__name__)
 
 Mode = Literal["a3c", "a3c-icm", "a3c-icm-srcw"]
-EnvFactory = Callable[[int, int], Any]
-"""``(worker_id, seed) -> env``: a Gymnasium Env or a PettingZoo ParallelEnv. Must pickle (a module
-level function or a ``functools.partial`` of one), because spawned workers build their own env."""
-
-SLOT_DISTANCE_KEYS = ("slot_distance_m", "distance_to_slot_m")
-"""Per-agent ``info`` keys read as the tracking error (distance to the formation slot, metres)."""
 
 
 @dataclass(frozen=True)
@@ -131,15 +148,6 @@ class Args:
         return out
 
 
-def json_safe(obj: Any) -> Any:
-    """Tuples -> lists, recursively (JSON has no tuples)."""
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    return obj
-
-
 class WorkerError(RuntimeError):
     """One or more workers failed; the run was stopped cleanly. ``failures`` holds their reports."""
 
@@ -150,137 +158,14 @@ class WorkerError(RuntimeError):
 
 
 # ---------------------------------------------------------------------------------------------------
-# One worker's environment as N parameter-shared agents
+# The worker loop
 # ---------------------------------------------------------------------------------------------------
-@dataclass
-class StepResult:
-    """One environment step for every agent slot, as arrays with a leading agent axis."""
-
-    obs: np.ndarray  # (N, obs_dim): the observation after the step, before any reset
-    rewards: np.ndarray  # (N,)
-    terminated: np.ndarray  # (N,) bool
-    truncated: np.ndarray  # (N,) bool
-    active: np.ndarray  # (N,) bool: the agent acted in this step
-    slot_distance_m: np.ndarray  # (N,), nan where not reported
-    episode_over: bool
-
-
-class AgentsView:
-    """A Gymnasium env (one agent) or a PettingZoo ParallelEnv (N agents) behind one array interface.
-
-    Actions arrive in [-1, 1] per component and are mapped linearly onto each action space's bounds.
-    An agent that terminates before the others keeps its slot: inactive until the episode resets.
-    """
-
-    def __init__(self, env: Any) -> None:
-        self.env = env
-        self.parallel = hasattr(env, "possible_agents")
-        self.agents: list[str] = list(env.possible_agents) if self.parallel else ["agent_0"]
-        obs_space = env.observation_space(self.agents[0]) if self.parallel else env.observation_space
-        act_space = env.action_space(self.agents[0]) if self.parallel else env.action_space
-        self.obs_dim = int(np.prod(obs_space.shape))
-        self.act_dim = int(np.prod(act_space.shape))
-        self._low = np.asarray(act_space.low, dtype=np.float32).reshape(-1)
-        self._high = np.asarray(act_space.high, dtype=np.float32).reshape(-1)
-        self.n = len(self.agents)
-        self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
-        self._active = np.ones(self.n, dtype=bool)
-
-    def reset(self, seed: int | None = None) -> np.ndarray:
-        """Start an episode; returns (N, obs_dim)."""
-        if self.parallel:
-            obs, _ = self.env.reset(seed=seed)
-            for i, a in enumerate(self.agents):
-                self._obs[i] = np.asarray(obs[a], dtype=np.float32).reshape(-1)
-        else:
-            obs, _ = self.env.reset(seed=seed)
-            self._obs[0] = np.asarray(obs, dtype=np.float32).reshape(-1)
-        self._active[:] = True
-        return self._obs.copy()
-
-    def _scale(self, action: np.ndarray) -> np.ndarray:
-        a = np.clip(action, -1.0, 1.0)
-        scaled: np.ndarray = (self._low + (a + 1.0) * 0.5 * (self._high - self._low)).astype(np.float32)
-        return scaled
-
-    def step(self, actions: np.ndarray) -> StepResult:
-        """Apply (N, act_dim) actions in [-1, 1] for the active agents."""
-        n = self.n
-        rew, term = np.zeros(n, np.float32), np.zeros(n, bool)
-        trunc, dist = np.zeros(n, bool), np.full(n, np.nan)
-        active = self._active.copy()
-        if self.parallel:
-            act = {a: self._scale(actions[i]) for i, a in enumerate(self.agents) if active[i]}
-            obs, r, te, tr, info = self.env.step(act)
-            for i, a in enumerate(self.agents):
-                if a in obs:
-                    self._obs[i] = np.asarray(obs[a], dtype=np.float32).reshape(-1)
-                rew[i], term[i], trunc[i] = r.get(a, 0.0), te.get(a, False), tr.get(a, False)
-                dist[i] = _slot_distance(info.get(a, {}))
-            self._active &= ~(term | trunc)
-            over = not self._active.any() or not self.env.agents
-        else:
-            obs, r, te, tr, info = self.env.step(self._scale(actions[0]))
-            self._obs[0] = np.asarray(obs, dtype=np.float32).reshape(-1)
-            rew[0], term[0], trunc[0], dist[0] = r, te, tr, _slot_distance(info)
-            over = bool(te or tr)
-        return StepResult(self._obs.copy(), rew, term & active, trunc & active, active, dist, over)
-
-    def close(self) -> None:
-        """Close the environment (stops its fdm_servers)."""
-        self.env.close()
-
-
-def _slot_distance(info: Any) -> float:
-    for key in SLOT_DISTANCE_KEYS:
-        if isinstance(info, dict) and key in info:
-            return float(info[key])
-    return math.nan
-
-
-# ---------------------------------------------------------------------------------------------------
-# Shared state and the worker loop
-# ---------------------------------------------------------------------------------------------------
-@dataclass
-class Shared:
-    """What every worker receives: global networks, shared optimisers, live hyperparameters, counters."""
-
-    policy: ActorCritic
-    icm: ICM | None
-    policy_opt: Any
-    icm_opt: Any
-    hyper: SharedHyperparams
-    env_steps: Any  # mp.Value('q')
-    stop: Any  # mp.Event: the learner ends the run
-    go: Any  # mp.Event: every worker is ready; nobody spends the step budget before the others start
-
-
 @dataclass
 class _Rollout:
     storage: RolloutStorage
     next_obs: np.ndarray  # (T, N, obs_dim)
     active: np.ndarray  # (T, N) bool
     last_obs: np.ndarray  # (N, obs_dim)
-
-
-class _EpisodeTally:
-    """Per-agent sums over the worker's current episode."""
-
-    def __init__(self, n: int) -> None:
-        self.ext, self.int_, self.length = np.zeros(n), np.zeros(n), 0
-        self.dist: list[np.ndarray] = []
-
-    def add(self, res: StepResult) -> None:
-        self.ext += np.where(res.active, res.rewards, 0.0)
-        self.length += 1
-        self.dist.append(np.where(res.active, res.slot_distance_m, np.nan))
-
-    def slot_stats(self) -> tuple[float, float]:
-        d = np.concatenate(self.dist) if self.dist else np.array([np.nan])
-        d = d[np.isfinite(d)]
-        if d.size == 0:
-            return math.nan, math.nan
-        return float(d.mean()), float((d <= 150.0).mean())
 
 
 class Worker:
@@ -296,7 +181,7 @@ class Worker:
         self.episode = 0
         self.local_steps = 0
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
-        self.tally = _EpisodeTally(view.n)
+        self.tally = EpisodeTally(view.n)
 
     def run(self) -> None:
         """Collect, learn, repeat."""
@@ -346,7 +231,7 @@ class Worker:
         self.out.put(EpisodeReport(self.id, self.episode, int(self.g.env_steps.value), t.length,
                                    float(t.ext.mean()), float(t.int_.mean()), mean_d, within))
         self.episode += 1
-        self.tally = _EpisodeTally(self.view.n)
+        self.tally = EpisodeTally(self.view.n)
         self.obs = self.view.reset()
 
     def _intrinsic(self, roll: _Rollout) -> tuple[np.ndarray, torch.Tensor | None, float, float]:
@@ -438,45 +323,6 @@ def _worker_main(worker_id: int, args: Args, env_factory: EnvFactory, shared: Sh
 # ---------------------------------------------------------------------------------------------------
 # The learner: start, watch, log, tune, checkpoint, stop
 # ---------------------------------------------------------------------------------------------------
-@dataclass
-class TrainResult:
-    """What a finished run reports (also the learning curve for plots)."""
-
-    env_steps: int
-    updates: int
-    wall_s: float
-    hyper: Hyperparams
-    episodes: list[EpisodeReport] = field(default_factory=list)
-    srcw_changes: list[dict[str, Any]] = field(default_factory=list)
-    hyper_history: list[tuple[int, dict[str, float]]] = field(default_factory=list)
-    env_steps_per_s: float = 0.0
-    """Environment steps per second from the moment every worker was ready (start-up excluded)."""
-
-
-def probe_spaces(env_factory: EnvFactory, seed: int) -> tuple[int, int]:
-    """(obs_dim, act_dim) of the env the factory builds (built once in the learner, then closed)."""
-    view = AgentsView(env_factory(-1, seed))
-    try:
-        return view.obs_dim, view.act_dim
-    finally:
-        view.close()
-
-
-def build_shared(args: Args, obs_dim: int, act_dim: int, initial: Hyperparams) -> Shared:
-    """Global networks in shared memory, their shared optimisers, live hyperparameters, counters."""
-    ctx = mp.get_context("spawn")
-    policy = ActorCritic(NetworkConfig(obs_dim, act_dim, tuple(args.hidden), args.log_std_init))
-    policy.share_memory()
-    icm = None if args.mode == "a3c" else ICM(obs_dim, act_dim, args.icm)
-    icm_opt = None
-    if icm is not None:
-        icm.share_memory()
-        icm_opt = make_shared_optimiser("adam", icm.parameters(), initial.icm_learning_rate)
-    policy_opt = make_shared_optimiser(args.optimiser, policy.parameters(), args.learning_rate)
-    return Shared(policy, icm, policy_opt, icm_opt, SharedHyperparams(initial), ctx.Value("q", 0),
-                  ctx.Event(), ctx.Event())
-
-
 class Learner:
     """The parent process: owns the workers, reads their messages, runs SRCW, logs and checkpoints."""
 
@@ -499,50 +345,13 @@ class Learner:
         self._tb: Any = None
         self._start_steps = 0
         if args.resume:
-            self._resume()
+            self._start_steps = resume_run(self.ckpt_path, self.g, self.srcw)
         elif args.init_policy is not None:
-            self._warm_start(args.init_policy)
-
-    # -- checkpoints ---------------------------------------------------------------------------------
-    def _model(self) -> nn.Module:
-        parts: dict[str, nn.Module] = {"policy": self.g.policy}
-        if self.g.icm is not None:
-            parts["icm"] = self.g.icm
-        return nn.ModuleDict(parts)
+            warm_start(args.init_policy, self.g.policy)
 
     def checkpoint(self) -> None:
         """Atomically write networks, optimiser statistics, SRCW state and counters."""
-        extra: dict[str, Any] = {"policy_opt": state_tensors(self.g.policy_opt),
-                                 "hyper": self.g.hyper.read().as_dict(),
-                                 "network": self.g.policy.config.to_dict()}
-        if self.g.icm_opt is not None:
-            extra["icm_opt"] = state_tensors(self.g.icm_opt)
-        if self.srcw is not None:
-            extra["srcw"] = self.srcw.state_dict()
-        checkpoints.save_checkpoint(self.ckpt_path, model=self._model(), optimizer=None,
-                                    step=int(self.g.env_steps.value), config=self.args.to_dict(), extra=extra)
-
-    def _resume(self) -> None:
-        ck = checkpoints.load_checkpoint(self.ckpt_path)
-        self._model().load_state_dict(ck.model_state)
-        load_state_tensors(self.g.policy_opt, ck.extra["policy_opt"])
-        if self.g.icm_opt is not None:
-            load_state_tensors(self.g.icm_opt, ck.extra["icm_opt"])
-        if self.srcw is not None and "srcw" in ck.extra:
-            self.srcw.load_state_dict(ck.extra["srcw"])
-        self.g.hyper.write(Hyperparams(**ck.extra["hyper"]))
-        self.g.env_steps.value = ck.step
-        self._start_steps = ck.step
-        log.info("resumed from %s at %d environment steps", self.ckpt_path, ck.step)
-
-    def _warm_start(self, path: str) -> None:
-        ck = checkpoints.load_checkpoint(path)
-        mine = self.g.policy.config.to_dict()
-        if ck.config.get("network") != mine:
-            raise checkpoints.CheckpointError(f"{path}: network {ck.config.get('network')} does not match "
-                                              f"this run's {mine}")
-        self.g.policy.load_state_dict(ck.model_state)
-        log.info("warm start: global policy loaded from %s", path)
+        save_run(self.ckpt_path, self.g, self.srcw, self.args.to_dict())
 
     # -- the run -------------------------------------------------------------------------------------
     def run(self) -> TrainResult:
@@ -585,24 +394,15 @@ class Learner:
             except queue_mod.Empty:
                 pass
             for i, p in enumerate(procs):
-                if i not in finished and p.exitcode is not None and not self._queue_may_hold(out):
+                if i not in finished and p.exitcode is not None and not queue_may_hold(out):
                     finished.add(i)
                     if p.exitcode != 0:
-                        self._fail(WorkerFailed(i, "ProcessDied", f"exit code {p.exitcode}",
-                                                "(no traceback: the process died before it could report, "
-                                                "e.g. killed by a signal; its stderr has any details)"))
+                        self._fail(died_silently(i, p.exitcode))
             if time.monotonic() - t0 > self.args.max_seconds:
                 self.g.stop.set()
             if time.monotonic() - last_ckpt > self.args.checkpoint_every_s:
                 self.checkpoint()
                 last_ckpt = time.monotonic()
-
-    @staticmethod
-    def _queue_may_hold(out: Any) -> bool:
-        try:
-            return not out.empty()
-        except (OSError, ValueError):
-            return False
 
     def _fail(self, msg: WorkerFailed) -> None:
         log.error("worker %d failed: %s: %s\n%s", msg.worker_id, msg.exc_type, msg.message, msg.traceback)
@@ -612,7 +412,8 @@ class Learner:
     def _handle(self, msg: WorkerMessage, finished: set[int]) -> None:
         if isinstance(msg, UpdateReport):
             self._window.append(msg)
-            self._log_update(msg)
+            if self._tb is not None:
+                log_update(self._tb, msg, self.args.learning_rate)
         elif isinstance(msg, EpisodeReport):
             self._on_episode(msg)
         elif isinstance(msg, WorkerFailed):
@@ -626,71 +427,33 @@ class Learner:
                 self.g.go.set()
                 self._t_go = time.monotonic()
 
-    def _log_update(self, u: UpdateReport) -> None:
-        if self._tb is None:
-            return
-        self._tb.scalars({"train/actor_loss": u.policy_loss, "train/critic_loss": u.value_loss,
-                          "train/entropy": u.entropy, "train/grad_norm": u.grad_norm,
-                          "icm/inverse_loss": u.inverse_loss, "icm/forward_loss": u.forward_loss,
-                          "rollout/extrinsic_reward": u.ext_reward_mean,
-                          "rollout/intrinsic_reward": u.int_reward_mean,
-                          "train/learning_rate": self.args.learning_rate}, u.env_steps)
-
     def _on_episode(self, e: EpisodeReport) -> None:
         self.result.episodes.append(e)
         hp = self.g.hyper.read()
         if self.srcw is not None:
-            changes = self.srcw.observe(self._episode_metrics(e))
+            changes = self.srcw.observe(episode_metrics(self._window, e))
             if changes:
                 self.g.hyper.write(self.srcw.current)
                 hp = self.srcw.current
                 for c in changes:
                     self.result.srcw_changes.append({**asdict(c), "env_steps": e.env_steps})
                     if self._tb is not None:
-                        self._tb.text("srcw/changes", f"step {e.env_steps}: {c.name} {c.old:.4g} -> "
-                                                      f"{c.new:.4g} ({c.reason})")
+                        log_srcw_change(self._tb, c, e.env_steps)
         self._window.clear()
         self.result.hyper_history.append((e.env_steps, hp.as_dict()))
         if self._tb is not None:
-            self._tb.scalars({f"srcw/{k}": v for k, v in hp.as_dict().items()}, e.env_steps)
-            self._tb.scalars({"rollout/cumulative_reward": e.ext_return,
-                              "rollout/intrinsic_return": e.int_return,
-                              "rollout/episode_length_mean": e.length,
-                              "tracking/mean_slot_distance_m": e.mean_slot_distance_m,
-                              "tracking/time_within_150m_frac": e.time_within_150m_frac}, e.env_steps)
-
-    def _episode_metrics(self, e: EpisodeReport) -> EpisodeMetrics:
-        w = self._window
-
-        def mean(xs: list[float]) -> float:
-            return float(np.mean(xs)) if xs else math.nan
-
-        return EpisodeMetrics(ext_return=e.ext_return, int_return=e.int_return,
-                              entropy_per_dim=mean([u.entropy for u in w]),
-                              grad_norm=mean([u.grad_norm for u in w]) if w else 0.0,
-                              value_loss=mean([u.value_loss for u in w]) if w else 0.0,
-                              policy_loss=mean([u.policy_loss for u in w]) if w else 0.0,
-                              forward_loss=mean([u.forward_loss for u in w]),
-                              inverse_loss=mean([u.inverse_loss for u in w]))
+            log_episode(self._tb, e, hp)
 
     def _shutdown(self, procs: list[Any], out: Any) -> None:
-        """Stop every worker: signal, drain the queue while they close, then terminate stragglers."""
-        self.g.stop.set()
-        deadline = time.monotonic() + 30.0
-        while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
-            try:
-                msg = out.get(timeout=0.2)
-                if isinstance(msg, WorkerFailed):
-                    self._fail(msg)
-                elif isinstance(msg, EpisodeReport):
-                    self.result.episodes.append(msg)
-            except queue_mod.Empty:
-                pass
-        for p in procs:
-            if p.is_alive():
-                log.warning("worker %s did not stop in time; terminating it", p.name)
-                p.terminate()
-            p.join(timeout=5.0)
+        """Stop every worker; failures and episodes they report while closing still count."""
+
+        def late(msg: WorkerMessage) -> None:
+            if isinstance(msg, WorkerFailed):
+                self._fail(msg)
+            elif isinstance(msg, EpisodeReport):
+                self.result.episodes.append(msg)
+
+        stop_workers(procs, out, self.g.stop, late)
 
 
 def train(args: Args, env_factory: EnvFactory) -> TrainResult:
@@ -698,73 +461,7 @@ def train(args: Args, env_factory: EnvFactory) -> TrainResult:
     return Learner(args, env_factory).run()
 
 
-# ---------------------------------------------------------------------------------------------------
-# The trackers' environment: one SwarmEnv (its own fdm_servers) per worker
-# ---------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class SwarmSpec:
-    """The swarm each worker flies (a picklable description; the env is built inside the worker)."""
-
-    n_trackers: int = 2
-    """Trackers per swarm; all of them act with the one global policy."""
-    reward_mode: str = "dense"
-    """``dense``, ``delayed`` or ``sparse`` (``agents.rewards``)."""
-    episode_s: float = 60.0
-    """Training episode length, simulated seconds (evaluation uses 120 s)."""
-    action_mode: str = "attitude"
-    """``attitude`` (setpoints held by the agent-side stabiliser) or ``surface``."""
-    target_policy: str | None = None
-    """Path of a target policy file (``None``: the scripted autopilot flies the target)."""
-
-
-def swarm_config(spec: SwarmSpec) -> Any:
-    """The ``SwarmEnvConfig`` a spec stands for (imports the envs lazily: workers pay, not importers)."""
-    from agents.envs import SwarmEnvConfig
-    from agents.rewards import TrackerRewardConfig
-
-    # Policy files share one format (``agents.policies``); the deterministic action flies the target.
-    target = load_tracker_policy(spec.target_policy) if spec.target_policy is not None else None
-    return SwarmEnvConfig(n_trackers=spec.n_trackers, episode_s=spec.episode_s,
-                          action_mode=spec.action_mode,  # type: ignore[arg-type]
-                          reward=TrackerRewardConfig(mode=spec.reward_mode),  # type: ignore[arg-type]
-                          target_policy=target)
-
-
-def make_swarm_env(worker_id: int, seed: int, spec: SwarmSpec) -> Any:
-    """``EnvFactory`` for ``functools.partial(make_swarm_env, spec=...)``: a SwarmEnv with its servers."""
-    from agents.envs import SwarmEnv
-
-    return SwarmEnv(swarm_config(spec))
-
-
 def train_with_spec(args: Args, spec: SwarmSpec, factory: Callable[..., Any] = make_swarm_env) -> TrainResult:
     """``train`` on the swarm ``spec`` describes."""
     return train(args, functools.partial(factory, spec=spec))
 
-
-# ---------------------------------------------------------------------------------------------------
-# Shipping and loading a trained tracker policy
-# ---------------------------------------------------------------------------------------------------
-def save_warm_start(path: Path | str, policy: ActorCritic, card: dict[str, Any]) -> Path:
-    """Write a whole actor-critic (critic included) for ``Args.init_policy`` (``agents.checkpoints``)."""
-    return checkpoints.save_checkpoint(path, model=policy, optimizer=None, step=int(card.get("env_steps", 0)),
-                                       config={"network": policy.config.to_dict(), **json_safe(card)})
-
-
-def save_tracker_policy(path: Path | str, policy: ActorCritic, card: dict[str, Any]) -> Path:
-    """Ship a tracker policy in the shared policy format (``agents.policies``), JSON card beside it."""
-    from agents.policies import save_policy
-
-    return save_policy(path, policy, card=json_safe(card))
-
-
-def load_tracker_policy(path: Path | str) -> Callable[[np.ndarray], np.ndarray]:
-    """A deterministic tracker policy: observation(s) -> action(s) in [-1, 1], for ``testbed up``.
-
-    Accepts one observation ``(obs_dim,)`` or a batch ``(N, obs_dim)`` and answers in the same
-    rank. The file format and loader are the shared ones of ``agents.policies`` (loaded with
-    ``torch.load(weights_only=True)``); bad files and shapes raise ``PolicyFileError``.
-    """
-    from agents.policies import load_target_policy
-
-    return load_target_policy(path)

@@ -10,9 +10,9 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
 * **No management channel**: FlightGear has none. Nothing in ``testbed up`` needs one (routes are
   fixed ``--state-to`` destinations; a restart starts from the aircraft's last known state, passed
   on the command line like fdm_server's initial conditions).
-* **READY**: one more output channel streams to a probe socket of this process; the first state
-  datagram on it with a running sim clock means FlightGear flies, and only then ``READY {json}``
-  is printed (fdm_server's line, with ``"mgmt": null`` and ``"server": "flightgear"``).
+* **READY**: one more output channel streams to a probe socket of this process; once its states
+  show a running sim clock and an engine running for ``ENGINE_SETTLE_S``, FlightGear flies and
+  ``READY {json}`` is printed (fdm_server's line, ``"mgmt": null``, ``"server": "flightgear"``).
   FlightGear's start (20-60 s; 2 min more for a navigation-cache build) is waited for up to
   ``--ready-timeout-s``.
 * **Navigation cache**: each FlightGear gets a private, temporary FG_HOME (removed at exit; two
@@ -201,32 +201,47 @@ def _stop_flag() -> list[int]:
     return flag
 
 
-def _flying(datagram: bytes) -> bool:
-    """A state whose sim clock runs: FlightGear's very first datagrams precede its FDM's first frame."""
+ENGINE_SETTLE_S = 3.0
+"""READY waits until the engine has run this long without a break (sim seconds)."""
+
+
+def _flying(datagram: bytes) -> tuple[float, bool] | None:
+    """(sim time, engine running) of a state whose sim clock runs, else None.
+
+    FlightGear's first datagrams (tens of seconds, while scenery and the FDM load) carry sim time 0;
+    then the c172p's engine, started by ``/sim/presets/running``, stutters for the first few seconds.
+    """
     from testbed.wire import state_decoder
 
     try:
-        return float(state_decoder()(datagram)["/sim/time/elapsed-sec"]) > 0.0
+        d = state_decoder()(datagram)
+        t, running, rpm = (float(d[k]) for k in ("/sim/time/elapsed-sec", "/engines/engine/running",
+                                                  "/engines/engine/rpm"))
     except Exception:  # noqa: BLE001 - whatever is not a good state datagram is not "flying"
-        return False
+        return None
+    return (t, running >= 0.5 and rpm > 1500.0) if t > 0.0 else None
 
 
 def _wait_first_state(probe: socket.socket, tree: _Tree, timeout_s: float, stop: list[int]) -> float:
-    """Seconds until the first state datagram; exits 2 if fgfs dies or stays silent."""
-    t0 = time.monotonic()
+    """Seconds until FlightGear flies with its engine running; exits 2 if fgfs dies or takes too long."""
+    t0, engine_since = time.monotonic(), None
     sel = selectors.DefaultSelector()
     sel.register(probe, selectors.EVENT_READ)
     while not stop:
-        if sel.select(0.5) and _flying(probe.recv(65536)):
-            return time.monotonic() - t0
+        seen = _flying(probe.recv(65536)) if sel.select(0.5) else None
+        if seen is not None:
+            sim_s, running = seen
+            engine_since = (engine_since if engine_since is not None else sim_s) if running else None
+            if engine_since is not None and sim_s - engine_since >= ENGINE_SETTLE_S:
+                return time.monotonic() - t0
         if tree.proc.poll() is not None:
             tree.stop()
-            _fail(f"fgfs exited with code {tree.proc.returncode} before sending state: {tree.tail()} "
+            _fail(f"fgfs exited with code {tree.proc.returncode} before flying: {tree.tail()} "
                   f"(log {tree.log_path})")
         if time.monotonic() - t0 > timeout_s:
             tree.stop()
-            _fail(f"no state datagram from FlightGear after {timeout_s:g} s: {tree.tail()} "
-                  f"(log {tree.log_path})")
+            what = "no state datagram with a running sim clock and engine"
+            _fail(f"{what} from FlightGear after {timeout_s:g} s: {tree.tail()} (log {tree.log_path})")
     tree.stop()
     raise SystemExit(0)
 

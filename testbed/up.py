@@ -214,9 +214,14 @@ class Run:
         (measured); the learning trackers import torch in the background while they fly the
         scripted guidance.
         """
-        self.supervisor.start_many([
-            (self._server_spec(a, a.initial), self._server_health(a.callsign),
-             functools.partial(self._respawn_server, a)) for a in self.scenario.aircraft])
+        # FlightGear servers first (20-90 s to fly): the fdm aircraft start beside them only then,
+        # so the formation is as the scenario lays it out when the agents take over.
+        fg_first = [a for a in self.scenario.aircraft if a.server == "flightgear"]
+        for group in (fg_first, [a for a in self.scenario.aircraft if a not in fg_first]):
+            if group:
+                self.supervisor.start_many([
+                    (self._server_spec(a, a.initial), self._server_health(a.callsign),
+                     functools.partial(self._respawn_server, a)) for a in group])
         threads = (("OMP_NUM_THREADS", "1"),)  # torch in every agent: one thread each (2 cores, many procs)
         agents: list[tuple[ProcessSpec, Any, Any]] = []
         if self.opts.learn:
