@@ -141,10 +141,11 @@ def load_tracker(choice: PilotChoice) -> Policy | None:
         return None
     from agents.a3c import load_tracker_policy
     from agents.checkpoints import CheckpointError
+    from agents.policies import PolicyFileError
 
     try:
         return load_tracker_policy(choice.path)
-    except (CheckpointError, KeyError, RuntimeError, ValueError) as exc:
+    except (CheckpointError, PolicyFileError, KeyError, RuntimeError, ValueError) as exc:
         raise EvalError(f"tracker policy {choice.path} cannot be loaded: {exc}") from exc
 
 
@@ -166,7 +167,7 @@ def load_target(choice: PilotChoice) -> Policy | None:
 
         try:
             return load_tracker_policy(choice.path)
-        except (CheckpointError, KeyError, RuntimeError, ValueError):
+        except (CheckpointError, PolicyFileError, KeyError, RuntimeError, ValueError):
             raise EvalError(f"target policy {choice.path} cannot be loaded: {first}") from first
 
 

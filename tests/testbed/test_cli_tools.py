@@ -276,7 +276,7 @@ def test_train_options_are_mapped_onto_the_scripts(tmp_path: Path) -> None:
                        episode_s=60.0, eval_episodes=1, ship=True).argv([1_000_000]))
     assert (target.budget_min, target.run_dir, target.seed, target.num_envs, target.num_steps, target.lr,
             target.episode_s, target.eval_seeds, target.ship, target.resume) == (
-        0.5, str(tmp_path), 3, 2, 8, 1e-3, 60.0, [1_000_000], True, False)
+        0.5, str(tmp_path), 3, 2, 8, 1e-3, [60.0], [1_000_000], True, False)
     full = TrackerTraining(budget_s=60.0, run_dir=tmp_path, resume=True, seed=2, mode="a3c", workers=1,
                            reward_mode="delayed", episode_s=30.0, warm_start_steps=100, learning_rate=1e-4,
                            eval_episodes=2).argv("runs/trackers", shipped)
