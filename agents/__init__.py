@@ -17,5 +17,10 @@ Module boundaries:
 * ``networks``    -- actor-critic networks.
 * ``a2c``         -- synchronous A2C for the target (``Args`` dataclass, visible loop).
 * ``a3c``, ``icm``, ``srcw`` -- asynchronous trackers with curiosity and online tuning.
+* ``shared_optim`` -- Adam / RMSprop whose statistics *and* step count live in shared memory.
+* ``worker_messages`` -- typed dataclass messages between A3C workers and the learner.
 * ``checkpoints`` -- atomic save, ``--resume``, ``torch.load(weights_only=True)``.
+* ``logging_tb``  -- TensorBoard scalars under the paper's metric names, and a reader.
+* ``policies/``   -- the shipped policies (``target_a2c.pt``, ``tracker_a3c.pt``) with their cards,
+                     and ``load_target_policy``.
 """

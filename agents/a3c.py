@@ -5,9 +5,9 @@ steps, n-step returns, gradients applied asynchronously to the global networks, 
 and the learner ``train`` that starts the workers, logs, tunes with SRCW, checkpoints and stops.
 Supporting parts live beside it: ``a3c_swarm_view`` (one worker's environment as N
 parameter-shared agents), ``a3c_global`` (the shared global state and its checkpoints),
-``a3c_logging`` (TensorBoard scalars, SRCW's episode metrics), ``a3c_env`` (the trackers'
-``SwarmEnv`` per worker) and ``policy_io`` (shipping and loading tracker policies); their public
-names are re-exported here.
+``a3c_procs`` (the worker process's entry point and shutdown), ``a3c_logging`` (TensorBoard
+scalars, SRCW's episode metrics), ``a3c_env`` (the trackers' ``SwarmEnv`` per worker) and
+``policy_io`` (shipping and loading tracker policies); their public names are re-exported here.
 
 Process model. Workers are started with the **spawn** method: each is a fresh interpreter, which is
 what a process that goes on to start JSBSim servers and open sockets needs (forking a parent that
@@ -33,7 +33,6 @@ import math
 import os
 import queue as queue_mod
 import time
-import traceback
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -55,7 +54,7 @@ from agents.a3c_global import (
     warm_start,
 )
 from agents.a3c_logging import episode_metrics, log_episode, log_srcw_change, log_update
-from agents.a3c_procs import died_silently, queue_may_hold, stop_workers
+from agents.a3c_procs import died_silently, queue_may_hold, stop_workers, worker_main
 from agents.a3c_swarm_view import SLOT_DISTANCE_KEYS, AgentsView, EnvFactory, EpisodeTally, StepResult
 from agents.icm import ICM, CuriosityReward, ICMConfig
 from agents.networks import ActorCritic, clip_action
@@ -293,33 +292,6 @@ class Worker:
         return norm
 
 
-def _worker_main(worker_id: int, args: Args, env_factory: EnvFactory, shared: Shared, out: Any) -> None:
-    """Entry point of a spawned worker process."""
-    os.environ["OMP_NUM_THREADS"] = "1"
-    torch.set_num_threads(1)
-    torch.manual_seed(args.seed * 1000 + worker_id)
-    view: AgentsView | None = None
-    worker: Worker | None = None
-    try:
-        view = AgentsView(env_factory(worker_id, args.seed * 1000 + worker_id))
-        worker = Worker(worker_id, args, view, shared, out)
-        out.put(WorkerStarted(worker_id, os.getpid(), view.n))
-        while not (shared.go.wait(timeout=0.5) or shared.stop.is_set()):
-            pass
-        worker.run()
-    except KeyboardInterrupt:
-        pass  # Ctrl-C reaches every process of the group; the learner is stopping the run anyway
-    except BaseException as exc:  # noqa: BLE001 -- everything is reported, with its traceback
-        out.put(WorkerFailed(worker_id, type(exc).__name__, str(exc), traceback.format_exc()))
-    finally:
-        if view is not None:
-            try:
-                view.close()
-            except Exception as exc:  # noqa: BLE001 -- closing must not mask the report above
-                log.warning("worker %d: closing its environment failed: %s", worker_id, exc)
-        out.put(WorkerFinished(worker_id, worker.local_steps if worker is not None else 0))
-
-
 # ---------------------------------------------------------------------------------------------------
 # The learner: start, watch, log, tune, checkpoint, stop
 # ---------------------------------------------------------------------------------------------------
@@ -362,7 +334,8 @@ class Learner:
             from agents.logging_tb import TensorBoardLogger
             self._tb = TensorBoardLogger(self.run_dir / "tb", purge_step=self._start_steps or None)
         os.environ["OMP_NUM_THREADS"] = "1"  # inherited by the spawned interpreters before torch loads
-        procs = [ctx.Process(target=_worker_main, args=(i, self.args, self.env_factory, self.g, out),
+        # each process runs Worker(...).run() inside worker_main, which reports start, failure and finish
+        procs = [ctx.Process(target=worker_main, args=(Worker, i, self.args, self.env_factory, self.g, out),
                              name=f"a3c-worker-{i}", daemon=True) for i in range(self.args.workers)]
         t0 = time.monotonic()
         for p in procs:

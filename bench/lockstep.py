@@ -14,10 +14,11 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
   the way the environments do it (``send`` to every server, then ``receive`` from each), aggregate
   steps per second: the servers step in parallel on the machine's cores.
 
-* ``CPU-time bound of UDP/in-process``: CPU time per step in-process divided by server + client
-  CPU time per step over UDP (from /proc and ``process_time``). Client and server alternate, so on
-  an idle machine the throughput ratio cannot beat this bound; unlike wall time it hardly depends on
-  what else the machine runs.
+* ``CPU/step in-process / (server+client)``: CPU time per step in-process divided by server +
+  client CPU time per step over UDP (from /proc and ``process_time``): the cost of the process
+  boundary, which unlike wall time hardly depends on what else the machine runs. (Wall-clock
+  throughput can beat it: after ``sendto`` wakes the client, each side finishes its own tail of the
+  step on the other core.)
 
 Value: median over ``--runs`` runs of steps per second over ``--steps`` steps; baseline and UDP
 runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8. For scale,
@@ -169,7 +170,7 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
          "resends": resends, "runs": runs, "steps": steps},
     ]
     cpu_in, cpu_server, cpu_client = cpu
-    rows.append({"name": "CPU-time bound of UDP/in-process", "value": cpu_in / (cpu_server + cpu_client),
+    rows.append({"name": "CPU/step in-process / (server+client)", "value": cpu_in / (cpu_server + cpu_client),
                  "unit": "ratio", "baseline": "goal", "baseline_value": GOAL_RATIO,
                  "ratio": cpu_in / (cpu_server + cpu_client) / GOAL_RATIO,
                  "cpu_us_per_step": {"in_process": cpu_in, "server": cpu_server, "client": cpu_client}})
