@@ -17,6 +17,8 @@ Module boundaries:
 * ``networks``    -- actor-critic networks.
 * ``a2c``         -- synchronous A2C for the target (``Args`` dataclass, visible loop).
 * ``a3c``, ``icm``, ``srcw`` -- asynchronous trackers with curiosity and online tuning.
+                     ``a3c`` is the algorithm; beside it ``a3c_swarm_view``, ``a3c_global``,
+                     ``a3c_procs``, ``a3c_logging``, ``a3c_env`` and ``policy_io`` (re-exported).
 * ``shared_optim`` -- Adam / RMSprop whose statistics *and* step count live in shared memory.
 * ``worker_messages`` -- typed dataclass messages between A3C workers and the learner.
 * ``checkpoints`` -- atomic save, ``--resume``, ``torch.load(weights_only=True)``.

@@ -18,11 +18,11 @@ import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from operator import itemgetter
-from typing import Any
+from typing import Any, NoReturn
 
-from protocol.errors import LocalProtocolError
+from protocol.errors import LocalProtocolError, RemoteProtocolError
 
-__all__ = ["Field", "StructTable", "check_dataclass_matches", "pad"]
+__all__ = ["Field", "StructTable", "check_dataclass_matches", "pad", "raise_bad_frame"]
 
 _CODES = frozenset("Iifdxs")
 
@@ -281,6 +281,19 @@ def check_dataclass_matches(cls: type, table: StructTable, constants: Sequence[s
         missing = sorted(set(expected) - set(declared))
         extra = sorted(set(declared) - set(expected))
         raise TypeError(f"{cls.__name__} does not match its wire table: missing {missing}, extra {extra}")
+
+
+def raise_bad_frame(data: bytes, name: str, version: int, size: int) -> NoReturn:
+    """RemoteProtocolError for a datagram that is not a ``size``-byte frame of ``version`` (a
+    leading big-endian u32): a wrong version is named first, as it says more than the length."""
+    if len(data) >= 4:
+        (got,) = struct.unpack_from(">I", data)
+        if got != version:
+            raise RemoteProtocolError(
+                f"{name} version: expected {version}, got {got} ({len(data)}-byte datagram)"
+            )
+    kind = "short" if len(data) < size else "long"
+    raise RemoteProtocolError(f"{name} datagram too {kind}: expected {size} bytes, got {len(data)}")
 
 
 def _checked_expression(expr: str, allowed: Sequence[str] | set[str]) -> str:

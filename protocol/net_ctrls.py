@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from operator import attrgetter
 from typing import Any, ClassVar
 
-from protocol._struct_table import Field, StructTable, check_dataclass_matches, pad
+from protocol._struct_table import Field, StructTable, check_dataclass_matches, pad, raise_bad_frame
 from protocol.errors import LocalProtocolError, RemoteProtocolError
 
 __all__ = [
@@ -244,6 +244,7 @@ check_dataclass_matches(NetCtrls, TABLE, constants=("version",))
 
 _I_ENGINES = TABLE.flat_index("num_engines")
 _I_TANKS = TABLE.flat_index("num_tanks")
+_VERSION_BYTES = struct.pack(">I", VERSION)
 _controls = attrgetter(*CONTROLS)
 
 
@@ -261,15 +262,8 @@ def encode(msg: NetCtrls) -> bytes:
 
 def decode(data: bytes) -> NetCtrls:
     """Decode one datagram; anything but a valid v27 packet raises :class:`RemoteProtocolError`."""
-    if len(data) >= 4:
-        (version,) = struct.unpack_from(">I", data)
-        if version != VERSION:
-            raise RemoteProtocolError(
-                f"FGNetCtrls version: expected {VERSION}, got {version} ({len(data)}-byte datagram)"
-            )
-    if len(data) != SIZE:
-        kind = "short" if len(data) < SIZE else "long"
-        raise RemoteProtocolError(f"FGNetCtrls datagram too {kind}: expected {SIZE} bytes, got {len(data)}")
+    if len(data) != SIZE or data[:4] != _VERSION_BYTES:
+        raise_bad_frame(data, "FGNetCtrls", VERSION, SIZE)
     flat = TABLE.unpack_flat(data)
     _check_counts(flat[_I_ENGINES], flat[_I_TANKS], RemoteProtocolError)
     values = TABLE.group(flat)

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from operator import attrgetter, itemgetter
 from typing import ClassVar
 
-from protocol._struct_table import Field, StructTable, check_dataclass_matches, pad
+from protocol._struct_table import Field, StructTable, check_dataclass_matches, pad, raise_bad_frame
 from protocol.errors import LocalProtocolError, RemoteProtocolError
 
 __all__ = [
@@ -240,7 +240,7 @@ def _encode_checked(msg: NetFDM) -> bytes:
 def _decode_checked(data: bytes) -> NetFDM:
     """Reference path of :func:`decode`, which falls back to it for anything it does not accept."""
     if len(data) != SIZE:
-        _raise_bad_length(data)
+        raise_bad_frame(data, "FGNetFDM", VERSION, SIZE)
     flat = _unpack(data)
     if flat[_I_VERSION] != VERSION:
         raise RemoteProtocolError(f"FGNetFDM version: expected {VERSION}, got {flat[_I_VERSION]}")
@@ -269,17 +269,6 @@ decode.__doc__ = """Decode one datagram; anything but a valid v24 frame raises R
 for _fn in (encode, decode):
     _fn.__module__ = __name__
     _fn.__qualname__ = _fn.__name__
-
-
-def _raise_bad_length(data: bytes) -> None:
-    if len(data) >= 4:
-        (version,) = struct.unpack_from(">I", data)
-        if version != VERSION:
-            raise RemoteProtocolError(
-                f"FGNetFDM version: expected {VERSION}, got {version} ({len(data)}-byte datagram)"
-            )
-    kind = "short" if len(data) < SIZE else "long"
-    raise RemoteProtocolError(f"FGNetFDM datagram too {kind}: expected {SIZE} bytes, got {len(data)}")
 
 
 def _check_counts(engines: int, tanks: int, wheels: int, error: type[Exception]) -> None:

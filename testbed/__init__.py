@@ -8,6 +8,7 @@ Module boundaries:
 * ``supervisor``  -- start, watch, restart with back-off and stop every process of a run.
 * ``agent_proc``  -- the realtime agent processes (target and trackers) that ``testbed up`` starts.
 * ``learner``     -- ``testbed up --learn``: the global A3C-ICM-SRCW learner process (TCP server).
+                     Its parts: ``learner_model`` (networks, apply, checkpoints), ``learner_server``.
 * ``learn_wire``  -- the learner link's frames: gradients, parameters (sans-IO codec).
 * ``learn_tracker`` -- the learning tracker pilot and its non-blocking link thread (agent side).
 * ``runfolder``   -- flight logs (CSV), resolved scenario, process logs, ``summary.json``.

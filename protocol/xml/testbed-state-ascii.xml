@@ -16,9 +16,11 @@
     /testbed/lockstep/episode  episode number, also a whole-number double.
   In lockstep mode the server compares each control datagram's (episode, seq) with the last one
   it applied:
-    * a new episode number (any value different from the current one) first resets the aircraft
-      to the initial conditions last set on the management channel, then applies the controls
-      and steps; the seq of that datagram starts the new episode;
+    * a new episode number (any value different from the current one and from the episode
+      that just ended) first resets the aircraft to the initial conditions last set on the
+      management channel, then applies the controls and steps; the seq of that datagram starts
+      the new episode. A late datagram of the episode that just ended is dropped as "old", so a
+      client never returns to its previous episode number (counting up is the simple rule);
     * same episode, seq greater than the last: apply the controls, advance exactly N physics
       frames (N = frames per step, 12 by default), reply with one state datagram at once;
     * same episode, seq equal to the last: no physics; the last state datagram is sent again
