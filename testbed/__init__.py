@@ -3,6 +3,8 @@
 Module boundaries:
 
 * ``cli``         -- the click group; thin and lazy (torch and jsbsim imported inside commands).
+* ``commands``, ``cmd_*`` -- the commands other than ``up`` (fdm, protocol, fg, bench, plot, eval, train),
+                     one small module per group; ``evaluate``, ``train_cmd``, ``bench_runner`` do their work.
 * ``scenario``    -- scenario files (TOML) -> frozen ``Scenario`` dataclasses, with clear errors.
 * ``scenarios/``  -- the built-in scenario(s).
 * ``supervisor``  -- start, watch, restart with back-off and stop every process of a run.

@@ -57,3 +57,9 @@ def at_ned(n: float, e: float, d: float, **kw: float) -> AircraftState:
     """``level_state(**kw)`` moved to NED offset (n, e, d) metres from the origin (agl_m unchanged)."""
     lat, lon, alt = pymap3d.ned2geodetic(n, e, d, LAT0, LON0, ALT0_M)
     return level_state(lat_deg=float(lat), lon_deg=float(lon), alt_m=float(alt), **kw)
+
+
+def at_ne(n: float, e: float, **kw: float) -> AircraftState:
+    """``level_state(**kw)`` moved (n, e) metres north and east of the origin, altitude kept at ALT0_M."""
+    lat, lon, _ = pymap3d.ned2geodetic(n, e, 0.0, LAT0, LON0, ALT0_M)
+    return level_state(lat_deg=float(lat), lon_deg=float(lon), **kw)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pymap3d
 import pytest
-from helpers import ALT0_M, LAT0, LON0, at_ned, level_state
+from helpers import ALT0_M, LAT0, LON0, at_ne, at_ned, level_state
 
 from agents.aircraft_state import EPISODE, SEQ, AircraftState, Controls
 from agents.course import Course, Setpoint
@@ -106,14 +106,12 @@ def test_guidance_aims_at_the_slot() -> None:
     target = level_state()
     g = FormationGuidance(Slot(aft_m=60.0, right_m=0.0))
     # 500 m behind the slot and 200 m to its right (east): head north-west-ish, fast.
-    lat, lon, _ = pymap3d.ned2geodetic(-560.0, 200.0, 0.0, LAT0, LON0, ALT0_M)
-    own = level_state(lat_deg=float(lat), lon_deg=float(lon))
+    own = at_ne(-560.0, 200.0)
     sp = g.setpoint(own, target)
     assert -math.pi / 2 < sp.heading_rad < 0.0
     assert sp.speed_mps == g.gains.max_speed_mps
     # On the slot, flying with the target: hold the target's heading and speed.
-    lat, lon, _ = pymap3d.ned2geodetic(-60.0, 0.0, 0.0, LAT0, LON0, ALT0_M)
-    sp = g.setpoint(level_state(lat_deg=float(lat), lon_deg=float(lon)), target)
+    sp = g.setpoint(at_ne(-60.0, 0.0), target)
     assert sp.heading_rad == pytest.approx(0.0, abs=1e-6)
     assert sp.speed_mps == pytest.approx(50.0, abs=1e-3)
     assert sp.alt_m == pytest.approx(ALT0_M, abs=1e-3)
@@ -205,8 +203,7 @@ def test_guidance_recovers_from_a_head_on_start() -> None:
 def test_guidance_steps_away_from_a_close_neighbour() -> None:
     target = level_state()
     g = FormationGuidance(Slot(aft_m=60.0, right_m=0.0))
-    lat, lon, _ = pymap3d.ned2geodetic(-60.0, 0.0, 0.0, LAT0, LON0, ALT0_M)
-    own = level_state(lat_deg=float(lat), lon_deg=float(lon))
+    own = at_ne(-60.0, 0.0)
     alone = g.setpoint(own, target)
     # A neighbour 15 m to our right (east) and 5 m above: turn left, go down.
     neighbour = at_ned(-60.0, 15.0, -5.0)
@@ -214,5 +211,4 @@ def test_guidance_steps_away_from_a_close_neighbour() -> None:
     assert crowded.heading_rad < alone.heading_rad - math.radians(5.0)
     assert crowded.alt_m < alone.alt_m - 10.0
     # Outside the avoidance radius nothing changes.
-    lat, lon, _ = pymap3d.ned2geodetic(-60.0, 80.0, 0.0, LAT0, LON0, ALT0_M)
-    assert g.setpoint(own, target, [level_state(lat_deg=float(lat), lon_deg=float(lon))]) == alone
+    assert g.setpoint(own, target, [at_ne(-60.0, 80.0)]) == alone
