@@ -432,7 +432,8 @@ def up(opts: UpOptions) -> int:
     else:
         for t in summary["trackers"]:
             mean = t["mean_slot_distance_m"]
+            within = t["time_within_150m_frac"]
             view.final(f"{t['callsign']}: mean slot distance {mean if mean is None else round(mean)} m, "
-                       f"within 150 m {t['time_within_150m_frac']}")
+                       f"time within 150 m {'-' if within is None else f'{100 * within:.0f} %'}")
         view.final(f"run folder: {run.folder.root}  summary: {run.folder.summary_path}")
     return code
