@@ -51,6 +51,7 @@ from agents.a3c_global import (
     probe_spaces,
     resume_run,
     save_run,
+    scale_value_head,
     warm_start,
 )
 from agents.a3c_logging import episode_metrics, log_episode, log_srcw_change, log_update
@@ -74,7 +75,7 @@ __all__ = [
     "SLOT_DISTANCE_KEYS", "AgentsView", "Args", "EnvFactory", "Learner", "Mode", "Shared", "StepResult",
     "SwarmSpec", "TrainResult", "Worker", "WorkerError", "build_shared", "json_safe", "load_tracker_policy",
     "make_swarm_env", "probe_spaces", "save_tracker_policy", "save_warm_start", "swarm_config", "train",
-    "train_with_spec",
+    "train_with_spec", "update_loss",
 ]
 
 log = logging.getLogger(__name__)
@@ -129,6 +130,19 @@ class Args:
     """Continue from ``run_dir/checkpoint.pt``: networks, optimiser state, SRCW state, step count."""
     init_policy: str | None = None
     """Start the global actor-critic from this tracker policy file (a warm start; ignored on resume)."""
+    reward_scale: float = 1.0
+    """Multiplies every reward (extrinsic + icm_beta * intrinsic) before the returns are formed. The
+    dense tracker reward gives discounted returns of ~100; a critic regressing those has gradient
+    norms of 15-740 (measured), which dominate the global clip norm the actor shares and which SRCW
+    reads as instability. 0.05 brings returns to ~5. A warm-start critic's output is rescaled by
+    the same factor (``a3c_global.scale_value_head``), so it stays exact."""
+    critic_warmup_updates: int = 0
+    """For this many global updates only the critic (and the ICM) learn; the actor is frozen. After a
+    warm start the policy is good and the critic only roughly fitted (R^2 ~0.7 on demonstrations):
+    policy gradients through its errors are noise that pulls the actor off the cloned law."""
+    actor_lr_scale: float = 1.0
+    """The actor's (and log-std's) learning rate is ``learning_rate * actor_lr_scale``; the critic
+    keeps ``learning_rate``. Below 1 when fine-tuning: the critic has to move, the actor little."""
     freeze_obs_norm: bool = False
     """Keep the observation statistics fixed (fine-tuning a warm start: moving statistics would shift
     every input of a policy that was fitted to the old ones)."""
@@ -138,6 +152,8 @@ class Args:
     def __post_init__(self) -> None:
         if self.workers < 1 or self.t_max < 1:
             raise ValueError("Args: workers and t_max must be >= 1")
+        if not (self.reward_scale > 0.0 and self.actor_lr_scale > 0.0) or self.critic_warmup_updates < 0:
+            raise ValueError("Args: reward_scale and actor_lr_scale must be > 0, critic_warmup_updates >= 0")
         if self.mode not in ("a3c", "a3c-icm", "a3c-icm-srcw"):
             raise ValueError(f"Args.mode must be a3c, a3c-icm or a3c-icm-srcw, got {self.mode!r}")
 
@@ -165,6 +181,15 @@ class _Rollout:
     next_obs: np.ndarray  # (T, N, obs_dim)
     active: np.ndarray  # (T, N) bool
     last_obs: np.ndarray  # (N, obs_dim)
+
+
+def update_loss(policy_loss: torch.Tensor, value_loss: torch.Tensor, entropy: torch.Tensor,
+                value_coef: float, entropy_coef: float, critic_only: bool) -> torch.Tensor:
+    """The actor-critic loss of one update; ``critic_only`` (the critic warm-up) drops the actor terms,
+    so the actor gets no gradient at all and the shared optimiser leaves it untouched."""
+    if critic_only:
+        return value_coef * value_loss
+    return policy_loss + value_coef * value_loss - entropy_coef * entropy
 
 
 class Worker:
@@ -257,6 +282,7 @@ class Worker:
         r_int, icm_loss, inv_l, fwd_l = self._intrinsic(roll)
         ext_mean = float(st.rewards[roll.active].mean()) if roll.active.any() else 0.0
         st.rewards += hp.icm_beta * r_int
+        st.rewards *= a.reward_scale
         with torch.no_grad():
             last_v = self.local.value(torch.from_numpy(roll.last_obs)).numpy()
         adv, ret = st.advantages_and_returns(last_v, gamma=a.gamma, gae_lambda=a.gae_lambda)
@@ -268,7 +294,8 @@ class Worker:
         policy_loss = -(logp * adv_t * m).sum() / denom
         value_loss = 0.5 * ((ret_t - v).pow(2) * m).sum() / denom
         entropy = (ent * m).sum() / denom
-        loss = policy_loss + a.value_coef * value_loss - hp.entropy_coefficient * entropy
+        warming = self.g.policy_opt.steps < a.critic_warmup_updates
+        loss = update_loss(policy_loss, value_loss, entropy, a.value_coef, hp.entropy_coefficient, warming)
         grad_norm = self._apply(self.local, loss, self.g.policy_opt, hp.grad_clip_norm, None)
         if icm_loss is not None and self.local_icm is not None:
             self._apply(self.local_icm, icm_loss, self.g.icm_opt, hp.grad_clip_norm, hp.icm_learning_rate)
@@ -320,6 +347,8 @@ class Learner:
             self._start_steps = resume_run(self.ckpt_path, self.g, self.srcw)
         elif args.init_policy is not None:
             warm_start(args.init_policy, self.g.policy)
+            if args.reward_scale != 1.0:
+                scale_value_head(self.g.policy, args.reward_scale)
 
     def checkpoint(self) -> None:
         """Atomically write networks, optimiser statistics, SRCW state and counters."""

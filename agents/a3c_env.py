@@ -10,8 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from agents.policy_io import load_tracker_policy
-
 
 @dataclass(frozen=True)
 class SwarmSpec:
@@ -32,10 +30,12 @@ class SwarmSpec:
 def swarm_config(spec: SwarmSpec) -> Any:
     """The ``SwarmEnvConfig`` a spec stands for (imports the envs lazily: workers pay, not importers)."""
     from agents.envs import SwarmEnvConfig
+    from agents.policies import load_target_policy
     from agents.rewards import TrackerRewardConfig
 
-    # Policy files share one format (``agents.policies``); the deterministic action flies the target.
-    target = load_tracker_policy(spec.target_policy) if spec.target_policy is not None else None
+    # A target policy takes TargetEnv's observation (``agents.policies.load_target_policy``, the
+    # deterministic action); a tracker policy file would not fit it and is refused on the first step.
+    target = load_target_policy(spec.target_policy) if spec.target_policy is not None else None
     return SwarmEnvConfig(n_trackers=spec.n_trackers, episode_s=spec.episode_s,
                           action_mode=spec.action_mode,  # type: ignore[arg-type]
                           reward=TrackerRewardConfig(mode=spec.reward_mode),  # type: ignore[arg-type]

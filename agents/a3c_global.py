@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import torch
 import torch.multiprocessing as mp
 from torch import nn
 
@@ -79,9 +80,31 @@ def build_shared(args: Args, obs_dim: int, act_dim: int, initial: Hyperparams) -
     if icm is not None:
         icm.share_memory()
         icm_opt = make_shared_optimiser("adam", icm.parameters(), initial.icm_learning_rate)
-    policy_opt = make_shared_optimiser(args.optimiser, policy.parameters(), args.learning_rate)
+    policy_opt = make_shared_optimiser(args.optimiser, policy.parameters(), args.learning_rate,
+                                       actor_lr_scales(policy, args.actor_lr_scale))
     return Shared(policy, icm, policy_opt, icm_opt, SharedHyperparams(initial), ctx.Value("q", 0),
                   ctx.Event(), ctx.Event())
+
+
+def actor_lr_scales(policy: ActorCritic, actor_scale: float) -> list[float]:
+    """Learning-rate multiplier per trainable parameter: ``actor_scale`` for the actor and its log-std,
+    1 for the critic (same order as ``policy.parameters()``)."""
+    return [actor_scale if name.startswith(("actor.", "log_std")) else 1.0
+            for name, p in policy.named_parameters() if p.requires_grad]
+
+
+def scale_value_head(policy: ActorCritic, factor: float) -> None:
+    """Multiply the critic's output by ``factor`` exactly (its last layer's weight and bias).
+
+    A warm-start critic was fitted to unscaled returns; with ``Args.reward_scale`` the returns the
+    run regresses are ``reward_scale`` times those, so the head is rescaled to match from step one.
+    """
+    head = policy.critic[-1]
+    if not isinstance(head, nn.Linear):
+        raise TypeError(f"critic ends in {type(head).__name__}, expected Linear")
+    with torch.no_grad():
+        head.weight.mul_(factor)
+        head.bias.mul_(factor)
 
 
 def _model(g: Shared) -> nn.Module:

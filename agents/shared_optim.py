@@ -30,12 +30,18 @@ from torch import nn
 class _SharedOptimiser:
     """Common part: parameter list, shared step counter, shared lock, learning rate."""
 
-    def __init__(self, params: Iterable[nn.Parameter], lr: float) -> None:
+    def __init__(self, params: Iterable[nn.Parameter], lr: float,
+                 lr_scales: Sequence[float] | None = None) -> None:
         self.params: list[nn.Parameter] = [p for p in params if p.requires_grad]
         if not self.params:
             raise ValueError("shared optimiser: no trainable parameters given")
         if not lr > 0.0:
             raise ValueError(f"shared optimiser: learning rate must be > 0, got {lr!r}")
+        # per-parameter multipliers of the learning rate (e.g. a slower actor than critic)
+        self.lr_scales = [1.0] * len(self.params) if lr_scales is None else [float(x) for x in lr_scales]
+        if len(self.lr_scales) != len(self.params) or not all(x > 0.0 for x in self.lr_scales):
+            raise ValueError(f"shared optimiser: lr_scales must be {len(self.params)} positive numbers, "
+                             f"got {list(lr_scales or [])}")
         for p in self.params:
             if not p.is_shared():
                 raise ValueError(
@@ -85,8 +91,9 @@ class SharedAdam(_SharedOptimiser):
     """
 
     def __init__(self, params: Iterable[nn.Parameter], lr: float = 1e-4,
-                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8) -> None:
-        super().__init__(params, lr)
+                 betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8,
+                 lr_scales: Sequence[float] | None = None) -> None:
+        super().__init__(params, lr, lr_scales)
         self.beta1, self.beta2 = float(betas[0]), float(betas[1])
         self.eps = float(eps)
         self.exp_avg = [torch.zeros_like(p).share_memory_() for p in self.params]
@@ -96,13 +103,14 @@ class SharedAdam(_SharedOptimiser):
         bias1 = 1.0 - self.beta1**step
         bias2 = 1.0 - self.beta2**step
         step_size = lr / bias1
-        for p, g, m, v in zip(self.params, grads, self.exp_avg, self.exp_avg_sq, strict=True):
+        for p, g, m, v, k in zip(self.params, grads, self.exp_avg, self.exp_avg_sq, self.lr_scales,
+                                 strict=True):
             if g is None:
                 continue
             m.mul_(self.beta1).add_(g, alpha=1.0 - self.beta1)
             v.mul_(self.beta2).addcmul_(g, g, value=1.0 - self.beta2)
             denom = (v.sqrt() / math.sqrt(bias2)).add_(self.eps)
-            p.addcdiv_(m, denom, value=-step_size)
+            p.addcdiv_(m, denom, value=-step_size * k)
 
 
 class SharedRMSprop(_SharedOptimiser):
@@ -112,26 +120,27 @@ class SharedRMSprop(_SharedOptimiser):
     """
 
     def __init__(self, params: Iterable[nn.Parameter], lr: float = 7e-4, alpha: float = 0.99,
-                 eps: float = 1e-5) -> None:
-        super().__init__(params, lr)
+                 eps: float = 1e-5, lr_scales: Sequence[float] | None = None) -> None:
+        super().__init__(params, lr, lr_scales)
         self.alpha = float(alpha)
         self.eps = float(eps)
         self.square_avg = [torch.zeros_like(p).share_memory_() for p in self.params]
 
     def _update(self, grads: Sequence[torch.Tensor | None], step: int, lr: float) -> None:
-        for p, g, s in zip(self.params, grads, self.square_avg, strict=True):
+        for p, g, s, k in zip(self.params, grads, self.square_avg, self.lr_scales, strict=True):
             if g is None:
                 continue
             s.mul_(self.alpha).addcmul_(g, g, value=1.0 - self.alpha)
-            p.addcdiv_(g, s.sqrt().add_(self.eps), value=-lr)
+            p.addcdiv_(g, s.sqrt().add_(self.eps), value=-lr * k)
 
 
-def make_shared_optimiser(kind: str, params: Iterable[nn.Parameter], lr: float) -> _SharedOptimiser:
-    """``kind`` is ``"adam"`` or ``"rmsprop"``."""
+def make_shared_optimiser(kind: str, params: Iterable[nn.Parameter], lr: float,
+                          lr_scales: Sequence[float] | None = None) -> _SharedOptimiser:
+    """``kind`` is ``"adam"`` or ``"rmsprop"``; ``lr_scales`` multiplies ``lr`` per (trainable) parameter."""
     if kind == "adam":
-        return SharedAdam(params, lr=lr)
+        return SharedAdam(params, lr=lr, lr_scales=lr_scales)
     if kind == "rmsprop":
-        return SharedRMSprop(params, lr=lr)
+        return SharedRMSprop(params, lr=lr, lr_scales=lr_scales)
     raise ValueError(f"unknown shared optimiser {kind!r}; expected 'adam' or 'rmsprop'")
 
 

@@ -53,6 +53,8 @@ class SRCWRanges:
     * ``entropy_coefficient``: 1e-4 .. 0.05 -- A3C lore 0.01, Mario ICM 0.0005;
     * ``grad_clip_norm``: 0.5 .. 50 -- SB3's A2C clips at 0.5, A3C/ICM code at 40 and 50;
     * ``icm_learning_rate``: 1e-5 .. 1e-3 -- noreward-rl's 1e-4 x its LR scale 10 = 1e-3 on top.
+
+    Fine-tuning a warm-started policy uses the narrower ``FINE_TUNE_RANGES`` (reasons there).
     """
 
     icm_beta: tuple[float, float] = (1e-3, 0.5)
@@ -70,6 +72,24 @@ class SRCWRanges:
         """``value`` clamped into the range of ``name``."""
         lo, hi = getattr(self, name)
         return float(min(max(value, lo), hi))
+
+
+FINE_TUNE_RANGES = SRCWRanges(icm_beta=(1e-3, 0.05), entropy_coefficient=(1e-5, 1e-3),
+                              grad_clip_norm=(0.5, 50.0), icm_learning_rate=(1e-5, 1e-3))
+"""Ranges for fine-tuning a warm-started (behaviour-cloned) policy; OUR choice, narrower than
+``SRCWRanges()`` where the paper's ranges assume learning from scratch:
+
+* ``entropy_coefficient`` 1e-5 .. 1e-3 (not up to 0.05): the cloned policy's log-std is set to -1.6
+  (entropy -0.18 nats per dimension). Measured in the first fine-tuning run: SRCW's random start
+  drew 0.037, whose pull on the log-std outweighed the policy gradient, entropy crept up and the
+  noisier policy flew worse (34 -> 50 m). From a good start exploration should be a small bonus;
+  1e-3 is the Mario ICM setting (5e-4) doubled.
+* ``icm_beta`` 1e-3 .. 0.05 (not up to 0.5): with the dense reward paying every step, curiosity
+  is a bonus, not the signal; noreward-rl's 0.01 is inside.
+* ``grad_clip_norm`` and ``icm_learning_rate`` unchanged: the instability rule (raise the clip when
+  gradients spike) is the paper's and keeps its full range; with ``Args.reward_scale`` the
+  gradients it sees are O(1) instead of O(100), so the rule fires on real spikes.
+"""
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,13 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
   the way the environments do it (``send`` to every server, then ``receive`` from each), aggregate
   steps per second: the servers step in parallel on the machine's cores.
 
+* ``floor: bare UDP round trip, peer busy one in-process step`` (extra row): no JSBSim, no codec;
+  a child process answers each datagram after spinning for the in-process step time of the same
+  round (measured just before). What
+  lockstep would reach with zero Python overhead on this machine: the price of waking a process
+  that blocked for the length of a step (on this KVM guest, with guest halt-polling off, it is far
+  larger than a syscall), which no server or client code can remove.
+
 * ``CPU/step in-process / (server+client)``: CPU time per step in-process divided by server +
   client CPU time per step over UDP (from /proc and ``process_time``): the cost of the process
   boundary, which unlike wall time hardly depends on what else the machine runs. (Wall-clock
@@ -72,6 +79,15 @@ def _state_keys() -> frozenset[str]:
     return direction.keys
 
 
+def _state_record_size() -> int:
+    import protocol
+    import protocol.generic
+
+    direction = protocol.generic.load(protocol.xml_path("testbed-state")).output
+    assert direction is not None and direction.record_size is not None
+    return direction.record_size
+
+
 def _in_process(steps: int) -> float:
     from fdm_server.config import InitialConditions
     from fdm_server.sim import Sim
@@ -98,6 +114,57 @@ def _over_udp(client: Any, steps: int) -> float:
     start = time.perf_counter()
     for i in range(steps):
         client.step(variants[i % 7])
+    return steps / (time.perf_counter() - start)
+
+
+_ECHO_PEER = """
+import socket, struct, time
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+sock.bind(("127.0.0.1", 0))
+print(sock.getsockname()[1], flush=True)
+clock = time.perf_counter
+while True:
+    data, addr = sock.recvfrom(2048)
+    if len(data) < 8:
+        break
+    until = clock() + struct.unpack_from("d", data)[0]  # the datagram says how long to be busy
+    while clock() < until:
+        pass
+    sock.sendto(data, addr)
+"""
+
+
+@contextlib.contextmanager
+def _echo_peer() -> Iterator[Any]:
+    """A connected socket to a child process running ``_ECHO_PEER``."""
+    import socket
+    import subprocess
+
+    peer = subprocess.Popen([sys.executable, "-c", _ECHO_PEER], stdout=subprocess.PIPE)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        assert peer.stdout is not None
+        sock.connect(("127.0.0.1", int(peer.stdout.readline())))
+        sock.settimeout(5.0)
+        yield sock
+        sock.send(b"quit")
+        peer.wait(5.0)
+    finally:
+        sock.close()
+        if peer.poll() is None:
+            peer.kill()
+            peer.wait()
+
+
+def _round_trip_floor(sock: Any, busy_s: float, steps: int) -> float:
+    """Round trips per second to the echo peer, busy ``busy_s`` before each answer."""
+    import struct
+
+    datagram = struct.pack("d", busy_s).ljust(_state_record_size(), b"\0")  # a state datagram's size
+    start = time.perf_counter()
+    for _ in range(steps):
+        sock.send(datagram)
+        sock.recv(2048)
     return steps / (time.perf_counter() - start)
 
 
@@ -141,17 +208,20 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
     baseline: list[float] = []
     udp: list[float] = []
     parallel: list[float] = []
+    floor: list[float] = []
     servers = start_servers([["--frames-per-step", "12"]] * max(1, fleet))
     clients = [LockstepClient(s.ctrl_addr, s.mgmt_addr, timeout_s=1.0) for s in servers]
     try:
         client = clients[0]
         _over_udp(client, 200)  # warm up both ends
         _in_process(200)
-        for _ in range(runs):
-            baseline.append(_in_process(steps))
-            udp.append(_over_udp(client, steps))
-            if fleet > 1:
-                parallel.append(_fleet_over_udp(clients, steps // fleet))
+        with _echo_peer() as peer:
+            for _ in range(runs):
+                baseline.append(_in_process(steps))
+                udp.append(_over_udp(client, steps))
+                floor.append(_round_trip_floor(peer, 1.0 / baseline[-1], steps))
+                if fleet > 1:
+                    parallel.append(_fleet_over_udp(clients, steps // fleet))
         cpu = _cpu_per_step(client, servers[0].pid, max(steps, 2000))
         resends = sum(c.resends for c in clients)
     finally:
@@ -174,6 +244,10 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
                  "unit": "ratio", "baseline": "goal", "baseline_value": GOAL_RATIO,
                  "ratio": cpu_in / (cpu_server + cpu_client) / GOAL_RATIO,
                  "cpu_us_per_step": {"in_process": cpu_in, "server": cpu_server, "client": cpu_client}})
+    rows.append({"name": "floor: bare UDP round trip, peer busy", "value": statistics.median(floor),
+                 "unit": "steps/s",
+                 "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base,
+                 "ratio": statistics.median(floor) / base})
     if parallel:
         together = statistics.median(parallel)
         rows.append({"name": f"lockstep over UDP, {fleet} servers together", "value": together,

@@ -152,6 +152,7 @@ class ServerCore:
         self._outbox: list[Datagram] = []
         self._subscribers: list[Addr] = []
         self._controls: dict[str, float] = {}
+        self._control_keys: frozenset[str] = frozenset()
         self._echo = {properties.SEQ: 0.0, properties.EPISODE: 0.0}
         self._halted = False
         self._pristine = False
@@ -388,16 +389,21 @@ class ServerCore:
         self.counters.resets += 1
         self.last_reset = report
         self._controls = dict(report.controls)
+        self._control_keys = frozenset(self._controls)
         self._halted = False
         self._pristine = True
         return report
 
     def _apply(self, values: Mapping[str, float]) -> None:
-        for path in self._controls:
-            value = values.get(path)
-            if value is not None:
-                self._controls[path] = value
-        self._sim.apply_controls(self._controls)
+        # Only the controls the reset set are taken (not the lockstep numbers): one C-level
+        # update, then the extra keys dropped, costs less than a lookup per control every step.
+        controls = self._controls
+        controls.update(values)
+        keys = self._control_keys
+        if len(controls) != len(keys):
+            for path in [p for p in controls if p not in keys]:
+                del controls[path]
+        self._sim.apply_controls(controls)
 
     def _run_frames(self, frames: int) -> None:
         if self._halted:

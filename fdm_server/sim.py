@@ -98,6 +98,7 @@ class Sim:
         self._nodes = {path: self._node(pm, path) for path in properties.jsbsim_state_sources()}
         self._targets = {t.jsb: self._node(pm, t.jsb) for t in properties.JSB_TARGETS}
         self._setters = tuple((jsb, node.set_double_value) for jsb, node in self._targets.items())
+        self._compile_applier()
         self._fdm = fdm
         self._compile_reader()
 
@@ -162,9 +163,35 @@ class Sim:
         for path, setter in self._setters:
             setter(values[path])
 
+    def _compile_applier(self) -> None:
+        # properties.controls_to_jsbsim's rules as bound node setters grouped by rule, so applying
+        # the controls (every lockstep step) needs no intermediate dict and no rule tests; the
+        # targets are distinct JSBSim inputs, so the order they are set in does not matter.
+        copies, negated, braked, zeros = [], [], [], []
+        for target in properties.JSB_TARGETS:
+            setter = self._targets[target.jsb].set_double_value
+            if target.rule == "copy":
+                copies.append((setter, target.sources[0]))
+            elif target.rule == "negate":
+                negated.append((setter, target.sources[0]))
+            elif target.rule == "max_with_parking":
+                braked.append((setter, target.sources[0], target.sources[1]))
+            else:
+                zeros.append(setter)
+        self._copies, self._negated = tuple(copies), tuple(negated)
+        self._braked, self._zeros = tuple(braked), tuple(zeros)
+
     def apply_controls(self, controls: Mapping[str, float]) -> None:
-        """Set a full set of FlightGear controls (already clamped) through FlightGear's mapping."""
-        self._apply_jsbsim(properties.controls_to_jsbsim(controls))
+        """Set a full set of FlightGear controls (already clamped) through FlightGear's mapping
+        (the rules of ``properties.controls_to_jsbsim``)."""
+        for setter, path in self._copies:
+            setter(controls[path])
+        for setter, path in self._negated:
+            setter(-controls[path])
+        for setter, path, parking in self._braked:
+            setter(max(controls[path], controls[parking]))
+        for zero in self._zeros:
+            zero(0.0)
 
     def step(self, frames: int) -> None:
         """Run ``frames`` physics frames; raises SimError when JSBSim stops."""
@@ -192,12 +219,15 @@ class Sim:
         # every lockstep step and every realtime state tick).
         direct, self._geodetic = properties.state_plan(self._state_paths)
         self._reader = tuple((fg, self._nodes[src].get_double_value, scale) for fg, src, scale in direct)
+        # FlightGear sends "offset + x * factor", so a negated 0.0 (the centred rudder) goes out as
+        # +0.0; adding 0.0 gives the same +0.0 here and changes no other value, which keeps the
+        # state codec on its fast path (it hands any -0.0 to the per-chunk reference path).
         self._vrp_lat = self._nodes["position/vrp-gc-latitude_deg"].get_double_value
         self._vrp_radius = self._nodes["position/vrp-radius-ft"].get_double_value
 
     def read_state(self) -> dict[str, float]:
         """The selected state values (FlightGear units), keyed by FlightGear path."""
-        out = {fg: get() * scale for fg, get, scale in self._reader}
+        out = {fg: get() * scale + 0.0 for fg, get, scale in self._reader}
         if self._geodetic:
             out[_LAT], out[_ALT] = properties.geocentric_to_geodetic(self._vrp_lat(), self._vrp_radius())
         return out

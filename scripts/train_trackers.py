@@ -6,7 +6,12 @@ Within one wall-clock budget (``--minutes``, default 30, the issue's limit):
    ``FormationGuidance`` (with exploration noise on what is flown, the clean command recorded),
    fit the actor to those attitude commands and the critic to their discounted dense returns
    (behaviour cloning); disclosed in the card as part of the budget;
-2. A3C-ICM-SRCW for the rest of the budget, from the warm start (or from scratch);
+   ``--warm-start-from PATH --warm-start-seconds S`` reuses one an earlier run wrote, its cost S
+   charged to the budget;
+2. A3C-ICM-SRCW for the rest of the budget, from the warm start (or from scratch). After a warm
+   start the fine-tuning settings apply unless overridden: rewards x ``--reward-scale`` 0.05 (the
+   warm-start critic rescaled to match), a critic warm-up of 500 updates with the actor frozen, the
+   actor's learning rate 0.1 x the critic's, and SRCW over ``agents.srcw.FINE_TUNE_RANGES``;
 3. evaluation on unseen seeded courses (120 s episodes, 2 trackers): the learned policy, the
    behaviour-cloned start, and the scripted guidance law, on the same seeds;
 4. the policy to ``--out`` (default ``agents/policies/tracker_a3c.pt``) with a JSON card beside it
@@ -30,6 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from agents import checkpoints
 from agents.a3c import (
     Args,
     Learner,
@@ -171,6 +177,35 @@ def evaluate(spec: SwarmSpec, policy: Any, seeds: list[int]) -> dict[str, float]
             "trackers_terminated": lost, "episodes": len(seeds)}
 
 
+def reuse_warm_start(path: str, run_dir: Path) -> str:
+    """Copy an earlier run's warm start into ``run_dir`` (whole actor-critic + its actor for eval)."""
+    import shutil
+
+    from agents.a3c_global import warm_start as load_warm_start
+
+    dst = str(run_dir / "bc_policy.pt")
+    if Path(path).resolve() != Path(dst).resolve():
+        shutil.copyfile(path, dst)
+    net = ActorCritic(NetworkConfig.from_dict(checkpoints.load_checkpoint(dst).config["network"]))
+    load_warm_start(dst, net)  # checks the shape against the file's own config
+    save_tracker_policy(dst + ".actor", net, {"what": f"warm start reused from {path}"})
+    return dst
+
+
+def a3c_args(cli: argparse.Namespace, base: Args, bc_path: str | None) -> Args:
+    """The run's ``Args``: after a warm start, a slow actor, a critic warm-up and fine-tuning ranges."""
+    from agents.srcw import FINE_TUNE_RANGES, SRCWRanges
+
+    warm = bc_path is not None
+    lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else base.learning_rate)
+    ranges = cli.srcw_ranges or ("fine-tune" if warm else "paper")
+    actor_scale = cli.actor_lr_scale if cli.actor_lr_scale is not None else (0.1 if warm else 1.0)
+    warmup = cli.critic_warmup if cli.critic_warmup is not None else (500 if warm else 0)
+    return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm,
+                   reward_scale=cli.reward_scale, actor_lr_scale=actor_scale, critic_warmup_updates=warmup,
+                   srcw_ranges=FINE_TUNE_RANGES if ranges == "fine-tune" else SRCWRanges())
+
+
 # -- main ---------------------------------------------------------------------------------------------
 def parse(argv: list[str]) -> argparse.Namespace:
     """Command line."""
@@ -186,8 +221,20 @@ def parse(argv: list[str]) -> argparse.Namespace:
                    help="guidance demonstrations (0 = from scratch)")
     p.add_argument("--warm-start-noise", type=float, default=0.15)
     p.add_argument("--dagger", type=int, default=2, help="DAgger rounds after behaviour cloning")
+    p.add_argument("--warm-start-from", default=None, metavar="PATH",
+                   help="reuse a warm start file an earlier run wrote (its bc_policy.pt) instead of cloning")
+    p.add_argument("--warm-start-seconds", type=float, default=0.0,
+                   help="with --warm-start-from: what that warm start cost; charged to --minutes")
     p.add_argument("--learning-rate", type=float, default=None,
-                   help="default: Args' (1e-4 after a warm start)")
+                   help="critic learning rate; default: Args' (1e-4 after a warm start)")
+    p.add_argument("--actor-lr-scale", type=float, default=None,
+                   help="actor lr = learning rate x this (default 0.1 after a warm start, else 1)")
+    p.add_argument("--reward-scale", type=float, default=0.05,
+                   help="Args.reward_scale (dense returns ~100 -> ~5)")
+    p.add_argument("--critic-warmup", type=int, default=None,
+                   help="updates with the actor frozen (default 500 after a warm start, else 0)")
+    p.add_argument("--srcw-ranges", default=None, choices=["paper", "fine-tune"],
+                   help="SRCW ranges: SRCWRanges() or srcw.FINE_TUNE_RANGES (default after a warm start)")
     p.add_argument("--target-policy", default=None, help="target policy file (default: scripted autopilot)")
     p.add_argument("--eval-episodes", type=int, default=5)
     p.add_argument("--run-dir", default="runs/trackers")
@@ -211,15 +258,20 @@ def main(argv: list[str] | None = None) -> int:
                                                          "shared with other engineers' jobs",
                             "spec": vars(cli) | {"swarm": spec.__dict__}}
     bc_path = None
-    if cli.warm_start_steps > 0 and not cli.resume:
+    if cli.warm_start_from is not None and not cli.resume:
+        bc_path = reuse_warm_start(cli.warm_start_from, run_dir)
+        card["warm_start"] = {"reused": cli.warm_start_from, "seconds": cli.warm_start_seconds}
+    elif cli.warm_start_steps > 0 and not cli.resume:
         bc_path = str(run_dir / "bc_policy.pt")
         card["warm_start"] = warm_start(spec, cli, base, bc_path)
         card["warm_start"]["seconds"] = round(time.monotonic() - t_start, 1)
         print("warm start:", card["warm_start"], flush=True)
-    lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if bc_path else base.learning_rate)
-    remaining = cli.minutes * 60.0 - (time.monotonic() - t_start)
-    args = replace(base, max_seconds=max(remaining, 10.0), init_policy=bc_path, learning_rate=lr,
-                   freeze_obs_norm=bc_path is not None)
+    args = a3c_args(cli, base, bc_path)
+    remaining = cli.minutes * 60.0 - cli.warm_start_seconds - (time.monotonic() - t_start)
+    args = replace(args, max_seconds=max(remaining, 10.0))
+    card["a3c_args"] = {k: v for k, v in args.to_dict().items()
+                        if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
+                                 "srcw_ranges", "freeze_obs_norm", "t_max", "gamma", "max_seconds")}
     import functools
 
     learner = Learner(args, functools.partial(make_swarm_env, spec=spec))

@@ -7,6 +7,13 @@ every ``--state-to`` (one ``--generic=socket,out`` channel per destination: a Fl
 channel has exactly one address). The protocol files are copied into ``WORK/data/Protocol/`` and
 given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
 
+* **Aircraft**: ``WORK/data/Aircraft/testbed-MODEL/`` (``--fg-aircraft``) holds the jsbsim
+  package's MODEL (the FDM file fdm_server flies, with its engine files) as a FlightGear aircraft,
+  shown with FlightGear's c172p 3D model. FlightGear's own c172p is a different, Nasal-driven
+  model: its engine stutters through a starter sequence for ~10 s and it trims and handles
+  differently, so the testbed's autopilot (tuned on the jsbsim model) flew it nose-high near the
+  stall and spun it in one of three runs (measured); on the same FDM it flies the course.
+
 * **No management channel**: FlightGear has none. Nothing in ``testbed up`` needs one (routes are
   fixed ``--state-to`` destinations; a restart starts from the aircraft's last known state, passed
   on the command line like fdm_server's initial conditions).
@@ -34,6 +41,7 @@ import contextlib
 import ctypes
 import json
 import os
+import re
 import selectors
 import shutil
 import signal
@@ -70,7 +78,9 @@ def _fail(message: str) -> NoReturn:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fg_server", description=__doc__.split("\n")[0])
-    p.add_argument("--aircraft", default="c172p")
+    p.add_argument("--aircraft", default="c172p", help="JSBSim aircraft of the jsbsim package")
+    p.add_argument("--model-path", default="Aircraft/c172p/Models/c172p.xml",
+                   help="FlightGear 3D model (also sent to multiplayer viewers)")
     p.add_argument("--callsign", required=True, help="also FlightGear's MP callsign (1-7 characters)")
     p.add_argument("--lat-deg", type=float, required=True)
     p.add_argument("--lon-deg", type=float, required=True)
@@ -97,6 +107,8 @@ def fgfs_options(args: argparse.Namespace, probe_port: int) -> tuple[str, ...]:
         f"--lat={args.lat_deg:.7f}", f"--lon={args.lon_deg:.7f}", f"--altitude={args.alt_ft:.1f}",
         f"--vc={args.speed_kt:.1f}", f"--heading={args.heading_deg:.2f}", "--in-air",
         "--prop:bool:/sim/presets/running=true",  # FlightGear's JSBSim starts the engine running
+        # Cruise power until the agent's first controls arrive (FlightGear's default is idle).
+        "--prop:double:/controls/engines/engine/throttle=0.75",
         f"--generic=socket,in,{args.state_hz},{host},{port},udp,testbed-ctrls",
     ]
     for dest in [*args.state_to, f"127.0.0.1:{probe_port}"]:
@@ -139,6 +151,51 @@ def keep_cache(home: Path, cache: Path) -> None:
             tmp = cache / f".{src.name}.{os.getpid()}"
             shutil.copyfile(src, tmp)
             os.replace(tmp, cache / src.name)
+
+
+AIRCRAFT_PREFIX = "testbed-"
+SET_FILE = """<?xml version="1.0"?>
+<!-- Written by testbed.fg_server: the jsbsim package's {model}, the FDM fdm_server flies. -->
+<PropertyList>
+  <sim>
+    <description>testbed: JSBSim {model} (jsbsim package)</description>
+    <flight-model>jsb</flight-model>
+    <aero>{name}</aero>
+    <model><path>{model_path}</path></model>
+  </sim>
+</PropertyList>
+"""
+_FILE_REF = re.compile(r"<(engine|thruster|system)\b[^>]*\bfile\s*=\s*\"([^\"]+)\"")
+
+
+def install_aircraft(aircraft_dir: Path, model: str, model_path: str) -> str:
+    """Make ``aircraft_dir/testbed-MODEL/`` a FlightGear aircraft flying the jsbsim package's MODEL.
+
+    The same FDM file as fdm_server's (and the engine, thruster and system files it names), so the
+    agents fly the aircraft they were tuned on; FlightGear's own c172p is a different, Nasal-driven
+    model (its engine stutters through a starter sequence and its autopilot trim differs). Only
+    the 3D model (``model_path``, also the multiplayer model path) is FlightGear's. Returns the
+    aircraft name for ``--aircraft``.
+    """
+    import jsbsim
+
+    root = Path(jsbsim.get_default_root_dir())
+    source = root / "aircraft" / model / f"{model}.xml"
+    if not source.is_file():
+        raise FileNotFoundError(f"no JSBSim aircraft {model!r} in {root / 'aircraft'}")
+    name = AIRCRAFT_PREFIX + model
+    target = aircraft_dir / name
+    (target / "Engines").mkdir(parents=True, exist_ok=True)
+    text = source.read_text()
+    (target / f"{name}.xml").write_text(text)
+    for kind, ref in _FILE_REF.findall(text):
+        folder, into = ("systems", "Systems") if kind == "system" else ("engine", "Engines")
+        src = root / folder / f"{ref}.xml"
+        if src.is_file():
+            (target / into).mkdir(exist_ok=True)
+            shutil.copyfile(src, target / into / src.name)
+    (target / f"{name}-set.xml").write_text(SET_FILE.format(model=model, name=name, model_path=model_path))
+    return name
 
 
 class _Tree:
@@ -201,7 +258,7 @@ def _stop_flag() -> list[int]:
     return flag
 
 
-ENGINE_SETTLE_S = 3.0
+ENGINE_SETTLE_S = 1.0
 """READY waits until the engine has run this long without a break (sim seconds)."""
 
 
@@ -269,16 +326,20 @@ def _run(args: argparse.Namespace, work: Path, data: Path, home: Path, cache: Pa
     try:
         data.mkdir(parents=True, exist_ok=True)
         install_protocols(data)
+        aircraft = install_aircraft(data / "Aircraft", args.aircraft, args.model_path)
         warm = seed_home(home, cache)
     except OSError as exc:
         _fail(f"cannot prepare {work}: {exc}")
+    except ImportError:
+        _fail("the jsbsim package is not installed (it provides the aircraft's FDM files)")
     probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     probe.bind(("127.0.0.1", 0))
     probe.setblocking(False)
     try:
         options = fgfs_options(args, probe.getsockname()[1])
-        config = FlightGearConfig(fg_home=home, fdm="jsb", aircraft=args.aircraft, airport=None,
-                                  options=options, data_dirs=(data,), fgfs=args.fgfs, max_fps=30)
+        config = FlightGearConfig(fg_home=home, fdm="jsb", aircraft=aircraft, airport=None,
+                                  options=(f"--fg-aircraft={data / 'Aircraft'}", *options),
+                                  data_dirs=(data,), fgfs=args.fgfs, max_fps=30)
         command = FlightGear(config).command()
     except (ValueError, FlightGearError) as exc:
         _fail(str(exc))

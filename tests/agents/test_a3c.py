@@ -184,3 +184,71 @@ def test_tracker_policy_round_trip(tmp_path: Path) -> None:
     with pytest.raises(PolicyFileError, match="expects observations"):
         act(np.zeros(5, np.float32))
     assert json.loads((tmp_path / "tracker.json").read_text())["command"] == "x"
+
+
+# -- fine-tuning a warm start: critic warm-up, slow actor, reward scale, the target's loader ----------
+def test_critic_warmup_loss_leaves_the_actor_without_gradient() -> None:
+    from agents.a3c import update_loss
+
+    torch.manual_seed(0)
+    net = ActorCritic(NetworkConfig(3, 2))
+    obs, act = torch.randn(8, 3), torch.randn(8, 2)
+    logp, ent, v = net.evaluate(obs, act)
+    pl, vl, e = -(logp * torch.randn(8)).mean(), (v - torch.randn(8)).pow(2).mean(), ent.mean()
+    update_loss(pl, vl, e, 0.5, 0.01, critic_only=True).backward()
+    assert all(p.grad is None for n, p in net.named_parameters() if n.startswith(("actor.", "log_std")))
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for n, p in net.named_parameters()
+               if n.startswith("critic."))
+    full = update_loss(pl, vl, e, 0.5, 0.01, critic_only=False)
+    assert torch.isclose(full, pl + 0.5 * vl - 0.01 * e)
+
+
+@pytest.mark.parametrize("kind", ["adam", "rmsprop"])
+def test_actor_learning_rate_scale_moves_the_actor_that_much_less(kind: str) -> None:
+    from agents.a3c_global import actor_lr_scales
+    from agents.shared_optim import make_shared_optimiser
+
+    nets = []
+    for scale in (1.0, 0.1):
+        torch.manual_seed(0)
+        net = ActorCritic(NetworkConfig(3, 2))
+        net.share_memory()
+        before = {n: p.detach().clone() for n, p in net.named_parameters()}
+        scales = actor_lr_scales(net, scale)
+        assert scales == [scale if n.startswith(("actor.", "log_std")) else 1.0
+                          for n, _ in net.named_parameters()]
+        opt = make_shared_optimiser(kind, net.parameters(), 1e-2, scales)
+        opt.apply([torch.ones_like(p) for p in net.parameters()])
+        nets.append({n: p.detach() - before[n] for n, p in net.named_parameters()})
+    full, slow = nets
+    for name in full:
+        ratio = 0.1 if name.startswith(("actor.", "log_std")) else 1.0
+        assert torch.allclose(slow[name], ratio * full[name], rtol=1e-4, atol=1e-6), name
+    with pytest.raises(ValueError, match="lr_scales"):
+        make_shared_optimiser(kind, ActorCritic(NetworkConfig(3, 2)).share_memory().parameters(), 1e-2, [1.0])
+
+
+def test_scale_value_head_scales_the_critic_exactly_and_args_check_the_new_fields() -> None:
+    from agents.a3c_global import scale_value_head
+
+    torch.manual_seed(0)
+    net = ActorCritic(NetworkConfig(3, 2))
+    obs = torch.randn(5, 3)
+    v0, m0 = net.value(obs).detach(), net.mean_action(obs).detach()
+    scale_value_head(net, 0.05)
+    assert torch.allclose(net.value(obs), 0.05 * v0, atol=1e-6)
+    assert torch.equal(net.mean_action(obs), m0)  # the actor is untouched
+    for bad in ({"reward_scale": 0.0}, {"actor_lr_scale": -1.0}, {"critic_warmup_updates": -1}):
+        with pytest.raises(ValueError, match="reward_scale"):
+            Args(**bad)  # type: ignore[arg-type]
+
+
+def test_swarm_spec_target_policy_is_loaded_as_a_target_policy() -> None:
+    from agents.a3c import SwarmSpec, swarm_config
+    from agents.policies import TARGET_POLICY_PATH
+
+    cfg = swarm_config(SwarmSpec(target_policy=str(TARGET_POLICY_PATH)))
+    action = cfg.target_policy(np.zeros(18, np.float32))  # TargetEnv's 18-number observation
+    assert action.shape == (4,) and np.all(np.abs(action) <= 1.0)
+    with pytest.raises(PolicyFileError, match="expects observations"):
+        cfg.target_policy(np.zeros(48, np.float32))  # a tracker's observation does not fit

@@ -9,6 +9,7 @@ import pytest
 import torch.multiprocessing as mp
 
 from agents.srcw import (
+    NAMES,
     SRCW,
     EpisodeMetrics,
     Hyperparams,
@@ -176,3 +177,17 @@ def test_shared_hyperparams_reach_a_live_worker() -> None:
     assert q.get(timeout=30) == new
     p.join(timeout=30)
     assert p.exitcode == 0
+
+
+def test_fine_tune_ranges_are_inside_the_paper_ranges_and_cap_entropy() -> None:
+    from agents.srcw import FINE_TUNE_RANGES
+
+    paper = SRCWRanges()
+    for name in NAMES:
+        lo, hi = getattr(FINE_TUNE_RANGES, name)
+        p_lo, p_hi = getattr(paper, name)
+        assert hi <= p_hi and lo > 0
+    assert FINE_TUNE_RANGES.grad_clip_norm == paper.grad_clip_norm  # the instability rule keeps its range
+    for seed in range(20):
+        hp = random_init(FINE_TUNE_RANGES, seed)
+        assert 1e-5 <= hp.entropy_coefficient <= 1e-3 and hp.icm_beta <= 0.05

@@ -130,20 +130,17 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     assert metres(rows[0], rows[-1]) > 600.0  # FlightGear's c172p flew (~50 m/s for 30 s)
     sim = [float(r["sim_time_s"]) for r in rows]
     assert sim[-1] > sim[0] + 5.0
-    second_half = rows[len(rows) // 2:]
-    for r in second_half:
-        assert 500.0 < float(r["alt_m"]) < 1400.0, r  # 3000 ft start, the course keeps it in the air
-        assert 20.0 < float(r["airspeed_mps"]) < 80.0, r  # flying, not stalled
-    # The autopilot, tuned on jsbsim's c172p, flies FlightGear's c172p slow (25-33 m/s measured, the
-    # course asks ~49): nose high on the back of the power curve. Still well above the stall on average.
-    assert sum(float(r["airspeed_mps"]) for r in second_half) / len(second_half) > 25.0
+    for r in rows:
+        assert 700.0 < float(r["alt_m"]) < 1200.0, r  # 3000 ft = 914 m start; the course stays near it
+        assert 35.0 < float(r["airspeed_mps"]) < 75.0, r  # ~50 m/s (95 kt) cruise, far from the stall
+        assert abs(float(r["roll_deg"])) < 60.0, r
 
     trk = next(t for t in summary["trackers"] if t["callsign"] == "TRK1")
     d = [float(r["slot_distance_m"]) for r in runfolder.read_flight_log(run_dir / "flight" / "TRK1.csv")
          if r["slot_distance_m"]]
     assert len(d) > 60 and trk["samples"] == len(d)
     first, last = sum(d[:20]) / 20, sum(d[-20:]) / 20
-    assert last < first - 30.0, (first, last)  # it followed FlightGear's aircraft
+    assert last < first - 50.0, (first, last)  # it followed FlightGear's aircraft (~200 m -> ~10 m)
 
     deadline = time.monotonic() + 5.0
     while _run_processes(run_dir) and time.monotonic() < deadline:
@@ -208,6 +205,21 @@ def test_recorder_drops_flightgear_preflight_states(tmp_path: Path) -> None:
         assert rec.rows("TGT") == 1
     finally:
         rec.close()
+
+
+def test_aircraft_is_the_jsbsim_packages_model_as_a_flightgear_aircraft(tmp_path: Path) -> None:
+    import jsbsim
+
+    name = fg_server.install_aircraft(tmp_path, "c172p", "Aircraft/c172p/Models/c172p.xml")
+    assert name == "testbed-c172p"
+    fdm = Path(jsbsim.get_default_root_dir()) / "aircraft" / "c172p" / "c172p.xml"
+    assert (tmp_path / name / f"{name}.xml").read_text() == fdm.read_text()  # the FDM fdm_server flies
+    engines = sorted(p.name for p in (tmp_path / name / "Engines").iterdir())
+    assert engines == ["eng_io320.xml", "prop_75in2f.xml"]
+    setfile = (tmp_path / name / f"{name}-set.xml").read_text()
+    assert f"<aero>{name}</aero>" in setfile and "<flight-model>jsb</flight-model>" in setfile
+    with pytest.raises(FileNotFoundError, match="no JSBSim aircraft 'nope'"):
+        fg_server.install_aircraft(tmp_path, "nope", "x")
 
 
 def test_nav_cache_is_seeded_and_kept(tmp_path: Path) -> None:
