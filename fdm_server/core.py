@@ -399,8 +399,11 @@ class ServerCore:
         # update, then the extra keys dropped, costs less than a lookup per control every step.
         controls = self._controls
         controls.update(values)
+        pop = controls.pop
+        pop(properties.SEQ, None)
+        pop(properties.EPISODE, None)
         keys = self._control_keys
-        if len(controls) != len(keys):
+        if len(controls) != len(keys):  # a control the reset did not set: drop it, as before
             for path in [p for p in controls if p not in keys]:
                 del controls[path]
         self._sim.apply_controls(controls)

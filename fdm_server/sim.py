@@ -219,14 +219,14 @@ class Sim:
         # every lockstep step and every realtime state tick).
         direct, self._geodetic = properties.state_plan(self._state_paths)
         self._reader = tuple((fg, self._nodes[src].get_double_value, scale) for fg, src, scale in direct)
-        # FlightGear sends "offset + x * factor", so a negated 0.0 (the centred rudder) goes out as
-        # +0.0; adding 0.0 gives the same +0.0 here and changes no other value, which keeps the
-        # state codec on its fast path (it hands any -0.0 to the per-chunk reference path).
         self._vrp_lat = self._nodes["position/vrp-gc-latitude_deg"].get_double_value
         self._vrp_radius = self._nodes["position/vrp-radius-ft"].get_double_value
 
     def read_state(self) -> dict[str, float]:
         """The selected state values (FlightGear units), keyed by FlightGear path."""
+        # FlightGear sends "offset + x * factor", so a negated 0.0 (the centred rudder) goes out as
+        # +0.0; adding 0.0 gives the same +0.0 here and changes no other value, which keeps the
+        # state codec on its fast path (it hands any -0.0 to the per-chunk reference path).
         out = {fg: get() * scale + 0.0 for fg, get, scale in self._reader}
         if self._geodetic:
             out[_LAT], out[_ALT] = properties.geocentric_to_geodetic(self._vrp_lat(), self._vrp_radius())

@@ -32,7 +32,7 @@ from testbed.wire import state_decoder
 from tests.testbed.test_up_e2e import _low_port_socket, alive, metres, started
 
 DURATION_S = 400  # a ceiling: --duration counts FlightGear's start (20-90 s here, 2 min more when cold)
-FLY_S = 30.0  # the test stops the run (SIGTERM) this long after FlightGear is READY
+FLY_S = 60.0  # the test stops the run (SIGTERM) this long after FlightGear is READY (issue 7: 60 s of flight)
 
 SCENARIO = """
 name = "fg-target"
@@ -127,13 +127,18 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     rows = runfolder.read_flight_log(run_dir / "flight" / "TGT.csv")
     assert len(rows) > 50, len(rows)
     assert float(rows[0]["sim_time_s"]) > 0.0  # FlightGear's frozen pre-flight states are not logged
-    assert metres(rows[0], rows[-1]) > 600.0  # FlightGear's c172p flew (~50 m/s for 30 s)
+    assert metres(rows[0], rows[-1]) > 600.0  # FlightGear's aircraft went somewhere (the course turns)
+    path_m = sum(metres(a, b) for a, b in zip(rows, rows[1:], strict=False))
+    assert path_m > 2000.0, path_m  # ~50 m/s for 60 s of flight (issue 7's swap-in: 60 s)
     sim = [float(r["sim_time_s"]) for r in rows]
-    assert sim[-1] > sim[0] + 5.0
+    assert sim[-1] > sim[0] + 50.0, (sim[0], sim[-1])
     for r in rows:
         assert 700.0 < float(r["alt_m"]) < 1200.0, r  # 3000 ft = 914 m start; the course stays near it
         assert 35.0 < float(r["airspeed_mps"]) < 75.0, r  # ~50 m/s (95 kt) cruise, far from the stall
-        assert abs(float(r["roll_deg"])) < 60.0, r
+        # Not inverted, no spiral. Against FlightGear the A2C target banks up to ~70 deg in evasive turns
+        # (~31 deg on our fdm_server): FlightGear polls the generic input at 30 Hz and frames are not
+        # lockstep, so the attitude loop sees more delay. Altitude and speed bands above hold regardless.
+        assert abs(float(r["roll_deg"])) < 80.0, r
 
     trk = next(t for t in summary["trackers"] if t["callsign"] == "TRK1")
     d = [float(r["slot_distance_m"]) for r in runfolder.read_flight_log(run_dir / "flight" / "TRK1.csv")
