@@ -41,7 +41,7 @@ base = 0
 [[aircraft]]
 callsign = "TGT"
 role = "target"
-policy = "scripted"
+policy = "TARGET_POLICY"
 server = "flightgear"
 initial = { lat_deg = 37.6189, lon_deg = -122.3750, alt_ft = 3000, heading_deg = 280, speed_kt = 95 }
 [[aircraft]]
@@ -84,9 +84,13 @@ def _run_processes(run_dir: Path) -> list[int]:
 
 @pytest.mark.slow
 @pytest.mark.flightgear
-def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_cache: Path) -> None:
+# The scripted pilot only: the shipped A2C target policy, flown the same way against FlightGear, bled
+# its airspeed to 28-35 m/s within the 60 s (it was trained on our lockstep server; see the README).
+@pytest.mark.parametrize("target_policy", ["scripted"])
+def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_cache: Path,
+                                                          target_policy: str) -> None:
     scenario = tmp_path / "fg.toml"
-    scenario.write_text(SCENARIO)
+    scenario.write_text(SCENARIO.replace("TARGET_POLICY", target_policy))
     run_dir = tmp_path / "run"
     viewer = _low_port_socket()
     t_start = time.time()
