@@ -138,7 +138,7 @@ class LockstepClient:
 
     def __init__(self, ctrl_addr: Addr, mgmt_addr: Addr, *, ctrls_protocol: str | Path | None = None,
                  state_protocol: str | Path | None = None, timeout_s: float = 0.5, retries: int = 5,
-                 mgmt_timeout_s: float | None = None) -> None:
+                 mgmt_timeout_s: float | None = None, spin_s: float = 0.0) -> None:
         ctrls = _load(ctrls_protocol, "testbed-ctrls").input
         state = _load(state_protocol, "testbed-state").output
         if ctrls is None or state is None:
@@ -146,6 +146,8 @@ class LockstepClient:
         self._ctrls, self._state = ctrls, state
         self.ctrl_addr, self.mgmt_addr = ctrl_addr, mgmt_addr
         self.timeout_s, self.retries = timeout_s, retries
+        self.spin_s = spin_s
+        """Busy-poll this long for each reply before blocking (pairs with the server's --spin-us)."""
         self._sock = _udp_socket(ctrl_addr, timeout_s=timeout_s)
         self._sock.connect(ctrl_addr)  # the kernel drops datagrams from anyone but the server
         self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s), retries)
@@ -204,8 +206,18 @@ class LockstepClient:
         raise FdmTimeout(f"no state from fdm_server {host}:{port} for episode {self.episode} seq {self.seq} "
                          f"after {self.retries + 1} tries of {self.timeout_s} s")
 
+    def _recv_spinning(self, size: int) -> bytes:
+        until = time.monotonic() + self.spin_s
+        while time.monotonic() < until:
+            try:
+                return self._sock.recv(size, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                pass
+        return self._sock.recv(size)
+
     def _wait_reply(self, deadline: float) -> AircraftState | None:
-        recv, decode = self._sock.recv, self._state.decode
+        recv = self._recv_spinning if self.spin_s > 0.0 else self._sock.recv
+        decode = self._state.decode
         while True:
             try:
                 data = recv(65535)

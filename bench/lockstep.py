@@ -200,6 +200,9 @@ def _fleet_over_udp(clients: list[Any], steps: int) -> float:
     return steps * len(clients) / (time.perf_counter() - start)
 
 
+SPIN_US = 300.0  # the spin row: both ends busy-poll this long for the next datagram before blocking
+
+
 def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]]:
     """Measure; returns the rows (see the module docstring)."""
     from agents.fdm_client import LockstepClient
@@ -209,7 +212,11 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
     udp: list[float] = []
     parallel: list[float] = []
     floor: list[float] = []
-    servers = start_servers([["--frames-per-step", "12"]] * max(1, fleet))
+    spun: list[float] = []
+    servers = start_servers([["--frames-per-step", "12"]] * max(1, fleet)
+                            + [["--frames-per-step", "12", "--spin-us", str(SPIN_US)]])
+    spinner = servers.pop()
+    spin_client = LockstepClient(spinner.ctrl_addr, spinner.mgmt_addr, timeout_s=1.0, spin_s=SPIN_US * 1e-6)
     clients = [LockstepClient(s.ctrl_addr, s.mgmt_addr, timeout_s=1.0) for s in servers]
     try:
         client = clients[0]
@@ -220,14 +227,15 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
                 baseline.append(_in_process(steps))
                 udp.append(_over_udp(client, steps))
                 floor.append(_round_trip_floor(peer, 1.0 / baseline[-1], steps))
+                spun.append(_over_udp(spin_client, steps))
                 if fleet > 1:
                     parallel.append(_fleet_over_udp(clients, steps // fleet))
         cpu = _cpu_per_step(client, servers[0].pid, max(steps, 2000))
         resends = sum(c.resends for c in clients)
     finally:
-        for c in clients:
+        for c in [*clients, spin_client]:
             c.close()
-        for s in servers:
+        for s in [*servers, spinner]:
             s.close()
     base = statistics.median(baseline)
     ours = statistics.median(udp)
@@ -248,6 +256,10 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
                  "unit": "steps/s",
                  "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base,
                  "ratio": statistics.median(floor) / base})
+    rows.append({"name": f"lockstep over UDP, --spin-us {SPIN_US:.0f} both ends",
+                 "value": statistics.median(spun),
+                 "unit": "steps/s", "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base,
+                 "ratio": statistics.median(spun) / base})
     if parallel:
         together = statistics.median(parallel)
         rows.append({"name": f"lockstep over UDP, {fleet} servers together", "value": together,
@@ -257,10 +269,10 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
-    lines = [f"{'name':40} {'value':>10} {'unit':8} {'baseline':>10} {'ratio':>7}"]
+    lines = [f"{'name':44} {'value':>10} {'unit':8} {'baseline':>10} {'ratio':>7}"]
     for r in rows:
         digits = 2 if r["unit"] == "ratio" else 0
-        lines.append(f"{r['name']:40} {r['value']:10.{digits}f} {r['unit']:8} "
+        lines.append(f"{r['name']:44} {r['value']:10.{digits}f} {r['unit']:8} "
                      f"{r['baseline_value']:10.{digits}f} {r['ratio']:7.2f}")
         if "cpu_us_per_step" in r:
             cpu = r["cpu_us_per_step"]

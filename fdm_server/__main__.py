@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     add("--allow", action="append", default=[], metavar="ADDR",
         help="allowed sender address or network (repeatable; default: any loopback sender)")
     add("--seed", type=int, default=0, help="JSBSim random seed")
+    add("--spin-us", type=float, default=0.0,
+        help="lockstep: busy-poll this long after each reply before blocking (0: never spin)")
     add("--jsbsim-root", type=Path, default=None, help="JSBSim root with aircraft/ (default: the package's)")
     return p
 
@@ -95,7 +97,7 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
         native_fdm_to=tuple(args.native_fdm_to), mp_to=tuple(args.mp_to), callsign=args.callsign,
         model_path=args.model_path, on_silence=args.on_silence,
         silence_timeout_s=args.silence_timeout_s, allow=tuple(args.allow), seed=args.seed,
-        jsbsim_root=args.jsbsim_root, **extra,  # type: ignore[arg-type]
+        jsbsim_root=args.jsbsim_root, spin_s=args.spin_us * 1e-6, **extra,  # type: ignore[arg-type]
     )
     return config
 

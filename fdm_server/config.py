@@ -119,6 +119,10 @@ class ServerConfig:
     """Realtime: a backlog beyond this is dropped (the clock re-anchors) rather than replayed."""
     jsbsim_root: Path | None = None
     """JSBSim root holding aircraft/; None: the jsbsim package's own data."""
+    spin_s: float = 0.0
+    """Lockstep: after each reply, poll the controls socket without sleeping for this long before
+    blocking again. Waking a blocked process costs tens of microseconds on a VM; a client that sends
+    its next step within the window is served with no wake-up. Costs up to this much CPU per step."""
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -129,6 +133,8 @@ class ServerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} = {value} must be a positive number")
+        if not (math.isfinite(self.spin_s) and 0.0 <= self.spin_s <= 0.1):
+            raise ValueError(f"spin_s = {self.spin_s} must be between 0 and 0.1 s")
         if self.frames_per_step < 1 or self.max_catchup_frames < 1:
             raise ValueError("frames_per_step and max_catchup_frames must be at least 1")
         if not self.callsign or len(self.callsign) > 7:

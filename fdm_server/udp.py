@@ -110,6 +110,7 @@ class UdpServer:
         for fd in (ctrl_fd, mgmt_fd, wake_fd):
             poller.register(fd, select.EPOLLIN)
         core, clock = self._core, self._clock
+        spin_s = self._config.spin_s if self._config.mode == "lockstep" else 0.0
         try:
             while not self._stop and not core.shutdown_requested:
                 deadline = core.next_deadline()
@@ -122,6 +123,8 @@ class UdpServer:
                     else:
                         self._drain_wake()
                 self._flush(clock())
+                if spin_s > 0.0 and events:
+                    _spin_until_ready(poller, clock, clock() + spin_s)
         finally:
             poller.close()
 
@@ -196,3 +199,13 @@ def ready_line(bound: Bound, config: ServerConfig) -> str:
     }
     return "READY " + json.dumps(info, separators=(",", ":"))
 
+
+def _spin_until_ready(poller: select.epoll, clock: Callable[[], float], until: float) -> None:
+    """Lockstep ``--spin-us``: busy-poll every socket (no sleep) until one is readable or ``until``.
+
+    The main loop then serves whatever is ready as usual (management and signals included), so
+    spinning changes when the server wakes up, never what it does.
+    """
+    while clock() < until:
+        if poller.poll(0):
+            return
