@@ -127,17 +127,23 @@ def save_checkpoint(path: Path | str, *, model: nn.Module, optimizer: torch.opti
     return path
 
 
-def load_checkpoint(path: Path | str) -> Checkpoint:
-    """Read a checkpoint with ``torch.load(weights_only=True)``; raises ``CheckpointError`` if it is bad."""
-    path = Path(path)
+def load_tagged(path: Path, fmt: str, error: type[Exception], what: str) -> dict[str, Any]:
+    """``torch.load(weights_only=True)`` of a dict tagged ``format = fmt``, else ``error`` naming ``what``."""
     if not path.is_file():
-        raise CheckpointError(f"no checkpoint at {path}")
+        raise error(f"no {what} at {path}")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several unrelated types for a damaged file
-        raise CheckpointError(f"{path} is not a readable checkpoint: {exc}") from exc
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} file")
+        raise error(f"{path} is not a readable {what}: {exc}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise error(f"{path} is not a {fmt} file")
+    return payload
+
+
+def load_checkpoint(path: Path | str) -> Checkpoint:
+    """Read a checkpoint with ``torch.load(weights_only=True)``; raises ``CheckpointError`` if it is bad."""
+    path = Path(path)
+    payload = load_tagged(path, FORMAT, CheckpointError, "checkpoint")
     return Checkpoint(path=path, step=int(payload["step"]), config=dict(payload["config"]),
                       model_state=payload["model"], optimizer_state=payload["optimizer"],
                       extra=dict(payload["extra"]))

@@ -55,18 +55,9 @@ def save_policy(path: Path | str, model: Any, *, obs_names: list[str] | None = N
 
 def load_policy_file(path: Path | str) -> dict[str, Any]:
     """The raw payload of a policy file (``weights_only=True``); raises ``PolicyFileError``."""
-    import torch
+    from agents.checkpoints import load_tagged
 
-    path = Path(path)
-    if not path.is_file():
-        raise PolicyFileError(f"no policy file at {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several unrelated types for a damaged file
-        raise PolicyFileError(f"{path} is not a readable policy file: {exc}") from exc
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise PolicyFileError(f"{path} is not a {FORMAT} file")
-    return payload
+    return load_tagged(Path(path), FORMAT, PolicyFileError, "policy file")
 
 
 def load_target_policy(path: Path | str = TARGET_POLICY_PATH) -> Policy:
