@@ -30,7 +30,7 @@ import torch.nn.functional as F
 
 from agents import logging_tb as tb
 from agents.checkpoints import restore, save_checkpoint
-from agents.networks import ActorCritic, NetworkConfig, clip_action
+from agents.networks import ActorCritic, FastActor, NetworkConfig
 from agents.rollout import RolloutBatch, RolloutStorage
 
 EnvFactory = Callable[[], gym.Env[Any, Any]]
@@ -101,8 +101,15 @@ class Args:
     torch_threads: int = 1
     """torch threads in this process (1: the envs' servers need the other core)."""
     env_threads: bool = True
-    """Step the envs from worker threads (``EnvSet``): overlaps the servers' UDP round trips. Turn it
-    off for in-process envs, where it only adds overhead."""
+    """Step envs that cannot split their step from worker threads (``EnvSet``), overlapping their
+    waits; envs that split it (``TargetEnv``) are always stepped send-all-then-receive-all in this
+    thread. Turn it off for in-process envs, where threads only add overhead."""
+    env_split: bool = True
+    """Use the envs' split step when they all have one (``EnvSet``); off: threads or a loop."""
+    pipeline: bool = True
+    """With split envs, alternate the rollout between two halves of the envs: act for one half and
+    send its controls while the other half's servers integrate (``EnvSet.groups``). Same samples,
+    same update; only the order in which the envs are served changes."""
 
 
 @dataclass
@@ -120,37 +127,91 @@ class TrainResult:
 def _step_and_reset(env: gym.Env[Any, Any], action: np.ndarray) -> tuple[Any, Any, float, bool, bool,
                                                                           dict[str, Any]]:
     """``(next obs, final obs, reward, terminated, truncated, info)``; a finished episode is reset at once."""
-    obs, reward, term, trunc, info = env.step(action)
+    return _reset_if_done(env, *env.step(action))
+
+
+def _reset_if_done(env: gym.Env[Any, Any], obs: Any, reward: Any, term: Any, trunc: Any,
+                   info: dict[str, Any]) -> tuple[Any, Any, float, bool, bool, dict[str, Any]]:
     return (env.reset()[0] if term or trunc else obs), obs, float(reward), bool(term), bool(trunc), info
+
+
+def splits_step(env: gym.Env[Any, Any]) -> bool:
+    """Whether ``env`` offers ``step`` in two halves, ``step_send(action)`` and ``step_receive()``
+    (``TargetEnv`` does: send the controls, later wait for the server's state)."""
+    return callable(getattr(env, "step_send", None)) and callable(getattr(env, "step_receive", None))
 
 
 class EnvSet:
     """Steps several envs as one, resetting finished episodes and keeping their final observation.
 
-    With ``threads`` each env steps in its own worker thread: a ``TargetEnv`` step is mostly a wait on
-    its server's UDP reply (the GIL is released meanwhile), so every server integrates at once instead
-    of in turn -- 1.2-1.8x the env steps/s of a plain loop with 4 envs on this machine. In-process envs
-    (JSBSim in the same process, toy envs) gain nothing from it and should pass ``threads=False``.
+    Three ways to step, chosen once:
+
+    * **split** (every env ``splits_step``, e.g. ``TargetEnv``): send every env's controls first,
+      then collect every reply, in this thread. Every server integrates at once while the others'
+      datagrams are on their way; no thread hand-offs. 1.4-2.3x the env steps/s of a plain loop and
+      of worker threads on 4 TargetEnvs here (``bench/a2c_throughput.py``, docs/RESULTS.md).
+    * **threads** (``threads=True``, envs that block without splitting): each env steps in its own
+      worker thread, so their waits overlap (the GIL is released while a socket waits).
+    * **loop**: one env after another (in-process envs such as jsbgym's, toy envs: ``threads=False``).
     """
 
-    def __init__(self, envs: Sequence[gym.Env[Any, Any]], threads: bool = True) -> None:
+    def __init__(self, envs: Sequence[gym.Env[Any, Any]], threads: bool = True, split: bool = True) -> None:
         self.envs = list(envs)
-        self._pool = ThreadPoolExecutor(len(self.envs), "envset") if threads and len(self.envs) > 1 else None
+        self.split = split and len(self.envs) > 1 and all(splits_step(env) for env in self.envs)
+        use_pool = threads and len(self.envs) > 1 and not self.split
+        self._pool = ThreadPoolExecutor(len(self.envs), "envset") if use_pool else None
+        self._actions: dict[int, np.ndarray] = {}  # sent, not yet received, by first env index
+
+    @property
+    def mode(self) -> str:
+        """``split``, ``threads`` or ``loop`` (see the class docstring)."""
+        return "split" if self.split else "threads" if self._pool is not None else "loop"
 
     def reset(self, seed: int) -> np.ndarray:
         return np.stack([env.reset(seed=seed + 1000 * i)[0] for i, env in enumerate(self.envs)])
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                                 np.ndarray, list[dict[str, Any]]]:
-        """Returns ``obs, rewards, terminated, truncated, final_obs, infos`` (``final_obs`` holds the
-        pre-reset observation of envs whose episode ended, the new observation elsewhere)."""
-        if self._pool is not None:
-            results = list(self._pool.map(_step_and_reset, self.envs, actions))
+    def groups(self, pipeline: bool) -> list[slice]:
+        """The envs in the groups a pipelined rollout alternates between: two halves when the envs
+        split their step (one half's servers integrate while the learner handles the other half),
+        else one group of all."""
+        n = len(self.envs)
+        if pipeline and self.split and n >= 2:
+            return [slice(0, n // 2), slice(n // 2, n)]
+        return [slice(0, n)]
+
+    def send(self, part: slice, actions: np.ndarray) -> None:
+        """Start stepping ``envs[part]`` with ``actions`` (one row per env); finish with ``receive``.
+        Only split envs start anything here; the others step in ``receive``."""
+        if len(actions) != len(self.envs[part]):
+            raise ValueError(f"{len(self.envs[part])} envs need {len(actions)} actions")
+        if self.split:
+            for env, a in zip(self.envs[part], actions, strict=True):
+                env.step_send(a)  # type: ignore[attr-defined]
+        self._actions[part.start or 0] = actions
+
+    def receive(self, part: slice) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                            np.ndarray, list[dict[str, Any]]]:
+        """Finish the step ``send(part, ...)`` began: ``obs, rewards, terminated, truncated,
+        final_obs, infos`` of ``envs[part]`` (``final_obs`` holds the pre-reset observation of envs
+        whose episode ended, the new observation elsewhere)."""
+        actions = self._actions.pop(part.start or 0)
+        envs = self.envs[part]
+        if self.split:
+            results = [_reset_if_done(env, *env.step_receive()) for env in envs]  # type: ignore[attr-defined]
+        elif self._pool is not None:
+            results = list(self._pool.map(_step_and_reset, envs, actions))
         else:
-            results = [_step_and_reset(env, a) for env, a in zip(self.envs, actions, strict=True)]
+            results = [_step_and_reset(env, a) for env, a in zip(envs, actions, strict=True)]
         obs, final, reward, term, trunc, infos = zip(*results, strict=True)
         return (np.stack(obs), np.array(reward, dtype=np.float32), np.array(term), np.array(trunc),
                 np.stack(final), list(infos))
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, list[dict[str, Any]]]:
+        """``send`` then ``receive`` for every env."""
+        every = slice(0, len(self.envs))
+        self.send(every, actions)
+        return self.receive(every)
 
     def close(self) -> None:
         if self._pool is not None:
@@ -227,7 +288,8 @@ def train(args: Args, env_fns: Sequence[EnvFactory], *, env_config: dict[str, An
     torch.manual_seed(args.seed)
     run_dir = Path(args.run_dir)
     ckpt_path = run_dir / "checkpoint.pt"
-    envs = EnvSet([fn() for fn in env_fns], threads=args.env_threads)  # servers start in this thread
+    # the servers start in this thread
+    envs = EnvSet([fn() for fn in env_fns], threads=args.env_threads, split=args.env_split)
     try:
         net = network_config(envs, args)
         model = ActorCritic(net)
@@ -249,15 +311,87 @@ def train(args: Args, env_fns: Sequence[EnvFactory], *, env_config: dict[str, An
         envs.close()
 
 
+class _Tally:
+    """Episode returns, lengths and flight errors seen during collection (for logs and the result)."""
+
+    def __init__(self, num_envs: int) -> None:
+        self.ep_return, self.ep_len = np.zeros(num_envs), np.zeros(num_envs, dtype=np.int64)
+        self.returns_window: deque[float] = deque(maxlen=20)
+        self.lengths_window: deque[int] = deque(maxlen=20)
+        self.all_returns: list[float] = []
+        self.err_sum, self.err_n = np.zeros(2), 0
+
+    def add(self, part: slice, reward: np.ndarray, done: np.ndarray, infos: list[dict[str, Any]]) -> None:
+        self.ep_return[part] += reward
+        self.ep_len[part] += 1
+        for i in np.flatnonzero(done) + (part.start or 0):
+            self.returns_window.append(float(self.ep_return[i]))
+            self.lengths_window.append(int(self.ep_len[i]))
+            self.all_returns.append(float(self.ep_return[i]))
+            self.ep_return[i], self.ep_len[i] = 0.0, 0
+        for info in infos:
+            errs = flight_errors(info)
+            if errs is not None:
+                self.err_sum += errs
+                self.err_n += 1
+
+    def flight_error_means(self) -> tuple[float, float]:
+        """Mean |heading error| and |altitude error| since the last call (NaN without reports)."""
+        out = (self.err_sum[0] / self.err_n, self.err_sum[1] / self.err_n) if self.err_n else (math.nan,) * 2
+        self.err_sum, self.err_n = np.zeros(2), 0
+        return float(out[0]), float(out[1])
+
+
+def collect(args: Args, envs: EnvSet, actor: FastActor, storage: RolloutStorage, obs: np.ndarray,
+            tally: _Tally) -> np.ndarray:
+    """Fill ``storage`` with ``args.num_steps`` steps of every env from ``obs``; returns the
+    observation after the last step.
+
+    The envs are served in the groups ``EnvSet.groups`` gives: each group's actions are chosen and
+    sent, then the next group's, and a group's replies are read only when its turn comes again, so
+    with split envs one half's servers integrate while the learner acts for the other half. Every
+    env still takes exactly ``num_steps`` steps from the current policy, as in plain A2C.
+    """
+    groups = envs.groups(args.pipeline)
+    storage.reset()
+    sent: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    row: list[tuple[np.ndarray, ...]] = []
+
+    def act_and_send(part: slice) -> None:
+        o = obs[part].copy()
+        action, log_prob, value = actor.act(o)
+        envs.send(part, np.clip(action, -1.0, 1.0))
+        sent.append((o, action, log_prob, value))
+
+    def finish(part: slice) -> None:
+        o, action, log_prob, value = sent.pop(0)
+        next_obs, reward, term, trunc, final_obs, infos = envs.receive(part)
+        final_value = np.zeros(len(reward), dtype=np.float32)
+        if trunc.any():  # bootstrap a time limit from the value of where the aircraft actually was
+            final_value[trunc] = actor.value(final_obs[trunc])
+        row.append((o, action, log_prob, value, reward * args.reward_scale, term, trunc, final_value))
+        tally.add(part, reward, term | trunc, infos)
+        obs[part] = next_obs
+        if len(row) == len(groups):  # every group has answered this step: one storage row
+            storage.add(*(np.concatenate(column) for column in zip(*row, strict=True)))
+            row.clear()
+
+    for t in range(args.num_steps):
+        for part in groups:
+            if t:
+                finish(part)
+            act_and_send(part)
+    for part in groups:
+        finish(part)
+    return obs
+
+
 def _loop(args: Args, envs: EnvSet, model: ActorCritic, optimizer: torch.optim.Optimizer,
           storage: RolloutStorage, writer: tb.TensorBoardLogger, config: dict[str, Any], ckpt_path: Path,
           global_step: int, update: int, log: Callable[[str], None]) -> TrainResult:
     obs = envs.reset(seed=args.seed + 7919 * update)  # a resumed run flies new courses
-    ep_return, ep_len = np.zeros(args.num_envs), np.zeros(args.num_envs, dtype=np.int64)
-    returns_window: deque[float] = deque(maxlen=20)
-    lengths_window: deque[int] = deque(maxlen=20)
-    all_returns: list[float] = []
-    err_sum, err_n = np.zeros(2), 0
+    tally = _Tally(args.num_envs)
+    actor = FastActor(model, seed=args.seed + 7919 * update)
     start = last_ckpt = last_log = time.perf_counter()
     start_step, log_step = global_step, global_step
 
@@ -275,35 +409,11 @@ def _loop(args: Args, envs: EnvSet, model: ActorCritic, optimizer: torch.optim.O
             group["lr"] = lr
 
         # ---- collect num_steps steps from every env ----
-        storage.reset()
-        for _ in range(args.num_steps):
-            obs_t = torch.as_tensor(obs, dtype=torch.float32)
-            action, log_prob, value = model.act(obs_t)
-            next_obs, reward, term, trunc, final_obs, infos = envs.step(clip_action(action).numpy())
-            final_value = np.zeros(args.num_envs, dtype=np.float32)
-            if trunc.any():  # bootstrap a time limit from the value of where the aircraft actually was
-                with torch.no_grad():
-                    final_value[trunc] = model.value(torch.as_tensor(final_obs[trunc], dtype=torch.float32))
-            storage.add(obs, action.numpy(), log_prob.numpy(), value.numpy(), reward * args.reward_scale,
-                        term, trunc, final_value)
-            ep_return += reward
-            ep_len += 1
-            for i in np.flatnonzero(term | trunc):
-                returns_window.append(float(ep_return[i]))
-                lengths_window.append(int(ep_len[i]))
-                all_returns.append(float(ep_return[i]))
-                ep_return[i], ep_len[i] = 0.0, 0
-            for info in infos:
-                errs = flight_errors(info)
-                if errs is not None:
-                    err_sum += errs
-                    err_n += 1
-            obs = next_obs
-            global_step += args.num_envs
+        obs = collect(args, envs, actor, storage, obs, tally)
+        global_step += args.num_steps * args.num_envs
 
         # ---- learn from it ----
-        with torch.no_grad():
-            last_values = model.value(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        last_values = actor.value(obs)
         batch = storage.batch(last_values, gamma=args.gamma, gae_lambda=args.gae_lambda)
         model.obs_norm.update(torch.from_numpy(batch.obs))
         losses = a2c_update(model, optimizer, batch, args)
@@ -312,17 +422,18 @@ def _loop(args: Args, envs: EnvSet, model: ActorCritic, optimizer: torch.optim.O
         now = time.perf_counter()
         if update % args.log_every == 0:
             fps = (global_step - log_step) / max(now - last_log, 1e-9)
+            heading_err, alt_err = tally.flight_error_means()
+            rw, lw = tally.returns_window, tally.lengths_window
             metrics = {**losses, tb.LEARNING_RATE: lr, tb.FPS: fps,
-                       tb.CUMULATIVE_REWARD: float(np.mean(returns_window)) if returns_window else math.nan,
-                       tb.EPISODE_LENGTH_MEAN: float(np.mean(lengths_window)) if lengths_window else math.nan,
-                       tb.HEADING_ERROR_DEG: err_sum[0] / err_n if err_n else math.nan,
-                       tb.ALTITUDE_ERROR_M: err_sum[1] / err_n if err_n else math.nan}
+                       tb.CUMULATIVE_REWARD: float(np.mean(rw)) if rw else math.nan,
+                       tb.EPISODE_LENGTH_MEAN: float(np.mean(lw)) if lw else math.nan,
+                       tb.HEADING_ERROR_DEG: heading_err, tb.ALTITUDE_ERROR_M: alt_err}
             writer.scalars(metrics, global_step)
             log(f"update {update:6d} step {global_step:8d} fps {fps:6.0f} "
                 f"return {metrics[tb.CUMULATIVE_REWARD]:9.2f} len {metrics[tb.EPISODE_LENGTH_MEAN]:6.1f} "
                 f"hdg {metrics[tb.HEADING_ERROR_DEG]:5.1f} deg alt {metrics[tb.ALTITUDE_ERROR_M]:6.1f} m "
                 f"critic {losses[tb.CRITIC_LOSS]:.3g} lr {lr:.2e}")
-            err_sum, err_n, last_log, log_step = np.zeros(2), 0, now, global_step
+            last_log, log_step = now, global_step
         if now - last_ckpt >= args.checkpoint_every_s:
             save()
             last_ckpt = now
@@ -332,4 +443,4 @@ def _loop(args: Args, envs: EnvSet, model: ActorCritic, optimizer: torch.optim.O
     log(f"done: {global_step - start_step} steps in {elapsed:.1f} s "
         f"({(global_step - start_step) / max(elapsed, 1e-9):.0f} steps/s), checkpoint {ckpt_path}")
     return TrainResult(model=model, global_step=global_step, updates=update, elapsed_s=elapsed,
-                       episode_returns=all_returns, checkpoint=ckpt_path)
+                       episode_returns=tally.all_returns, checkpoint=ckpt_path)

@@ -58,7 +58,7 @@ from agents.a3c_logging import episode_metrics, log_episode, log_srcw_change, lo
 from agents.a3c_procs import died_silently, queue_may_hold, stop_workers, worker_main
 from agents.a3c_swarm_view import SLOT_DISTANCE_KEYS, AgentsView, EnvFactory, EpisodeTally, StepResult
 from agents.icm import ICM, CuriosityReward, ICMConfig
-from agents.networks import ActorCritic, clip_action
+from agents.networks import ActorCritic, FastActor, clip_action
 from agents.policy_io import json_safe, load_tracker_policy, save_tracker_policy, save_warm_start
 from agents.rollout import RolloutStorage
 from agents.srcw import SRCW, Hyperparams, SRCWRanges, SRCWThresholds
@@ -206,6 +206,18 @@ class Worker:
         self.local_steps = 0
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
         self.tally = EpisodeTally(view.n)
+        self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
+        self._sync_pairs = self._pairs(self.local, shared.policy)
+        if self.local_icm is not None and shared.icm is not None:
+            self._sync_pairs += self._pairs(self.local_icm, shared.icm)
+
+    @staticmethod
+    def _pairs(local: nn.Module, shared: nn.Module) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(local tensor, shared tensor) for every parameter and buffer, in state-dict order."""
+        mine, theirs = local.state_dict(keep_vars=True), shared.state_dict(keep_vars=True)
+        if mine.keys() != theirs.keys():
+            raise ValueError("worker: local and shared networks differ in shape")
+        return [(mine[k].data, theirs[k].data) for k in mine]
 
     def run(self) -> None:
         """Collect, learn, repeat."""
@@ -216,9 +228,11 @@ class Worker:
             self._learn(roll, hp)
 
     def _sync(self) -> None:
-        self.local.load_state_dict(self.g.policy.state_dict())
-        if self.local_icm is not None and self.g.icm is not None:
-            self.local_icm.load_state_dict(self.g.icm.state_dict())
+        """Copy the shared weights (and normaliser statistics) into the local networks, in place, so
+        ``self.actor``'s numpy views see them."""
+        with torch.no_grad():
+            for mine, theirs in self._sync_pairs:
+                mine.copy_(theirs)
 
     def _collect(self) -> _Rollout:
         st, v = self.storage, self.view
@@ -226,16 +240,14 @@ class Worker:
         next_obs = np.zeros((self.args.t_max, v.n, v.obs_dim), np.float32)
         active = np.zeros((self.args.t_max, v.n), bool)
         for t in range(self.args.t_max):
-            obs_t = torch.from_numpy(self.obs)
-            action, logp, value = self.local.act(obs_t)
-            res = v.step(clip_action(action).numpy())
+            action, logp, value = self.actor.act(self.obs)
+            res = v.step(np.clip(action, -1.0, 1.0))
             final = None
             if res.truncated.any():  # bootstrap a time-limit cut from the pre-reset observation
-                final = self.local.value(torch.from_numpy(res.obs)).detach().numpy()
+                final = self.actor.value(res.obs)
             rewards = np.where(res.active, res.rewards, 0.0)
             dead = ~res.active  # inactive slots: a terminal no-op row, masked out of every loss
-            st.add(self.obs, action.numpy(), logp.numpy(), value.numpy(), rewards,
-                   res.terminated | dead, res.truncated, final)
+            st.add(self.obs, action, logp, value, rewards, res.terminated | dead, res.truncated, final)
             next_obs[t], active[t] = res.obs, res.active
             self._count_step(res)
             self.obs = res.obs

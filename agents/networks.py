@@ -15,6 +15,10 @@ Design choices (and why):
   saturates exactly like the scripted PID pilot it is compared with.
 * **Observation normaliser inside the model** (running mean/variance buffers): it travels with the
   weights in the state dict, so a shipped policy needs no separate statistics file.
+* **A numpy path for acting** (``FastActor``): a rollout samples one action per env step from a batch
+  of 1-4 observations, where torch's per-module dispatch costs ~100 us and the arithmetic ~2 us.
+  ``FastActor`` reads the same parameters through numpy views (no copy: in-place optimiser steps and
+  ``load_state_dict`` show through) and computes the same mean, value and log-probability in ~22 us.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import torch
 from torch import nn
 from torch.distributions import Normal
@@ -162,6 +167,72 @@ class ActorCritic(nn.Module):
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic action, ``clip(mean, -1, 1)``."""
         return self.actor(self.obs_norm(obs)).clamp(-1.0, 1.0)
+
+
+class FastActor:
+    """``ActorCritic.act`` in numpy, over live views of ``model``'s parameters (module docstring).
+
+    ``act(obs)`` returns ``(raw action, log-prob, value)`` as float32 arrays, like ``model.act`` with
+    its own random stream (``seed``). The views stay valid as long as the model's tensors are updated
+    in place (optimisers, ``load_state_dict``, ``ObsNormalizer.update``); a model whose parameters are
+    replaced by new tensors needs a new ``FastActor``.
+    """
+
+    def __init__(self, model: ActorCritic, seed: int | None = None) -> None:
+        self.model = model
+        self.rng = np.random.default_rng(seed)
+        self._actor = self._layers(model.actor)
+        self._critic = self._layers(model.critic)
+        self._log_std = model.log_std.detach().numpy()
+        self._count_view = model.obs_norm.count.numpy()  # 0-d view: reading it skips torch's dispatch
+        self._norm_count = -1.0
+        self._mean = np.zeros(model.config.obs_dim, np.float32)
+        self._inv_std = np.ones(model.config.obs_dim, np.float32)
+
+    @staticmethod
+    def _layers(net: nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
+        layers = [m for m in net if isinstance(m, nn.Linear)]
+        if len(layers) != sum(1 for _ in net) // 2 + 1 or not all(
+            isinstance(m, nn.Tanh) for m in list(net)[1::2]
+        ):
+            raise TypeError("FastActor expects Linear/Tanh MLPs as built by networks.mlp")
+        return [(m.weight.detach().numpy().T, m.bias.detach().numpy()) for m in layers]
+
+    def _normalise(self, obs: np.ndarray) -> np.ndarray:
+        norm = self.model.obs_norm
+        count = float(self._count_view)
+        if count == 0.0:
+            return obs
+        if count != self._norm_count:  # float32 copies, refreshed when the statistics change
+            self._mean = norm.mean.numpy().astype(np.float32)
+            self._inv_std = (1.0 / np.sqrt(norm.var.numpy() + norm.eps)).astype(np.float32)
+            self._norm_count = count
+        out: np.ndarray = np.clip((obs - self._mean) * self._inv_std, -norm.clip, norm.clip)
+        return out
+
+    @staticmethod
+    def _mlp(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarray:
+        for w, b in layers[:-1]:
+            x = np.tanh(x @ w + b)
+        w, b = layers[-1]
+        out: np.ndarray = x @ w + b
+        return out
+
+    def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sample for a rollout: ``(raw action, log-prob, value)``; clip the action before the env."""
+        z = self._normalise(np.asarray(obs, dtype=np.float32))
+        mean = self._mlp(self._actor, z)
+        noise = self.rng.standard_normal(mean.shape, dtype=np.float32)
+        log_std = self._log_std
+        log_prob = (-0.5 * noise * noise - log_std - np.float32(_HALF_LOG_2PI)).sum(-1)
+        action = mean + np.exp(log_std) * noise
+        value = self._mlp(self._critic, z)[..., 0]
+        return action.astype(np.float32), log_prob.astype(np.float32), value.astype(np.float32)
+
+    def value(self, obs: np.ndarray) -> np.ndarray:
+        """``V(obs)`` as float32."""
+        out: np.ndarray = self._mlp(self._critic, self._normalise(np.asarray(obs, np.float32)))[..., 0]
+        return out.astype(np.float32)
 
 
 def clip_action(action: torch.Tensor) -> torch.Tensor:

@@ -103,14 +103,22 @@ class SharedAdam(_SharedOptimiser):
         bias1 = 1.0 - self.beta1**step
         bias2 = 1.0 - self.beta2**step
         step_size = lr / bias1
-        for p, g, m, v, k in zip(self.params, grads, self.exp_avg, self.exp_avg_sq, self.lr_scales,
-                                 strict=True):
-            if g is None:
-                continue
-            m.mul_(self.beta1).add_(g, alpha=1.0 - self.beta1)
-            v.mul_(self.beta2).addcmul_(g, g, value=1.0 - self.beta2)
-            denom = (v.sqrt() / math.sqrt(bias2)).add_(self.eps)
-            p.addcdiv_(m, denom, value=-step_size * k)
+        live = [i for i, g in enumerate(grads) if g is not None]
+        if not live:
+            return
+        gs = [grads[i] for i in live]
+        ps = [self.params[i] for i in live]
+        ms, vs = [self.exp_avg[i] for i in live], [self.exp_avg_sq[i] for i in live]
+        # The same arithmetic as one loop of mul_/add_/addcmul_/sqrt/addcdiv_ per parameter, in a few
+        # multi-tensor kernels (about 5x fewer dispatches for the 10-20 small tensors here).
+        torch._foreach_mul_(ms, self.beta1)
+        torch._foreach_add_(ms, gs, alpha=1.0 - self.beta1)
+        torch._foreach_mul_(vs, self.beta2)
+        torch._foreach_addcmul_(vs, gs, gs, value=1.0 - self.beta2)
+        denom = torch._foreach_sqrt(vs)
+        torch._foreach_div_(denom, math.sqrt(bias2))
+        torch._foreach_add_(denom, self.eps)
+        torch._foreach_addcdiv_(ps, ms, denom, [-step_size * self.lr_scales[i] for i in live])
 
 
 class SharedRMSprop(_SharedOptimiser):
@@ -127,11 +135,16 @@ class SharedRMSprop(_SharedOptimiser):
         self.square_avg = [torch.zeros_like(p).share_memory_() for p in self.params]
 
     def _update(self, grads: Sequence[torch.Tensor | None], step: int, lr: float) -> None:
-        for p, g, s, k in zip(self.params, grads, self.square_avg, self.lr_scales, strict=True):
-            if g is None:
-                continue
-            s.mul_(self.alpha).addcmul_(g, g, value=1.0 - self.alpha)
-            p.addcdiv_(g, s.sqrt().add_(self.eps), value=-lr * k)
+        live = [i for i, g in enumerate(grads) if g is not None]
+        if not live:
+            return
+        gs = [grads[i] for i in live]
+        ps, ss = [self.params[i] for i in live], [self.square_avg[i] for i in live]
+        torch._foreach_mul_(ss, self.alpha)
+        torch._foreach_addcmul_(ss, gs, gs, value=1.0 - self.alpha)
+        denom = torch._foreach_sqrt(ss)
+        torch._foreach_add_(denom, self.eps)
+        torch._foreach_addcdiv_(ps, gs, denom, [-lr * self.lr_scales[i] for i in live])
 
 
 def make_shared_optimiser(kind: str, params: Iterable[nn.Parameter], lr: float,

@@ -7,8 +7,11 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, 4 envs, one t
   ``DummyVecEnv`` -- the baseline the issue names.
 * ``a2c_jsbgym``: our A2C (``agents.a2c.train``, default ``Args``: n_steps 5 as SB3, 64-64 MLPs as
   SB3's ``MlpPolicy``) on the same jsbgym env: the learner's own overhead, like for like.
-* ``a2c_target_env``: our A2C on ``TargetEnv`` (each env its own fdm_server over UDP, lockstep,
-  the envs stepped from worker threads so the servers integrate at once): the testbed as it trains.
+* ``a2c_target_env``: our A2C on ``TargetEnv`` (each env its own fdm_server over UDP, lockstep;
+  ``EnvSet`` sends every env's controls, then collects every state, so the servers integrate at
+  once): the testbed as it trains.
+* ``a2c_target_env_threads``: the same with each env stepped whole in its own worker thread (how
+  ``EnvSet`` stepped TargetEnvs before the split step), for comparison.
 
 Each row's ratio is against ``sb3_a2c_jsbgym``. Needs the ``bench`` extra (stable-baselines3, jsbgym).
 
@@ -72,13 +75,15 @@ def sb3_steps_per_s(steps: int, n_steps: int, seed: int) -> float:
     return model.num_timesteps / elapsed
 
 
-def ours_steps_per_s(steps: int, seed: int, factory: Callable[[], Any], threads: bool) -> float:
+def ours_steps_per_s(steps: int, seed: int, factory: Callable[[], Any], threads: bool,
+                     split: bool = True) -> float:
     """Our A2C's training-loop throughput (env construction excluded, as for SB3)."""
     from agents.a2c import Args, train
 
     with tempfile.TemporaryDirectory(prefix="a2c-bench-") as run_dir:
         args = replace(Args(), seed=seed, total_timesteps=steps, run_dir=run_dir, log_every=10**9,
-                       checkpoint_every_s=float("inf"), num_envs=NUM_ENVS, env_threads=threads)
+                       checkpoint_every_s=float("inf"), num_envs=NUM_ENVS, env_threads=threads,
+                       env_split=split)
         result = train(args, [factory] * NUM_ENVS, log=lambda _: None)
     return (result.global_step) / result.elapsed_s
 
@@ -101,6 +106,7 @@ def run(steps: int = 8000, repeats: int = 3, seed: int = 0) -> list[dict[str, An
     }
     if target is not None:
         cases["a2c_target_env"] = lambda s: ours_steps_per_s(steps, s, target, True)
+        cases["a2c_target_env_threads"] = lambda s: ours_steps_per_s(steps, s, target, True, split=False)
     samples: dict[str, list[float]] = {name: [] for name in cases}
     for r in range(repeats):  # interleaved, so a noisy neighbour hurts every row alike
         for name, case in cases.items():

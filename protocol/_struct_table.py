@@ -6,16 +6,18 @@ flat-tuple-to-attribute mapping and the packer -- is derived from that table, so
 can never drift away from its list of names (the failure mode of pymavlink's ``fgFDM.py``).
 
 Speed: a fixed struct is decoded hundreds of times a second per aircraft, so the two hot paths
-avoid Python-level loops over ~60 fields. Decoding uses one ``operator.itemgetter`` whose keys are
-indices (scalars) and slices (arrays). Encoding uses a packer compiled once from the table (the way
-``dataclasses`` compiles ``__init__``): one call ``pack(m.a, *m.b, ...)`` with no loop.
+avoid Python-level loops over ~60 fields. :meth:`StructTable.unpack` groups with one
+``operator.itemgetter`` whose keys are indices (scalars) and slices (arrays); the hot decoders and
+encoders are compiled once from the table (the way ``dataclasses`` compiles ``__init__``): one
+``unpack`` into locals and one store per field (:meth:`StructTable.compile_decoder`), one call
+``pack(m.a, *m.b, ...)`` with no loop (:meth:`StructTable.compile_encoder`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import struct
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from operator import itemgetter
 from typing import Any, NoReturn
@@ -156,12 +158,15 @@ class StructTable:
         size, guard false) the result is ``fallback(data)``, the readable path that raises the
         precise error. The function is generated from the table, as ``dataclasses`` generates
         ``__init__``: one ``unpack`` into locals, the guard on those locals, arrays as tuple
-        displays, and an instance ``__dict__`` copied from a pre-sized template and filled by one
-        store per field. On CPython 3.11 that is about twice as fast as ``itemgetter`` +
-        ``dict.update(zip(...))`` (nothing resized or re-hashed, no slice or pair tuples), and a
-        dict display of more than 15 items compiles to one ``MAP_ADD`` per item, slower still.
-        The frozen ``__init__`` (and its ``__post_init__`` checks) is bypassed: the guard stands
-        for them.
+        displays, then the instance. For a slotted class (``dataclass(slots=True)``) that is an
+        instance of a layout twin filled by one attribute store per field, which CPython 3.11
+        specialises to a pointer write, and then given ``cls`` as its class: about 0.8 us less
+        per FGNetFDM frame than the dict path. For a class with a ``__dict__``, an instance
+        ``__dict__`` copied from a pre-sized template and filled by one store per field: about
+        twice as fast as ``itemgetter`` + ``dict.update(zip(...))`` (nothing resized or re-hashed,
+        no slice or pair tuples); a dict display of more than 15 items compiles to one
+        ``MAP_ADD`` per item, slower still. The frozen ``__init__`` (and its ``__post_init__``
+        checks) is bypassed: the guard stands for them.
         """
         if self._swaps:
             raise ValueError("compile_decoder needs a table without little-endian fields")
@@ -179,18 +184,27 @@ class StructTable:
         decode: Callable[[bytes], Any] = _define("decode", "data", body, namespace)
         return decode
 
-    def compile_encoder(self, guard: str, fallback: Callable[[Any], bytes]) -> Callable[[Any], bytes]:
+    def compile_encoder(
+        self, guard: str, fallback: Callable[[Any], bytes], constants: Mapping[str, int] | None = None
+    ) -> Callable[[Any], bytes]:
         """Build ``obj -> bytes``: ``guard`` (an expression over scalar field names, read from
         ``obj``) true and the values packable, else ``fallback(obj)`` (which raises the precise
         error). One generated function: the guard's attributes are read once into locals, then one
-        ``pack(m.a, *m.b, ...)`` call."""
+        ``pack(m.a, *m.b, ...)`` call. ``constants`` names scalar fields whose value is fixed (a
+        version number): those are written as literals instead of read from ``obj``."""
         if self._swaps:
             raise ValueError("compile_encoder needs a table without little-endian fields")
+        fixed = dict(constants or {})
         scalars = {f.name for f in self.fields if f.name and not f.is_array}
-        used = sorted(_names_in(_checked_expression(guard, scalars)))
+        for name, value in fixed.items():
+            if name not in scalars or type(value) is not int:
+                raise ValueError(f"constant {name!r}={value!r} is not an int for a scalar field")
+        used = sorted(_names_in(_checked_expression(guard, scalars - set(fixed))))
         args = []
         for f in self.fields:
-            if f.name:
+            if f.name in fixed:
+                args.append(repr(fixed[f.name]))
+            elif f.name:
                 ref = f.name if f.name in used else f"m.{f.name}"
                 args.append(f"*{ref}" if f.is_array else ref)
         body = [f"{name} = m.{name}" for name in used] + [
@@ -224,26 +238,46 @@ class StructTable:
 
     def _build_namespace(self, cls: type, skip: Sequence[str]) -> dict[str, Any]:
         kept = [n for n in self.names if n not in skip]
+        namespace: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
+        if _slot_names(cls) is not None:
+            namespace["_twin"] = _layout_twin(cls, kept)
+            return namespace
         # The instance-dict descriptor's own setter: cheaper than object.__setattr__(obj, "__dict__", r),
         # which looks the descriptor up on every call (and bypasses a frozen __setattr__ just the same).
         owner = next((k for k in cls.__mro__ if "__dict__" in vars(k) and k is not object), None)
         if owner is None:
-            raise TypeError(f"{cls.__name__} instances have no __dict__ to build")
+            raise TypeError(f"{cls.__name__} instances have neither a __dict__ nor slots to build")
         set_dict: Callable[[Any, dict[str, Any]], None] = vars(owner)["__dict__"].__set__
         template = dict.fromkeys(kept)
-        return {"_copy": template.copy, "_new": object.__new__, "_set_dict": set_dict, "_cls": cls}
+        namespace.update(_copy=template.copy, _set_dict=set_dict)
+        return namespace
 
     def _build_lines(self, cls: type, skip: Sequence[str]) -> list[str]:
-        lines = ["r = _copy()"]  # the template's bound copy: no method lookup per call
+        values = []
         for f in self.fields:
             if not f.name or f.name in skip:
                 continue
             if f.is_array:
-                value = "(" + "".join(f"{f.name}_{i}, " for i in range(f.count)) + ")"
+                values.append((f.name, "(" + "".join(f"{f.name}_{i}, " for i in range(f.count)) + ")"))
             else:
-                value = f.name
-            lines.append(f"r[{f.name!r}] = {value}")
-        return lines + ["obj = _new(_cls)", "_set_dict(obj, r)", "return obj"]
+                values.append((f.name, f.name))
+        if _slot_names(cls) is not None:
+            # A slotted class: fill an instance of its layout twin (plain attribute stores, which
+            # CPython specialises to one pointer write per slot), then make it a ``cls``.
+            return [
+                "obj = _new(_twin)",
+                *(f"obj.{name} = {value}" for name, value in values),
+                "obj.__class__ = _cls",
+                "return obj",
+            ]
+        # The template's bound copy: no method lookup per call.
+        return [
+            "r = _copy()",
+            *(f"r[{name!r}] = {value}" for name, value in values),
+            "obj = _new(_cls)",
+            "_set_dict(obj, r)",
+            "return obj",
+        ]
 
     def compile_finite_check(self, names: Sequence[str]) -> Callable[[tuple[Any, ...]], bool]:
         """Compile ``flat tuple -> True if every named scalar is finite`` (``x - x`` is 0.0 only then)."""
@@ -316,6 +350,36 @@ def _define(name: str, params: str, body: list[str], namespace: dict[str, Any]) 
     exec(compile(source, f"<struct table {name}>", "exec"), namespace)
     fn: Callable[..., Any] = namespace[name]
     return fn
+
+
+def _slot_names(cls: type) -> tuple[str, ...] | None:
+    """The data slots of a class whose instances have no ``__dict__`` (None if they have one)."""
+    if any("__dict__" in vars(k) for k in cls.__mro__ if k is not object):
+        return None
+    names: list[str] = []
+    for k in cls.__mro__:
+        slots = vars(k).get("__slots__", ())
+        names += [slots] if isinstance(slots, str) else list(slots)
+    return tuple(n for n in names if n != "__weakref__")
+
+
+def _layout_twin(cls: type, kept: Sequence[str]) -> type:
+    """A plain class with the slots of ``cls`` and none of its methods (no frozen ``__setattr__``), so
+    that a generated builder can fill an instance with ordinary stores and then switch its
+    ``__class__`` to ``cls`` (CPython allows that between classes with the same slot layout).
+
+    Only for a class that derives from ``object`` alone and whose slots are exactly the kept fields:
+    a slot left unfilled would read as AttributeError. The switch is tried once here; CPython
+    refuses it for classes with a ``__weakref__`` slot (its layout check miscounts that slot).
+    """
+    slots = _slot_names(cls)
+    if cls.__bases__ != (object,) or slots is None or sorted(slots) != sorted(kept):
+        raise TypeError(f"{cls.__name__}: slots {slots} are not exactly the built fields {list(kept)}")
+    body = {"__slots__": vars(cls)["__slots__"], "__module__": cls.__module__}
+    twin = type(f"_{cls.__name__}Layout", (), body)
+    probe: Any = object.__new__(twin)
+    probe.__class__ = cls  # TypeError here if CPython finds the layouts incompatible
+    return twin
 
 
 def _tuple_getter(keys: Sequence[int | slice]) -> Callable[[tuple[Any, ...]], tuple[Any, ...]]:

@@ -131,12 +131,15 @@ _F4 = (0.0,) * _E
 _I4 = (0,) * _E
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class NetFDM:
     """One FGNetFDM v24 frame in FlightGear's units (see :data:`FIELDS` for the order on the wire).
 
     Arrays are tuples of fixed length (4 per engine, 4 per tank, 3 per wheel); only the first
     ``num_*`` entries are meaningful. Counts default to FlightGear's own (4, 4, 3).
+
+    Slotted (no instance ``__dict__``): :func:`decode` fills a new frame with one pointer write per
+    field instead of one dict store, the largest part of its cost.
     """
 
     version: ClassVar[int] = VERSION
@@ -257,7 +260,9 @@ def _decode_checked(data: bytes) -> NetFDM:
 _build = TABLE.compile_builder(NetFDM, skip=("version",))
 
 #: ``encode(msg: NetFDM) -> bytes``: one generated function (see StructTable.compile_encoder).
-encode: Callable[[NetFDM], bytes] = TABLE.compile_encoder(f"{_COUNTS_OK} and {_FINITE}", _encode_checked)
+encode: Callable[[NetFDM], bytes] = TABLE.compile_encoder(
+    f"{_COUNTS_OK} and {_FINITE}", _encode_checked, constants={"version": VERSION}
+)
 encode.__doc__ = """The 408-byte datagram for ``msg`` (LocalProtocolError on counts above the bounds, a
     non-finite position/attitude or a value out of range for its wire type)."""
 

@@ -63,6 +63,9 @@ NAV_CACHE_GLOB = "navdata_*.cache"
 READY_TIMEOUT_S = 300.0
 """Default wait for the first state datagram: a cold navigation-cache build on a loaded machine."""
 STOP_GRACE_S = 3.0
+FRAME_HZ = 120
+CTRL_HZ = 120
+DRAW_LAYERS = ("terrain", "models", "aircraft", "clouds")
 
 
 def default_nav_cache() -> Path:
@@ -90,6 +93,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", required=True, help="HOST:PORT where FlightGear reads testbed-ctrls")
     p.add_argument("--state-to", action="append", default=[], help="HOST:PORT for testbed-state (repeatable)")
     p.add_argument("--state-hz", type=int, default=30)
+    p.add_argument("--ctrl-hz", type=int, default=CTRL_HZ, help="generic input poll rate (at most once a frame)")
+    p.add_argument("--frame-hz", type=int, default=FRAME_HZ, help="FlightGear frame-rate throttle")
+    p.add_argument("--draw", action="store_true", help="render the scenery (default: draw nothing)")
     p.add_argument("--mp-to", default=None, help="HOST:PORT of a FlightGear MP viewer (port < 32768)")
     p.add_argument("--work-dir", required=True, type=Path, help="data dir, private FG_HOME and fgfs.log")
     p.add_argument("--nav-cache", type=Path, default=None, help="where a warm navdata cache is kept")
@@ -109,8 +115,10 @@ def fgfs_options(args: argparse.Namespace, probe_port: int) -> tuple[str, ...]:
         "--prop:bool:/sim/presets/running=true",  # FlightGear's JSBSim starts the engine running
         # Cruise power until the agent's first controls arrive (FlightGear's default is idle).
         "--prop:double:/controls/engines/engine/throttle=0.75",
-        f"--generic=socket,in,{args.state_hz},{host},{port},udp,testbed-ctrls",
+        f"--generic=socket,in,{args.ctrl_hz},{host},{port},udp,testbed-ctrls",
     ]
+    if not args.draw:
+        opts += [f"--prop:bool:/sim/rendering/draw-mask/{layer}=false" for layer in DRAW_LAYERS]
     for dest in [*args.state_to, f"127.0.0.1:{probe_port}"]:
         dest_host, dest_port = parse_addr(dest)
         opts.append(f"--generic=socket,out,{args.state_hz},{dest_host},{dest_port},udp,testbed-state")
@@ -339,7 +347,7 @@ def _run(args: argparse.Namespace, work: Path, data: Path, home: Path, cache: Pa
         options = fgfs_options(args, probe.getsockname()[1])
         config = FlightGearConfig(fg_home=home, fdm="jsb", aircraft=aircraft, airport=None,
                                   options=(f"--fg-aircraft={data / 'Aircraft'}", *options),
-                                  data_dirs=(data,), fgfs=args.fgfs, max_fps=30)
+                                  data_dirs=(data,), fgfs=args.fgfs, max_fps=args.frame_hz)
         command = FlightGear(config).command()
     except (ValueError, FlightGearError) as exc:
         _fail(str(exc))

@@ -3,7 +3,8 @@
 ``Fleet`` owns one ``LockstepClient`` per aircraft. It starts its own ``python -m fdm_server``
 processes on ephemeral loopback ports (``agents.servers``) unless given addresses of running
 servers, and ``close()`` stops exactly what it started. ``step`` sends every aircraft's controls
-first and then gathers every reply, so the servers integrate in parallel.
+first and then gathers every reply, so the servers integrate in parallel; ``send`` and ``receive``
+are its two halves, for callers that step several fleets at once (``agents.a2c.EnvSet``).
 """
 
 from __future__ import annotations
@@ -124,8 +125,8 @@ class Fleet:
         self._trims = [client.trim_controls for client in self.clients]
         return states
 
-    def step(self, controls: Sequence[Controls]) -> list[AircraftState]:
-        """Send every aircraft its controls, then gather every reply."""
+    def send(self, controls: Sequence[Controls]) -> None:
+        """Send every aircraft its controls; the servers start integrating. Collect with ``receive``."""
         if len(controls) != len(self.clients):
             raise ValueError(f"{len(self.clients)} aircraft need {len(controls)} controls")
         for client, c, trim in zip(self.clients, controls, self._trims, strict=True):
@@ -137,7 +138,15 @@ class Fleet:
                     rudder_trim=trim.rudder_trim,
                 )
             client.send(c)
+
+    def receive(self) -> list[AircraftState]:
+        """Gather every aircraft's reply to the last ``send``."""
         return [client.receive() for client in self.clients]
+
+    def step(self, controls: Sequence[Controls]) -> list[AircraftState]:
+        """Send every aircraft its controls, then gather every reply."""
+        self.send(controls)
+        return self.receive()
 
     def close(self) -> None:
         """Close every client and stop every server this fleet started (idempotent)."""

@@ -130,9 +130,14 @@ def tracker_observation(
 
 
 def _pack(values: Sequence[float]) -> np.ndarray:
-    out = np.asarray(values, dtype=np.float64)
-    out = np.nan_to_num(out, nan=0.0, posinf=OBS_LIMIT, neginf=-OBS_LIMIT)
-    return np.clip(out, -OBS_LIMIT, OBS_LIMIT).astype(np.float32)
+    """float32 vector with NaN -> 0 and everything clipped to +/-OBS_LIMIT (infinities included).
+
+    Plain Python over 18-30 numbers: numpy's ``nan_to_num`` + ``clip`` cost ~25 us here, this ~4 us.
+    """
+    lim = OBS_LIMIT
+    return np.array(
+        [0.0 if v != v else lim if v > lim else -lim if v < -lim else v for v in values], dtype=np.float32
+    )
 
 
 def action_to_controls(
@@ -144,9 +149,10 @@ def action_to_controls(
     scales: ActionScales = ActionScales(),
 ) -> Controls:
     """Controls for one action vector (see the module docstring); out-of-range entries are clipped."""
-    a = np.clip(np.nan_to_num(np.asarray(action, dtype=np.float64).reshape(-1), nan=0.0), -1.0, 1.0)
-    if a.shape != (ACTION_SIZE,):
+    flat = np.asarray(action, dtype=np.float64).reshape(-1)
+    if flat.shape != (ACTION_SIZE,):
         raise ValueError(f"action must have {ACTION_SIZE} entries, got shape {np.shape(action)}")
+    a = [0.0 if x != x else 1.0 if x > 1.0 else -1.0 if x < -1.0 else x for x in flat.tolist()]
     throttle = 0.5 * (float(a[3]) + 1.0)
     if mode == "surface":
         return Controls(aileron=float(a[0]), elevator=float(a[1]), rudder=float(a[2]), throttle=throttle)

@@ -130,12 +130,23 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
         return target_observation(self._state, self.setpoint()), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """One decision (``link.frames_per_step`` physics frames)."""
+        """One decision (``link.frames_per_step`` physics frames): ``step_send`` then ``step_receive``."""
+        self.step_send(action)
+        return self.step_receive()
+
+    def step_send(self, action: np.ndarray) -> None:
+        """First half of ``step``: send the controls; the server integrates while the caller does
+        other work (``agents.a2c.EnvSet`` sends to every env before it waits for any)."""
         cfg = self.config
         controls = action_to_controls(
             action, cfg.action_mode, self.state, self._stabiliser, cfg.link.dt_s, cfg.action_scales
         )
-        self._state = self._require_fleet().step([controls])[0]
+        self._require_fleet().send([controls])
+
+    def step_receive(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Second half of ``step``: wait for the server's state; Gymnasium's step tuple."""
+        cfg = self.config
+        self._state = self._require_fleet().receive()[0]
         sp = self.setpoint()
         s = self._state
         bank_ff = turn_bank_rad(sp.turn_rate_radps, s.groundspeed_mps)

@@ -12,9 +12,10 @@ and errors come from one place; the tests check the two paths against each other
 
 Costs measured on CPython 3.11 (bench/codec.py) shaped the code: decode fills a copy of a pre-sized
 template dict with one store per chunk (a dict display over 15 items or ``dict(zip())`` is slower),
-keyed by the template's own string objects; encode reads the mapping with one ``itemgetter`` and,
-where every chunk sends its value unchanged, checks types with one ``sum`` instead of an addition
-per value.
+each key a literal of the generated function whose very object is the template's key; encode reads
+the mapping with one ``itemgetter`` (rebuilt on the first call with the caller's own key strings)
+and, where every chunk sends its value unchanged, checks types with one ``sum`` instead of an
+addition per value.
 """
 
 from __future__ import annotations
@@ -115,9 +116,10 @@ class _Output:
             args.append(_encode_expr(c, i, v, self.section.network_order))
         if self.codec.has_footer:
             args.append("_FOOT")
-        # One C-level itemgetter call reads every value (KeyError for a missing one, like v[k]).
+        # One C-level itemgetter call reads every value (KeyError for a missing one, like v[k]);
+        # the first call rebuilds it with the caller's own key strings (see _adopting_getter).
         if looked_up:
-            ns["_get"] = itemgetter(*(node for _, node in looked_up))
+            ns["_get"] = _adopting_getter(tuple(node for _, node in looked_up), ns)
         if looked_up and len(looked_up) == len(chunks) and all(map(_is_raw, chunks)):
             # Every chunk sends its value unchanged (identity float/double, bool): the values go to
             # struct as they are, after one C-level sum whose TypeError on anything "0.0 + x"
@@ -165,11 +167,6 @@ class _Output:
         chunks = self.section.chunks
         local = [f"w{i}" for i in range(len(chunks))] + (["foot"] if self.codec.has_footer else [])
         kept = [(i, c) for i, c in enumerate(chunks) if c.key is not None and c.factor != 0.0]
-        # A pre-sized copy filled by one store per chunk beats a dict display (over 15 items it
-        # compiles to one MAP_ADD each, with resizes) and dict(zip()); a later chunk on the same
-        # node overwrites an earlier one in the first one's place, as the display did.
-        template = dict.fromkeys(c.key for _, c in kept)
-        ns["_copy"] = template.copy  # bound: no method lookup per call
         p = "_unwrap(d)" if self.codec.unwrap is not None else "d"
         # unpack raises struct.error for any other size: cheaper than a len() call on every datagram.
         ns["_UNPACK_ERRORS"] = (struct.error, TypeError)
@@ -181,15 +178,41 @@ class _Output:
         ]
         if self.codec.has_footer:
             body += ["if foot != _FOOT:", "    return _slow_decode(d)"]
+        # A pre-sized copy filled by one store per chunk beats a dict display (over 15 items it
+        # compiles to one MAP_ADD each, with resizes) and dict(zip()); a later chunk on the same
+        # node overwrites an earlier one in the first one's place, as the display did. Each key is
+        # a literal (LOAD_CONST, the cheapest load), and the template is built from the compiled
+        # function's own constants below, so each store's lookup matches by identity.
         body.append("r = _copy()")
-        for i, c in kept:
-            # The key by name, not as a literal: the very string object in the template, so each
-            # store's lookup matches by identity (a literal would be an equal copy: a memcmp each).
-            ns[f"_k{i}"] = next(k for k in template if k == c.key)
-            body.append(f"r[_k{i}] = {_decode_expr(c, i, self.section.network_order)}")
+        body += [f"r[{c.key!r}] = {_decode_expr(c, i, self.section.network_order)}" for i, c in kept]
         body.append("return r")
+        ns["_copy"] = None  # bound below, once the constants exist
         # ``current`` is accepted and ignored, as Direction.decode does for an output section.
-        return compile_function("decode", "d, current=None", body, ns)
+        decode = compile_function("decode", "d, current=None", body, ns)
+        consts = {k: k for k in decode.__code__.co_consts if isinstance(k, str)}
+        template = dict.fromkeys(consts[c.key] for _, c in kept if c.key is not None)
+        ns["_copy"] = template.copy  # bound: no method lookup per call
+        return decode
+
+
+def _adopting_getter(nodes: tuple[str, ...], ns: dict[str, Any]) -> Callable[[Any], Any]:
+    """A one-shot ``_get`` that installs ``itemgetter(*nodes)`` built from the first caller's keys.
+
+    A dict lookup whose key is the very object stored in the dict skips the string comparison; a
+    caller that builds each datagram's dict from a fixed list of paths (the server does) passes the
+    same key objects every time, so looking up with those objects saves ~0.1 us of the ~0.37 us
+    itemgetter call for 31 chunks (CPython 3.11, bench/codec.py). Only exact ``str`` keys equal to
+    a node are taken, so every later lookup, by any caller, finds exactly what it found before:
+    only the speed differs (a caller with other key objects pays the comparison, as before).
+    """
+
+    def adopt(values: Any) -> Any:
+        own = {k: k for k in values if type(k) is str} if type(values) is dict else {}
+        getter = itemgetter(*(own.get(node, node) for node in nodes))
+        ns["_get"] = getter
+        return getter(values)
+
+    return adopt
 
 
 def _is_raw(c: Chunk) -> bool:

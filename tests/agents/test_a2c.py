@@ -12,10 +12,11 @@ import pytest
 import torch
 
 from agents import logging_tb as tb
-from agents.a2c import Args, EnvSet, train
+from agents.a2c import Args, EnvSet, _Tally, collect, train
 from agents.checkpoints import load_checkpoint
-from agents.networks import ActorCritic, NetworkConfig
+from agents.networks import ActorCritic, FastActor, NetworkConfig
 from agents.policies import PolicyFileError, load_target_policy, save_policy
+from agents.rollout import RolloutStorage
 
 
 class Reach(gym.Env[np.ndarray, np.ndarray]):
@@ -178,3 +179,57 @@ def test_shipped_target_policy_loads_is_small_and_flies_target_env() -> None:
                 break
     finally:
         env.close()
+
+
+class SplitCounter(gym.Env[np.ndarray, np.ndarray]):
+    """A split-step toy env that records what it was sent: obs = (env id, steps so far this episode),
+    reward = the action it received; episodes of 3 steps, then truncation."""
+
+    observation_space = gym.spaces.Box(-100.0, 100.0, (2,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def __init__(self, env_id: int, log: list[tuple[str, int]]) -> None:
+        self.id, self.log, self.t, self.pending = env_id, log, 0, None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        self.t = 0
+        return np.array([self.id, 0], np.float32), {}
+
+    def step_send(self, action: np.ndarray) -> None:
+        assert self.pending is None, "sent twice without a receive"
+        self.pending = float(action[0])
+        self.log.append(("send", self.id))
+
+    def step_receive(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        assert self.pending is not None, "receive without a send"
+        reward, self.pending = self.pending, None
+        self.t += 1
+        self.log.append(("receive", self.id))
+        return np.array([self.id, self.t], np.float32), reward, False, self.t >= 3, {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self.step_send(action)
+        return self.step_receive()
+
+
+@pytest.mark.parametrize("pipeline", [True, False])
+def test_pipelined_collection_stores_every_env_step_in_its_row(pipeline: bool) -> None:
+    log: list[tuple[str, int]] = []
+    envs = EnvSet([SplitCounter(i, log) for i in range(4)])
+    args = replace(Args(), num_envs=4, num_steps=5, pipeline=pipeline)
+    model = ActorCritic(NetworkConfig(obs_dim=2, act_dim=1))
+    storage = RolloutStorage(5, 4, (2,), (1,))
+    obs = collect(args, envs, FastActor(model, seed=0), storage, envs.reset(seed=0), _Tally(4))
+    # row t holds what each env saw before its step t: its id and its step count (episodes of 3)
+    np.testing.assert_array_equal(storage.obs[:, :, 0], np.tile(np.arange(4), (5, 1)))
+    np.testing.assert_array_equal(storage.obs[:, :, 1], np.tile([[0], [1], [2], [0], [1]], (1, 4)))
+    np.testing.assert_array_equal(obs[:, 1], 2)  # after 5 steps: 2 into the second episode
+    # the reward of row t is the (clipped) action stored in row t: actions and results line up
+    np.testing.assert_allclose(storage.rewards, np.clip(storage.actions[..., 0], -1, 1), rtol=1e-6)
+    np.testing.assert_array_equal(storage.truncated, np.tile([[0], [0], [1], [0], [0]], (1, 4)).astype(bool))
+    assert sorted(log) == sorted([("send", i) for i in range(4)] * 5 + [("receive", i) for i in range(4)] * 5)
+    if pipeline:  # the second half is sent to before the first half's replies are read
+        assert log[:6] == [("send", 0), ("send", 1), ("send", 2), ("send", 3), ("receive", 0), ("receive", 1)]
+    else:
+        assert log[:8] == [("send", i) for i in range(4)] + [("receive", i) for i in range(4)]

@@ -255,3 +255,39 @@ def test_bad_configs_are_refused() -> None:
         TargetEnvConfig(action_mode="joystick")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="learner"):
         TrackerEnvConfig(learner=2)
+
+
+def test_split_step_envset_matches_stepping_each_env_alone(pool: list[tuple[Addr, Addr]]) -> None:
+    """EnvSet's split mode (send to every server, then read every reply) flies exactly the episodes
+    that stepping each TargetEnv on its own flies, resets at truncation included."""
+    from agents.a2c import EnvSet
+
+    actions = np.random.default_rng(5).uniform(-0.4, 0.4, size=(30, 2, 4)).astype(np.float32)
+    cfg = [TargetEnvConfig(link=link(pool[i:], 1), episode_s=2.0) for i in range(2)]
+    alone = [TargetEnv(c) for c in cfg]
+    try:
+        expected = []
+        for i, env in enumerate(alone):
+            obs, _ = env.reset(seed=40 + 1000 * i)
+            trace = [obs]
+            for t in range(30):
+                obs, _, term, trunc, _ = env.step(actions[t, i])
+                trace.append(env.reset()[0] if term or trunc else obs)
+            expected.append(np.asarray(trace))
+    finally:
+        for env in alone:
+            env.close()
+    envs = EnvSet([TargetEnv(c) for c in cfg])
+    try:
+        assert envs.mode == "split"
+        assert envs.groups(pipeline=True) == [slice(0, 1), slice(1, 2)]
+        assert envs.groups(pipeline=False) == [slice(0, 2)]
+        trace, truncations = [envs.reset(seed=40)], 0
+        for t in range(30):
+            obs, _, term, trunc, _, _ = envs.step(actions[t])
+            truncations += int(trunc.sum())
+            trace.append(obs)
+    finally:
+        envs.close()
+    assert truncations == 2 * (30 // 20)  # 2 s episodes at 10 Hz: every env truncated once
+    np.testing.assert_array_equal(np.stack(trace, axis=1), np.stack(expected))

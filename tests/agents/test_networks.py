@@ -95,3 +95,49 @@ def test_config_round_trip_and_state_dict_rebuild() -> None:
     torch.testing.assert_close(again.value(obs), model.value(obs))
     with pytest.raises(ValueError, match="act_dim"):
         NetworkConfig.from_dict({"obs_dim": 5, "hidden": [8]})
+
+
+def test_fast_actor_matches_the_torch_model_and_follows_its_updates() -> None:
+    from agents.networks import FastActor
+
+    model = ActorCritic(NetworkConfig(obs_dim=5, act_dim=3, hidden=(16, 8)))
+    fast = FastActor(model, seed=0)
+    obs = np.random.default_rng(1).normal(size=(6, 5)).astype(np.float32) * 4.0
+
+    def check() -> None:
+        action, log_prob, value = fast.act(obs)
+        assert action.dtype == log_prob.dtype == value.dtype == np.float32
+        assert action.shape == (6, 3) and log_prob.shape == value.shape == (6,)
+        with torch.no_grad():
+            lp, _, v = model.evaluate(torch.from_numpy(obs), torch.from_numpy(action))
+        np.testing.assert_allclose(log_prob, lp.numpy(), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(value, v.numpy(), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(fast.value(obs), v.numpy(), rtol=1e-5, atol=1e-5)
+
+    check()  # before the normaliser has seen anything
+    model.obs_norm.update(torch.randn(200, 5) * 3.0 + 2.0)  # statistics change in place
+    check()
+    opt = torch.optim.Adam(model.parameters(), lr=0.1)  # in-place optimiser steps show through
+    model.evaluate(torch.from_numpy(obs), torch.zeros(6, 3))[2].sum().backward()
+    opt.step()
+    check()
+    other = ActorCritic(NetworkConfig(obs_dim=5, act_dim=3, hidden=(16, 8)))
+    model.load_state_dict(other.state_dict())  # so does load_state_dict (copies in place)
+    check()
+
+    # the samples are Gaussian around the mean with the model's std
+    with torch.no_grad():
+        model.log_std.fill_(-1.0)
+        mean = model.actor(model.obs_norm(torch.from_numpy(obs[:1]))).numpy()[0]
+    draws = np.stack([fast.act(obs[:1])[0][0] for _ in range(4000)])
+    np.testing.assert_allclose(draws.mean(0), mean, atol=0.02)
+    np.testing.assert_allclose(draws.std(0), np.exp(-1.0), rtol=0.05)
+
+
+def test_fast_actor_refuses_a_network_it_cannot_mirror() -> None:
+    from agents.networks import FastActor
+
+    model = ActorCritic(NetworkConfig(obs_dim=2, act_dim=1))
+    model.actor[1] = torch.nn.ReLU()
+    with pytest.raises(TypeError, match="Linear/Tanh"):
+        FastActor(model)

@@ -7,13 +7,17 @@ readable reference path; these tests feed exactly those cases.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import pickle
 import struct
 from decimal import Decimal
 from fractions import Fraction
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from protocol import LocalProtocolError, RemoteProtocolError, generic, net_fdm, xml_path
 from tests.protocol.test_generic_config import BINARY, chunk, make
@@ -104,7 +108,8 @@ def test_net_fdm_decoded_instance_behaves_like_a_constructed_one() -> None:
     built = net_fdm.NetFDM(**{f.name: getattr(got, f.name) for f in dataclasses.fields(got)})
     assert type(got) is net_fdm.NetFDM
     assert got == built == MSG and hash(got) == hash(built) and repr(got) == repr(built)
-    assert got.version == 24 and "version" not in vars(got)
+    assert got.version == 24 and not hasattr(got, "__dict__")  # slotted: version is the class's
+    assert pickle.loads(pickle.dumps(got)) == got and copy.copy(got) == got
     assert isinstance(got.rpm, tuple) and got.rpm == (2400.0, 0.0, 0.0, 0.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
         got.alt_m = 1.0  # type: ignore[misc]
@@ -131,3 +136,136 @@ def test_net_fdm_fallbacks_raise_the_checked_paths_errors() -> None:
         net_fdm.encode(dataclasses.replace(MSG, cur_time_s=-1))
     assert net_fdm.decode.__doc__ and net_fdm.encode.__doc__
     assert net_fdm.decode.__module__ == "protocol.net_fdm"
+
+
+# -- random values through the fast and reference paths ----------------------------------------
+
+SPECIAL = [-0.0, 0.0, -1e-50, 1e-50, -1e-300, -5e-324, float("nan"), -float("nan"), float("inf"),
+           -float("inf"), 3.5e38, -3.5e38, 1.7e308, 2**53 + 1, -(2**63), 2**1100, 7, 0, True,
+           False]  # fmt: skip
+NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(SPECIAL), st.integers())
+
+
+def _outcome(fn: Any, *args: Any) -> Any:
+    try:
+        return fn(*args)
+    except LocalProtocolError:
+        return LocalProtocolError
+
+
+def _fresh_state() -> generic.Direction:
+    d = generic.load(xml_path("testbed-state")).output
+    assert d is not None
+    return d
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(NUMBER, min_size=len(STATE.chunks), max_size=len(STATE.chunks)))
+def test_state_fast_path_equals_reference_on_random_values(numbers: list[Any]) -> None:
+    values = {c.node: x for c, x in zip(STATE.chunks, numbers, strict=True)}
+    got = _outcome(STATE.encode, values)
+    assert got == _outcome(slow(STATE).encode_slow, values)  # same bytes, or both refuse
+    if got is not LocalProtocolError:
+        decoded = STATE.decode(got)
+        assert repr(decoded) == repr(slow(STATE).decode_slow(got))  # repr: NaN and -0.0 compare too
+        assert not any(str(v) == "-0.0" for v in decoded.values())  # FlightGear never sends -0.0
+
+
+def test_first_caller_key_objects_are_adopted_without_changing_any_result() -> None:
+    d = _fresh_state()
+    theirs = {"".join(list(k)): v for k, v in STATE_VALUES.items()}  # equal strings, other objects
+    assert all(a == b and a is not b for a, b in zip(theirs, STATE_VALUES, strict=True))
+    expected = slow(d).encode_slow(STATE_VALUES)
+    assert d.encode(theirs) == expected
+    getter = d.encode.__globals__["_get"]
+    adopted = getter.__reduce__()[1]  # itemgetter's keys, in chunk order
+    assert [k for k in adopted] == [c.node for c in d.chunks]
+    assert all(any(k is t for t in theirs) for k in adopted)  # the caller's own objects
+    # Any other caller, with its own strings, a missing key or an extra one, sees no difference.
+    assert d.encode(dict(STATE_VALUES)) == expected
+    with pytest.raises(LocalProtocolError, match="unknown property '/x'"):  # same size, one swapped
+        d.encode({k: v for k, v in STATE_VALUES.items() if k != DOUBLE_NODE} | {"/x": 1.0})
+    with pytest.raises(LocalProtocolError, match="missing value"):
+        d.encode({k: v for k, v in STATE_VALUES.items() if k != DOUBLE_NODE})
+    with pytest.raises(LocalProtocolError, match="unknown property"):
+        d.encode({**STATE_VALUES, "/x": 1.0})
+
+
+def test_only_exact_str_keys_are_adopted() -> None:
+    class Key(str):
+        __slots__ = ()
+
+    d = _fresh_state()
+    odd = {Key(k): v for k, v in STATE_VALUES.items()}
+    assert d.encode(odd) == slow(d).encode_slow(STATE_VALUES)
+    adopted = d.encode.__globals__["_get"].__reduce__()[1]
+    assert all(type(k) is str for k in adopted)
+    d2 = _fresh_state()
+    with pytest.raises(LocalProtocolError):  # a first call that fails still leaves a working getter
+        d2.encode({**STATE_VALUES, DOUBLE_NODE: None})
+    assert d2.encode(STATE_VALUES) == slow(d2).encode_slow(STATE_VALUES)
+
+
+def test_state_decode_template_keys_are_the_function_constants() -> None:
+    # The stores match by identity: the template's keys are the very literals of the function.
+    d = _fresh_state()
+    consts = [k for k in d.decode.__code__.co_consts if isinstance(k, str)]
+    got = d.decode(d.encode(STATE_VALUES))
+    assert list(got) == [c.node for c in d.chunks]
+    assert all(any(k is c for c in consts) for k in got)
+
+
+# -- FGNetFDM: the slotted fast decoder against construction through __init__ ----------------------
+
+F32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
+F64 = st.floats(allow_nan=True, allow_infinity=True)
+FINITE = st.floats(allow_nan=False, allow_infinity=False)
+U32 = st.integers(0, 2**32 - 1)
+
+
+@st.composite
+def net_fdm_frames(draw: st.DrawFn) -> net_fdm.NetFDM:
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(net_fdm.NetFDM):
+        row = net_fdm.TABLE.field(f.name)
+        if f.name in ("lon_rad", "lat_rad", "alt_m"):
+            one: Any = FINITE
+        elif f.name in ("phi_rad", "theta_rad", "psi_rad"):
+            one = st.floats(width=32, allow_nan=False, allow_infinity=False)
+        elif f.name == "num_engines":
+            one = st.integers(0, net_fdm.MAX_ENGINES)
+        elif f.name == "num_tanks":
+            one = st.integers(0, net_fdm.MAX_TANKS)
+        elif f.name == "num_wheels":
+            one = st.integers(0, net_fdm.MAX_WHEELS)
+        else:
+            one = {"d": F64, "f": F32, "I": U32, "i": st.integers(-(2**31), 2**31 - 1)}[row.code]
+        kwargs[f.name] = draw(st.tuples(*[one] * row.count)) if row.is_array else draw(one)
+    return net_fdm.NetFDM(**kwargs)
+
+
+@settings(max_examples=200, deadline=None)
+@given(net_fdm_frames())
+def test_net_fdm_fast_paths_equal_the_table_and_init(msg: net_fdm.NetFDM) -> None:
+    data = net_fdm.encode(msg)
+    assert data == net_fdm.TABLE.pack(msg)  # the fast encoder writes what the plain packer does
+    got = net_fdm.decode(data)
+    values = net_fdm.TABLE.unpack(data)
+    assert values.pop("version") == 24
+    built = net_fdm.NetFDM(**values)  # the frozen __init__ with its checks
+    assert type(got) is net_fdm.NetFDM and repr(got) == repr(built)
+    assert all(repr(getattr(got, n)) == repr(getattr(built, n)) for n in values)
+    assert net_fdm.encode(got) == data
+
+
+def test_net_fdm_rejects_after_the_slotted_change_as_before() -> None:
+    data = net_fdm.encode(MSG)
+    bad = bytearray(data)
+    bad[net_fdm.TABLE.offsets["num_wheels"] + 3] = 4
+    with pytest.raises(RemoteProtocolError, match="num_wheels=4"):
+        net_fdm.decode(bytes(bad))
+    with pytest.raises(RemoteProtocolError, match="not finite"):
+        off = net_fdm.TABLE.offsets["alt_m"]
+        net_fdm.decode(data[:off] + struct.pack(">d", float("nan")) + data[off + 8 :])
+    with pytest.raises(RemoteProtocolError, match="too long"):
+        net_fdm.decode(data + b"\0")

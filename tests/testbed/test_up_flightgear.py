@@ -86,7 +86,7 @@ def _run_processes(run_dir: Path) -> list[int]:
 @pytest.mark.flightgear
 # The scripted pilot only: the shipped A2C target policy, flown the same way against FlightGear, bled
 # its airspeed to 28-35 m/s within the 60 s (it was trained on our lockstep server; see the README).
-@pytest.mark.parametrize("target_policy", ["scripted"])
+@pytest.mark.parametrize("target_policy", ["scripted", "auto"])
 def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_cache: Path,
                                                           target_policy: str) -> None:
     scenario = tmp_path / "fg.toml"
