@@ -160,14 +160,15 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
             or s.airspeed_mps < cfg.min_airspeed_mps
         )
         truncated = not terminated and self.elapsed_s() >= cfg.episode_s - 1e-9
-        return target_observation(s, sp), float(reward), bool(terminated), bool(truncated), self._info()
+        return target_observation(s, sp), float(reward), bool(terminated), bool(truncated), self._info(sp)
 
-    def _info(self) -> dict[str, Any]:
-        sp, s = self.setpoint(), self.state
+    def _info(self, sp: Setpoint | None = None) -> dict[str, Any]:
+        s, t = self.state, self.elapsed_s()
+        sp = sp or self.course.setpoint_at(t)
         return {
             "heading_error_deg": math.degrees(wrap_pi(sp.heading_rad - s.heading_rad)),
             "alt_error_m": sp.alt_m - s.alt_m,
             "speed_error_mps": sp.speed_mps - s.airspeed_mps,
-            "segment": self.course.segment_at(self.elapsed_s()).kind,
-            "time_s": self.elapsed_s(),
+            "segment": self.course.segment_at(t).kind,
+            "time_s": t,
         }
