@@ -11,6 +11,7 @@ Conventions, everywhere in ``agents``:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -72,10 +73,17 @@ def wrap_pi(angle_rad: float) -> float:
 
 def ned_offset_m(reference: GeodeticPoint, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
     """NED vector (m) from ``reference`` to the point (lat_deg, lon_deg, alt_m)."""
-    n, e, d = pymap3d.geodetic2ned(
-        lat_deg, lon_deg, alt_m, reference.lat_deg, reference.lon_deg, reference.alt_m
-    )
-    return np.array([float(n), float(e), float(d)])
+    ref = reference
+    return np.array(_geodetic_to_ned(lat_deg, lon_deg, alt_m, ref.lat_deg, ref.lon_deg, ref.alt_m))
+
+
+@functools.lru_cache(maxsize=512)
+def _geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float, lat0_deg: float, lon0_deg: float,
+                     alt0_m: float) -> tuple[float, float, float]:
+    # Memoised: one swarm step asks for the same pair of aircraft several times (reward inputs,
+    # observation, info, separations), and pymap3d's WGS-84 conversion (~25 us) is the dearest part.
+    n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, lat0_deg, lon0_deg, alt0_m)
+    return float(n), float(e), float(d)
 
 
 def position_of(state: AircraftState) -> GeodeticPoint:
