@@ -20,10 +20,12 @@ shown. Run it niced on a busy machine (``nice -n -5 python bench/codec.py``).
 
     python bench/codec.py [--json] [--repeats 15] [--number 2000] [--clock thread|wall]
 
-Where the time goes (CPython 3.11): the floor creates the values in C; our decoders also store each
-value into a dict (a pre-sized template copy, one store per key, about 1.5 floor-values' worth of
-time each), so dict-returning decode sits near 3-3.5x; encoders read the dict with one itemgetter
-call, check types with one C-level ``sum`` and -0.0 with one regex search, then ``pack``.
+Where the time goes (CPython 3.11): the floor creates the values in C. The generic decoder also
+stores each value into a dict (a pre-sized template copy, one store per key), so it sits near
+3.1-3.2x. The FGNetFDM decoder fills a slotted instance instead (one pointer write per field,
+~2.3x). Encoders read their input with one itemgetter call (generic: one that uses the caller's own
+key strings) or one attribute load per field (FGNetFDM); the generic encoder then checks types with
+one C-level ``sum`` and -0.0 with one regex search before ``pack``.
 
 ``run()`` returns the rows as ``{name, value, unit, baseline, baseline_value, ratio}`` dicts (the
 ``testbed bench --json`` shape).
