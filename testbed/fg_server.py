@@ -14,6 +14,8 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
   differently, so the testbed's autopilot (tuned on the jsbsim model) flew it nose-high near the
   stall and spun it in one of three runs (measured); on the same FDM it flies the course.
 
+* **Timing** (see "Control latency" below): FlightGear runs at ``--frame-hz`` (120) drawing
+  nothing (``--draw`` to render), and polls the control input every frame (``--ctrl-hz`` 120).
 * **No management channel**: FlightGear has none. Nothing in ``testbed up`` needs one (routes are
   fixed ``--state-to`` destinations; a restart starts from the aircraft's last known state, passed
   on the command line like fdm_server's initial conditions).
@@ -29,6 +31,19 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
 * **Process group**: fgfs, Xvfb and dbus-daemon run in this process's own group (the supervisor's
   SIGTERM/SIGKILL of the group reaches them all). SIGTERM, SIGINT, or the death of the parent
   (``PR_SET_PDEATHSIG`` = SIGTERM) stop the whole tree: SIGTERM, SIGKILL after 3 s, exit 0.
+* **Control latency**: FlightGear services its I/O channels once a frame, ahead of that frame's
+  FDM update (measured: a datagram's echoed seq shows in the next state, its surface deflection
+  one frame later), so a control waits for the next frame, moves the FDM in that frame and shows
+  in the state sent the frame after: about 1.5 frames plus the wait for the next state.
+  With scenery drawn under Xvfb at a 30 fps throttle (the old settings) fgfs made only 18-28 fps
+  on the shared 2-core machine, at 130 % CPU, and a control took 59-63 ms (median; 101 ms under
+  load) to show in the state, against 17 ms on fdm_server (realtime, 30 Hz state). The shipped
+  A2C target policy, trained lockstep, reacts to roll rate so strongly that ~20 ms of added delay
+  (measured on fdm_server with delayed controls) turns it into an aileron limit cycle (full
+  deflection flipping every 0.1 s decision), and 100-150 ms bleed its airspeed to 31-41 m/s.
+  Drawing nothing at 120 fps: 26-31 ms (median), 67 % CPU, the aileron at full deflection in
+  7-19 % of decisions instead of 39-43 % (fdm_server: 3 %). FlightGear's frame hitches on a loaded
+  machine (0.2-0.4 s) remain; nothing here makes FlightGear lockstep.
 * Errors (FlightGear missing, fgfs dying during start, no state in time): one line
   ``fg_server: error: ...`` on stderr (with the fgfs log's path), exit code 2. fgfs's own output
   goes to ``WORK/fgfs.log``.
@@ -57,6 +72,7 @@ from typing import TYPE_CHECKING, NoReturn
 from testbed.scenario import AircraftSpec, InitialConditions
 
 if TYPE_CHECKING:
+    from testbed.fg.headless import FlightGearConfig
     from testbed.wiring import Plan
 
 NAV_CACHE_GLOB = "navdata_*.cache"
@@ -64,8 +80,11 @@ READY_TIMEOUT_S = 300.0
 """Default wait for the first state datagram: a cold navigation-cache build on a loaded machine."""
 STOP_GRACE_S = 3.0
 FRAME_HZ = 120
+"""FlightGear's frame-rate throttle. Its channels run once a frame, its FDM catches up once a frame."""
 CTRL_HZ = 120
+"""Generic input poll rate: every frame (a channel is serviced at most once a frame)."""
 DRAW_LAYERS = ("terrain", "models", "aircraft", "clouds")
+"""``/sim/rendering/draw-mask/*`` switched off unless ``--draw``: nobody looks at this window."""
 
 
 def default_nav_cache() -> Path:
@@ -93,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--listen", required=True, help="HOST:PORT where FlightGear reads testbed-ctrls")
     p.add_argument("--state-to", action="append", default=[], help="HOST:PORT for testbed-state (repeatable)")
     p.add_argument("--state-hz", type=int, default=30)
-    p.add_argument("--ctrl-hz", type=int, default=CTRL_HZ, help="generic input poll rate (at most once a frame)")
+    p.add_argument("--ctrl-hz", type=int, default=CTRL_HZ, help="control input polls a second")
     p.add_argument("--frame-hz", type=int, default=FRAME_HZ, help="FlightGear frame-rate throttle")
     p.add_argument("--draw", action="store_true", help="render the scenery (default: draw nothing)")
     p.add_argument("--mp-to", default=None, help="HOST:PORT of a FlightGear MP viewer (port < 32768)")
@@ -125,6 +144,17 @@ def fgfs_options(args: argparse.Namespace, probe_port: int) -> tuple[str, ...]:
     if args.mp_to:
         opts += _multiplay(args.mp_to, args.callsign)
     return tuple(opts)
+
+
+def flightgear_config(args: argparse.Namespace, home: Path, aircraft: str,
+                      options: Sequence[str]) -> FlightGearConfig:
+    """The headless FlightGear of this server: ``--fdm=jsb``, the installed aircraft, ``--frame-hz``."""
+    from testbed.fg.headless import FlightGearConfig
+
+    data = args.work_dir / "data"
+    return FlightGearConfig(fg_home=home, fdm="jsb", aircraft=aircraft, airport=None,
+                            options=(f"--fg-aircraft={data / 'Aircraft'}", *options),
+                            data_dirs=(data,), fgfs=args.fgfs, max_fps=args.frame_hz)
 
 
 def _multiplay(viewer: str, callsign: str) -> list[str]:
@@ -328,7 +358,7 @@ def run(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace, work: Path, data: Path, home: Path, cache: Path, stop: list[int]) -> int:
-    from testbed.fg.headless import FlightGear, FlightGearConfig, FlightGearError
+    from testbed.fg.headless import FlightGear, FlightGearError
     from testbed.fg.install import install_protocols
 
     try:
@@ -344,10 +374,7 @@ def _run(args: argparse.Namespace, work: Path, data: Path, home: Path, cache: Pa
     probe.bind(("127.0.0.1", 0))
     probe.setblocking(False)
     try:
-        options = fgfs_options(args, probe.getsockname()[1])
-        config = FlightGearConfig(fg_home=home, fdm="jsb", aircraft=aircraft, airport=None,
-                                  options=(f"--fg-aircraft={data / 'Aircraft'}", *options),
-                                  data_dirs=(data,), fgfs=args.fgfs, max_fps=args.frame_hz)
+        config = flightgear_config(args, home, aircraft, fgfs_options(args, probe.getsockname()[1]))
         command = FlightGear(config).command()
     except (ValueError, FlightGearError) as exc:
         _fail(str(exc))

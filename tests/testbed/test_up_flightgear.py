@@ -84,8 +84,10 @@ def _run_processes(run_dir: Path) -> list[int]:
 
 @pytest.mark.slow
 @pytest.mark.flightgear
-# The scripted pilot only: the shipped A2C target policy, flown the same way against FlightGear, bled
-# its airspeed to 28-35 m/s within the 60 s (it was trained on our lockstep server; see the README).
+# The scripted pilot, and "auto": the shipped A2C target policy (agents/policies/target_a2c.pt), trained
+# on our lockstep server. It needs fg_server's low-latency FlightGear (120 fps drawing nothing, input
+# polled every frame): at FlightGear's old 30 fps under Xvfb it fell into an aileron limit cycle and, on
+# a loaded machine, bled its airspeed toward 30 m/s within the 60 s (see testbed/fg_server.py).
 @pytest.mark.parametrize("target_policy", ["scripted", "auto"])
 def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_cache: Path,
                                                           target_policy: str) -> None:
@@ -127,6 +129,10 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     ready = next(line for line in (run_dir / "logs" / "fdm-TGT.log").read_text().splitlines()
                  if line.startswith("READY "))
     assert json.loads(ready[6:])["server"] == "flightgear"
+    agent = next(line for line in (run_dir / "logs" / "agent-TGT.log").read_text().splitlines()
+                 if line.startswith("READY "))
+    flown_by = json.loads(agent[6:])["policy"]
+    assert (flown_by == "scripted") if target_policy == "scripted" else flown_by.endswith("target_a2c.pt")
 
     rows = runfolder.read_flight_log(run_dir / "flight" / "TGT.csv")
     assert len(rows) > 50, len(rows)
@@ -139,9 +145,7 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     for r in rows:
         assert 700.0 < float(r["alt_m"]) < 1200.0, r  # 3000 ft = 914 m start; the course stays near it
         assert 35.0 < float(r["airspeed_mps"]) < 75.0, r  # ~50 m/s (95 kt) cruise, far from the stall
-        # Not inverted, no spiral. Against FlightGear the A2C target banks up to ~70 deg in evasive turns
-        # (~31 deg on our fdm_server): FlightGear polls the generic input at 30 Hz and frames are not
-        # lockstep, so the attitude loop sees more delay. Altitude and speed bands above hold regardless.
+        # Not inverted, no spiral (the course banks ~18 deg; measured: 20-25 deg, 42-55 at load 5).
         assert abs(float(r["roll_deg"])) < 80.0, r
 
     trk = next(t for t in summary["trackers"] if t["callsign"] == "TRK1")
@@ -192,7 +196,13 @@ def test_fgfs_options_one_output_channel_per_destination_and_multiplayer(tmp_pat
     outs = [o for o in opts if o.startswith("--generic=socket,out,")]
     dests = [*_values(argv, "--state-to"), "127.0.0.1:4242"]  # every route, then the READY probe
     assert outs == [f"--generic=socket,out,30,{d.replace(':', ',')},udp,testbed-state" for d in dests]
-    assert f"--generic=socket,in,30,127.0.0.1,{plan.of('TGT').ctrl},udp,testbed-ctrls" in opts
+    # Low control latency: the input is polled every frame of a 120 fps FlightGear that draws nothing.
+    assert f"--generic=socket,in,120,127.0.0.1,{plan.of('TGT').ctrl},udp,testbed-ctrls" in opts
+    assert {f"--prop:bool:/sim/rendering/draw-mask/{layer}=false"
+            for layer in ("terrain", "models", "aircraft", "clouds")} <= set(opts)
+    drawn = fg_server.fgfs_options(fg_server._parser().parse_args([*argv[3:], "--draw"]), probe_port=4242)
+    assert not [o for o in drawn if "draw-mask" in o]
+    assert fg_server.flightgear_config(args, tmp_path, "testbed-c172p", opts).max_fps == 120
     assert "--multiplay=out,10,127.0.0.1,25000" in opts and "--callsign=TGT" in opts
     mp_in = next(o for o in opts if o.startswith("--multiplay=in,"))
     assert int(mp_in.rsplit(",", 1)[1]) < 32768  # FlightGear keeps MP ports in a signed short
