@@ -207,6 +207,9 @@ class Worker:
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
         self.tally = EpisodeTally(view.n)
         self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
+        self._policy_params = [p for p in self.local.parameters() if p.requires_grad]
+        self._icm_params = [p for p in self.local_icm.parameters() if p.requires_grad] \
+            if self.local_icm is not None else []
         self._sync_pairs = self._pairs(self.local, shared.policy)
         if self.local_icm is not None and shared.icm is not None:
             self._sync_pairs += self._pairs(self.local_icm, shared.icm)
@@ -295,8 +298,7 @@ class Worker:
         ext_mean = float(st.rewards[roll.active].mean()) if roll.active.any() else 0.0
         st.rewards += hp.icm_beta * r_int
         st.rewards *= a.reward_scale
-        with torch.no_grad():
-            last_v = self.local.value(torch.from_numpy(roll.last_obs)).numpy()
+        last_v = self.actor.value(roll.last_obs)
         adv, ret = st.advantages_and_returns(last_v, gamma=a.gamma, gae_lambda=a.gae_lambda)
         m = torch.from_numpy(roll.active.reshape(-1)).float()
         denom = m.sum().clamp(min=1.0)
@@ -308,9 +310,19 @@ class Worker:
         entropy = (ent * m).sum() / denom
         warming = self.g.policy_opt.steps < a.critic_warmup_updates
         loss = update_loss(policy_loss, value_loss, entropy, a.value_coef, hp.entropy_coefficient, warming)
-        grad_norm = self._apply(self.local, loss, self.g.policy_opt, hp.grad_clip_norm, None)
-        if icm_loss is not None and self.local_icm is not None:
-            self._apply(self.local_icm, icm_loss, self.g.icm_opt, hp.grad_clip_norm, hp.icm_learning_rate)
+        # One backward pass for both losses: the ICM and the actor-critic share no parameter (the ICM
+        # reads the policy's observation normaliser, buffers without gradients), so each network's
+        # gradients are exactly those of its own loss; each is then clipped and applied on its own.
+        with_icm = icm_loss is not None and self.local_icm is not None
+        self.local.zero_grad(set_to_none=True)
+        if with_icm:
+            self.local_icm.zero_grad(set_to_none=True)  # type: ignore[union-attr]
+            (loss + icm_loss).backward()  # type: ignore[operator]
+        else:
+            loss.backward()
+        grad_norm = self._clip_and_apply(self._policy_params, self.g.policy_opt, hp.grad_clip_norm, None)
+        if with_icm:
+            self._clip_and_apply(self._icm_params, self.g.icm_opt, hp.grad_clip_norm, hp.icm_learning_rate)
         if not a.freeze_obs_norm:
             with self.g.policy_opt.lock:  # the normaliser's buffers are shared too; one writer at a time
                 self.g.policy.obs_norm.update(obs[m.bool()])
@@ -320,12 +332,9 @@ class Worker:
             ext_mean, float(r_int[roll.active].mean()) if roll.active.any() else 0.0))
 
     @staticmethod
-    def _apply(local: nn.Module, loss: torch.Tensor, opt: Any, clip: float, lr: float | None) -> float:
-        """Backward on the local copy, clip, hand the gradients to the shared optimiser."""
-        local.zero_grad(set_to_none=True)
-        loss.backward()
-        params = [p for p in local.parameters() if p.requires_grad]
-        norm = float(nn.utils.clip_grad_norm_(params, clip))
+    def _clip_and_apply(params: list[nn.Parameter], opt: Any, clip: float, lr: float | None) -> float:
+        """Clip the local gradients (one global norm), hand them to the shared optimiser."""
+        norm = float(nn.utils.clip_grad_norm_(params, clip, foreach=True))
         if math.isfinite(norm):  # a non-finite gradient is reported (SRCW reacts), never applied
             opt.apply([p.grad for p in params], lr=lr)
         return norm

@@ -12,7 +12,11 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, interleaved):
 Our rows count from the moment every worker is ready (process start-up excluded, as SB3's
 construction is excluded). Each row's ratio is against ``sb3_a2c_jsbgym``.
 
-    python bench/a3c_throughput.py [--steps 6000] [--repeats 3] [--json]
+    python bench/a3c_throughput.py [--steps 12000] [--repeats 3] [--json]
+
+Runs much shorter than 12000 steps understate A3C: its workers take their first rollouts while the
+learner is still draining start-up messages (4000-step runs measured 0.88-0.98x where 12000-step
+runs in the same minutes gave 1.41x).
 """
 
 from __future__ import annotations
@@ -78,7 +82,7 @@ def run(steps: int, repeats: int, seed: int) -> list[dict[str, Any]]:
 def main(argv: list[str] | None = None) -> int:
     """Print the table (or ``--json``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=6000, help="env steps per run")
+    parser.add_argument("--steps", type=int, default=12000, help="env steps per run")
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; the median is reported")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="one JSON document instead of a table")

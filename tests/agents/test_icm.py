@@ -92,3 +92,18 @@ def test_reward_normalisation() -> None:
     big = torch.randn(400, generator=gen) * 20 + 5
     assert torch.equal(raw(big), big)
     assert float(norm(big).std()) == pytest.approx(1.0, abs=0.05)
+
+
+def test_icm_loss_has_no_gradient_path_into_the_actor_critic() -> None:
+    """The A3C worker backpropagates the actor-critic and ICM losses in one pass; that is exact only
+    because the ICM, fed observations through the policy's normaliser, reaches none of its parameters."""
+    from agents.networks import ActorCritic, NetworkConfig
+
+    policy = ActorCritic(NetworkConfig(obs_dim=6, act_dim=2))
+    policy.obs_norm.update(torch.randn(40, 6) * 2.0)
+    icm = ICM(6, 2, ICMConfig())
+    obs, nxt = policy.obs_norm(torch.randn(20, 6)), policy.obs_norm(torch.randn(20, 6))
+    out = icm(obs, torch.rand(20, 2) * 2 - 1, nxt)
+    out.loss.backward()
+    assert all(p.grad is None for p in policy.parameters())
+    assert all(p.grad is not None for p in icm.parameters() if p.requires_grad)
