@@ -16,7 +16,11 @@ every subscriber. A repeated sequence number re-sends the last state datagram to
 of the episode that just ended (a late duplicate must not reset the new episode). While paused, control
 datagrams are dropped (``rejected["paused"]``). The very first reset happens at construction; a new
 episode right after a reset with nothing flown since does not reset a second time (resets are
-deterministic, so the state is the same either way).
+deterministic, so the state is the same either way). With a control delay of k frames
+(``set_control_delay``, management op ``set_control_delay``; 0 by default) a step first runs k frames
+on the previous controls, then applies the new ones for the remaining ``frames_per_step - k``: the
+control latency of a real link, inside a deterministic lockstep step (for training policies that
+must survive FlightGear's ~1-3 frames of latency).
 
 **Realtime** (``mode="realtime"``): frame k of the current anchor is due at ``anchor + k * dt``, so
 the clock does not drift. Each call runs the overdue frames, at most ``max_catchup_frames`` at a
@@ -156,6 +160,8 @@ class ServerCore:
         self._echo = {properties.SEQ: 0.0, properties.EPISODE: 0.0}
         self._halted = False
         self._pristine = False
+        self.control_delay_frames = 0
+        """Lockstep: frames of each step flown on the previous controls (``set_control_delay``)."""
         self.last_reset = self._reset_sim()
         # lockstep
         self._episode: float | None = None
@@ -220,8 +226,11 @@ class ServerCore:
             self.counters.reject("old")
             return
         self._echo = {properties.SEQ: seq, properties.EPISODE: episode}
+        delay = self.control_delay_frames
+        if delay:
+            self._run_frames(delay)  # still on the previous step's controls
         self._apply(values)
-        self._run_frames(self.config.frames_per_step)
+        self._run_frames(self.config.frames_per_step - delay)
         self.counters.steps += 1
         self._last_reply = self._encode_state()
         self._send(self._last_reply, [addr, *self._destinations()])
@@ -310,6 +319,15 @@ class ServerCore:
         """Initial conditions for the next reset (episode or ``reset``)."""
         self.ic = ic
         self._pristine = False
+
+    def set_control_delay(self, frames: int) -> None:
+        """Lockstep: fly the first ``frames`` frames of every step on the previous controls
+        (0 <= frames <= frames_per_step; ValueError otherwise). Kept across resets."""
+        limit = self.config.frames_per_step
+        if isinstance(frames, bool) or not isinstance(frames, int) or not 0 <= frames <= limit:
+            raise ValueError(f"control delay {frames!r} must be a whole number of frames in "
+                             f"0..{self.config.frames_per_step} (frames_per_step)")
+        self.control_delay_frames = frames
 
     def set_seed(self, seed: int) -> None:
         """Random seed for the next reset."""

@@ -10,6 +10,8 @@ Requests (an ``"id"`` field, any JSON value, is echoed in the reply):
                                                             ``trim_error`` and ``controls`` (the
                                                             FlightGear controls the trim found)
 ``{"op": "seed", "seed": N}``                               JSBSim random seed for the next reset
+``{"op": "set_control_delay", "frames": K}``                lockstep: fly the first K frames of every
+                                                            step on the previous controls (0 = off)
 ``{"op": "pause"}`` / ``{"op": "resume"}``                  stop / restart physics
 ``{"op": "counters"}`` (``"reset": true`` zeroes them)      every counter (``Counters.to_dict``)
 ``{"op": "subscribe", "addr": "host:port"}``                add a state destination (default: the
@@ -53,6 +55,7 @@ class Management:
             "set_ic": self._set_ic,
             "reset": self._reset,
             "seed": self._seed,
+            "set_control_delay": self._set_control_delay,
             "pause": self._pause,
             "resume": self._resume,
             "counters": self._counters,
@@ -129,6 +132,15 @@ class Management:
             raise BadRequest(f'"seed" = {seed!r} must be a whole number in 0..2147483647')
         self._core.set_seed(seed)
         return {"ok": True, "seed": seed}
+
+    def _set_control_delay(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        if self._core.config.mode != "lockstep":
+            raise BadRequest("a control delay exists in lockstep mode only (realtime links have their own)")
+        try:
+            self._core.set_control_delay(request.get("frames"))  # type: ignore[arg-type]
+        except ValueError as exc:
+            raise BadRequest(str(exc)) from None
+        return {"ok": True, "frames": self._core.control_delay_frames}
 
     def _pause(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
         self._core.pause()

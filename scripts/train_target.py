@@ -83,8 +83,10 @@ def policy_pilot(path: Path) -> Pilot:
     return lambda env, obs: policy(obs)
 
 
-def fly(env: TargetEnv, pilot: Pilot, seed: int) -> tuple[np.ndarray, bool]:
-    """One episode; rows of (time s, |heading err| deg, |alt err| m, segment index)."""
+def fly(env: TargetEnv, pilot: Pilot, seed: int,
+        handling: list[tuple[float, float]] | None = None) -> tuple[np.ndarray, bool]:
+    """One episode; rows of (time s, |heading err| deg, |alt err| m, segment index). ``handling``
+    collects (|aileron surface position|, airspeed m/s) per step when given."""
     obs, info = env.reset(seed=seed)
     starts = [seg.start_s for seg in env.course.segments]
     rows = []
@@ -94,6 +96,8 @@ def fly(env: TargetEnv, pilot: Pilot, seed: int) -> tuple[np.ndarray, bool]:
         t = info["time_s"]
         seg = int(np.searchsorted(starts, t, side="right")) - 1
         rows.append((t, abs(info["heading_error_deg"]), abs(info["alt_error_m"]), seg))
+        if handling is not None:
+            handling.append((abs(env.state.aileron_pos_norm), env.state.airspeed_mps))
         done = terminated or truncated
     return np.asarray(rows), terminated
 
@@ -119,9 +123,10 @@ def evaluate(pilot: Pilot, seeds: list[int], env_config: TargetEnvConfig,
     """Fly every seed and summarise (see the module docstring)."""
     env = TargetEnv(env_config)
     rows_all, settles, terminated = [], [], 0
+    handling: list[tuple[float, float]] = []
     try:
         for seed in seeds:
-            rows, term = fly(env, pilot, seed)
+            rows, term = fly(env, pilot, seed, handling)
             terminated += int(term)
             starts = [seg.start_s for seg in env.course.segments]
             since = rows[:, 0] - np.asarray(starts)[rows[:, 3].astype(int)]
@@ -142,6 +147,9 @@ def evaluate(pilot: Pilot, seeds: list[int], env_config: TargetEnvConfig,
         "settle_median_s": float(np.median(ok)) if ok else math.inf,
         "changes": float(len(settles)), "episodes": float(len(seeds)), "terminated": float(terminated),
         "flown_s": float(len(rows) * env_config.link.dt_s),
+        # how hard it flies: ailerons at full deflection (a limit cycle shows here first), slowest speed
+        "full_aileron_frac": float(np.mean([a >= 0.98 for a, _ in handling])),
+        "min_airspeed_mps": float(min(v for _, v in handling)),
     }
 
 
@@ -174,6 +182,13 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--start-alt-m", type=float, nargs="+", default=[TargetEnvConfig().start_alt_m],
                    help="training start altitudes (m), cycled over the envs")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--control-delay-frames", type=int, nargs=2, default=[0, 0], metavar=("LOW", "HIGH"),
+                   help="simulated control latency per episode, physics frames drawn from LOW..HIGH "
+                        "(120 Hz: 3 frames = 25 ms); the servers fly that many frames of each step "
+                        "on the previous controls")
+    p.add_argument("--eval-delay-frames", type=int, default=0,
+                   help="evaluate with this simulated control latency (frames of each step flown on "
+                        "the previous controls; 0: none)")
     p.add_argument("--run-dir", default="runs/target_a2c")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--eval-seeds", type=int, nargs="+", default=list(range(1_000_000, 1_000_008)))
@@ -195,7 +210,17 @@ class BlendedReward(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray])
         self.wide, self.weight = wide, weight
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        obs, reward, term, trunc, info = self.env.step(action)
+        return self._blend(*self.env.step(action))
+
+    # The split step (agents.a2c.EnvSet sends to every env before it reads any reply), blended too.
+    def step_send(self, action: np.ndarray) -> None:
+        self.env.unwrapped.step_send(action)  # type: ignore[attr-defined]
+
+    def step_receive(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        return self._blend(*self.env.unwrapped.step_receive())  # type: ignore[attr-defined]
+
+    def _blend(self, obs: np.ndarray, reward: float, term: bool, trunc: bool,
+               info: dict[str, Any]) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         env: TargetEnv = self.env.unwrapped  # type: ignore[assignment]
         sp, s = env.setpoint(), env.state
         bank_ff = math.atan(sp.turn_rate_radps * max(s.groundspeed_mps, 1.0) / GRAVITY_MPS2)
@@ -230,12 +255,12 @@ def train_env_config(opts: argparse.Namespace) -> TargetEnvConfig:
         reward = replace(reward, heading_scale_rad=math.radians(opts.heading_scale_deg))
     if opts.alt_scale_m is not None:
         reward = replace(reward, alt_scale_m=opts.alt_scale_m)
-    return TargetEnvConfig(reward=reward)
+    return TargetEnvConfig(reward=reward, control_delay_frames=tuple(opts.control_delay_frames))
 
 
 def main(argv: list[str] | None = None) -> int:
     opts = parse(argv)
-    eval_config = TargetEnvConfig()
+    eval_config = TargetEnvConfig(control_delay_frames=(opts.eval_delay_frames, opts.eval_delay_frames))
     if opts.eval_only is not None:
         results = {"a2c": evaluate(policy_pilot(opts.eval_only), opts.eval_seeds, eval_config),
                    "pid": evaluate(pid_pilot(), opts.eval_seeds, eval_config)}
@@ -250,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     env_desc = {"name": "TargetEnv", "reward": {k: getattr(cfg.reward, k) for k in cfg.reward.__slots__},
                 "episode_s": opts.episode_s, "start_alt_m": opts.start_alt_m, "action_mode": cfg.action_mode,
                 "wide_reward": {"weight": opts.wide_weight, "heading_deg": opts.wide_heading_deg,
-                                "alt_m": opts.wide_alt_m}}
+                                "alt_m": opts.wide_alt_m},
+                "control_delay_frames": list(cfg.control_delay_frames)}
     started = datetime.now(UTC)
     result = train(args, make_train_envs(opts), env_config=env_desc)
     policy_path = Path(opts.run_dir) / "policy.pt"

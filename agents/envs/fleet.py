@@ -131,6 +131,14 @@ class Fleet:
         self._trims = [client.trim_controls for client in self.clients]
         return states
 
+    def set_control_delay(self, frames: Sequence[int]) -> None:
+        """Per aircraft: fly the first ``frames[i]`` physics frames of every step on the previous
+        controls (the servers' ``set_control_delay``; a simulated link latency, kept across resets)."""
+        if len(frames) != len(self.clients):
+            raise ValueError(f"{len(self.clients)} aircraft need {len(frames)} control delays")
+        for client, k in zip(self.clients, frames, strict=True):
+            client.mgmt("set_control_delay", frames=int(k))
+
     def send(self, controls: Sequence[Controls]) -> None:
         """Send every aircraft its controls; the servers start integrating. Collect with ``receive``."""
         if len(controls) != len(self.clients):

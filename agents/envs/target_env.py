@@ -68,12 +68,20 @@ class TargetEnvConfig:
     """Terminate this far off the course's altitude."""
     min_airspeed_mps: float = 22.0
     """Terminate below this airspeed (stalled)."""
+    control_delay_frames: tuple[int, int] = (0, 0)
+    """Simulated control latency, drawn per episode uniformly from this range (inclusive) of physics
+    frames: the server flies the first k frames of every step on the previous controls (k=3: 25 ms
+    at 120 Hz). A policy trained at (0, 0) has never seen latency; FlightGear adds 1-3 frames."""
 
     def __post_init__(self) -> None:
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode {self.action_mode!r} is not one of {ACTION_MODES}")
         if self.episode_s <= 0.0:
             raise ValueError(f"episode_s must be positive, got {self.episode_s}")
+        lo, hi = self.control_delay_frames
+        if not 0 <= lo <= hi <= self.link.frames_per_step:
+            raise ValueError(f"control_delay_frames {self.control_delay_frames} must satisfy "
+                             f"0 <= low <= high <= frames_per_step ({self.link.frames_per_step})")
 
 
 class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
@@ -90,6 +98,7 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
         self._course: Course | None = None
         self._state: AircraftState | None = None
         self._t0 = 0.0
+        self._delay_frames: int | None = None  # None: not yet told to the server
 
     @property
     def course(self) -> Course:
@@ -123,6 +132,12 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
             self.np_random, cfg.episode_s, cfg.start_alt_m, cfg.start_speed_mps, cfg.course
         )
         start = StartState(cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m, heading_deg, cfg.start_speed_mps)
+        lo, hi = cfg.control_delay_frames
+        # drawn after the course, and only with a range: seeds without delay fly as they always did
+        delay = int(self.np_random.integers(lo, hi + 1)) if hi > 0 else 0
+        if delay != self._delay_frames:  # an attached server keeps what an earlier env told it
+            self._require_fleet().set_control_delay([delay])
+            self._delay_frames = delay
         self._state = self._require_fleet().reset([start])[0]
         # The reset's first reply is one step in; episode time counts from there.
         self._t0 = self._state.time_s
@@ -171,4 +186,5 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
             "speed_error_mps": sp.speed_mps - s.airspeed_mps,
             "segment": self.course.segment_at(t).kind,
             "time_s": t,
+            "control_delay_frames": self._delay_frames or 0,
         }

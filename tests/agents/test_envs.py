@@ -291,3 +291,38 @@ def test_split_step_envset_matches_stepping_each_env_alone(pool: list[tuple[Addr
         envs.close()
     assert truncations == 2 * (30 // 20)  # 2 s episodes at 10 Hz: every env truncated once
     np.testing.assert_array_equal(np.stack(trace, axis=1), np.stack(expected))
+
+
+def test_target_env_control_delay_is_drawn_per_episode_and_changes_the_flight(
+        pool: list[tuple[Addr, Addr]]) -> None:
+    actions = [np.array([0.8 * (-1) ** (k // 3), 0.1, 0.0, 0.4], np.float32) for k in range(12)]
+
+    def fly(delay: tuple[int, int], seed: int) -> tuple[np.ndarray, set[int]]:
+        env = TargetEnv(TargetEnvConfig(link=link(pool, 1), episode_s=5.0, control_delay_frames=delay))
+        try:
+            obs, info = env.reset(seed=seed)
+            trace, delays = [obs], {info["control_delay_frames"]}
+            for a in actions:
+                obs, _, _, _, info = env.step(a)
+                trace.append(obs)
+                delays.add(info["control_delay_frames"])
+            return np.asarray(trace), delays
+        finally:
+            env.close()
+
+    plain, d0 = fly((0, 0), 21)
+    late, d6 = fly((6, 6), 21)
+    again, _ = fly((0, 0), 21)  # the attached server was told to drop the delay again
+    assert d0 == {0} and d6 == {6}
+    assert not np.array_equal(plain, late)
+    np.testing.assert_array_equal(plain, again)
+    drawn = set()
+    env = TargetEnv(TargetEnvConfig(link=link(pool, 1), episode_s=5.0, control_delay_frames=(0, 4)))
+    try:
+        for seed in range(12):
+            drawn.add(env.reset(seed=seed)[1]["control_delay_frames"])
+    finally:
+        env.close()
+    assert drawn <= set(range(5)) and len(drawn) >= 3
+    with pytest.raises(ValueError, match="control_delay_frames"):
+        TargetEnvConfig(control_delay_frames=(3, 13))

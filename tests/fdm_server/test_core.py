@@ -45,6 +45,33 @@ def test_new_seq_steps_exactly_n_frames_and_echoes(make_core: Core, encode_ctrl:
     assert core.counters.frames == 24 and core.counters.steps == 2
 
 
+def test_control_delay_flies_the_first_frames_on_the_previous_controls(
+        make_core: Core, encode_ctrl: Enc, state_codec: generic.Direction) -> None:
+    """With a delay of k frames a step runs k frames on the previous controls, then 12 - k on its own."""
+    left, right = Controls(aileron=-1.0, throttle=0.7), Controls(aileron=1.0, throttle=0.7)
+
+    def second_step(delay: int, second: Controls) -> dict[str, float]:
+        core = make_core(frames_per_step=12)
+        core.set_control_delay(delay)
+        for seq, c in ((1, left), (2, second)):
+            core.receive_datagram(encode_ctrl(seq, controls=c), CLIENT, 100.0)
+            state = decoded(state_codec, one_reply(core))
+        assert core.counters.frames == 24  # still 12 frames a step
+        return state
+
+    roll = "/orientation/roll-deg"
+    # a whole step of delay: step 2 flies on step 1's controls, whatever step 2 sends
+    assert second_step(12, right) == second_step(12, left)
+    # no delay, or part of a step: step 2's own controls act within step 2
+    assert second_step(0, right)[roll] > second_step(0, left)[roll]
+    assert second_step(5, right)[roll] > second_step(5, left)[roll]
+    # ...and later with the delay: less of the right stick shows by the end of step 2
+    gain = {k: second_step(k, right)[roll] - second_step(k, left)[roll] for k in (0, 5)}
+    assert 0.0 < gain[5] < gain[0]
+    with pytest.raises(ValueError, match="0..12"):
+        make_core(frames_per_step=12).set_control_delay(13)
+
+
 def test_repeated_seq_resends_last_state_without_physics(make_core: Core, encode_ctrl: Enc) -> None:
     core = make_core()
     core.receive_datagram(encode_ctrl(1), CLIENT, 100.0)

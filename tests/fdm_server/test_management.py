@@ -30,6 +30,8 @@ def test_ops(make_core: Callable[..., ServerCore]) -> None:
     assert reset["trimmed"] is False and reset["ic"]["alt_ft"] == 6000
     assert "/controls/engines/engine/throttle" in reset["controls"]
     assert ask(mgmt, {"op": "seed", "seed": 3})["seed"] == 3 and core.seed == 3
+    assert ask(mgmt, {"op": "set_control_delay", "frames": 4})["frames"] == 4
+    assert core.control_delay_frames == 4
     assert ask(mgmt, {"op": "pause"})["paused"] and core.paused
     assert not ask(mgmt, {"op": "resume"})["paused"] and not core.paused
     assert ask(mgmt, {"op": "subscribe"})["addr"] == "127.0.0.1:45000"
@@ -57,6 +59,9 @@ def test_errors_name_the_problem(make_core: Callable[..., ServerCore]) -> None:
         ({"op": "subscribe", "addr": "192.0.2.1:5000"}, "not an allowed"),
         ({"op": "unsubscribe", "addr": "127.0.0.1:1"}, "not subscribed"),
         (b"x" * 9000, "longer than"),
+        ({"op": "set_control_delay", "frames": 13}, "0..12"),
+        ({"op": "set_control_delay", "frames": 1.5}, "whole number"),
+        ({"op": "set_control_delay"}, "whole number"),
     ]
     for request, text in cases:
         reply = ask(mgmt, request)
@@ -68,3 +73,8 @@ def test_disallowed_sender_gets_no_reply(make_core: Callable[..., ServerCore]) -
     mgmt = Management(core, "c172p")
     assert mgmt.handle(b'{"op": "shutdown"}', ("192.0.2.9", 1), 0.0) is None
     assert not core.shutdown_requested and core.counters.mgmt_rejected["disallowed"] == 1
+
+
+def test_control_delay_is_lockstep_only(make_core: Callable[..., ServerCore]) -> None:
+    reply = ask(Management(make_core(mode="realtime"), "c172p"), {"op": "set_control_delay", "frames": 2})
+    assert reply["ok"] is False and "lockstep mode only" in reply["error"]
