@@ -136,6 +136,15 @@ class Controls:
                   if path in values}
         return cls(**kwargs)
 
+    def with_trims(self, trim: Controls) -> Controls:
+        """These controls with ``trim``'s aileron, elevator and rudder trims (built directly: this
+        runs for every aircraft every step, where ``dataclasses.replace`` costs about twice as much)."""
+        return Controls(aileron=self.aileron, elevator=self.elevator, rudder=self.rudder,
+                        throttle=self.throttle, mixture=self.mixture, flaps=self.flaps,
+                        aileron_trim=trim.aileron_trim, elevator_trim=trim.elevator_trim,
+                        rudder_trim=trim.rudder_trim, brake_left=self.brake_left,
+                        brake_right=self.brake_right, brake_parking=self.brake_parking)
+
     def to_wire(self, seq: int = 0, episode: int = 0) -> dict[str, float]:
         """Values keyed by property path, ready for ``Direction.encode`` of the controls file."""
         wire = {path: float(getattr(self, name)) for name, path in _CONTROL_ITEMS}

@@ -10,7 +10,7 @@ are its two halves, for callers that step several fleets at once (``agents.a2c.E
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from agents.aircraft_state import AircraftState, Controls
 from agents.fdm_client import Addr, LockstepClient
@@ -18,11 +18,6 @@ from agents.servers import ServerProcess, start_server
 
 FT_PER_M = 1.0 / 0.3048
 
-# Fleet.send builds Controls positionally; this is the field order it relies on.
-_CONTROL_ORDER = ("aileron", "elevator", "rudder", "throttle", "mixture", "flaps", "aileron_trim",
-                  "elevator_trim", "rudder_trim", "brake_left", "brake_right", "brake_parking")
-if tuple(f.name for f in fields(Controls)) != _CONTROL_ORDER:
-    raise ImportError("agents.envs.fleet: Controls' fields changed order; update Fleet.send")
 KT_PER_MPS = 3600.0 / 1852.0
 
 
@@ -145,11 +140,7 @@ class Fleet:
             raise ValueError(f"{len(self.clients)} aircraft need {len(controls)} controls")
         keep_trim = self.link.keep_trim
         for client, c, trim in zip(self.clients, controls, self._trims, strict=True):
-            if keep_trim:  # positional, field order: dataclasses.replace costs ~6x as much per step
-                c = Controls(c.aileron, c.elevator, c.rudder, c.throttle, c.mixture, c.flaps,
-                             trim.aileron_trim, trim.elevator_trim, trim.rudder_trim,
-                             c.brake_left, c.brake_right, c.brake_parking)
-            client.send(c)
+            client.send(c.with_trims(trim) if keep_trim else c)
 
     def receive(self) -> list[AircraftState]:
         """Gather every aircraft's reply to the last ``send``."""

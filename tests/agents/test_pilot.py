@@ -212,3 +212,13 @@ def test_guidance_steps_away_from_a_close_neighbour() -> None:
     assert crowded.alt_m < alone.alt_m - 10.0
     # Outside the avoidance radius nothing changes.
     assert g.setpoint(own, target, [at_ne(-60.0, 80.0)]) == alone
+
+
+def test_controls_with_trims_takes_only_the_three_trims() -> None:
+    from dataclasses import fields, replace
+
+    from agents.aircraft_state import Controls
+
+    values = {f.name: 0.01 * (i + 1) for i, f in enumerate(fields(Controls))}
+    c, trim = Controls(**values), Controls(aileron_trim=-0.3, elevator_trim=0.2, rudder_trim=0.1)
+    assert c.with_trims(trim) == replace(c, aileron_trim=-0.3, elevator_trim=0.2, rudder_trim=0.1)
