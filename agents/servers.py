@@ -31,24 +31,14 @@ from dataclasses import fields
 from pathlib import Path
 from typing import IO, Any
 
+from agents.process_lifetime import die_with_parent
 from fdm_server.config import Addr, ServerConfig, format_addr, parse_addr
 
 _LIVE: weakref.WeakSet[ServerProcess] = weakref.WeakSet()
-PR_SET_PDEATHSIG = 1
 
 
 class ServerStartError(RuntimeError):
     """The server did not print READY in time, or exited; the message includes its stderr tail."""
-
-
-def _die_with_parent() -> None:  # runs in the child between fork and exec
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):  # not Linux: the atexit hook still covers normal exits
-        pass
 
 
 def config_to_args(config: ServerConfig) -> list[str]:
@@ -223,7 +213,7 @@ def _launch(args: list[str], python: str, cwd: str | Path | None
     proc = subprocess.Popen(
         [python, "-m", "fdm_server", *args],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=stderr,
-        start_new_session=False, preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        start_new_session=False, preexec_fn=die_with_parent if sys.platform == "linux" else None,
         cwd=cwd, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
     return proc, stderr, args

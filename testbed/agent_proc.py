@@ -17,11 +17,9 @@ on bad arguments or a taken port; SIGTERM or SIGINT end it cleanly.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import math
 import os
-import signal
 import socket
 import sys
 import time
@@ -31,6 +29,7 @@ from typing import NoReturn
 
 from agents.aircraft_state import AircraftState
 from agents.geometry import Slot
+from agents.process_lifetime import die_with_parent, stop_flag
 from testbed.pilots import Pilot, PolicyTarget, PolicyTracker, ScriptedTarget, ScriptedTracker
 from testbed.wire import controls_encoder, parse_addr, state_decoder
 
@@ -209,10 +208,10 @@ def _links(args: argparse.Namespace) -> _Links:
 def run(argv: Sequence[str] | None = None) -> int:
     """Fly until SIGTERM/SIGINT; returns the exit code."""
     args = _parser().parse_args(argv)
-    _die_with_parent()
+    die_with_parent()  # the supervisor asks for this too; it also covers agents started by hand
     pilot = _pilot(args)
     links = _links(args)
-    stop = _stop_flag()
+    stop = stop_flag()
     print("READY " + json.dumps({"callsign": args.callsign, "role": args.role, "policy": args.policy,
                                  "state": args.state_listen, "ctrl": args.ctrl}), flush=True)
     sent = _fly(pilot, links, 1.0 / args.agent_hz, stop)
@@ -251,24 +250,6 @@ def _fly(pilot: Pilot, links: _Links, period: float, stop: list[int]) -> int:
         if next_tick < time.monotonic() - 1.0:
             next_tick = time.monotonic()  # we were suspended: do not race to catch up
     return sent
-
-
-def _stop_flag() -> list[int]:
-    """A list that becomes truthy on SIGTERM/SIGINT (checked once per decision)."""
-    flag: list[int] = []
-
-    def handler(signum: int, frame: object) -> None:
-        flag.append(signum)
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-    return flag
-
-
-def _die_with_parent() -> None:
-    # The supervisor sets this too; repeating it covers agents started by hand from a script.
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)
 
 
 if __name__ == "__main__":

@@ -37,10 +37,11 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
   in the state sent the frame after: about 1.5 frames plus the wait for the next state.
   With scenery drawn under Xvfb at a 30 fps throttle (the old settings) fgfs made only 18-28 fps
   on the shared 2-core machine, at 130 % CPU, and a control took 59-63 ms (median; 101 ms under
-  load) to show in the state, against 17 ms on fdm_server (realtime, 30 Hz state). The shipped
-  A2C target policy, trained lockstep, reacts to roll rate so strongly that ~20 ms of added delay
-  (measured on fdm_server with delayed controls) turns it into an aileron limit cycle (full
-  deflection flipping every 0.1 s decision), and 100-150 ms bleed its airspeed to 31-41 m/s.
+  load) to show in the state, against 17 ms on fdm_server (realtime, 30 Hz state). The A2C target
+  policy shipped before 2026-12-12 19:30, trained lockstep without latency, reacts to roll rate
+  so strongly that ~20 ms of added delay (measured on fdm_server with delayed controls) turns it
+  into an aileron limit cycle (full deflection flipping every 0.1 s decision), and 100-150 ms
+  bleed its airspeed to 31-41 m/s; the policy shipped since is trained with 0-50 ms of latency.
   Drawing nothing at 120 fps: 26-31 ms (median), 67 % CPU, the aileron at full deflection in
   7-19 % of decisions instead of 39-43 % (fdm_server: 3 %). FlightGear's frame hitches on a loaded
   machine (0.2-0.4 s) remain; nothing here makes FlightGear lockstep.
@@ -53,7 +54,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
 import json
 import os
 import re
@@ -69,6 +69,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from agents.process_lifetime import die_with_parent, stop_flag
 from testbed.scenario import AircraftSpec, InitialConditions
 
 if TYPE_CHECKING:
@@ -282,20 +283,6 @@ class _Tree:
         return (errors or lines or ["(no output)"])[-1].strip()[:200]
 
 
-def _stop_flag() -> list[int]:
-    flag: list[int] = []
-
-    def handler(signum: int, frame: object) -> None:
-        flag.append(signum)
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-    if sys.platform.startswith("linux"):
-        # SIGTERM (not the supervisor's SIGKILL) on the parent's death, so the tree is cleaned up.
-        ctypes.CDLL("libc.so.6").prctl(1, signal.SIGTERM)
-    return flag
-
-
 ENGINE_SETTLE_S = 1.0
 """READY waits until the engine has run this long without a break (sim seconds)."""
 
@@ -346,7 +333,8 @@ def run(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if os.getpgid(0) != os.getpid():
         os.setpgid(0, 0)  # our own group (the supervisor gives us one): stop() signals only our tree
-    stop = _stop_flag()
+    stop = stop_flag()
+    die_with_parent()  # on the parent's death SIGTERM, not SIGKILL: the FlightGear tree is stopped cleanly
     work: Path = args.work_dir
     data, cache = work / "data", args.nav_cache or default_nav_cache()
     # FG_HOME holds a 170 MB navigation cache: a temporary dir, removed on exit, not the run folder.

@@ -13,7 +13,6 @@ must happen on a thread that lives as long as the run (the main thread).
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import os
 import signal
 import subprocess
@@ -25,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-PR_SET_PDEATHSIG = 1
+from agents.process_lifetime import die_with_parent_killed
 
 
 class StartError(RuntimeError):
@@ -103,12 +102,6 @@ class Child:
         return self.proc.pid if self.proc is not None else None
 
 
-def _set_pdeathsig() -> None:
-    # Runs in the child between fork and exec: keep it to one libc call.
-    libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
 class Supervisor:
     """Starts children, restarts the ones that die, stops them all."""
 
@@ -163,7 +156,7 @@ class Supervisor:
         try:
             proc = subprocess.Popen(
                 spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                env=env, process_group=0, preexec_fn=_set_pdeathsig, close_fds=True,
+                env=env, process_group=0, preexec_fn=die_with_parent_killed, close_fds=True,
             )
         except OSError as exc:
             log.close()
