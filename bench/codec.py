@@ -84,11 +84,18 @@ class Case:
 
 def _generic_cases() -> list[Case]:
     from protocol import generic  # another module of this package; imported lazily on purpose
+    from protocol.generic import _binary_fast
 
     path = protocol.xml_path("testbed-state")
     out = generic.load(path).output
-    if out is None:
+    saved, _binary_fast.RawCodec = _binary_fast.RawCodec, None  # the generated Python path alone
+    try:
+        pure = generic.load(path).output
+    finally:
+        _binary_fast.RawCodec = saved
+    if out is None or pure is None:
         raise RuntimeError(f"{path} has no <output> section")
+    c_codec = isinstance(getattr(out.encode, "__self__", None), _binary_fast.RawCodec or ())
     chunks = ET.parse(path).getroot().findall("generic/output/chunk")
     nodes = [str(c.findtext("node")) for c in chunks]
     types = [str(c.findtext("type", "int")) for c in chunks]
@@ -102,11 +109,20 @@ def _generic_cases() -> list[Case]:
     if floor.size != len(data):
         raise RuntimeError(f"floor layout is {floor.size} bytes but the datagram is {len(data)}")
     env = {"encode": out.encode, "decode": out.decode, "pack": floor.pack, "unpack": floor.unpack,
-           "values": values, "data": data, "flat": floor.unpack(data)}  # fmt: skip
+           "values": values, "data": data, "flat": floor.unpack(data),
+           "py_encode": pure.encode, "py_decode": pure.decode}  # fmt: skip
+    if not c_codec:
+        UNAVAILABLE["generic C codec"] = "protocol.generic._rawcodec not built: every generic row is Python"
     return [
         Case("generic.testbed-state.encode", "encode(values)", "pack(*flat)", env, "struct.pack"),
         Case("generic.testbed-state.decode", "decode(data)", "unpack(data)", env, "struct.unpack"),
+        Case(f"{PURE} generic encode", "py_encode(values)", "pack(*flat)", env, "struct.pack"),
+        Case(f"{PURE} generic decode", "py_decode(data)", "unpack(data)", env, "struct.unpack"),
     ]
+
+
+#: Rows of the generated Python path, which the C codec falls back to (shown for scale; no goal).
+PURE = "  pure-Python"
 
 
 def _net_fdm_cases() -> list[Case]:
@@ -177,8 +193,9 @@ def _table(measured: list[tuple[dict[str, Any], float]]) -> str:
     lines = [head, "-" * len(head)]
     for r, best in measured:
         ok = r["ratio"] <= GOAL_RATIO and r["value"] < GOAL_US
+        verdict = "no goal" if r["name"].startswith(PURE) else "met" if ok else "MISSED"
         lines.append(f"{r['name']:30} {r['value']:8.3f} {r['baseline_value']:8.3f} {r['ratio']:6.2f} "
-                     f"{best:6.2f}  {'met' if ok else 'MISSED'} (floor: {r['baseline']})")  # fmt: skip
+                     f"{best:6.2f}  {verdict} (floor: {r['baseline']})")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -20,6 +20,7 @@ addition per value.
 
 from __future__ import annotations
 
+import os
 import re
 import struct
 from collections.abc import Callable, Mapping
@@ -41,6 +42,16 @@ from protocol.generic._config import MAX_MSG_SIZE, Chunk, ChunkType, FooterKind
 from protocol.generic._values import ROOT_VALUE, Value, normalize_periodic
 
 FAST_ERRORS = (KeyError, TypeError, ValueError, OverflowError, struct.error)
+
+# The C module is optional (setup.py builds it where a compiler is): without it the generated
+# functions below do the same work at about 3x struct's cost instead of about 1.3x.
+# TESTBED_PURE_PYTHON=1 leaves it out, so the generated path can be measured and tested alone.
+RawCodec: Any = None
+if not os.environ.get("TESTBED_PURE_PYTHON"):
+    try:
+        from protocol.generic._rawcodec import RawCodec
+    except ImportError:  # not compiled here
+        pass
 
 
 def compile_function(
@@ -99,6 +110,21 @@ class _Output:
             return  # a footer value outside int32: the reference path says so on every call
         self.codec.encode = self._compile_encode(ns, record.size)
         self.codec.decode = self._compile_decode(ns, record.size)
+        self._install_c(ns["_FOOT_BYTES"], record.size)
+
+    def _install_c(self, footer: bytes, size: int) -> None:
+        """Put ``_rawcodec`` in front of the generated functions where the section is raw: every
+        chunk a property sent unchanged (identity double/float, bool), no wrapper. The generated
+        functions stay behind it as its fallback, so anything it does not take (a numpy scalar, a
+        str, a missing key, a short datagram) is handled exactly as without it."""
+        chunks = self.section.chunks
+        raw = all(c.const is None and c.node != "" and c.key == c.node and _is_raw(c) for c in chunks)
+        if RawCodec is None or not raw or self.codec.wrap is not None or size > MAX_MSG_SIZE:
+            return
+        kinds = "".join("?" if c.type is ChunkType.BOOL else CODE[c.type] for c in chunks).encode()
+        codec = RawCodec(tuple(c.node for c in chunks), kinds, self.section.network_order, footer,
+                         self.codec.encode, self.codec.decode)  # fmt: skip
+        self.codec.encode, self.codec.decode = codec.encode, codec.decode
 
     def _compile_encode(self, ns: dict[str, Any], size: int) -> Callable[[Mapping[str, Value]], bytes]:
         chunks = self.section.chunks

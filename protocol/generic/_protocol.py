@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import FunctionType
+from types import BuiltinMethodType, FunctionType
 
 from protocol.errors import LocalProtocolError
 from protocol.generic._ascii import AsciiInput, AsciiOutput, LineReader
@@ -38,11 +38,14 @@ class Direction:
             codec = AsciiOutput(section) if self.name == "output" else AsciiInput(section)
         self._codec = codec
         fast = {"encode": codec.encode, "decode": codec.decode}
-        if not section.rejected and all(isinstance(f, FunctionType) for f in fast.values()):
-            # Generated functions (_binary_fast) are these methods' whole work: set on the instance
-            # they save one Python call per datagram; the methods stay the documented interface.
+        compiled = (FunctionType, BuiltinMethodType)
+        if not section.rejected and all(isinstance(f, compiled) for f in fast.values()):
+            # Generated functions (_binary_fast) or the C codec's methods are these methods' whole
+            # work: set on the instance they save one Python call per datagram; the methods stay
+            # the documented interface.
             for method, function in fast.items():
-                function.__doc__ = getattr(Direction, method).__doc__
+                if isinstance(function, FunctionType):
+                    function.__doc__ = getattr(Direction, method).__doc__
                 self.__dict__[method] = function
         self.record_size: int | None = codec.record_size
         """Binary: bytes of one record without footer/wrapper (output: None when it has strings;

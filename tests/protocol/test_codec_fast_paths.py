@@ -20,6 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from protocol import LocalProtocolError, RemoteProtocolError, generic, net_fdm, xml_path
+from protocol.generic import _binary_fast
 from tests.protocol.test_generic_config import BINARY, chunk, make
 
 STATE = generic.load(xml_path("testbed-state")).output
@@ -154,20 +155,30 @@ def _outcome(fn: Any, *args: Any) -> Any:
 
 
 def _fresh_state() -> generic.Direction:
-    d = generic.load(xml_path("testbed-state")).output
+    """The state direction on the generated Python path (without the C codec in front of it)."""
+    saved, _binary_fast.RawCodec = _binary_fast.RawCodec, None
+    try:
+        d = generic.load(xml_path("testbed-state")).output
+    finally:
+        _binary_fast.RawCodec = saved
     assert d is not None
     return d
+
+
+PURE_STATE = _fresh_state()
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.lists(NUMBER, min_size=len(STATE.chunks), max_size=len(STATE.chunks)))
 def test_state_fast_path_equals_reference_on_random_values(numbers: list[Any]) -> None:
     values = {c.node: x for c, x in zip(STATE.chunks, numbers, strict=True)}
-    got = _outcome(STATE.encode, values)
+    got = _outcome(STATE.encode, values)  # the C codec where it is built
     assert got == _outcome(slow(STATE).encode_slow, values)  # same bytes, or both refuse
+    assert got == _outcome(PURE_STATE.encode, values)  # the generated Python path
     if got is not LocalProtocolError:
         decoded = STATE.decode(got)
         assert repr(decoded) == repr(slow(STATE).decode_slow(got))  # repr: NaN and -0.0 compare too
+        assert repr(decoded) == repr(PURE_STATE.decode(got))
         assert not any(str(v) == "-0.0" for v in decoded.values())  # FlightGear never sends -0.0
 
 

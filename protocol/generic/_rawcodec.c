@@ -1,0 +1,356 @@
+/* protocol.generic._rawcodec: the C twin of _binary_fast for "raw" binary output sections.
+ *
+ * A section is raw when every chunk names a property (no const, no root node, no string) and sends
+ * its value unchanged: double and float chunks with factor 1 and offset +0, and bool chunks; an
+ * optional fixed footer (magic or length) and no wrapper. The testbed's own state protocol is one.
+ *
+ * RawCodec(nodes, kinds, big_endian, footer, fallback_encode, fallback_decode)
+ *   nodes     tuple of str, one per chunk (the property path; a node may repeat)
+ *   kinds     bytes, one per chunk: b'd' double, b'f' float, b'?' bool
+ *   footer    bytes appended on encode and expected at the end on decode (b'' for none)
+ *   fallback_* the generated Python functions, called for anything this code does not take
+ *
+ * encode(values) takes an exact dict holding exactly the nodes (len check plus one lookup each)
+ * whose values are exact float, exact int or bool (bool chunks: True or False only). It writes what
+ * FlightGear writes: a double as "0 + x * 1" (so -0.0 goes out as +0.0), a float as
+ * float32(0 + float32(x) * 1) (round to nearest, overflow to inf, as the x86-64 FPU does), a bool
+ * as one byte 0/1. Anything else (a missing key, a str, a numpy scalar, an int too big for a
+ * double...) goes to fallback_encode, which takes or refuses it exactly as before.
+ *
+ * decode(data, current=None) takes bytes of the exact record size whose footer matches and returns
+ * a new dict in chunk order (a repeated node keeps its first place and its last value); anything
+ * else goes to fallback_decode, which says what is wrong. ``current`` is accepted and ignored, as
+ * the output direction's decode does.
+ *
+ * The tests check this against the generated path and the reference path on random values.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <string.h>
+
+#if PY_VERSION_HEX < 0x030D0000
+#define NEW_DICT(n) _PyDict_NewPresized(n) /* exported through CPython 3.12 */
+#else
+#define NEW_DICT(n) PyDict_New()
+#endif
+
+typedef struct {
+    PyObject_HEAD
+    Py_ssize_t n;           /* chunks */
+    PyObject **nodes;       /* n strong references */
+    char *kinds;            /* n bytes: 'd', 'f', '?' */
+    Py_ssize_t *offsets;    /* byte offset of each chunk */
+    Py_ssize_t distinct;    /* distinct nodes: the dict size encode requires */
+    Py_ssize_t body;        /* record bytes without the footer */
+    int le;                 /* 1: little-endian, 0: network order */
+    char *footer;
+    Py_ssize_t footer_len;
+    PyObject *fallback_encode;
+    PyObject *fallback_decode;
+} RawCodec;
+
+static void
+RawCodec_dealloc(RawCodec *self)
+{
+    if (self->nodes != NULL) {
+        for (Py_ssize_t i = 0; i < self->n; i++) {
+            Py_XDECREF(self->nodes[i]);
+        }
+        PyMem_Free(self->nodes);
+    }
+    PyMem_Free(self->kinds);
+    PyMem_Free(self->offsets);
+    PyMem_Free(self->footer);
+    Py_XDECREF(self->fallback_encode);
+    Py_XDECREF(self->fallback_decode);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static int
+RawCodec_init(RawCodec *self, PyObject *args, PyObject *kwds)
+{
+    static char *kwlist[] = {"nodes", "kinds", "big_endian", "footer", "fallback_encode",
+                             "fallback_decode", NULL};
+    PyObject *nodes, *fallback_encode, *fallback_decode;
+    const char *kinds, *footer;
+    Py_ssize_t nkinds, footer_len;
+    int big_endian;
+    if (self->nodes != NULL) {
+        PyErr_SetString(PyExc_TypeError, "RawCodec is initialised once");
+        return -1;
+    }
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O!y#py#OO", kwlist, &PyTuple_Type, &nodes,
+                                     &kinds, &nkinds, &big_endian, &footer, &footer_len,
+                                     &fallback_encode, &fallback_decode)) {
+        return -1;
+    }
+    Py_ssize_t n = PyTuple_GET_SIZE(nodes);
+    if (n != nkinds || n == 0) {
+        PyErr_SetString(PyExc_ValueError, "nodes and kinds need the same, non-zero length");
+        return -1;
+    }
+    if (!PyCallable_Check(fallback_encode) || !PyCallable_Check(fallback_decode)) {
+        PyErr_SetString(PyExc_TypeError, "the fallbacks must be callable");
+        return -1;
+    }
+    self->nodes = PyMem_Calloc((size_t)n, sizeof(PyObject *));
+    self->kinds = PyMem_Malloc((size_t)n);
+    self->offsets = PyMem_Malloc((size_t)n * sizeof(Py_ssize_t));
+    self->footer = PyMem_Malloc(footer_len > 0 ? (size_t)footer_len : 1);
+    if (self->nodes == NULL || self->kinds == NULL || self->offsets == NULL || self->footer == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    self->n = n;
+    PyObject *seen = PySet_New(NULL);
+    if (seen == NULL) {
+        return -1;
+    }
+    Py_ssize_t pos = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *node = PyTuple_GET_ITEM(nodes, i);
+        if (!PyUnicode_CheckExact(node)) {
+            PyErr_SetString(PyExc_TypeError, "every node must be a str");
+            Py_DECREF(seen);
+            return -1;
+        }
+        Py_INCREF(node);
+        self->nodes[i] = node;
+        if (PySet_Add(seen, node) < 0) {
+            Py_DECREF(seen);
+            return -1;
+        }
+        char kind = kinds[i];
+        self->kinds[i] = kind;
+        self->offsets[i] = pos;
+        if (kind == 'd') {
+            pos += 8;
+        } else if (kind == 'f') {
+            pos += 4;
+        } else if (kind == '?') {
+            pos += 1;
+        } else {
+            PyErr_Format(PyExc_ValueError, "unknown chunk kind %c (not d, f or ?)", kind);
+            Py_DECREF(seen);
+            return -1;
+        }
+    }
+    self->distinct = PySet_GET_SIZE(seen);
+    Py_DECREF(seen);
+    self->body = pos;
+    self->le = big_endian ? 0 : 1;
+    memcpy(self->footer, footer, (size_t)footer_len);
+    self->footer_len = footer_len;
+    Py_INCREF(fallback_encode);
+    self->fallback_encode = fallback_encode;
+    Py_INCREF(fallback_decode);
+    self->fallback_decode = fallback_decode;
+    return 0;
+}
+
+/* 1: *out holds the value; 0: not a type this path takes (fall back); -1: a Python error to raise. */
+static int
+as_double(PyObject *v, double *out)
+{
+    if (PyFloat_CheckExact(v)) {
+        *out = PyFloat_AS_DOUBLE(v);
+        return 1;
+    }
+    if (PyLong_CheckExact(v) || PyBool_Check(v)) {
+        double d = PyLong_AsDouble(v);
+        if (d == -1.0 && PyErr_Occurred()) {
+            if (!PyErr_ExceptionMatches(PyExc_OverflowError)) {
+                return -1;
+            }
+            PyErr_Clear(); /* the fallback names the overflow */
+            return 0;
+        }
+        *out = d;
+        return 1;
+    }
+    return 0;
+}
+
+static PyObject *
+RawCodec_encode(RawCodec *self, PyObject *values)
+{
+    if (!PyDict_CheckExact(values) || PyDict_GET_SIZE(values) != self->distinct) {
+        goto fallback;
+    }
+    PyObject *result = PyBytes_FromStringAndSize(NULL, self->body + self->footer_len);
+    if (result == NULL) {
+        return NULL;
+    }
+    unsigned char *p = (unsigned char *)PyBytes_AS_STRING(result);
+    for (Py_ssize_t i = 0; i < self->n; i++) {
+        PyObject *v = PyDict_GetItemWithError(values, self->nodes[i]); /* borrowed */
+        unsigned char *at = p + self->offsets[i];
+        double d;
+        int ok;
+        if (v == NULL) {
+            Py_DECREF(result);
+            if (PyErr_Occurred()) {
+                return NULL;
+            }
+            goto fallback;
+        }
+        switch (self->kinds[i]) {
+        case 'd':
+            ok = as_double(v, &d);
+            if (ok <= 0) {
+                Py_DECREF(result);
+                if (ok < 0) {
+                    return NULL;
+                }
+                goto fallback;
+            }
+            /* FlightGear sends offset + x * factor: 0.0 + x turns -0.0 into +0.0. */
+            if (PyFloat_Pack8(0.0 + d, (char *)at, self->le) < 0) {
+                Py_DECREF(result);
+                return NULL;
+            }
+            break;
+        case 'f': {
+            ok = as_double(v, &d);
+            if (ok <= 0) {
+                Py_DECREF(result);
+                if (ok < 0) {
+                    return NULL;
+                }
+                goto fallback;
+            }
+            /* getFloatValue rounds to float32 (overflow: inf); 0 + f * 1 then clears -0.0. */
+            float f = (float)d;
+            float g = 0.0f + f;
+            if (PyFloat_Pack4((double)g, (char *)at, self->le) < 0) {
+                Py_DECREF(result);
+                return NULL;
+            }
+            break;
+        }
+        default: /* '?' */
+            if (v == Py_True) {
+                *at = 1;
+            } else if (v == Py_False) {
+                *at = 0;
+            } else {
+                Py_DECREF(result);
+                goto fallback;
+            }
+        }
+    }
+    if (self->footer_len) {
+        memcpy(p + self->body, self->footer, (size_t)self->footer_len);
+    }
+    return result;
+
+fallback:
+    return PyObject_CallOneArg(self->fallback_encode, values);
+}
+
+static PyObject *
+RawCodec_decode(RawCodec *self, PyObject *const *args, Py_ssize_t nargs, PyObject *kwnames)
+{
+    Py_ssize_t nkw = kwnames == NULL ? 0 : PyTuple_GET_SIZE(kwnames);
+    if (nargs + nkw < 1 || nargs + nkw > 2 || nargs < 1 ||
+        (nkw == 1 && PyUnicode_CompareWithASCIIString(PyTuple_GET_ITEM(kwnames, 0), "current") != 0)) {
+        /* Let the Python function word the TypeError for a wrong call. */
+        return PyObject_Vectorcall(self->fallback_decode, args, (size_t)nargs, kwnames);
+    }
+    PyObject *data = args[0];
+    if (!PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) != self->body + self->footer_len) {
+        goto fallback;
+    }
+    const unsigned char *p = (const unsigned char *)PyBytes_AS_STRING(data);
+    if (self->footer_len && memcmp(p + self->body, self->footer, (size_t)self->footer_len) != 0) {
+        goto fallback;
+    }
+    /* Sized for every key at once: no table growth while it is filled. */
+    PyObject *result = NEW_DICT(self->distinct);
+    if (result == NULL) {
+        return NULL;
+    }
+    for (Py_ssize_t i = 0; i < self->n; i++) {
+        const unsigned char *at = p + self->offsets[i];
+        PyObject *v;
+        double x;
+        switch (self->kinds[i]) {
+        case 'd':
+        case 'f':
+            x = self->kinds[i] == 'd' ? PyFloat_Unpack8((const char *)at, self->le)
+                                      : PyFloat_Unpack4((const char *)at, self->le);
+            v = x == -1.0 && PyErr_Occurred() ? NULL : PyFloat_FromDouble(x);
+            break;
+        default: /* '?': any non-zero byte reads true, as struct's '?' */
+            v = Py_NewRef(*at ? Py_True : Py_False);
+        }
+        if (v == NULL || PyDict_SetItem(result, self->nodes[i], v) < 0) {
+            Py_XDECREF(v);
+            Py_DECREF(result);
+            return NULL;
+        }
+        Py_DECREF(v);
+    }
+    return result;
+
+fallback:
+    return PyObject_Vectorcall(self->fallback_decode, args, (size_t)nargs, kwnames);
+}
+
+static PyObject *
+RawCodec_get_size(RawCodec *self, void *closure)
+{
+    return PyLong_FromSsize_t(self->body + self->footer_len);
+}
+
+static PyMethodDef RawCodec_methods[] = {
+    {"encode", (PyCFunction)RawCodec_encode, METH_O,
+     "encode(values) -> bytes: the datagram FlightGear sends for these property values."},
+    {"decode", (PyCFunction)(void (*)(void))RawCodec_decode, METH_FASTCALL | METH_KEYWORDS,
+     "decode(data, current=None) -> dict: the property values a receiver recovers."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyGetSetDef RawCodec_getset[] = {
+    {"size", (getter)RawCodec_get_size, NULL, "datagram bytes, footer included", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyTypeObject RawCodecType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "protocol.generic._rawcodec.RawCodec",
+    .tp_doc = "Encode/decode of a raw binary output section (see the module source's header).",
+    .tp_basicsize = sizeof(RawCodec),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)RawCodec_init,
+    .tp_dealloc = (destructor)RawCodec_dealloc,
+    .tp_methods = RawCodec_methods,
+    .tp_getset = RawCodec_getset,
+};
+
+static struct PyModuleDef rawcodec_module = {
+    PyModuleDef_HEAD_INIT,
+    .m_name = "protocol.generic._rawcodec",
+    .m_doc = "C encode/decode for raw binary output sections of FlightGear's generic protocol.",
+    .m_size = -1,
+};
+
+PyMODINIT_FUNC
+PyInit__rawcodec(void)
+{
+    if (PyType_Ready(&RawCodecType) < 0) {
+        return NULL;
+    }
+    PyObject *m = PyModule_Create(&rawcodec_module);
+    if (m == NULL) {
+        return NULL;
+    }
+    Py_INCREF(&RawCodecType);
+    if (PyModule_AddObject(m, "RawCodec", (PyObject *)&RawCodecType) < 0) {
+        Py_DECREF(&RawCodecType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}

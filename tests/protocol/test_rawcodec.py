@@ -1,0 +1,251 @@
+"""The C codec (``protocol.generic._rawcodec``) for raw binary output sections.
+
+It stands in front of the generated Python path (``_binary_fast``) and hands it everything it does
+not take itself, so for every input the three paths (C, generated, reference) give the same bytes,
+the same dict or the same error. CI builds the module (setup.py); if the build failed this file
+fails rather than skip: without it the codec benchmark misses its goal.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from decimal import Decimal
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocol import LocalProtocolError, RemoteProtocolError, generic, xml_path
+from protocol.generic import _binary_fast
+from protocol.generic._rawcodec import RawCodec  # a failed build fails here, loudly
+from tests.protocol.test_generic_config import BINARY, chunk, make
+
+
+@contextmanager
+def _pure_python() -> Iterator[None]:
+    saved, _binary_fast.RawCodec = _binary_fast.RawCodec, None
+    try:
+        yield
+    finally:
+        _binary_fast.RawCodec = saved
+
+
+Pair = tuple[generic.Direction, generic.Direction]
+
+
+def _both(direction: str, settings_xml: str, chunks: list[str]) -> Pair:
+    """The section with the C codec, and the same section on the generated path alone."""
+    with_c = make(direction, settings_xml, chunks)
+    with _pure_python():
+        pure = make(direction, settings_xml, chunks)
+    return with_c, pure
+
+
+def _uses_c(d: generic.Direction) -> bool:
+    return isinstance(getattr(d.encode, "__self__", None), RawCodec) and isinstance(
+        getattr(d.decode, "__self__", None), RawCodec
+    )
+
+
+def _outcome(fn: Callable[..., Any], *args: Any) -> Any:
+    """Bytes, or repr of a dict (so NaN and -0.0 compare), or the error type and message."""
+    try:
+        got = fn(*args)
+    except (LocalProtocolError, RemoteProtocolError, TypeError) as exc:
+        return type(exc), str(exc)
+    return repr(got) if isinstance(got, dict) else got
+
+
+STATE = generic.load(xml_path("testbed-state")).output
+assert STATE is not None
+with _pure_python():
+    PURE_STATE = generic.load(xml_path("testbed-state")).output
+assert PURE_STATE is not None
+STATE_VALUES: dict[str, Any] = {
+    c.node: (True if c.type.value == "bool" else (i - 15) * 0.37) for i, c in enumerate(STATE.chunks)
+}
+
+SECTIONS = {
+    "state": None,
+    "dup-network-magic": (BINARY + "<binary_footer>magic,0x7e11</binary_footer>",
+                          [chunk("/r/d", "double"), chunk("/r/b", "bool"), chunk("/r/f", "float"),
+                           chunk("/r/d", "double")]),
+    "host-length": (BINARY + "<binary_footer>length</binary_footer><byte_order>host</byte_order>",
+                    [chunk("/h/f", "float"), chunk("/h/d", "double"), chunk("/h/b", "bool")]),
+    "one-float": (BINARY, [chunk("/one", "float")]),
+    "one-bool": (BINARY, [chunk("/one", "bool")]),
+}  # fmt: skip
+
+
+def _section(name: str) -> Pair:
+    spec = SECTIONS[name]
+    if spec is None:
+        return STATE, PURE_STATE  # type: ignore[return-value]
+    return _both("output", *spec)
+
+
+def test_the_module_is_built_and_the_state_protocol_runs_on_it() -> None:
+    assert _uses_c(STATE)
+    assert not _uses_c(PURE_STATE)
+    assert STATE.encode.__self__.size == len(STATE.encode(STATE_VALUES)) == 149  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("name", sorted(SECTIONS))
+def test_raw_sections_run_on_it(name: str) -> None:
+    assert _uses_c(_section(name)[0])
+
+
+@pytest.mark.parametrize(
+    "chunks",
+    [
+        [chunk("/a", "double", factor=2)],  # arithmetic on the way out
+        [chunk("/a", "float", offset=1)],
+        [chunk("/a", "int")],
+        [chunk("/a", "float"), chunk("/b", "string")],
+        [chunk("/a", "double"), "<chunk><name>k</name><type>float</type><const>2</const></chunk>"],
+    ],
+)
+def test_sections_with_other_chunks_keep_the_generated_path(chunks: list[str]) -> None:
+    assert not _uses_c(make("output", BINARY, chunks))
+
+
+def test_wrapped_sections_and_input_sections_keep_the_generated_path() -> None:
+    assert not _uses_c(make("output", BINARY + "<wrapper>kiss</wrapper>", [chunk("/a", "double")]))
+    assert not _uses_c(make("input", BINARY, [chunk("/a", "double")]))
+
+
+SPECIAL = [-0.0, 0.0, -1e-50, 1e-50, -1e-300, -5e-324, float("nan"), -float("nan"), float("inf"),
+           -float("inf"), 3.4028235e38, 3.5e38, -3.5e38, 1.7e308, 2**53 + 1, -(2**63), 2**1100, 7, 0,
+           True, False, np.float64(-0.0), np.float32(1.5), "2.5", "-0", "true", None,
+           Decimal("1.5")]  # fmt: skip
+VALUE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(SPECIAL), st.integers(),
+                  st.booleans())  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(SECTIONS))
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy scalars warn of overflow and NaN
+def test_encode_equals_the_generated_and_reference_paths(name: str, data: st.DataObject) -> None:
+    d, pure = _section(name)
+    nodes = sorted({c.node for c in d.chunks})
+    values = {n: data.draw(VALUE) for n in nodes}
+    got = _outcome(d.encode, values)
+    assert got == _outcome(pure.encode, values)
+    assert got == _outcome(d._codec.encode_slow, values)
+    if isinstance(got, bytes):
+        decoded = _outcome(d.decode, got)
+        assert decoded == _outcome(pure.decode, got) == _outcome(d._codec.decode_slow, got)
+        zeros = [v for v in d.decode(got).values() if v == 0.0 and type(v) is float]
+        assert all(math.copysign(1.0, v) > 0 for v in zeros)  # FlightGear's "0 + x" never sends -0.0
+
+
+@pytest.mark.parametrize("name", sorted(SECTIONS))
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_decode_equals_the_reference_on_random_bytes(name: str, data: st.DataObject) -> None:
+    d, pure = _section(name)
+    size = d.encode.__self__.size  # type: ignore[attr-defined]
+    good = d.encode({c.node: (True if c.type.value == "bool" else 1.0) for c in d.chunks})
+    body = data.draw(st.binary(min_size=size, max_size=size))
+    for payload in (body[: size - (len(good) - d.record_size)] + good[d.record_size:],  # type: ignore[operator]
+                    body, body[:-1], body + b"\0", b""):  # fmt: skip
+        got = _outcome(d.decode, payload)
+        assert got == _outcome(pure.decode, payload) == _outcome(d._codec.decode_slow, payload)
+
+
+def test_inputs_it_does_not_take_go_to_the_generated_path_unchanged() -> None:
+    expected = PURE_STATE.encode(STATE_VALUES)
+    data = STATE.encode(STATE_VALUES)
+    assert data == expected
+
+    class Sub(dict[str, Any]):
+        pass
+
+    assert STATE.encode(Sub(STATE_VALUES)) == expected  # not an exact dict
+    assert STATE.encode(MappingProxyType(STATE_VALUES)) == expected  # not a dict at all
+    as_numpy = {k: (np.float64(v) if type(v) is float else v) for k, v in STATE_VALUES.items()}
+    assert STATE.encode(as_numpy) == expected
+    as_str = {k: (repr(v) if type(v) is float else v) for k, v in STATE_VALUES.items()}
+    assert STATE.encode(as_str) == PURE_STATE.encode(as_str)
+    swapped = {k: v for k, v in STATE_VALUES.items() if k != "/position/altitude-ft"} | {"/x": 1.0}
+    with pytest.raises(LocalProtocolError, match="unknown property '/x'"):  # right size, one key wrong
+        STATE.encode(swapped)
+    with pytest.raises(LocalProtocolError, match="unknown property"):
+        STATE.encode({**STATE_VALUES, "/x": 1.0})
+    with pytest.raises(LocalProtocolError, match="missing value"):
+        STATE.encode({k: v for k, v in STATE_VALUES.items() if k != "/position/altitude-ft"})
+    with pytest.raises(LocalProtocolError):
+        STATE.encode({**STATE_VALUES, "/position/altitude-ft": 2**1100})  # no double holds it
+    for other in (bytearray(data), memoryview(data)):
+        assert STATE.decode(other) == PURE_STATE.decode(data)
+    with pytest.raises(RemoteProtocolError, match="bad magic"):
+        STATE.decode(data[:-1] + b"\x00")
+
+
+def test_decode_takes_current_like_the_method_and_words_bad_calls_the_same() -> None:
+    data = STATE.encode(STATE_VALUES)
+    plain = STATE.decode(data)
+    assert type(plain) is dict and list(plain) == list(STATE_VALUES)
+    assert STATE.decode(data, {"/a": 1.0}) == STATE.decode(data, current={"/a": 1.0}) == plain
+    assert STATE.decode(data, None) == plain
+    assert STATE.decode(d=data) == PURE_STATE.decode(d=data) == plain  # the generated function's name
+    for args, kwargs in (((), {}), ((data,), {"bogus": 1}), ((data, None, None), {})):
+        with pytest.raises(TypeError) as c_error:
+            STATE.decode(*args, **kwargs)
+        with pytest.raises(TypeError) as py_error:
+            PURE_STATE.decode(*args, **kwargs)
+        assert str(c_error.value) == str(py_error.value)
+
+
+def test_values_and_results_hold_no_stray_references() -> None:
+    value = 1234.5678
+    values = {**STATE_VALUES, "/position/altitude-ft": value}
+    before = sys.getrefcount(value), [sys.getrefcount(k) for k in values]
+    for _ in range(2000):
+        data = STATE.encode(values)
+    assert (sys.getrefcount(value), [sys.getrefcount(k) for k in values]) == before
+    decoded = STATE.decode(data)
+    keys_before = [sys.getrefcount(k) for k in decoded]
+    for _ in range(2000):
+        STATE.decode(data)
+    assert [sys.getrefcount(k) for k in decoded] == keys_before
+    # Each value is held by its dict alone, as on the generated path.
+    c_counts = [sys.getrefcount(v) for v in STATE.decode(data).values()]
+    py_counts = [sys.getrefcount(v) for v in PURE_STATE.decode(data).values()]
+    assert c_counts == py_counts
+
+
+def test_float_chunks_round_like_the_fpu() -> None:
+    # float32 rounding, overflow to inf, a tiny negative to +0.0, the largest float32 kept.
+    d, pure = _section("one-float")
+    for x, wire in ((0.1, struct.pack(">f", 0.1)), (3.5e38, struct.pack(">f", math.inf)),
+                    (-3.5e38, struct.pack(">f", -math.inf)), (-1e-60, b"\0\0\0\0"),
+                    (3.4028235e38, struct.pack(">f", 3.4028235e38)), (-0.0, b"\0\0\0\0")):  # fmt: skip
+        assert d.encode({"/one": x}) == pure.encode({"/one": x}) == wire
+
+
+def test_the_constructor_refuses_bad_specs() -> None:
+    def ok(v: Any) -> Any:
+        return v
+
+    with pytest.raises(ValueError, match="same, non-zero length"):
+        RawCodec(("/a", "/b"), b"d", True, b"", ok, ok)
+    with pytest.raises(ValueError, match="unknown chunk kind i"):
+        RawCodec(("/a",), b"i", True, b"", ok, ok)
+    with pytest.raises(TypeError, match="str"):
+        RawCodec((1,), b"d", True, b"", ok, ok)
+    with pytest.raises(TypeError, match="callable"):
+        RawCodec(("/a",), b"d", True, b"", None, ok)
+    codec = RawCodec(("/a",), b"d", True, b"", ok, ok)
+    with pytest.raises(TypeError, match="once"):
+        codec.__init__(("/a",), b"d", True, b"", ok, ok)  # type: ignore[misc]
+    assert codec.encode({"/a": 2.0}) == struct.pack(">d", 2.0)
+    assert codec.encode({"/b": 2.0}) == {"/b": 2.0}  # handed to the fallback as it is
