@@ -1,8 +1,9 @@
 """Build hook for the one C module (everything else is in pyproject.toml).
 
-``protocol.generic._rawcodec`` is optional: where it cannot be compiled, ``protocol.generic`` runs on
-its pure-Python fast path (same bytes, same errors); ``tests/protocol/test_rawcodec.py`` fails if the
-module is missing, so CI notices a failed build.
+Both C modules are optional: where they cannot be compiled, ``protocol.generic`` and
+``protocol.net_fdm`` run on their generated Python paths (same bytes, same errors).
+``tests/protocol/test_rawcodec.py`` and ``test_slotpack.py`` fail if a module is missing, so CI
+notices a failed build.
 """
 
 from setuptools import Extension, setup
@@ -14,6 +15,7 @@ setup(
             ["protocol/generic/_rawcodec.c"],
             optional=True,
             extra_compile_args=["-O2", "-fno-fast-math"],
-        )
+        ),
+        Extension("protocol._slotpack", ["protocol/_slotpack.c"], optional=True, extra_compile_args=["-O2"]),
     ]
 )

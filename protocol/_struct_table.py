@@ -16,6 +16,7 @@ encoders are compiled once from the table (the way ``dataclasses`` compiles ``__
 from __future__ import annotations
 
 import dataclasses
+import os
 import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -23,6 +24,14 @@ from operator import itemgetter
 from typing import Any, NoReturn
 
 from protocol.errors import LocalProtocolError, RemoteProtocolError
+
+# Optional C module (setup.py); TESTBED_PURE_PYTHON=1 leaves it out (see protocol.generic._binary_fast).
+SlotPacker: Any = None
+if not os.environ.get("TESTBED_PURE_PYTHON"):
+    try:
+        from protocol._slotpack import SlotPacker
+    except ImportError:  # not compiled here
+        pass
 
 __all__ = ["Field", "StructTable", "check_dataclass_matches", "pad", "raise_bad_frame"]
 
@@ -185,13 +194,21 @@ class StructTable:
         return decode
 
     def compile_encoder(
-        self, guard: str, fallback: Callable[[Any], bytes], constants: Mapping[str, int] | None = None
+        self,
+        guard: str,
+        fallback: Callable[[Any], bytes],
+        constants: Mapping[str, int] | None = None,
+        cls: type | None = None,
     ) -> Callable[[Any], bytes]:
         """Build ``obj -> bytes``: ``guard`` (an expression over scalar field names, read from
         ``obj``) true and the values packable, else ``fallback(obj)`` (which raises the precise
         error). One generated function: the guard's attributes are read once into locals, then one
         ``pack(m.a, *m.b, ...)`` call. ``constants`` names scalar fields whose value is fixed (a
-        version number): those are written as literals instead of read from ``obj``."""
+        version number): those are written as literals instead of read from ``obj``.
+
+        With ``cls`` (a slotted class) and the C module ``protocol._slotpack`` built, the pack call
+        takes its arguments from the instance's slots in C (exactly ``cls`` instances; anything
+        else goes to ``fallback``): for FGNetFDM the argument list costs as much as the packing."""
         if self._swaps:
             raise ValueError("compile_encoder needs a table without little-endian fields")
         fixed = dict(constants or {})
@@ -207,15 +224,28 @@ class StructTable:
             elif f.name:
                 ref = f.name if f.name in used else f"m.{f.name}"
                 args.append(f"*{ref}" if f.is_array else ref)
+        # struct raises OverflowError, not struct.error, for a finite double beyond float32.
+        errors = (struct.error, OverflowError)
+        namespace: dict[str, Any] = {"_pack": self.struct.pack, "_fallback": fallback, "_error": errors}
+        call = f"_pack({', '.join(args)})"
+        if cls is not None and SlotPacker is not None and _slot_names(cls) is not None:
+            spec = tuple(
+                (None, 0, fixed[f.name])
+                if f.name in fixed
+                else (f.name, f.n_values if f.is_array else 0, None)
+                for f in self.fields
+                if f.name
+            )
+            namespace["_slot_pack"] = SlotPacker(cls, spec, self.struct.pack, struct.error).pack
+            call = "_slot_pack(m)"
         body = [f"{name} = m.{name}" for name in used] + [
             f"if not ({guard}):",
             "    return _fallback(m)",
             "try:",
-            f"    return _pack({', '.join(args)})",
+            f"    return {call}",
             "except _error:",
             "    return _fallback(m)",
         ]
-        namespace = {"_pack": self.struct.pack, "_fallback": fallback, "_error": struct.error}
         encode: Callable[[Any], bytes] = _define("encode", "m", body, namespace)
         return encode
 

@@ -236,7 +236,7 @@ def _encode_checked(msg: NetFDM) -> bytes:
         raise LocalProtocolError(f"FGNetFDM position/attitude must be finite: {_placement_attrs(msg)}")
     try:
         return _pack(msg)
-    except struct.error as exc:
+    except (struct.error, OverflowError) as exc:  # OverflowError: a finite double beyond float32
         raise LocalProtocolError(f"FGNetFDM field out of range for its wire type: {exc}") from exc
 
 
@@ -261,7 +261,7 @@ _build = TABLE.compile_builder(NetFDM, skip=("version",))
 
 #: ``encode(msg: NetFDM) -> bytes``: one generated function (see StructTable.compile_encoder).
 encode: Callable[[NetFDM], bytes] = TABLE.compile_encoder(
-    f"{_COUNTS_OK} and {_FINITE}", _encode_checked, constants={"version": VERSION}
+    f"{_COUNTS_OK} and {_FINITE}", _encode_checked, constants={"version": VERSION}, cls=NetFDM
 )
 encode.__doc__ = """The 408-byte datagram for ``msg`` (LocalProtocolError on counts above the bounds, a
     non-finite position/attitude or a value out of range for its wire type)."""
