@@ -3,6 +3,11 @@
 
 Rows:
 
+* ``VM floor``: a loop that only reads the clock (no sleep, no syscall) for 5 s; per 120 Hz frame
+  its longest gap between two readings, p99 over the frames, and the guest's "steal" time from
+  /proc/stat over the same seconds. On an otherwise idle guest a gap there is time the vCPU itself
+  was stopped by the hypervisor (the steal column says how much): a floor under every lateness and
+  latency figure below, which issue 3 asks to keep under 5 ms at p99.
 * ``scheduler floor``: p99 lateness of a bare Python loop sleeping to a 120 Hz grid in this process,
   measured first: on a shared machine this, not the server, often sets the lateness.
 * ``control-to-state latency p50`` / ``p99``: one realtime server (c172p, 120 Hz physics, state at
@@ -97,6 +102,37 @@ def measure_sleep_floor(seconds: float = 5.0) -> float:
     return _percentile(late, 0.99)
 
 
+def _steal_s() -> float:
+    """Seconds of CPU time the hypervisor took from this guest, all vCPUs (/proc/stat "steal")."""
+    with open("/proc/stat") as f:
+        fields = f.readline().split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+
+
+def measure_stall_floor(seconds: float = 5.0) -> tuple[float, float]:
+    """(p99 of each 120 Hz frame's longest gap in ms, steal in % of one vCPU) for a loop that only
+    reads the clock: it never sleeps nor makes a syscall that could block, so a gap in its clock
+    readings is time it did not run: another guest process's (on a busy guest) or, on an idle one,
+    the hypervisor's, which no guest process can undo. Where this p99 is above the lateness limit
+    on an idle guest, no server can meet that limit on this machine."""
+    clock, dt = time.perf_counter, 1.0 / PHYSICS_HZ
+    frames = int(seconds * PHYSICS_HZ)
+    worst = [0.0] * frames
+    steal0 = _steal_s()
+    start = last = clock()
+    while True:
+        now = clock()
+        k = int((now - start) / dt)
+        if k >= frames:
+            break
+        gap = now - last
+        if gap > worst[k]:
+            worst[k] = gap
+        last = now
+    steal_pct = (_steal_s() - steal0) / (clock() - start) * 100.0
+    return _percentile([w * 1e3 for w in worst], 0.99), steal_pct
+
+
 def _drain(sock: socket.socket) -> None:
     try:
         while True:
@@ -177,10 +213,16 @@ def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.
 def run(samples: int = 300, max_servers: int = 80, step: int = 10, window_s: float = 5.0,
         verbose: bool = False) -> list[dict[str, Any]]:
     """Measure; returns the rows (see the module docstring)."""
+    stall_ms, steal_pct = measure_stall_floor()
     floor_ms = measure_sleep_floor()
     p50, p99 = measure_latency(samples)
     best, best_real_time, rounds = measure_capacity(max_servers, step, window_s, verbose=verbose)
     return [
+        {"name": "VM floor: busy loop p99 per-frame clock gap", "value": stall_ms, "unit": "ms",
+         "baseline": "lateness limit", "baseline_value": LATENESS_P99_LIMIT_MS,
+         "ratio": stall_ms / LATENESS_P99_LIMIT_MS},
+        {"name": "VM floor: hypervisor steal during that loop", "value": steal_pct, "unit": "% vCPU",
+         "baseline": "none", "baseline_value": 0.0, "ratio": 0.0},
         {"name": "scheduler floor: bare sleep loop p99 lateness", "value": floor_ms, "unit": "ms",
          "baseline": "lateness limit", "baseline_value": LATENESS_P99_LIMIT_MS,
          "ratio": floor_ms / LATENESS_P99_LIMIT_MS},

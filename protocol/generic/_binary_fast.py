@@ -10,6 +10,10 @@ Every generated function falls back to the reference path in ``_binary`` for any
 missing or extra key, a str value, an overflow, a bad size or footer, a -0.0 to send), so results
 and errors come from one place; the tests check the two paths against each other.
 
+Where the optional C module ``_rawcodec`` is built, a raw section (every chunk a property sent
+unchanged, no wrapper: the testbed's state protocol) gets a ``RawCodec`` in front of these
+functions, which it falls back to for anything it does not take itself (see ``_install_c``).
+
 Costs measured on CPython 3.11 (bench/codec.py) shaped the code: decode fills a copy of a pre-sized
 template dict with one store per chunk (a dict display over 15 items or ``dict(zip())`` is slower),
 each key a literal of the generated function whose very object is the template's key; encode reads
