@@ -8,6 +8,9 @@ Rows:
   /proc/stat over the same seconds. On an otherwise idle guest a gap there is time the vCPU itself
   was stopped by the hypervisor (the steal column says how much): a floor under every lateness and
   latency figure below, which issue 3 asks to keep under 5 ms at p99.
+* ``VM floor: socket wake-up``: a child process busy-waits to a 120 Hz grid and sends this process,
+  blocked in ``recv``, a datagram with the send time; p99 of send-to-wake-up. No timer is involved
+  on either side: what waking any blocked process costs here, a realtime server's included.
 * ``scheduler floor``: p99 lateness of a bare Python loop sleeping to a 120 Hz grid in this process,
   measured first: on a shared machine this, not the server, often sets the lateness.
 * ``control-to-state latency p50`` / ``p99``: one realtime server (c172p, 120 Hz physics, state at
@@ -36,6 +39,7 @@ import os
 import random
 import socket
 import statistics
+import struct
 import sys
 import time
 from pathlib import Path
@@ -133,6 +137,51 @@ def measure_stall_floor(seconds: float = 5.0) -> tuple[float, float]:
     return _percentile([w * 1e3 for w in worst], 0.99), steal_pct
 
 
+_SPINNING_SENDER = """
+import socket, struct, sys, time
+addr = ("127.0.0.1", int(sys.argv[1]))
+count, period = int(sys.argv[2]), float(sys.argv[3])
+sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+clock = time.perf_counter
+due = clock() + 0.05
+for _ in range(count):
+    while clock() < due:
+        pass
+    sock.sendto(struct.pack("d", clock()), addr)
+    due += period
+sock.sendto(b"end", addr)
+"""
+
+
+def measure_socket_wakeup(seconds: float = 5.0) -> float:
+    """p99 (ms) from a datagram's send to the wake-up of a process blocked in ``recv`` for it, the
+    sender a child process that busy-waits to a 120 Hz grid (so no timer of its own is involved):
+    the cost of waking any blocked process, a server's state tick included."""
+    import subprocess
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(5.0)
+    count = int(seconds * PHYSICS_HZ)
+    port = str(sock.getsockname()[1])
+    args = [sys.executable, "-c", _SPINNING_SENDER, port, str(count), str(1 / PHYSICS_HZ)]
+    late: list[float] = []
+    with subprocess.Popen(args) as sender:
+        try:
+            while len(late) < count:
+                data = sock.recv(64)
+                now = time.perf_counter()  # CLOCK_MONOTONIC: the same clock in both processes
+                if len(data) != 8:
+                    break
+                late.append((now - struct.unpack("d", data)[0]) * 1e3)
+        except TimeoutError:
+            pass
+        finally:
+            sender.kill()
+            sock.close()
+    return _percentile(late, 0.99) if late else float("nan")
+
+
 def _drain(sock: socket.socket) -> None:
     try:
         while True:
@@ -214,6 +263,7 @@ def run(samples: int = 300, max_servers: int = 80, step: int = 10, window_s: flo
         verbose: bool = False) -> list[dict[str, Any]]:
     """Measure; returns the rows (see the module docstring)."""
     stall_ms, steal_pct = measure_stall_floor()
+    wake_ms = measure_socket_wakeup()
     floor_ms = measure_sleep_floor()
     p50, p99 = measure_latency(samples)
     best, best_real_time, rounds = measure_capacity(max_servers, step, window_s, verbose=verbose)
@@ -223,6 +273,9 @@ def run(samples: int = 300, max_servers: int = 80, step: int = 10, window_s: flo
          "ratio": stall_ms / LATENESS_P99_LIMIT_MS},
         {"name": "VM floor: hypervisor steal during that loop", "value": steal_pct, "unit": "% vCPU",
          "baseline": "none", "baseline_value": 0.0, "ratio": 0.0},
+        {"name": "VM floor: socket wake-up from a spinning sender p99", "value": wake_ms, "unit": "ms",
+         "baseline": "lateness limit", "baseline_value": LATENESS_P99_LIMIT_MS,
+         "ratio": wake_ms / LATENESS_P99_LIMIT_MS},
         {"name": "scheduler floor: bare sleep loop p99 lateness", "value": floor_ms, "unit": "ms",
          "baseline": "lateness limit", "baseline_value": LATENESS_P99_LIMIT_MS,
          "ratio": floor_ms / LATENESS_P99_LIMIT_MS},
