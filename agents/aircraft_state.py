@@ -8,10 +8,13 @@ that know both.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
+
+from protocol._struct_table import layout_twin
 
 FT_TO_M = 0.3048
 KT_TO_MPS = 1852.0 / 3600.0
@@ -59,6 +62,13 @@ class AircraftState:
     @classmethod
     def from_wire(cls, values: Mapping[str, object]) -> AircraftState:
         """Build from a decoded state datagram keyed by FlightGear property path."""
+        if cls is AircraftState:
+            return _state_from_wire(values)  # the same conversions, compiled (see below)
+        return cls._from_wire_reference(values)
+
+    @classmethod
+    def _from_wire_reference(cls, values: Mapping[str, object]) -> AircraftState:
+        """The readable conversion; ``_state_from_wire`` is its compiled twin (tests compare them)."""
         v: Mapping[str, float] = values  # type: ignore[assignment]  # numbers, as the codec decodes
         # FlightGear's normalised aileron positions share one sign (c172p: both +1 at full right
         # stick, the right one's deflection range is reversed in the FCS), so the mean is the command.
@@ -109,6 +119,35 @@ _WIRE_TAIL: tuple[tuple[str, float], ...] = (
     ("/surface-positions/flap-pos-norm", 1.0),
     ("/engines/engine/rpm", 1.0),
 )
+
+
+def _compile_state_from_wire() -> Callable[[Mapping[str, object]], AircraftState]:
+    """``from_wire`` as one generated function (this runs for every aircraft every step): each
+    field's conversion inline, stored into an instance of the slotted class's layout twin (one
+    pointer write per field), whose class is then switched to ``AircraftState``. The frozen
+    ``__init__`` it replaces makes one ``object.__setattr__`` call per field: 5.4 us -> ~2 us."""
+    names = [f.name for f in dataclasses.fields(AircraftState)]
+
+    def read(path: str, scale: float = 1.0) -> str:
+        # x * 1.0 is x exactly (-0.0 and NaN included), so a unit scale is left out.
+        return f"float(v[{path!r}])" + ("" if scale == 1.0 else f" * {scale!r}")
+
+    left, right = "/surface-positions/left-aileron-pos-norm", "/surface-positions/right-aileron-pos-norm"
+    exprs = [read(path, scale) for path, scale in _WIRE_HEAD]
+    exprs.append(f"0.5 * ({read(left)} + {read(right)})")
+    exprs += [read(path, scale) for path, scale in _WIRE_TAIL]
+    exprs += ["bool(v['/engines/engine/running'])", f"int(float(v[{SEQ!r}]))", f"int(float(v[{EPISODE!r}]))"]
+    if len(exprs) != len(names):
+        raise TypeError("AircraftState's fields and the wire table disagree")
+    body = ["obj = _new(_twin)", *(f"obj.{n} = {e}" for n, e in zip(names, exprs, strict=True)),
+            "obj.__class__ = _cls", "return obj"]  # fmt: skip
+    source = "def from_wire(v):\n" + "".join(f"    {line}\n" for line in body)
+    namespace: dict[str, Any] = {"__builtins__": {}, "float": float, "bool": bool, "int": int,
+                                 "_new": object.__new__, "_twin": layout_twin(AircraftState, names),
+                                 "_cls": AircraftState}  # fmt: skip
+    exec(compile(source, "<AircraftState.from_wire>", "exec"), namespace)  # source: literals only
+    built: Callable[[Mapping[str, object]], AircraftState] = namespace["from_wire"]
+    return built
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,3 +207,6 @@ _CONTROL_PATHS = {
     "brake_parking": "/controls/gear/brake-parking",
 }
 _CONTROL_ITEMS = tuple(_CONTROL_PATHS.items())  # (field name, path), precomputed: to_wire runs every step
+
+
+_state_from_wire = _compile_state_from_wire()

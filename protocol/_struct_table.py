@@ -270,7 +270,7 @@ class StructTable:
         kept = [n for n in self.names if n not in skip]
         namespace: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
         if _slot_names(cls) is not None:
-            namespace["_twin"] = _layout_twin(cls, kept)
+            namespace["_twin"] = layout_twin(cls, kept)
             return namespace
         # The instance-dict descriptor's own setter: cheaper than object.__setattr__(obj, "__dict__", r),
         # which looks the descriptor up on every call (and bypasses a frozen __setattr__ just the same).
@@ -393,7 +393,7 @@ def _slot_names(cls: type) -> tuple[str, ...] | None:
     return tuple(n for n in names if n != "__weakref__")
 
 
-def _layout_twin(cls: type, kept: Sequence[str]) -> type:
+def layout_twin(cls: type, kept: Sequence[str]) -> type:
     """A plain class with the slots of ``cls`` and none of its methods (no frozen ``__setattr__``), so
     that a generated builder can fill an instance with ordinary stores and then switch its
     ``__class__`` to ``cls`` (CPython allows that between classes with the same slot layout).
