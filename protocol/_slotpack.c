@@ -55,7 +55,7 @@ SlotPacker_init(SlotPacker *self, PyObject *args, PyObject *kwds)
 {
     static char *kwlist[] = {"cls", "fields", "pack", "error", NULL};
     PyObject *cls, *fields, *pack, *error;
-    if (self->cls != NULL) {
+    if (self->offsets != NULL) {
         PyErr_SetString(PyExc_TypeError, "SlotPacker is initialised once");
         return -1;
     }

@@ -49,9 +49,29 @@ typedef struct {
     PyObject *fallback_decode;
 } RawCodec;
 
+/* The fallbacks are generated functions whose globals reach the Python codec object, which holds
+ * this object's bound methods: a reference cycle, so the type takes part in garbage collection. */
+static int
+RawCodec_traverse(RawCodec *self, visitproc visit, void *arg)
+{
+    Py_VISIT(self->fallback_encode);
+    Py_VISIT(self->fallback_decode);
+    return 0;
+}
+
+static int
+RawCodec_clear(RawCodec *self)
+{
+    Py_CLEAR(self->fallback_encode);
+    Py_CLEAR(self->fallback_decode);
+    return 0;
+}
+
 static void
 RawCodec_dealloc(RawCodec *self)
 {
+    PyObject_GC_UnTrack(self);
+    RawCodec_clear(self);
     if (self->nodes != NULL) {
         for (Py_ssize_t i = 0; i < self->n; i++) {
             Py_XDECREF(self->nodes[i]);
@@ -61,8 +81,6 @@ RawCodec_dealloc(RawCodec *self)
     PyMem_Free(self->kinds);
     PyMem_Free(self->offsets);
     PyMem_Free(self->footer);
-    Py_XDECREF(self->fallback_encode);
-    Py_XDECREF(self->fallback_decode);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -245,6 +263,10 @@ RawCodec_encode(RawCodec *self, PyObject *values)
     return result;
 
 fallback:
+    if (self->fallback_encode == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "RawCodec has been cleared");
+        return NULL;
+    }
     return PyObject_CallOneArg(self->fallback_encode, values);
 }
 
@@ -255,7 +277,7 @@ RawCodec_decode(RawCodec *self, PyObject *const *args, Py_ssize_t nargs, PyObjec
     if (nargs + nkw < 1 || nargs + nkw > 2 || nargs < 1 ||
         (nkw == 1 && PyUnicode_CompareWithASCIIString(PyTuple_GET_ITEM(kwnames, 0), "current") != 0)) {
         /* Let the Python function word the TypeError for a wrong call. */
-        return PyObject_Vectorcall(self->fallback_decode, args, (size_t)nargs, kwnames);
+        goto fallback;
     }
     PyObject *data = args[0];
     if (!PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) != self->body + self->footer_len) {
@@ -294,6 +316,10 @@ RawCodec_decode(RawCodec *self, PyObject *const *args, Py_ssize_t nargs, PyObjec
     return result;
 
 fallback:
+    if (self->fallback_decode == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "RawCodec has been cleared");
+        return NULL;
+    }
     return PyObject_Vectorcall(self->fallback_decode, args, (size_t)nargs, kwnames);
 }
 
@@ -321,9 +347,11 @@ static PyTypeObject RawCodecType = {
     .tp_name = "protocol.generic._rawcodec.RawCodec",
     .tp_doc = "Encode/decode of a raw binary output section (see the module source's header).",
     .tp_basicsize = sizeof(RawCodec),
-    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)RawCodec_init,
+    .tp_traverse = (traverseproc)RawCodec_traverse,
+    .tp_clear = (inquiry)RawCodec_clear,
     .tp_dealloc = (destructor)RawCodec_dealloc,
     .tp_methods = RawCodec_methods,
     .tp_getset = RawCodec_getset,

@@ -249,3 +249,17 @@ def test_the_constructor_refuses_bad_specs() -> None:
         codec.__init__(("/a",), b"d", True, b"", ok, ok)  # type: ignore[misc]
     assert codec.encode({"/a": 2.0}) == struct.pack(">d", 2.0)
     assert codec.encode({"/b": 2.0}) == {"/b": 2.0}  # handed to the fallback as it is
+
+
+def test_a_dropped_direction_is_collected() -> None:
+    # The generated fallbacks reach back to the codec that holds the C object's methods: a cycle
+    # through the C object, which the garbage collector must be able to see.
+    import gc
+    import weakref
+
+    d = make("output", BINARY, [chunk("/gc", "double")])
+    assert _uses_c(d)
+    codec = weakref.ref(d._codec)
+    del d
+    gc.collect()
+    assert codec() is None
