@@ -212,49 +212,33 @@ RawCodec_encode(RawCodec *self, PyObject *values)
             }
             goto fallback;
         }
-        switch (self->kinds[i]) {
-        case 'd':
-            ok = as_double(v, &d);
-            if (ok <= 0) {
+        if (self->kinds[i] == '?') {
+            if (v != Py_True && v != Py_False) {
                 Py_DECREF(result);
-                if (ok < 0) {
-                    return NULL;
-                }
                 goto fallback;
             }
-            /* FlightGear sends offset + x * factor: 0.0 + x turns -0.0 into +0.0. */
-            if (PyFloat_Pack8(0.0 + d, (char *)at, self->le) < 0) {
-                Py_DECREF(result);
+            *at = v == Py_True;
+            continue;
+        }
+        ok = as_double(v, &d);
+        if (ok <= 0) {
+            Py_DECREF(result);
+            if (ok < 0) {
                 return NULL;
             }
-            break;
-        case 'f': {
-            ok = as_double(v, &d);
-            if (ok <= 0) {
-                Py_DECREF(result);
-                if (ok < 0) {
-                    return NULL;
-                }
-                goto fallback;
-            }
+            goto fallback;
+        }
+        if (self->kinds[i] == 'd') {
+            /* FlightGear sends offset + x * factor: 0.0 + x turns -0.0 into +0.0. */
+            ok = PyFloat_Pack8(0.0 + d, (char *)at, self->le);
+        } else {
             /* getFloatValue rounds to float32 (overflow: inf); 0 + f * 1 then clears -0.0. */
             float f = (float)d;
-            float g = 0.0f + f;
-            if (PyFloat_Pack4((double)g, (char *)at, self->le) < 0) {
-                Py_DECREF(result);
-                return NULL;
-            }
-            break;
+            ok = PyFloat_Pack4((double)(0.0f + f), (char *)at, self->le);
         }
-        default: /* '?' */
-            if (v == Py_True) {
-                *at = 1;
-            } else if (v == Py_False) {
-                *at = 0;
-            } else {
-                Py_DECREF(result);
-                goto fallback;
-            }
+        if (ok < 0) {
+            Py_DECREF(result);
+            return NULL;
         }
     }
     if (self->footer_len) {
