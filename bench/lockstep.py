@@ -21,6 +21,11 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
   that blocked for the length of a step (on this KVM guest, with guest halt-polling off, it is far
   larger than a syscall), which no server or client code can remove.
 
+* ``JSBSim step right after a socket wait`` (extra row): p50 time of one in-process step taken just
+  after this process blocked in ``recv`` for the echo peer's immediate answer, against the same
+  step in a tight loop (alternating): what a blocking lockstep server pays inside the physics for
+  the caches it lost while asleep.
+
 * ``CPU/step in-process / (server+client)``: CPU time per step in-process divided by server +
   client CPU time per step over UDP (from /proc and ``process_time``): the cost of the process
   boundary, which unlike wall time hardly depends on what else the machine runs. (Wall-clock
@@ -168,6 +173,34 @@ def _round_trip_floor(sock: Any, busy_s: float, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def _step_after_wait(sock: Any, steps: int) -> tuple[float, float]:
+    """(hot, after a wait): p50 microseconds of one in-process step (apply, 12 frames, read) in a
+    tight loop, and the same step taken right after this process blocked in ``recv`` for an echo
+    peer's immediate answer -- what a lockstep server does. The difference is the cost of cold
+    caches after a wake-up, paid inside the physics."""
+    import struct
+
+    from fdm_server.config import InitialConditions
+    from fdm_server.sim import Sim
+
+    with _quiet_stdout():
+        sim = Sim("c172p", 1.0 / 120.0)
+        sim.select_state(_state_keys())
+        controls = dict(sim.reset(InitialConditions(), 0).controls)
+    clock, hot, woken = time.perf_counter, [], []
+    datagram = struct.pack("d", 0.0).ljust(_state_record_size(), b"\0")
+    for i in range(2 * steps):
+        if i % 2:
+            sock.send(datagram)
+            sock.recv(2048)
+        start = clock()
+        sim.apply_controls(controls)
+        sim.step(12)
+        sim.read_state()
+        (woken if i % 2 else hot).append(clock() - start)
+    return statistics.median(hot) * 1e6, statistics.median(woken) * 1e6
+
+
 def _cpu_s(pid: int) -> float:
     """User + system CPU seconds of process ``pid`` (Linux /proc)."""
     with open(f"/proc/{pid}/stat") as f:
@@ -230,6 +263,7 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
                 spun.append(_over_udp(spin_client, steps))
                 if fleet > 1:
                     parallel.append(_fleet_over_udp(clients, steps // fleet))
+            hot_us, woken_us = _step_after_wait(peer, steps)
         cpu = _cpu_per_step(client, servers[0].pid, max(steps, 2000))
         resends = sum(c.resends for c in clients)
     finally:
@@ -260,6 +294,9 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
                  "value": statistics.median(spun),
                  "unit": "steps/s", "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base,
                  "ratio": statistics.median(spun) / base})
+    rows.append({"name": "JSBSim step right after a socket wait (p50)", "value": woken_us, "unit": "us",
+                 "baseline": "the same step in a tight loop (p50)", "baseline_value": hot_us,
+                 "ratio": woken_us / hot_us})
     if parallel:
         together = statistics.median(parallel)
         rows.append({"name": f"lockstep over UDP, {fleet} servers together", "value": together,
