@@ -17,6 +17,12 @@ clock or starts a process):
 * ``xml/``        -- the testbed's own protocol files (``testbed-ctrls*.xml``, ``testbed-state*.xml``),
                      valid FlightGear files that a user copies into ``$FG_ROOT/Protocol/`` unchanged.
 
+Speed, in layers (each checked against the one below by the tests): a readable reference path per
+codec; functions generated from the field tables (``generic._binary_fast``, ``_struct_table``);
+and two optional C modules for the hottest calls, ``generic._rawcodec`` (the state protocol's
+encode/decode) and ``_slotpack`` (FGNetFDM encode's argument vector), which hand anything unusual
+to the generated functions. ``TESTBED_PURE_PYTHON=1`` runs without the C modules.
+
 Facts behind every byte: ``shared/reference/flightgear-protocols.md`` (FlightGear 2020.3.16).
 """
 
