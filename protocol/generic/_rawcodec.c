@@ -11,10 +11,10 @@
  *   fallback_* the generated Python functions, called for anything this code does not take
  *
  * encode(values) takes an exact dict holding exactly the nodes (len check plus one lookup each)
- * whose values are exact float, exact int or bool (bool chunks: True or False only). It writes what
- * FlightGear writes: a double as "0 + x * 1" (so -0.0 goes out as +0.0), a float as
- * float32(0 + float32(x) * 1) (round to nearest, overflow to inf, as the x86-64 FPU does), a bool
- * as one byte 0/1. Anything else (a missing key, a str, a numpy scalar, an int too big for a
+ * whose values are exact float, exact int or bool. It writes what FlightGear writes: a double as
+ * "0 + x * 1" (so -0.0 goes out as +0.0), a float as float32(0 + float32(x) * 1) (round to
+ * nearest, overflow to inf, as the x86-64 FPU does), a bool as one byte 0/1 (a number: non-zero,
+ * NaN included, is 1, as getBoolValue of a double property). Anything else (a missing key, a str, a numpy scalar, an int too big for a
  * double...) goes to fallback_encode, which takes or refuses it exactly as before.
  *
  * decode(data, current=None) takes bytes of the exact record size whose footer matches and returns
@@ -213,11 +213,17 @@ RawCodec_encode(RawCodec *self, PyObject *values)
             goto fallback;
         }
         if (self->kinds[i] == '?') {
-            if (v != Py_True && v != Py_False) {
+            /* getBoolValue: true, false, or a number that is non-zero (NaN too), as bool(x). */
+            if (v == Py_True || v == Py_False) {
+                *at = v == Py_True;
+            } else if (PyFloat_CheckExact(v)) {
+                *at = PyFloat_AS_DOUBLE(v) != 0.0;
+            } else if (PyLong_CheckExact(v)) {
+                *at = PyObject_IsTrue(v) == 1; /* an exact int: no Python code runs */
+            } else {
                 Py_DECREF(result);
                 goto fallback;
             }
-            *at = v == Py_True;
             continue;
         }
         ok = as_double(v, &d);

@@ -263,3 +263,18 @@ def test_a_dropped_direction_is_collected() -> None:
     del d
     gc.collect()
     assert codec() is None
+
+
+def test_numbers_in_bool_chunks_stay_on_the_c_path() -> None:
+    # The server reads /engines/engine/running as a double (1.0): that must not cost a fallback.
+    def boom(*_: Any) -> Any:
+        raise AssertionError("fell back")
+
+    codec = RawCodec(("/b",), b"?", True, b"", boom, boom)
+    for value, byte in ((True, 1), (False, 0), (1.0, 1), (0.0, 0), (-0.0, 0), (float("nan"), 1),
+                        (-2.5, 1), (5, 1), (0, 0), (2**100, 1)):  # fmt: skip
+        assert codec.encode({"/b": value}) == bytes([byte])
+    d, pure = _section("one-bool")
+    for value in (1.0, 0.0, float("nan"), 7, 0):
+        values = {"/one": value}
+        assert d.encode(values) == pure.encode(values) == d._codec.encode_slow(values)
