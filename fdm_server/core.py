@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import ipaddress
 import math
-from collections.abc import Collection, Mapping
+from collections.abc import Callable, Collection, Mapping
 from typing import Protocol
 
 from fdm_server import properties
@@ -157,6 +157,7 @@ class ServerCore:
         self._subscribers: list[Addr] = []
         self._controls: dict[str, float] = {}
         self._control_keys: frozenset[str] = frozenset()
+        self._controls_check: Callable[[Mapping[str, float]], bool] | None = None
         self._echo = {properties.SEQ: 0.0, properties.EPISODE: 0.0}
         self._halted = False
         self._pristine = False
@@ -193,11 +194,15 @@ class ServerCore:
         except Rejected as exc:
             self.counters.reject(exc.reason)
             return
-        if not all(map(math.isfinite, values.values())):
-            self.counters.reject("nan")
-            return
-        values, clamped = properties.clamp_controls(values)
-        self.counters.controls_clamped += clamped
+        check = self._controls_check
+        if check is None:  # compiled once, for the paths this server's controls file carries
+            check = self._controls_check = properties.compile_controls_check(list(values))
+        if not check(values):  # something non-finite or out of bounds: the full checks
+            if not all(map(math.isfinite, values.values())):
+                self.counters.reject("nan")
+                return
+            values, clamped = properties.clamp_controls(values)
+            self.counters.controls_clamped += clamped
         if self.config.mode == "lockstep":
             self._lockstep(values, addr)
         else:
@@ -233,7 +238,10 @@ class ServerCore:
         self._run_frames(self.config.frames_per_step - delay)
         self.counters.steps += 1
         self._last_reply = self._encode_state()
-        self._send(self._last_reply, [addr, *self._destinations()])
+        if self.config.state_to or self._subscribers:
+            self._send(self._last_reply, [addr, *self._destinations()])
+        else:  # the sender alone (the usual case): no destination list to build and de-duplicate
+            self._outbox.append((self._last_reply, addr))
 
     # ---------------------------------------------------------------- output
     def datagrams_to_send(self, now: float) -> list[Datagram]:

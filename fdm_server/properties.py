@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 SEQ = "/testbed/lockstep/seq"
 EPISODE = "/testbed/lockstep/episode"
@@ -190,6 +190,32 @@ def clamp_controls(values: Mapping[str, float]) -> tuple[dict[str, float], int]:
             out[path] = bound[1]
             clamped += 1
     return out, clamped
+
+
+def compile_controls_check(paths: Collection[str]) -> Callable[[Mapping[str, float]], bool]:
+    """``values -> bool``: True when every one of ``paths`` is finite and, for a catalogued control,
+    inside its bounds -- a datagram that needs neither the NaN rejection nor :func:`clamp_controls`
+    (this runs for every control datagram). False (or a missing path) means: take the full checks.
+
+    One generated expression: ``lo <= x <= hi`` is false for NaN and for an infinity outside the
+    bounds, and ``x - x == 0.0`` is false for NaN and for either infinity.
+    """
+    terms = [f"len(v) == {len(set(paths))}"]  # exactly these paths: no unchecked extra one
+    namespace: dict[str, Any] = {}
+    for i, path in enumerate(sorted(set(paths))):
+        namespace[f"_k{i}"] = path
+        bound = _BOUNDS.get(path)
+        if bound is None:
+            terms.append(f"(v[_k{i}] - v[_k{i}]) == 0.0")
+        else:
+            namespace[f"_lo{i}"], namespace[f"_hi{i}"] = bound
+            terms.append(f"_lo{i} <= v[_k{i}] <= _hi{i}")
+    source = "def check(v):\n    try:\n        return " + " and ".join(terms)
+    source += "\n    except (KeyError, TypeError):\n        return False\n"
+    namespace["__builtins__"] = {"KeyError": KeyError, "TypeError": TypeError, "len": len}
+    exec(compile(source, "<controls check>", "exec"), namespace)  # names bound above, no file text
+    check: Callable[[Mapping[str, float]], bool] = namespace["check"]
+    return check
 
 
 def neutral_controls() -> dict[str, float]:

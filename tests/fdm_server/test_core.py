@@ -291,3 +291,25 @@ def test_realtime_pause_stops_physics_but_not_state(make_core: Core) -> None:
     core.resume(1.0)
     core.datagrams_to_send(1.0 + 1 / 120)
     assert core.counters.frames == 1  # the pause is not replayed
+
+
+def test_the_compiled_controls_check_agrees_with_the_full_checks() -> None:
+    # True only where the NaN rejection and the clamp would change nothing.
+    from fdm_server import properties
+
+    paths = [*properties._BOUNDS, "/testbed/lockstep/seq", "/testbed/lockstep/episode"]
+    check = properties.compile_controls_check(paths)
+    base = {p: (lo + hi) / 2 for p, (lo, hi) in properties._BOUNDS.items()}
+    base |= {"/testbed/lockstep/seq": 3.0, "/testbed/lockstep/episode": 1.0}
+    assert check(base)
+    aileron = "/controls/flight/aileron"
+    lo, hi = properties._BOUNDS[aileron]
+    for value, ok in ((lo, True), (hi, True), (hi + 1e-9, False), (lo - 1.0, False), (math.nan, False),
+                      (math.inf, False), (-math.inf, False)):  # fmt: skip
+        assert check({**base, aileron: value}) is ok
+        assert ok == (properties.clamp_controls({**base, aileron: value})[1] == 0 and math.isfinite(value))
+    for seq in (math.nan, math.inf):
+        assert not check({**base, "/testbed/lockstep/seq": seq})
+    assert not check({k: v for k, v in base.items() if k != aileron})  # a path missing
+    assert not check({**base, "/x": 1.0})  # an extra one
+    assert not check({**base, aileron: "0.5"})  # not a number
