@@ -150,6 +150,9 @@ class LockstepClient:
         """Busy-poll this long for each reply before blocking (pairs with the server's --spin-us)."""
         self._sock = _udp_socket(ctrl_addr, timeout_s=timeout_s)
         self._sock.connect(ctrl_addr)  # the kernel drops datagrams from anyone but the server
+        poller = select.poll()
+        poller.register(self._sock, select.POLLIN)
+        self._spin_poll = poller.poll
         self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s), retries)
         self.episode = 0
         self.seq = 0
@@ -207,12 +210,13 @@ class LockstepClient:
                          f"after {self.retries + 1} tries of {self.timeout_s} s")
 
     def _recv_spinning(self, size: int) -> bytes:
-        until = time.monotonic() + self.spin_s
-        while time.monotonic() < until:
-            try:
-                return self._sock.recv(size, socket.MSG_DONTWAIT)
-            except BlockingIOError:
-                pass
+        # poll(0) until readable: a quarter of a failed non-blocking recv's cost (no exception),
+        # so the reply is seen sooner after it lands.
+        poll, clock = self._spin_poll, time.monotonic
+        until = clock() + self.spin_s
+        while clock() < until:
+            if poll(0):
+                break
         return self._sock.recv(size)
 
     def _wait_reply(self, deadline: float) -> AircraftState | None:

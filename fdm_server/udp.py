@@ -111,10 +111,10 @@ class UdpServer:
             poller.register(fd, select.EPOLLIN)
         core, clock = self._core, self._clock
         spin_s = self._config.spin_s if self._config.mode == "lockstep" else 0.0
+        ready: list[tuple[int, int]] = []  # what the last spin found readable (lockstep --spin-us)
         try:
             while not self._stop and not core.shutdown_requested:
-                deadline = core.next_deadline()
-                events = poller.poll(self._poll_timeout(deadline))
+                events = ready or poller.poll(self._poll_timeout(core.next_deadline()))
                 for fd, _ in events:
                     if fd == ctrl_fd:
                         self._drain_ctrl()
@@ -123,8 +123,7 @@ class UdpServer:
                     else:
                         self._drain_wake()
                 self._flush(clock())
-                if spin_s > 0.0 and events:
-                    _spin_until_ready(poller, clock, clock() + spin_s)
+                ready = _spin_until_ready(poller, clock, clock() + spin_s) if spin_s > 0.0 and events else []
         finally:
             poller.close()
 
@@ -200,12 +199,17 @@ def ready_line(bound: Bound, config: ServerConfig) -> str:
     return "READY " + json.dumps(info, separators=(",", ":"))
 
 
-def _spin_until_ready(poller: select.epoll, clock: Callable[[], float], until: float) -> None:
-    """Lockstep ``--spin-us``: busy-poll every socket (no sleep) until one is readable or ``until``.
+def _spin_until_ready(
+    poller: select.epoll, clock: Callable[[], float], until: float
+) -> list[tuple[int, int]]:
+    """Lockstep ``--spin-us``: busy-poll every socket (no sleep) until one is readable or ``until``;
+    returns the readable ones (empty: the time ran out).
 
-    The main loop then serves whatever is ready as usual (management and signals included), so
-    spinning changes when the server wakes up, never what it does.
+    The main loop then serves them as usual (management and signals included), so spinning
+    changes when the server wakes up, never what it does.
     """
     while clock() < until:
-        if poller.poll(0):
-            return
+        events = poller.poll(0)
+        if events:
+            return events
+    return []
