@@ -186,6 +186,10 @@ class Controls:
 
     def to_wire(self, seq: int = 0, episode: int = 0) -> dict[str, float]:
         """Values keyed by property path, ready for ``Direction.encode`` of the controls file."""
+        return _controls_to_wire(self, seq, episode)
+
+    def _to_wire_reference(self, seq: int = 0, episode: int = 0) -> dict[str, float]:
+        """The readable form of ``to_wire`` (compiled as ``_controls_to_wire``; tests compare them)."""
         wire = {path: float(getattr(self, name)) for name, path in _CONTROL_ITEMS}
         wire[SEQ] = float(seq)
         wire[EPISODE] = float(episode)
@@ -207,6 +211,22 @@ _CONTROL_PATHS = {
     "brake_parking": "/controls/gear/brake-parking",
 }
 _CONTROL_ITEMS = tuple(_CONTROL_PATHS.items())  # (field name, path), precomputed: to_wire runs every step
+
+
+def _compile_controls_to_wire() -> Callable[[Controls, int, int], dict[str, float]]:
+    """``to_wire`` as one dict display of attribute loads (it runs for every aircraft every step)."""
+    if len(_CONTROL_ITEMS) + 2 > 15:
+        raise TypeError("over 15 items a dict display stops being one BUILD_MAP: rethink this")
+    items = [f"{path!r}: float(c.{name})" for name, path in _CONTROL_ITEMS]
+    items += [f"{SEQ!r}: float(seq)", f"{EPISODE!r}: float(episode)"]
+    source = "def to_wire(c, seq, episode):\n    return {" + ", ".join(items) + "}\n"
+    namespace: dict[str, Any] = {"__builtins__": {}, "float": float}
+    exec(compile(source, "<Controls.to_wire>", "exec"), namespace)  # field names and literals only
+    built: Callable[[Controls, int, int], dict[str, float]] = namespace["to_wire"]
+    return built
+
+
+_controls_to_wire = _compile_controls_to_wire()
 
 
 _state_from_wire = _compile_state_from_wire()

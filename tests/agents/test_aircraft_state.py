@@ -78,3 +78,16 @@ def test_a_subclass_is_built_through_its_own_constructor() -> None:
 
     got = Tagged.from_wire(_values(lambda p: 2.0))
     assert type(got) is Tagged and got.alt_m == pytest.approx(0.6096)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.data())
+def test_controls_to_wire_equals_the_reference(data: st.DataObject) -> None:
+    from agents.aircraft_state import Controls
+
+    number = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-5, 5) | st.sampled_from([-0.0])
+    fields = {f.name: data.draw(number) for f in dataclasses.fields(Controls)}
+    controls = Controls(**fields)
+    seq, episode = data.draw(st.integers(0, 2**40)), data.draw(st.integers(0, 1000))
+    got, expected = controls.to_wire(seq, episode), controls._to_wire_reference(seq, episode)
+    assert repr(got) == repr(expected) and list(got) == list(expected)  # values, -0.0, NaN, key order
