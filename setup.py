@@ -1,4 +1,4 @@
-"""Build hook for the one C module (everything else is in pyproject.toml).
+"""Build hook for the two C modules (everything else is in pyproject.toml).
 
 Both C modules are optional: where they cannot be compiled, ``protocol.generic`` and
 ``protocol.net_fdm`` run on their generated Python paths (same bytes, same errors).

@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from protocol._struct_table import layout_twin
+from protocol._struct_table import define_function, layout_twin
 
 FT_TO_M = 0.3048
 KT_TO_MPS = 1852.0 / 3600.0
@@ -141,12 +141,12 @@ def _compile_state_from_wire() -> Callable[[Mapping[str, object]], AircraftState
         raise TypeError("AircraftState's fields and the wire table disagree")
     body = ["obj = _new(_twin)", *(f"obj.{n} = {e}" for n, e in zip(names, exprs, strict=True)),
             "obj.__class__ = _cls", "return obj"]  # fmt: skip
-    source = "def from_wire(v):\n" + "".join(f"    {line}\n" for line in body)
-    namespace: dict[str, Any] = {"__builtins__": {}, "float": float, "bool": bool, "int": int,
-                                 "_new": object.__new__, "_twin": layout_twin(AircraftState, names),
+    namespace: dict[str, Any] = {"float": float, "bool": bool, "int": int, "_new": object.__new__,
+                                 "_twin": layout_twin(AircraftState, names),
                                  "_cls": AircraftState}  # fmt: skip
-    exec(compile(source, "<AircraftState.from_wire>", "exec"), namespace)  # source: literals only
-    built: Callable[[Mapping[str, object]], AircraftState] = namespace["from_wire"]
+    built: Callable[[Mapping[str, object]], AircraftState] = define_function(
+        "from_wire", "v", body, namespace
+    )
     return built
 
 
@@ -219,10 +219,10 @@ def _compile_controls_to_wire() -> Callable[[Controls, int, int], dict[str, floa
         raise TypeError("over 15 items a dict display stops being one BUILD_MAP: rethink this")
     items = [f"{path!r}: float(c.{name})" for name, path in _CONTROL_ITEMS]
     items += [f"{SEQ!r}: float(seq)", f"{EPISODE!r}: float(episode)"]
-    source = "def to_wire(c, seq, episode):\n    return {" + ", ".join(items) + "}\n"
-    namespace: dict[str, Any] = {"__builtins__": {}, "float": float}
-    exec(compile(source, "<Controls.to_wire>", "exec"), namespace)  # field names and literals only
-    built: Callable[[Controls, int, int], dict[str, float]] = namespace["to_wire"]
+    body = ["return {" + ", ".join(items) + "}"]
+    built: Callable[[Controls, int, int], dict[str, float]] = define_function(
+        "to_wire", "c, seq, episode", body, {"float": float}
+    )
     return built
 
 

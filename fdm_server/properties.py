@@ -26,6 +26,8 @@ from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from protocol._struct_table import define_function
+
 SEQ = "/testbed/lockstep/seq"
 EPISODE = "/testbed/lockstep/episode"
 LOCKSTEP_PATHS = (SEQ, EPISODE)
@@ -210,11 +212,9 @@ def compile_controls_check(paths: Collection[str]) -> Callable[[Mapping[str, flo
         else:
             namespace[f"_lo{i}"], namespace[f"_hi{i}"] = bound
             terms.append(f"_lo{i} <= v[_k{i}] <= _hi{i}")
-    source = "def check(v):\n    try:\n        return " + " and ".join(terms)
-    source += "\n    except (KeyError, TypeError):\n        return False\n"
-    namespace["__builtins__"] = {"KeyError": KeyError, "TypeError": TypeError, "len": len}
-    exec(compile(source, "<controls check>", "exec"), namespace)  # names bound above, no file text
-    check: Callable[[Mapping[str, float]], bool] = namespace["check"]
+    body = ["try:", "    return " + " and ".join(terms), "except (KeyError, TypeError):", "    return False"]
+    namespace.update(KeyError=KeyError, TypeError=TypeError, len=len)
+    check: Callable[[Mapping[str, float]], bool] = define_function("check", "v", body, namespace)
     return check
 
 

@@ -16,22 +16,16 @@ encoders are compiled once from the table (the way ``dataclasses`` compiles ``__
 from __future__ import annotations
 
 import dataclasses
-import os
 import struct
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from operator import itemgetter
 from typing import Any, NoReturn
 
+from protocol._optional_c import optional_c
 from protocol.errors import LocalProtocolError, RemoteProtocolError
 
-# Optional C module (setup.py); TESTBED_PURE_PYTHON=1 leaves it out (see protocol.generic._binary_fast).
-SlotPacker: Any = None
-if not os.environ.get("TESTBED_PURE_PYTHON"):
-    try:
-        from protocol._slotpack import SlotPacker
-    except ImportError:  # not compiled here
-        pass
+SlotPacker: Any = optional_c("protocol._slotpack", "SlotPacker")
 
 __all__ = ["Field", "StructTable", "check_dataclass_matches", "pad", "raise_bad_frame"]
 
@@ -154,7 +148,7 @@ class StructTable:
         """
         body = [f"{self._flat_locals()} = flat", *self._build_lines(cls, skip)]
         namespace = self._build_namespace(cls, skip)
-        build: Callable[[tuple[Any, ...]], Any] = _define("build", "flat", body, namespace)
+        build: Callable[[tuple[Any, ...]], Any] = define_function("build", "flat", body, namespace)
         return build
 
     def compile_decoder(
@@ -190,7 +184,7 @@ class StructTable:
             "    return _fallback(data)",
             *self._build_lines(cls, skip),
         ]
-        decode: Callable[[bytes], Any] = _define("decode", "data", body, namespace)
+        decode: Callable[[bytes], Any] = define_function("decode", "data", body, namespace)
         return decode
 
     def compile_encoder(
@@ -246,7 +240,7 @@ class StructTable:
             "except _error:",
             "    return _fallback(m)",
         ]
-        encode: Callable[[Any], bytes] = _define("encode", "m", body, namespace)
+        encode: Callable[[Any], bytes] = define_function("encode", "m", body, namespace)
         return encode
 
     def _local_names(self) -> list[str]:
@@ -372,12 +366,14 @@ def _names_in(expr: str) -> set[str]:
     return set(compile(expr, "<guard>", "eval").co_names)
 
 
-def _define(name: str, params: str, body: list[str], namespace: dict[str, Any]) -> Callable[..., Any]:
-    """``def name(params): body`` compiled in ``namespace`` (no builtins); the source holds only
-    identifiers from a field table, ``repr()`` of field names and the caller's guard expression."""
+def define_function(name: str, params: str, body: list[str], namespace: dict[str, Any]) -> Callable[..., Any]:
+    """``def name(params): body`` compiled in ``namespace`` with no builtins (bind the ones the body
+    uses in ``namespace``). For the generated hot-path functions of the testbed (here, in
+    ``agents.aircraft_state``, ``fdm_server.properties``): their source holds only identifiers and
+    ``repr()`` literals the caller made, never file content."""
     source = f"def {name}({params}):\n" + "".join(f"    {line}\n" for line in body)
     namespace["__builtins__"] = {}
-    exec(compile(source, f"<struct table {name}>", "exec"), namespace)
+    exec(compile(source, f"<generated {name}>", "exec"), namespace)
     fn: Callable[..., Any] = namespace[name]
     return fn
 

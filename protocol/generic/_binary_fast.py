@@ -24,13 +24,13 @@ addition per value.
 
 from __future__ import annotations
 
-import os
 import re
 import struct
 from collections.abc import Callable, Mapping
 from operator import itemgetter
 from typing import Any
 
+from protocol._optional_c import optional_c
 from protocol.generic._binary import (
     CODE,
     BinaryInput,
@@ -47,15 +47,9 @@ from protocol.generic._values import ROOT_VALUE, Value, normalize_periodic
 
 FAST_ERRORS = (KeyError, TypeError, ValueError, OverflowError, struct.error)
 
-# The C module is optional (setup.py builds it where a compiler is): without it the generated
-# functions below do the same work at about 3x struct's cost instead of about 1.3x.
-# TESTBED_PURE_PYTHON=1 leaves it out, so the generated path can be measured and tested alone.
-RawCodec: Any = None
-if not os.environ.get("TESTBED_PURE_PYTHON"):
-    try:
-        from protocol.generic._rawcodec import RawCodec
-    except ImportError:  # not compiled here
-        pass
+# Without the C module the generated functions below do the same work at about 3x struct's cost
+# instead of about 2x (bench/codec.py).
+RawCodec: Any = optional_c("protocol.generic._rawcodec", "RawCodec")
 
 
 def compile_function(
@@ -122,7 +116,7 @@ class _Output:
         functions stay behind it as its fallback, so anything it does not take (a numpy scalar, a
         str, a missing key, a short datagram) is handled exactly as without it."""
         chunks = self.section.chunks
-        raw = all(c.const is None and c.node != "" and c.key == c.node and _is_raw(c) for c in chunks)
+        raw = all(c.const is None and c.node != "" and _is_raw(c) for c in chunks)
         if RawCodec is None or not raw or self.codec.wrap is not None or size > MAX_MSG_SIZE:
             return
         kinds = "".join("?" if c.type is ChunkType.BOOL else CODE[c.type] for c in chunks).encode()
