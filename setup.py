@@ -14,7 +14,7 @@ setup(
             "protocol.generic._rawcodec",
             ["protocol/generic/_rawcodec.c"],
             optional=True,
-            extra_compile_args=["-O2", "-fno-fast-math"],
+            extra_compile_args=["-O2", "-fno-fast-math", "-ffp-contract=off"],
         ),
         Extension("protocol._slotpack", ["protocol/_slotpack.c"], optional=True, extra_compile_args=["-O2"]),
     ]

@@ -51,8 +51,10 @@ from fdm_server.config import Addr, InitialConditions, ServerConfig
 from fdm_server.counters import Counters
 from fdm_server.sim import ResetReport, SimError
 from protocol.errors import ProtocolError
+from protocol.generic import Source
 
 Datagram = tuple[bytes, Addr]
+_SEQ, _EPISODE = properties.SEQ, properties.EPISODE
 MAX_SUBSCRIBERS = 64
 _PRIMARY = (
     "/controls/flight/aileron",
@@ -75,7 +77,10 @@ class Rejected(Exception):
 class ControlsWire(Protocol):
     """Decodes one control datagram into values keyed by FlightGear path; raises ``Rejected``."""
 
-    def decode(self, data: bytes, current: Mapping[str, float]) -> dict[str, float]: ...
+    relative: bool
+    """True when a chunk is ``relative``: only then does ``decode`` read ``current``."""
+
+    def decode(self, data: bytes, current: Mapping[str, float] | None) -> dict[str, float]: ...
 
 
 class StateWire(Protocol):
@@ -85,6 +90,7 @@ class StateWire(Protocol):
     """The FlightGear paths the datagram carries."""
 
     def encode(self, values: Mapping[str, float]) -> bytes: ...
+    def bind_sources(self, sources: Mapping[str, Source]) -> Callable[[tuple[float, ...]], bytes] | None: ...
 
 
 class VisualWire(Protocol):
@@ -97,12 +103,15 @@ class SimLike(Protocol):
     """What the core needs of ``sim.Sim``."""
 
     frames: int
+    generation: int
 
     def reset(self, ic: InitialConditions, seed: int) -> ResetReport: ...
     def apply_controls(self, controls: Mapping[str, float]) -> None: ...
     def step(self, frames: int) -> None: ...
     def read_state(self) -> dict[str, float]: ...
     def select_state(self, paths: Collection[str]) -> None: ...
+    def state_sources(self) -> dict[str, Source]: ...
+    def read_derived(self) -> tuple[float, ...]: ...
 
 
 class AllowList:
@@ -152,13 +161,26 @@ class ServerCore:
         sim.select_state(properties.STATE_BY_PATH if visual is not None else state.keys)
         self._ctrls = ctrls
         self._state = state
+        # Bound once: the lockstep path calls these on every step.
+        self._decode = ctrls.decode
+        self._relative = ctrls.relative
+        self._read_state = sim.read_state
+        self._lockstep_mode = config.mode == "lockstep"
         self._visual = visual
         self._outbox: list[Datagram] = []
         self._subscribers: list[Addr] = []
         self._controls: dict[str, float] = {}
         self._control_keys: frozenset[str] = frozenset()
         self._controls_check: Callable[[Mapping[str, float]], bool] | None = None
-        self._echo = {properties.SEQ: 0.0, properties.EPISODE: 0.0}
+        self._echo = {_SEQ: 0.0, _EPISODE: 0.0}
+        # Where the C codec is built and the state file carries both echoed numbers, the lockstep
+        # reply is written straight from JSBSim's property nodes, no dict in between (the same
+        # bytes: tests/fdm_server/test_core.py). Bound again whenever the sim's reader changed
+        # (every reset loads a fresh FGFDMExec).
+        self._pack_exact = set(self._echo) <= set(state.keys)
+        self._pack_state: Callable[[tuple[float, ...]], bytes] | None = None
+        self._pack_generation = -1
+        self._read_derived = sim.read_derived
         self._halted = False
         self._pristine = False
         self.control_delay_frames = 0
@@ -183,65 +205,87 @@ class ServerCore:
     # ----------------------------------------------------------------- input
     def receive_datagram(self, data: bytes, addr: Addr, now: float) -> None:
         """Take one control datagram from ``addr``; never raises for bad input."""
-        self.counters.datagrams_in += 1
-        addr = (addr[0], addr[1])
+        reply = self._receive(data, addr, now)
+        if reply is not None:
+            self._outbox.append((reply, (addr[0], addr[1])))
+
+    def lockstep_reply(self, data: bytes, addr: Addr, now: float) -> bytes | None:
+        """``receive_datagram``, but a lockstep reply that goes to the sender alone (the usual
+        case: no ``--state-to``, no subscriber) is returned for the caller to send to ``addr``
+        at once instead of being queued; None when there is no such reply (anything else to
+        send is queued for ``datagrams_to_send``, as ever). The adapter's lockstep path."""
+        reply = self._receive(data, addr, now)
+        if reply is not None:
+            self.counters.datagrams_out += 1
+        return reply
+
+    def _receive(self, data: bytes, addr: Addr, now: float) -> bytes | None:
+        # Runs for every control datagram; in lockstep, on the critical path of every step.
+        counters = self.counters
+        counters.datagrams_in += 1
         if not self.allowed(addr[0]):
-            self.counters.reject("disallowed")
-            return
-        current = {**self._controls, **self._echo}
+            counters.reject("disallowed")
+            return None
         try:
-            values = self._ctrls.decode(data, current)
+            values = self._decode(data, {**self._controls, **self._echo} if self._relative else None)
         except Rejected as exc:
-            self.counters.reject(exc.reason)
-            return
+            counters.reject(exc.reason)
+            return None
         check = self._controls_check
         if check is None:  # compiled once, for the paths this server's controls file carries
             check = self._controls_check = properties.compile_controls_check(list(values))
         if not check(values):  # something non-finite or out of bounds: the full checks
             if not all(map(math.isfinite, values.values())):
-                self.counters.reject("nan")
-                return
+                counters.reject("nan")
+                return None
             values, clamped = properties.clamp_controls(values)
-            self.counters.controls_clamped += clamped
-        if self.config.mode == "lockstep":
-            self._lockstep(values, addr)
-        else:
-            self._pending = values
-            self._last_control_at = now
-            self._silent = False
+            counters.controls_clamped += clamped
+        if self._lockstep_mode:
+            return self._lockstep(values, (addr[0], addr[1]))
+        self._pending = values
+        self._last_control_at = now
+        self._silent = False
+        return None
 
-    def _lockstep(self, values: dict[str, float], addr: Addr) -> None:
+    def _lockstep(self, values: dict[str, float], addr: Addr) -> bytes | None:
         if self.paused:
             self.counters.reject("paused")
-            return
-        episode = values.get(properties.EPISODE, 0.0)
-        seq = values.get(properties.SEQ, 0.0)
+            return None
+        episode = values.get(_EPISODE, 0.0)
+        seq = values.get(_SEQ, 0.0)
         if episode == self._retired:  # a late datagram of the episode that just ended
             self.counters.reject("old")
-            return
-        if self._episode is None or episode != self._episode:
+            return None
+        if episode != self._episode:  # also the very first datagram (self._episode is None)
             if not self._pristine:
                 self._reset_sim()
             self._retired, self._episode = self._episode, episode
-        elif seq == self._echo[properties.SEQ] and self._last_reply is not None:
-            self.counters.duplicates += 1
-            self._send(self._last_reply, [addr])
-            return
-        elif seq <= self._echo[properties.SEQ]:
+        elif seq <= self._echo[_SEQ]:  # values are finite here: no NaN comparison
+            if seq == self._echo[_SEQ] and self._last_reply is not None:
+                self.counters.duplicates += 1
+                return self._last_reply  # to its sender only
             self.counters.reject("old")
-            return
-        self._echo = {properties.SEQ: seq, properties.EPISODE: episode}
+            return None
+        self._echo = echo = {_SEQ: seq, _EPISODE: episode}
         delay = self.control_delay_frames
         if delay:
             self._run_frames(delay)  # still on the previous step's controls
         self._apply(values)
         self._run_frames(self.config.frames_per_step - delay)
+        if self._pack_generation != self._sim.generation:
+            self._bind_state_encoder()
+        pack = self._pack_state
+        if pack is not None:
+            reply = self._last_reply = pack((*self._read_derived(), seq, episode))
+        else:
+            state = self._read_state()
+            state.update(echo)
+            reply = self._last_reply = self._state.encode(state)
         self.counters.steps += 1
-        self._last_reply = self._encode_state()
         if self.config.state_to or self._subscribers:
-            self._send(self._last_reply, [addr, *self._destinations()])
-        else:  # the sender alone (the usual case): no destination list to build and de-duplicate
-            self._outbox.append((self._last_reply, addr))
+            self._send(reply, [addr, *self._destinations()])
+            return None
+        return reply  # the sender alone (the usual case): no destination list to build
 
     # ---------------------------------------------------------------- output
     def datagrams_to_send(self, now: float) -> list[Datagram]:
@@ -393,8 +437,8 @@ class ServerCore:
             mode=self.config.mode,
             paused=self.paused,
             halted=self._halted,
-            episode=self._echo[properties.EPISODE],
-            seq=self._echo[properties.SEQ],
+            episode=self._echo[_EPISODE],
+            seq=self._echo[_SEQ],
             subscribers=[f"{h}:{p}" for h, p in self._subscribers],
             ic=self.ic.to_dict(),
             seed=self.seed,
@@ -420,14 +464,23 @@ class ServerCore:
         self._pristine = True
         return report
 
+    def _bind_state_encoder(self) -> None:
+        sim = self._sim
+        self._pack_generation = sim.generation
+        if self._pack_exact:
+            sources = sim.state_sources()
+            extras = len(sim.read_derived())
+            sources.update({_SEQ: extras, _EPISODE: extras + 1})
+            self._pack_state = self._state.bind_sources(sources)
+
     def _apply(self, values: Mapping[str, float]) -> None:
         # Only the controls the reset set are taken (not the lockstep numbers): one C-level
         # update, then the extra keys dropped, costs less than a lookup per control every step.
         controls = self._controls
         controls.update(values)
         pop = controls.pop
-        pop(properties.SEQ, None)
-        pop(properties.EPISODE, None)
+        pop(_SEQ, None)
+        pop(_EPISODE, None)
         keys = self._control_keys
         if len(controls) != len(keys):  # a control the reset did not set: drop it, as before
             for path in [p for p in controls if p not in keys]:
@@ -451,8 +504,6 @@ class ServerCore:
         values.update(self._echo)
         return values
 
-    def _encode_state(self) -> bytes:
-        return self._state.encode(self._state_values())
 
     def _destinations(self) -> list[Addr]:
         return [*self.config.state_to, *self._subscribers]

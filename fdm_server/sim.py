@@ -26,7 +26,7 @@ false) is the same documented state.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,6 +76,10 @@ class Sim:
         self.frames = 0
         """Physics frames run since the process started."""
         self._state_paths: tuple[str, ...] = tuple(properties.STATE_BY_PATH)
+        self.generation = -1
+        """Counts the rebuilds of the state reader (every reset loads a fresh FGFDMExec, and
+        ``select_state`` changes what is read): what ``state_sources`` returned holds while this
+        number stays the same."""
         self._load()
 
     def _load(self) -> None:
@@ -196,10 +200,11 @@ class Sim:
     def step(self, frames: int) -> None:
         """Run ``frames`` physics frames; raises SimError when JSBSim stops."""
         run = self._fdm.run
-        for _ in range(frames):
+        for done in range(frames):
             if not run():
+                self.frames += done
                 raise SimError(f"JSBSim stopped at t={self.sim_time_s:.3f} s")
-            self.frames += 1
+        self.frames += frames
 
     @property
     def sim_time_s(self) -> float:
@@ -217,6 +222,7 @@ class Sim:
     def _compile_reader(self) -> None:
         # Bound node getters, so a state read is one comprehension with no lookups (it runs on
         # every lockstep step and every realtime state tick).
+        self.generation += 1
         direct, self._geodetic = properties.state_plan(self._state_paths)
         self._reader = tuple((fg, self._nodes[src].get_double_value, scale) for fg, src, scale in direct)
         self._vrp_lat = self._nodes["position/vrp-gc-latitude_deg"].get_double_value
@@ -231,6 +237,25 @@ class Sim:
         if self._geodetic:
             out[_LAT], out[_ALT] = properties.geocentric_to_geodetic(self._vrp_lat(), self._vrp_radius())
         return out
+
+    def state_sources(self) -> dict[str, tuple[Callable[[], float], float] | int]:
+        """Where ``read_state`` takes each selected value, for an encoder that reads them itself
+        (``protocol.generic.Direction.bind_sources``): ``(getter, scale)`` for a path read from
+        one JSBSim node, whose value is ``getter() * scale + 0.0`` as in ``read_state``, and for a
+        derived path its index in the tuple ``read_derived()`` returns. The getters belong to the
+        current FGFDMExec: ask again once ``generation`` has changed."""
+        sources: dict[str, tuple[Callable[[], float], float] | int] = {
+            fg: (get, scale) for fg, get, scale in self._reader
+        }
+        if self._geodetic:
+            sources.update({_LAT: 0, _ALT: 1})
+        return sources
+
+    def read_derived(self) -> tuple[float, ...]:
+        """The derived values of ``state_sources`` (geodetic latitude and altitude), or ()."""
+        if self._geodetic:
+            return properties.geocentric_to_geodetic(self._vrp_lat(), self._vrp_radius())
+        return ()
 
     def get(self, jsbsim_path: str) -> float:
         """One raw JSBSim property (for tests and diagnostics)."""

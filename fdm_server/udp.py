@@ -136,12 +136,11 @@ class UdpServer:
         return max(0.0, deadline - self._clock())
 
     def _drain_ctrl(self) -> None:
+        if self._config.mode == "lockstep":
+            self._answer_ctrl()
+            return
         recv, core, clock = self._ctrl.recvfrom, self._core, self._clock
-        # Lockstep reads one datagram per wake-up and answers at once: the client waits for exactly
-        # that reply, and a second recvfrom would only fail with EAGAIN (epoll is level-triggered,
-        # so anything else queued wakes the loop again straight away).
-        lockstep = self._config.mode == "lockstep"
-        for _ in range(1 if lockstep else DRAIN_LIMIT):
+        for _ in range(DRAIN_LIMIT):
             try:
                 data, addr = recv(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -149,8 +148,22 @@ class UdpServer:
             except OSError:  # e.g. ECONNREFUSED echoed from an earlier send; nothing to read
                 continue
             core.receive_datagram(data, addr, clock())
-            if lockstep:
-                self._flush(clock())
+
+    def _answer_ctrl(self) -> None:
+        # Lockstep reads one datagram per wake-up and answers at once: the client waits for exactly
+        # that reply, and a second recvfrom would only fail with EAGAIN (epoll is level-triggered,
+        # so anything else queued wakes the loop again straight away). The reply to the sender goes
+        # out before any bookkeeping (the loop's flush sends whatever else the step queued).
+        try:
+            data, addr = self._ctrl.recvfrom(MAX_DATAGRAM)
+        except OSError:  # EAGAIN, EINTR, or an ECONNREFUSED echoed from an earlier send
+            return
+        reply = self._core.lockstep_reply(data, addr, self._clock())
+        if reply is not None:
+            try:
+                self._ctrl.sendto(reply, addr)
+            except OSError:  # full buffer, unreachable host: UDP may drop, the server keeps serving
+                self._core.counters.send_errors += 1
 
     def _drain_mgmt(self) -> None:
         for _ in range(DRAIN_LIMIT):

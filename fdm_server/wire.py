@@ -19,7 +19,7 @@ At start-up ``load_wires`` checks that every property in the files is one the se
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import cast
 
@@ -47,10 +47,12 @@ class GenericControls:
         self._line_sep = _as_bytes(section.line_separator)
         self._fields = len(direction.chunks)
         self.keys = frozenset(c.node for c in direction.chunks if c.const is None)
+        self.relative = any(c.relative for c in direction.chunks)
+        """True when a chunk is ``relative``: only then does ``decode`` read ``current``."""
         floats = (generic.ChunkType.FLOAT, generic.ChunkType.DOUBLE)
         self._all_float = all(c.type in floats for c in direction.chunks)
 
-    def decode(self, data: bytes, current: Mapping[str, float]) -> dict[str, float]:
+    def decode(self, data: bytes, current: Mapping[str, float] | None) -> dict[str, float]:
         """Values keyed by FlightGear path; raises ``Rejected`` (short, long, malformed)."""
         if self._binary:
             size = self._size or 0
@@ -99,6 +101,13 @@ class GenericState:
             except ProtocolError:
                 pass  # not the same keys after all: filter below
         return self._direction.encode({k: values[k] for k in self.keys})
+
+    def bind_sources(
+        self, sources: Mapping[str, generic.Source]
+    ) -> Callable[[tuple[float, ...]], bytes] | None:
+        """An encoder reading each value where ``sources`` says (``Direction.bind_sources``);
+        None without the C codec."""
+        return self._direction.bind_sources(sources)
 
 
 def load_wires(ctrls_path: Path, state_path: Path, *, lockstep: bool) -> tuple[GenericControls, GenericState]:

@@ -26,7 +26,7 @@ from protocol.generic._ascii import LineReader
 from protocol.generic._config import Chunk, ChunkType, FooterKind, Section
 from protocol.generic._layout import LayoutEntry
 from protocol.generic._lint import LintFinding, lint
-from protocol.generic._protocol import Direction, Protocol, load, loads
+from protocol.generic._protocol import Direction, Protocol, Source, load, loads
 from protocol.generic._values import Value
 
 __all__ = [
@@ -41,6 +41,7 @@ __all__ = [
     "Protocol",
     "RemoteProtocolError",
     "Section",
+    "Source",
     "Value",
     "lint",
     "load",

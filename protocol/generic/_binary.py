@@ -109,6 +109,8 @@ class BinaryOutput:
         self.record_size: int | None = None if self.has_strings else section.chunk_bytes
         self.encode: Callable[[Mapping[str, Value]], bytes] = self.encode_slow
         self.decode: Callable[[bytes], dict[str, Value]] = self.decode_slow
+        self.encode_sources: Callable[[tuple[Any, ...], tuple[Value, ...]], bytes] | None = None
+        """``RawCodec.encode_sources`` where the C codec fronts this section (``_binary_fast``)."""
 
     # -- reference path -------------------------------------------------------------------------
     def chunk_bytes(self, chunk: Chunk, value: Value) -> bytes:

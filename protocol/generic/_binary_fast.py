@@ -123,6 +123,7 @@ class _Output:
         codec = RawCodec(tuple(c.node for c in chunks), kinds, self.section.network_order, footer,
                          self.codec.encode, self.codec.decode)  # fmt: skip
         self.codec.encode, self.codec.decode = codec.encode, codec.decode
+        self.codec.encode_sources = codec.encode_sources
 
     def _compile_encode(self, ns: dict[str, Any], size: int) -> Callable[[Mapping[str, Value]], bytes]:
         chunks = self.section.chunks

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import BuiltinMethodType, FunctionType
@@ -14,6 +15,9 @@ from protocol.generic._binary_fast import accelerate
 from protocol.generic._config import Chunk, Section, parse_root, read_section
 from protocol.generic._layout import LayoutEntry, describe, layout
 from protocol.generic._values import Value
+
+Source = tuple[Callable[[], float], float] | int
+"""Where :meth:`Direction.bind_sources` reads one chunk's value: ``(getter, scale)`` or an index."""
 
 
 class Direction:
@@ -98,6 +102,26 @@ class Direction:
         if self.section.rejected:
             self._check_usable()
         return self._codec.encode(values)
+
+    def bind_sources(self, sources: Mapping[str, Source]) -> Callable[[tuple[Value, ...]], bytes] | None:
+        """An output encoder that reads each chunk's value where ``sources`` says instead of from a
+        mapping: ``(getter, scale)`` is ``getter() * scale + 0.0`` (``getter`` returns a float),
+        an int ``k`` is ``extras[k]`` of the call ``encoder(extras)``. The bytes equal
+        :meth:`encode` of those values. None where the section has no C codec in front of it (not
+        raw, or built without the C module): the caller encodes a mapping instead. A call raises
+        TypeError or IndexError for a value of another type or a missing extra.
+
+        For a caller that reads its values from property nodes on every step (the fdm_server).
+        ``sources`` must name every chunk's node (KeyError otherwise)."""
+        encode_sources = getattr(self._codec, "encode_sources", None)
+        if encode_sources is None or self.section.rejected:
+            return None
+        missing = sorted({c.node for c in self.section.chunks} - set(sources))
+        if missing:
+            raise KeyError(f"{self.section.source} {self.name}: no source for {missing}")
+        aligned = tuple(sources[c.node] for c in self.section.chunks)
+        encoder: Callable[[tuple[Value, ...]], bytes] = functools.partial(encode_sources, aligned)
+        return encoder
 
     def decode(self, data: bytes, current: Mapping[str, Value] | None = None) -> dict[str, Value]:
         """Property values from one datagram; bad data raises RemoteProtocolError and nothing else.

@@ -22,6 +22,14 @@
  * else goes to fallback_decode, which says what is wrong. ``current`` is accepted and ignored, as
  * the output direction's decode does.
  *
+ * encode_sources(sources, extras) writes the same bytes without a dict in between, for a caller
+ * that reads its values from callables (the fdm_server reads JSBSim property nodes): sources is a
+ * tuple with one item per chunk, either (getter, scale), whose value is getter() * scale + 0.0
+ * computed as Python computes it (getter() must return an exact float), or an int k, whose value
+ * is extras[k] (an exact float, int or bool). Each value is then written as encode writes it, so
+ * the result equals encode({node: value}). Anything else raises (TypeError, IndexError) and
+ * nothing falls back: the caller has the dict path.
+ *
  * The tests check this against the generated path and the reference path on random values.
  */
 #define PY_SSIZE_T_CLEAN
@@ -189,6 +197,48 @@ as_double(PyObject *v, double *out)
     return 0;
 }
 
+/* Write chunk i's wire bytes for the number d, as FlightGear writes a property holding d. */
+static int
+pack_double(RawCodec *self, Py_ssize_t i, double d, unsigned char *at)
+{
+    if (self->kinds[i] == '?') {
+        *at = d != 0.0; /* getBoolValue of a double property: non-zero, NaN included, is true */
+        return 0;
+    }
+    if (self->kinds[i] == 'd') {
+        /* FlightGear sends offset + x * factor: 0.0 + x turns -0.0 into +0.0. */
+        return PyFloat_Pack8(0.0 + d, (char *)at, self->le);
+    }
+    /* getFloatValue rounds to float32 (overflow: inf); 0 + f * 1 then clears -0.0. */
+    float f = (float)d;
+    return PyFloat_Pack4((double)(0.0f + f), (char *)at, self->le);
+}
+
+/* Write chunk i's wire bytes for the value v: 1 done, 0 not a value this path takes, -1 error. */
+static int
+pack_value(RawCodec *self, Py_ssize_t i, PyObject *v, unsigned char *at)
+{
+    double d;
+    if (self->kinds[i] == '?') {
+        /* getBoolValue: true, false, or a number that is non-zero (NaN too), as bool(x). */
+        if (v == Py_True || v == Py_False) {
+            *at = v == Py_True;
+        } else if (PyFloat_CheckExact(v)) {
+            *at = PyFloat_AS_DOUBLE(v) != 0.0;
+        } else if (PyLong_CheckExact(v)) {
+            *at = PyObject_IsTrue(v) == 1; /* an exact int: no Python code runs */
+        } else {
+            return 0;
+        }
+        return 1;
+    }
+    int ok = as_double(v, &d);
+    if (ok <= 0) {
+        return ok;
+    }
+    return pack_double(self, i, d, at) < 0 ? -1 : 1;
+}
+
 static PyObject *
 RawCodec_encode(RawCodec *self, PyObject *values)
 {
@@ -202,8 +252,6 @@ RawCodec_encode(RawCodec *self, PyObject *values)
     unsigned char *p = (unsigned char *)PyBytes_AS_STRING(result);
     for (Py_ssize_t i = 0; i < self->n; i++) {
         PyObject *v = PyDict_GetItemWithError(values, self->nodes[i]); /* borrowed */
-        unsigned char *at = p + self->offsets[i];
-        double d;
         int ok;
         if (v == NULL) {
             Py_DECREF(result);
@@ -212,39 +260,13 @@ RawCodec_encode(RawCodec *self, PyObject *values)
             }
             goto fallback;
         }
-        if (self->kinds[i] == '?') {
-            /* getBoolValue: true, false, or a number that is non-zero (NaN too), as bool(x). */
-            if (v == Py_True || v == Py_False) {
-                *at = v == Py_True;
-            } else if (PyFloat_CheckExact(v)) {
-                *at = PyFloat_AS_DOUBLE(v) != 0.0;
-            } else if (PyLong_CheckExact(v)) {
-                *at = PyObject_IsTrue(v) == 1; /* an exact int: no Python code runs */
-            } else {
-                Py_DECREF(result);
-                goto fallback;
-            }
-            continue;
-        }
-        ok = as_double(v, &d);
+        ok = pack_value(self, i, v, p + self->offsets[i]);
         if (ok <= 0) {
             Py_DECREF(result);
             if (ok < 0) {
                 return NULL;
             }
             goto fallback;
-        }
-        if (self->kinds[i] == 'd') {
-            /* FlightGear sends offset + x * factor: 0.0 + x turns -0.0 into +0.0. */
-            ok = PyFloat_Pack8(0.0 + d, (char *)at, self->le);
-        } else {
-            /* getFloatValue rounds to float32 (overflow: inf); 0 + f * 1 then clears -0.0. */
-            float f = (float)d;
-            ok = PyFloat_Pack4((double)(0.0f + f), (char *)at, self->le);
-        }
-        if (ok < 0) {
-            Py_DECREF(result);
-            return NULL;
         }
     }
     if (self->footer_len) {
@@ -258,6 +280,78 @@ fallback:
         return NULL;
     }
     return PyObject_CallOneArg(self->fallback_encode, values);
+}
+
+static PyObject *
+RawCodec_encode_sources(RawCodec *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 2 || !PyTuple_CheckExact(args[0]) || !PyTuple_CheckExact(args[1])) {
+        PyErr_SetString(PyExc_TypeError, "encode_sources(sources, extras) takes two tuples");
+        return NULL;
+    }
+    PyObject *sources = args[0], *extras = args[1];
+    if (PyTuple_GET_SIZE(sources) != self->n) {
+        PyErr_Format(PyExc_ValueError, "%zd sources for %zd chunks", PyTuple_GET_SIZE(sources), self->n);
+        return NULL;
+    }
+    PyObject *result = PyBytes_FromStringAndSize(NULL, self->body + self->footer_len);
+    if (result == NULL) {
+        return NULL;
+    }
+    unsigned char *p = (unsigned char *)PyBytes_AS_STRING(result);
+    for (Py_ssize_t i = 0; i < self->n; i++) {
+        PyObject *source = PyTuple_GET_ITEM(sources, i);
+        unsigned char *at = p + self->offsets[i];
+        if (PyLong_CheckExact(source)) {
+            Py_ssize_t k = PyLong_AsSsize_t(source);
+            if (k == -1 && PyErr_Occurred()) {
+                goto error;
+            }
+            if (k < 0 || k >= PyTuple_GET_SIZE(extras)) {
+                PyErr_Format(PyExc_IndexError, "chunk %zd reads extras[%zd] of %zd", i, k,
+                             PyTuple_GET_SIZE(extras));
+                goto error;
+            }
+            int ok = pack_value(self, i, PyTuple_GET_ITEM(extras, k), at);
+            if (ok <= 0) {
+                if (ok == 0) {
+                    PyErr_Format(PyExc_TypeError, "extras[%zd] for chunk %zd is not a float, int or bool", k, i);
+                }
+                goto error;
+            }
+            continue;
+        }
+        if (!PyTuple_CheckExact(source) || PyTuple_GET_SIZE(source) != 2 ||
+            !PyFloat_CheckExact(PyTuple_GET_ITEM(source, 1))) {
+            PyErr_Format(PyExc_TypeError, "source %zd is neither an int nor (getter, float scale)", i);
+            goto error;
+        }
+        PyObject *got = PyObject_CallNoArgs(PyTuple_GET_ITEM(source, 0));
+        if (got == NULL) {
+            goto error;
+        }
+        if (!PyFloat_CheckExact(got)) {
+            PyErr_Format(PyExc_TypeError, "the getter of chunk %zd returned %.100s, not a float", i,
+                         Py_TYPE(got)->tp_name);
+            Py_DECREF(got);
+            goto error;
+        }
+        /* Python's "get() * scale + 0.0": two roundings (setup.py turns FMA contraction off). */
+        double d = PyFloat_AS_DOUBLE(got) * PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(source, 1));
+        d = d + 0.0;
+        Py_DECREF(got);
+        if (pack_double(self, i, d, at) < 0) {
+            goto error;
+        }
+    }
+    if (self->footer_len) {
+        memcpy(p + self->body, self->footer, (size_t)self->footer_len);
+    }
+    return result;
+
+error:
+    Py_DECREF(result);
+    return NULL;
 }
 
 static PyObject *
@@ -322,6 +416,8 @@ RawCodec_get_size(RawCodec *self, void *closure)
 static PyMethodDef RawCodec_methods[] = {
     {"encode", (PyCFunction)RawCodec_encode, METH_O,
      "encode(values) -> bytes: the datagram FlightGear sends for these property values."},
+    {"encode_sources", (PyCFunction)(void (*)(void))RawCodec_encode_sources, METH_FASTCALL,
+     "encode_sources(sources, extras) -> bytes: encode() of the values the sources give."},
     {"decode", (PyCFunction)(void (*)(void))RawCodec_decode, METH_FASTCALL | METH_KEYWORDS,
      "decode(data, current=None) -> dict: the property values a receiver recovers."},
     {NULL, NULL, 0, NULL},

@@ -46,9 +46,9 @@ def shared_sim() -> Sim:
 
 @pytest.fixture
 def make_core(shared_sim: Sim, wires: tuple[GenericControls, GenericState]) -> Callable[..., ServerCore]:
-    def make(now: float = 100.0, **changes: Any) -> ServerCore:
+    def make(now: float = 100.0, ctrls: GenericControls | None = None, **changes: Any) -> ServerCore:
         config = replace(ServerConfig(), **changes)
-        return ServerCore(config, shared_sim, wires[0], wires[1], now)
+        return ServerCore(config, shared_sim, ctrls or wires[0], wires[1], now)
 
     return make
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 import struct
 from collections.abc import Callable
 from pathlib import Path
@@ -13,7 +14,8 @@ import protocol.generic as generic
 from agents.aircraft_state import Controls
 from fdm_server.config import InitialConditions
 from fdm_server.core import ServerCore
-from fdm_server.wire import GenericControls
+from fdm_server.sim import Sim
+from fdm_server.wire import GenericControls, GenericState
 
 from .conftest import CLIENT
 
@@ -130,6 +132,28 @@ def test_episodes_with_same_controls_give_identical_bytes(make_core: Core, encod
     assert runs[0] == runs[1]
 
 
+def test_replies_written_from_the_nodes_equal_the_dict_path(
+        make_core: Core, encode_ctrl: Enc, shared_sim: Sim, wires: tuple[GenericControls, GenericState],
+) -> None:
+    """The lockstep reply is written straight from JSBSim's nodes (where the C codec is built,
+    which tests/protocol/test_rawcodec.py insists on); after every step it equals the state read
+    into a dict and encoded, across resets (each loads a fresh FGFDMExec, so the node getters
+    must be bound again) and after another core re-selected the shared sim."""
+    state_wire = wires[1]
+    rng = random.Random(7)
+    core = make_core(frames_per_step=3)
+    for episode in (1, 2, 3):
+        if episode == 3:
+            make_core(mode="realtime", frames_per_step=3)  # shares the sim: reselects and resets it
+        for seq in range(1, 40):
+            controls = Controls(aileron=rng.uniform(-1, 1), elevator=rng.uniform(-1, 1),
+                                rudder=rng.uniform(-1, 1), throttle=rng.random())
+            core.receive_datagram(encode_ctrl(seq, episode, controls), CLIENT, 100.0)
+            expected = state_wire.encode({**shared_sim.read_state(), "/testbed/lockstep/seq": float(seq),
+                                          "/testbed/lockstep/episode": float(episode)})
+            assert one_reply(core) == expected
+
+
 def test_fan_out_to_state_to_and_subscribers(make_core: Core, encode_ctrl: Enc) -> None:
     core = make_core(state_to=(("127.0.0.1", 41000),))
     core.subscribe(("127.0.0.1", 42000))
@@ -196,8 +220,7 @@ def test_out_of_range_controls_are_clamped(make_core: Core, ctrls_codec: generic
     stripped = "\n".join(line for line in text.splitlines() if "<min>" not in line and "<max>" not in line)
     loose = generic.loads(stripped, "loose").input
     assert loose is not None
-    core = make_core()
-    core._ctrls = GenericControls(loose)  # the file under test, as the server would load it
+    core = make_core(ctrls=GenericControls(loose))  # the file under test, as the server would load it
     core.receive_datagram(loose.encode(Controls(aileron=5.0, throttle=-3.0).to_wire(1, 1)), CLIENT, 100.0)
     assert len(core.datagrams_to_send(100.0)) == 1
     assert core.counters.controls_clamped == 2

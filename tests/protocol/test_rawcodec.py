@@ -278,3 +278,85 @@ def test_numbers_in_bool_chunks_stay_on_the_c_path() -> None:
     for value in (1.0, 0.0, float("nan"), 7, 0):
         values = {"/one": value}
         assert d.encode(values) == pure.encode(values) == d._codec.encode_slow(values)
+
+
+# ------------------------------------------------------- encode_sources / Direction.bind_sources
+FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(SPECIAL[:13]))
+EXTRA = st.one_of(FLOAT, st.integers(-(2**70), 2**70), st.booleans())
+
+
+@pytest.mark.parametrize("name", sorted(SECTIONS))
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_bound_sources_give_the_bytes_of_encode(name: str, data: st.DataObject) -> None:
+    """Each node read from a getter (times a scale, plus 0.0, as the fdm_server reads JSBSim) or
+    from the call's extras: the bytes are those of ``encode`` of the same values as a dict."""
+    d, _ = _section(name)
+    nodes = sorted({c.node for c in d.chunks})
+    sources: dict[str, generic.Source] = {}
+    extras: list[Any] = []
+    values: dict[str, Any] = {}
+    for node in nodes:
+        if data.draw(st.booleans()):
+            raw, scale = data.draw(FLOAT), data.draw(st.sampled_from([1.0, -1.0, 0.3048, 57.29577951308232]))
+            sources[node] = ((lambda raw=raw: raw), scale)
+            values[node] = raw * scale + 0.0
+        else:
+            sources[node] = len(extras)
+            extras.append(data.draw(EXTRA))
+            values[node] = extras[-1]
+    encoder = d.bind_sources(sources)
+    assert encoder is not None
+    assert _outcome(encoder, tuple(extras)) == _outcome(d.encode, values)
+
+
+def test_bind_sources_needs_the_c_codec_and_every_node() -> None:
+    assert PURE_STATE.bind_sources(dict.fromkeys(STATE_VALUES, 0)) is None  # no C: encode a dict
+    assert make("output", BINARY, [chunk("/a", "double", factor=2)]).bind_sources({"/a": 0}) is None
+    with pytest.raises(KeyError, match="/sim/time/elapsed-sec"):
+        STATE.bind_sources({k: 0 for k in STATE_VALUES if k != "/sim/time/elapsed-sec"})
+
+
+def test_bound_sources_refuse_what_they_cannot_write() -> None:
+    d, _ = _section("host-length")  # /h/f float, /h/d double, /h/b bool
+
+    def bad_getter() -> float:
+        raise RuntimeError("node gone")
+
+    def encoder(**changes: Any) -> Callable[[tuple[Any, ...]], bytes]:
+        got = d.bind_sources({"/h/f": 0, "/h/d": ((lambda: 2.0), 1.0), "/h/b": 1, **changes})
+        assert got is not None
+        return got
+
+    assert encoder()((1.5, True)) == d.encode({"/h/f": 1.5, "/h/d": 2.0, "/h/b": True})
+    with pytest.raises(IndexError, match=r"extras\[1\] of 1"):
+        encoder()((1.5,))
+    with pytest.raises(TypeError, match=r"extras\[0\] for chunk 0 is not a float"):
+        encoder()(("1.5", True))
+    with pytest.raises(TypeError, match="returned int, not a float"):
+        encoder(**{"/h/d": ((lambda: 2), 1.0)})((1.5, True))
+    with pytest.raises(RuntimeError, match="node gone"):
+        encoder(**{"/h/d": (bad_getter, 1.0)})((1.5, True))
+    with pytest.raises(TypeError, match="neither an int nor"):
+        encoder(**{"/h/d": ((lambda: 2.0), 1)})((1.5, True))  # an int scale
+    raw = d.encode.__self__  # type: ignore[attr-defined]
+    with pytest.raises(ValueError, match="2 sources for 3 chunks"):
+        raw.encode_sources((0, 1), (1.0, 2.0))
+    with pytest.raises(TypeError, match="two tuples"):
+        raw.encode_sources([0, 1, 2], (1.0, 2.0, 3.0))
+
+
+def test_bound_sources_hold_no_stray_references() -> None:
+    value, scale = 1234.5678, 0.5
+    getter = (lambda: value)  # noqa: E731
+    sources = {node: (getter, scale) for node in STATE_VALUES}
+    sources["/testbed/lockstep/seq"] = 0
+    encoder = STATE.bind_sources(sources)
+    assert encoder is not None
+    extras = (7.0,)
+    held = (value, getter, scale, extras[0])
+    before = [sys.getrefcount(x) for x in held]
+    for _ in range(2000):
+        data = encoder(extras)
+    assert [sys.getrefcount(x) for x in held] == before
+    assert STATE.decode(data)["/testbed/lockstep/seq"] == 7.0
