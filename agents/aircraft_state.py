@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -142,10 +142,51 @@ def _compile_state_from_wire() -> Callable[[Mapping[str, object]], AircraftState
     body = ["obj = _new(_twin)", *(f"obj.{n} = {e}" for n, e in zip(names, exprs, strict=True)),
             "obj.__class__ = _cls", "return obj"]  # fmt: skip
     namespace: dict[str, Any] = {"float": float, "bool": bool, "int": int, "_new": object.__new__,
-                                 "_twin": layout_twin(AircraftState, names),
+                                 "_twin": _STATE_TWIN,
                                  "_cls": AircraftState}  # fmt: skip
     built: Callable[[Mapping[str, object]], AircraftState] = define_function(
         "from_wire", "v", body, namespace
+    )
+    return built
+
+
+def compile_state_from_values(nodes: Sequence[str], bools: Collection[int]) -> (
+        Callable[[tuple[object, ...]], AircraftState] | None):
+    """``AircraftState.from_wire`` for the values of one datagram in chunk order (``nodes[i]``'s
+    value at ``i``; of a repeated node the last chunk counts, as in a decoded dict), for a
+    receiver with a tuple decoder (``protocol.generic.Direction.tuple_decoder``). The values are
+    exact floats, but bools where ``bools`` lists the chunk: those get the ``float()`` that
+    ``from_wire`` applies. The result equals ``from_wire`` of the decoded dict (tests compare).
+    None when the datagram lacks a path ``from_wire`` reads."""
+    names = [f.name for f in dataclasses.fields(AircraftState)]
+    where = {node: i for i, node in enumerate(nodes)}  # the last chunk of a node wins
+
+    def read(path: str, scale: float = 1.0) -> str:
+        i = where[path]
+        # A float times a scale is what float(x) * scale gives, and so is a bool times a scale;
+        # an unscaled bool needs the float() (x * 1.0 is x exactly, so a unit scale is left out).
+        if scale != 1.0:
+            return f"w[{i}] * {scale!r}"
+        return f"float(w[{i}])" if i in bools else f"w[{i}]"
+
+    left, right = "/surface-positions/left-aileron-pos-norm", "/surface-positions/right-aileron-pos-norm"
+    try:
+        exprs = [read(path, scale) for path, scale in _WIRE_HEAD]
+        exprs.append(f"0.5 * ({read(left)} + {read(right)})")
+        exprs += [read(path, scale) for path, scale in _WIRE_TAIL]
+        # int(x) of a float or bool is int(float(x)); bool(x) of either is what from_wire gives.
+        exprs += [f"bool(w[{where['/engines/engine/running']}])", f"int(w[{where[SEQ]}])",
+                  f"int(w[{where[EPISODE]}])"]
+    except KeyError:
+        return None
+    if len(exprs) != len(names):
+        raise TypeError("AircraftState's fields and the wire table disagree")
+    body = ["obj = _new(_twin)", *(f"obj.{n} = {e}" for n, e in zip(names, exprs, strict=True)),
+            "obj.__class__ = _cls", "return obj"]  # fmt: skip
+    namespace: dict[str, Any] = {"float": float, "bool": bool, "int": int, "_new": object.__new__,
+                                 "_twin": _STATE_TWIN, "_cls": AircraftState}  # fmt: skip
+    built: Callable[[tuple[object, ...]], AircraftState] = define_function(
+        "state_from_values", "w", body, namespace
     )
     return built
 
@@ -229,4 +270,5 @@ def _compile_controls_to_wire() -> Callable[[Controls, int, int], dict[str, floa
 _controls_to_wire = _compile_controls_to_wire()
 
 
+_STATE_TWIN = layout_twin(AircraftState, [f.name for f in dataclasses.fields(AircraftState)])
 _state_from_wire = _compile_state_from_wire()

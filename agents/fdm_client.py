@@ -37,13 +37,13 @@ import select
 import socket
 import struct
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import protocol
 import protocol.generic as generic
-from agents.aircraft_state import EPISODE, SEQ, AircraftState, Controls
+from agents.aircraft_state import EPISODE, SEQ, AircraftState, Controls, compile_state_from_values
 from protocol.errors import RemoteProtocolError
 
 Addr = tuple[str, int]
@@ -123,6 +123,25 @@ class _Management:
         self._sock.close()
 
 
+_FastPath = tuple[
+    Callable[[bytes], tuple[Any, ...] | None], Callable[[tuple[Any, ...]], AircraftState], int, int
+]
+
+
+def _reply_fast_path(state: generic.Direction) -> _FastPath | None:
+    """(tuple decoder, AircraftState builder, index of seq, index of episode) for a state protocol
+    the C codec takes whole; None otherwise (replies then go through ``decode`` and ``from_wire``,
+    which give the same states)."""
+    decoder = state.tuple_decoder()
+    nodes = [c.node for c in state.chunks]
+    build = compile_state_from_values(
+        nodes, {i for i, c in enumerate(state.chunks) if c.type is generic.ChunkType.BOOL})
+    if decoder is None or build is None:
+        return None
+    where = {node: i for i, node in enumerate(nodes)}  # the last chunk of a node wins, as in a dict
+    return decoder, build, where[SEQ], where[EPISODE]
+
+
 def _mgmt_timeout(timeout_s: float, mgmt_timeout_s: float | None) -> float:
     # A reset reloads and trims JSBSim (tens of ms, more on a busy machine): management requests
     # get at least a second unless told otherwise, however short the per-step timeout is.
@@ -144,6 +163,7 @@ class LockstepClient:
         if ctrls is None or state is None:
             raise ValueError("the controls protocol needs an <input> and the state protocol an <output>")
         self._ctrls, self._state = ctrls, state
+        self._reply_fast_path = _reply_fast_path(state)
         self.ctrl_addr, self.mgmt_addr = ctrl_addr, mgmt_addr
         self.timeout_s, self.retries = timeout_s, retries
         self.spin_s = spin_s
@@ -222,6 +242,7 @@ class LockstepClient:
     def _wait_reply(self, deadline: float) -> AircraftState | None:
         recv = self._recv_spinning if self.spin_s > 0.0 else self._sock.recv
         decode = self._state.decode
+        fast = self._reply_fast_path
         while True:
             try:
                 data = recv(65535)
@@ -229,6 +250,15 @@ class LockstepClient:
                 if time.monotonic() >= deadline:
                     return None
                 continue
+            if fast is not None:  # a well-formed datagram straight into AircraftState, no dict
+                values_in_order = fast[0](data)
+                if values_in_order is not None:
+                    if values_in_order[fast[2]] == self.seq and values_in_order[fast[3]] == self.episode:
+                        return fast[1](values_in_order)
+                    self.stale += 1
+                    if time.monotonic() >= deadline:
+                        return None
+                    continue
             try:
                 values = decode(data)
             except RemoteProtocolError:

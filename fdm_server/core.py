@@ -79,6 +79,8 @@ class ControlsWire(Protocol):
 
     relative: bool
     """True when a chunk is ``relative``: only then does ``decode`` read ``current``."""
+    keys: frozenset[str]
+    """The paths every decoded datagram holds."""
 
     def decode(self, data: bytes, current: Mapping[str, float] | None) -> dict[str, float]: ...
 
@@ -460,6 +462,8 @@ class ServerCore:
         self.last_reset = report
         self._controls = dict(report.controls)
         self._control_keys = frozenset(self._controls)
+        # Every datagram sets every control the reset set (the shipped file does): no merge needed.
+        self._apply_direct = not self._relative and self._control_keys <= self._ctrls.keys
         self._halted = False
         self._pristine = True
         return report
@@ -473,7 +477,11 @@ class ServerCore:
             sources.update({_SEQ: extras, _EPISODE: extras + 1})
             self._pack_state = self._state.bind_sources(sources)
 
-    def _apply(self, values: Mapping[str, float]) -> None:
+    def _apply(self, values: dict[str, float]) -> None:
+        if self._apply_direct:  # the sim reads the controls it maps and ignores the other keys
+            self._sim.apply_controls(values)
+            self._controls = values  # the last applied (no copy: nothing else holds it)
+            return
         # Only the controls the reset set are taken (not the lockstep numbers): one C-level
         # update, then the extra keys dropped, costs less than a lookup per control every step.
         controls = self._controls

@@ -112,12 +112,13 @@ class UdpServer:
         core, clock = self._core, self._clock
         spin_s = self._config.spin_s if self._config.mode == "lockstep" else 0.0
         ready: list[tuple[int, int]] = []  # what the last spin found readable (lockstep --spin-us)
+        drain_ctrl = self._answer_ctrl if self._config.mode == "lockstep" else self._drain_ctrl
         try:
             while not self._stop and not core.shutdown_requested:
                 events = ready or poller.poll(self._poll_timeout(core.next_deadline()))
                 for fd, _ in events:
                     if fd == ctrl_fd:
-                        self._drain_ctrl()
+                        drain_ctrl()
                     elif fd == mgmt_fd:
                         self._drain_mgmt()
                     else:
@@ -136,9 +137,6 @@ class UdpServer:
         return max(0.0, deadline - self._clock())
 
     def _drain_ctrl(self) -> None:
-        if self._config.mode == "lockstep":
-            self._answer_ctrl()
-            return
         recv, core, clock = self._ctrl.recvfrom, self._core, self._clock
         for _ in range(DRAIN_LIMIT):
             try:

@@ -111,6 +111,8 @@ class BinaryOutput:
         self.decode: Callable[[bytes], dict[str, Value]] = self.decode_slow
         self.encode_sources: Callable[[tuple[Any, ...], tuple[Value, ...]], bytes] | None = None
         """``RawCodec.encode_sources`` where the C codec fronts this section (``_binary_fast``)."""
+        self.decode_tuple: Callable[[bytes], tuple[Value, ...] | None] | None = None
+        """``RawCodec.decode_tuple``, likewise."""
 
     # -- reference path -------------------------------------------------------------------------
     def chunk_bytes(self, chunk: Chunk, value: Value) -> bytes:

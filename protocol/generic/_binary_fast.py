@@ -123,7 +123,7 @@ class _Output:
         codec = RawCodec(tuple(c.node for c in chunks), kinds, self.section.network_order, footer,
                          self.codec.encode, self.codec.decode)  # fmt: skip
         self.codec.encode, self.codec.decode = codec.encode, codec.decode
-        self.codec.encode_sources = codec.encode_sources
+        self.codec.encode_sources, self.codec.decode_tuple = codec.encode_sources, codec.decode_tuple
 
     def _compile_encode(self, ns: dict[str, Any], size: int) -> Callable[[Mapping[str, Value]], bytes]:
         chunks = self.section.chunks
@@ -309,6 +309,28 @@ class _Input:
         self.codec.encode = compile_function("encode", "v", body, ns)
         if not any(c.relative for c in self.section.chunks):
             self.codec.decode = self._compile_decode(ns)
+            self._install_c()
+
+    def _install_c(self) -> None:
+        """Put ``_rawcodec``'s input mode in front of the generated decode where every chunk is a
+        property read unchanged but for the clip (identity double/float, bool; nothing relative,
+        wrapping or const): the testbed's controls protocol. Decode only; the generated function
+        stays behind it for anything it does not take (a short datagram, a bytearray)."""
+        chunks = self.section.chunks
+        raw = all(c.const is None and c.node != "" and not c.relative and _is_raw(c)
+                  and not (c.wrap and c.max > c.min) for c in chunks)  # fmt: skip
+        if RawCodec is None or not raw or len(chunks) != len(self.codec.fields):
+            return
+        kinds = "".join("?" if c.type is ChunkType.BOOL else CODE[c.type] for c in chunks).encode()
+        clip = tuple(
+            None if c.type is ChunkType.BOOL or not c.max > c.min
+            else (f32(c.min), f32(c.max)) if c.type is ChunkType.FLOAT else (float(c.min), float(c.max))
+            for c in chunks
+        )  # the bounds _update_lines compares with
+        codec = RawCodec(tuple(c.node for c in chunks), kinds, self.section.network_order, b"",
+                         self.codec.encode, self.codec.decode, clip=clip,
+                         min_size=self.codec.record_size)  # fmt: skip
+        self.codec.decode = codec.decode
 
     def _compile_decode(self, ns: dict[str, Any]) -> Callable[[bytes, Mapping[str, Value] | None], Any]:
         body = ["w = _unpack(d)"]

@@ -123,6 +123,18 @@ class Direction:
         encoder: Callable[[tuple[Value, ...]], bytes] = functools.partial(encode_sources, aligned)
         return encoder
 
+    def tuple_decoder(self) -> Callable[[bytes], tuple[Value, ...] | None] | None:
+        """For a receiver that builds its own object from every datagram, without a dict in
+        between: a function giving the values :meth:`decode` gives, as a tuple in chunk order
+        (``chunks[i]``'s value at ``i``), or None for a datagram the C codec leaves to the
+        generated path (decode that one with :meth:`decode`, which says what is wrong). None
+        where the section has no C codec in front of it."""
+        decode_tuple = getattr(self._codec, "decode_tuple", None)
+        if decode_tuple is None or self.section.rejected:
+            return None
+        decoder: Callable[[bytes], tuple[Value, ...] | None] = decode_tuple
+        return decoder
+
     def decode(self, data: bytes, current: Mapping[str, Value] | None = None) -> dict[str, Value]:
         """Property values from one datagram; bad data raises RemoteProtocolError and nothing else.
 

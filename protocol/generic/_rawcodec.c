@@ -30,6 +30,18 @@
  * the result equals encode({node: value}). Anything else raises (TypeError, IndexError) and
  * nothing falls back: the caller has the dict path.
  *
+ * Input mode (keywords min_size, the record length, and clip, one item per chunk: None or a
+ * (lo, hi) pair of floats) decodes what FlightGear sets from a datagram sent to an <input> section
+ * of the same kind of chunks, none relative or wrapping: 0.0 + x (so -0.0 reads +0.0), then
+ * clipped to [lo, hi] with C's comparisons (NaN passes), as FlightGear's updateValue does; a
+ * datagram longer than the record is read from its start, a shorter one goes to fallback_decode.
+ * encode is then always the fallback's (what FlightGear reads back is the generated function's).
+ *
+ * decode_tuple(data) returns the values decode would put in its dict as a tuple in chunk order
+ * (a repeated node appears at each of its chunks), or None for anything decode hands its fallback:
+ * the caller then decodes the ordinary way, which says what is wrong. For a receiver that turns
+ * every datagram into its own object (the agents' AircraftState) without a dict in between.
+ *
  * The tests check this against the generated path and the reference path on random values.
  */
 #define PY_SSIZE_T_CLEAN
@@ -55,6 +67,9 @@ typedef struct {
     Py_ssize_t footer_len;
     PyObject *fallback_encode;
     PyObject *fallback_decode;
+    Py_ssize_t min_size;    /* input mode: the record length a datagram needs at least; -1: output */
+    double *lo, *hi;        /* input mode: each chunk's clip bounds, where clipped[i] */
+    char *clipped;
 } RawCodec;
 
 /* The fallbacks are generated functions whose globals reach the Python codec object, which holds
@@ -89,6 +104,9 @@ RawCodec_dealloc(RawCodec *self)
     PyMem_Free(self->kinds);
     PyMem_Free(self->offsets);
     PyMem_Free(self->footer);
+    PyMem_Free(self->lo);
+    PyMem_Free(self->hi);
+    PyMem_Free(self->clipped);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -96,18 +114,18 @@ static int
 RawCodec_init(RawCodec *self, PyObject *args, PyObject *kwds)
 {
     static char *kwlist[] = {"nodes", "kinds", "big_endian", "footer", "fallback_encode",
-                             "fallback_decode", NULL};
-    PyObject *nodes, *fallback_encode, *fallback_decode;
+                             "fallback_decode", "clip", "min_size", NULL};
+    PyObject *nodes, *fallback_encode, *fallback_decode, *clip = Py_None;
     const char *kinds, *footer;
-    Py_ssize_t nkinds, footer_len;
+    Py_ssize_t nkinds, footer_len, min_size = -1;
     int big_endian;
     if (self->nodes != NULL) {
         PyErr_SetString(PyExc_TypeError, "RawCodec is initialised once");
         return -1;
     }
-    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O!y#py#OO", kwlist, &PyTuple_Type, &nodes,
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "O!y#py#OO|$On", kwlist, &PyTuple_Type, &nodes,
                                      &kinds, &nkinds, &big_endian, &footer, &footer_len,
-                                     &fallback_encode, &fallback_decode)) {
+                                     &fallback_encode, &fallback_decode, &clip, &min_size)) {
         return -1;
     }
     Py_ssize_t n = PyTuple_GET_SIZE(nodes);
@@ -164,6 +182,40 @@ RawCodec_init(RawCodec *self, PyObject *args, PyObject *kwds)
     self->distinct = PySet_GET_SIZE(seen);
     Py_DECREF(seen);
     self->body = pos;
+    self->min_size = min_size;
+    if (min_size >= 0) {
+        if (min_size < pos || footer_len != 0 || !PyTuple_CheckExact(clip) || PyTuple_GET_SIZE(clip) != n) {
+            PyErr_SetString(PyExc_ValueError, "input mode needs min_size >= the chunks' bytes, no "
+                                              "footer and a clip tuple with one item per chunk");
+            return -1;
+        }
+        self->lo = PyMem_Malloc((size_t)n * sizeof(double));
+        self->hi = PyMem_Malloc((size_t)n * sizeof(double));
+        self->clipped = PyMem_Calloc((size_t)n, 1);
+        if (self->lo == NULL || self->hi == NULL || self->clipped == NULL) {
+            PyErr_NoMemory();
+            return -1;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) {
+            PyObject *bounds = PyTuple_GET_ITEM(clip, i);
+            if (bounds == Py_None) {
+                continue;
+            }
+            if (!PyTuple_CheckExact(bounds) || PyTuple_GET_SIZE(bounds) != 2 ||
+                !PyFloat_CheckExact(PyTuple_GET_ITEM(bounds, 0)) ||
+                !PyFloat_CheckExact(PyTuple_GET_ITEM(bounds, 1)) || self->kinds[i] == '?') {
+                PyErr_Format(PyExc_ValueError, "clip[%zd] is neither None nor (float lo, float hi) "
+                                               "of a number chunk", i);
+                return -1;
+            }
+            self->lo[i] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(bounds, 0));
+            self->hi[i] = PyFloat_AS_DOUBLE(PyTuple_GET_ITEM(bounds, 1));
+            self->clipped[i] = 1;
+        }
+    } else if (clip != Py_None) {
+        PyErr_SetString(PyExc_ValueError, "clip needs input mode (min_size)");
+        return -1;
+    }
     self->le = big_endian ? 0 : 1;
     memcpy(self->footer, footer, (size_t)footer_len);
     self->footer_len = footer_len;
@@ -239,10 +291,66 @@ pack_value(RawCodec *self, Py_ssize_t i, PyObject *v, unsigned char *at)
     return pack_double(self, i, d, at) < 0 ? -1 : 1;
 }
 
+/* The record in data, or NULL where decode leaves data to its fallback: output mode takes
+ * exactly the record with its footer, input mode anything from min_size on (FlightGear cuts a
+ * longer datagram to the record). */
+static const unsigned char *
+record_of(RawCodec *self, PyObject *data)
+{
+    if (!PyBytes_CheckExact(data)) {
+        return NULL;
+    }
+    const unsigned char *p = (const unsigned char *)PyBytes_AS_STRING(data);
+    if (self->min_size >= 0) {
+        return PyBytes_GET_SIZE(data) >= self->min_size ? p : NULL;
+    }
+    if (PyBytes_GET_SIZE(data) != self->body + self->footer_len) {
+        return NULL;
+    }
+    if (self->footer_len && memcmp(p + self->body, self->footer, (size_t)self->footer_len) != 0) {
+        return NULL;
+    }
+    return p;
+}
+
+/* One chunk's value from its wire bytes: a new reference, or NULL with an error set. */
+static PyObject *
+unpack_value(RawCodec *self, Py_ssize_t i, const unsigned char *p)
+{
+    const unsigned char *at = p + self->offsets[i];
+    double x;
+    switch (self->kinds[i]) {
+    case 'd':
+    case 'f':
+        x = self->kinds[i] == 'd' ? PyFloat_Unpack8((const char *)at, self->le)
+                                  : PyFloat_Unpack4((const char *)at, self->le);
+        if (x == -1.0 && PyErr_Occurred()) {
+            return NULL;
+        }
+        if (self->min_size >= 0) {
+            /* FlightGear's input: offset + factor * x (0.0 + x: -0.0 reads +0.0), then
+             * SGMisc::clip's ?: comparisons, which let NaN through. */
+            x = 0.0 + x;
+            if (self->clipped[i]) {
+                if (self->hi[i] < x) {
+                    x = self->hi[i];
+                }
+                if (self->lo[i] > x) {
+                    x = self->lo[i];
+                }
+            }
+        }
+        return PyFloat_FromDouble(x);
+    default: /* '?': any non-zero byte reads true, as struct's '?' */
+        return Py_NewRef(*at ? Py_True : Py_False);
+    }
+}
+
 static PyObject *
 RawCodec_encode(RawCodec *self, PyObject *values)
 {
-    if (!PyDict_CheckExact(values) || PyDict_GET_SIZE(values) != self->distinct) {
+    /* Input mode writes what FlightGear reads back, which the generated function does. */
+    if (self->min_size >= 0 || !PyDict_CheckExact(values) || PyDict_GET_SIZE(values) != self->distinct) {
         goto fallback;
     }
     PyObject *result = PyBytes_FromStringAndSize(NULL, self->body + self->footer_len);
@@ -287,6 +395,10 @@ RawCodec_encode_sources(RawCodec *self, PyObject *const *args, Py_ssize_t nargs)
 {
     if (nargs != 2 || !PyTuple_CheckExact(args[0]) || !PyTuple_CheckExact(args[1])) {
         PyErr_SetString(PyExc_TypeError, "encode_sources(sources, extras) takes two tuples");
+        return NULL;
+    }
+    if (self->min_size >= 0) {
+        PyErr_SetString(PyExc_TypeError, "encode_sources is for output sections");
         return NULL;
     }
     PyObject *sources = args[0], *extras = args[1];
@@ -363,12 +475,8 @@ RawCodec_decode(RawCodec *self, PyObject *const *args, Py_ssize_t nargs, PyObjec
         /* Let the Python function word the TypeError for a wrong call. */
         goto fallback;
     }
-    PyObject *data = args[0];
-    if (!PyBytes_CheckExact(data) || PyBytes_GET_SIZE(data) != self->body + self->footer_len) {
-        goto fallback;
-    }
-    const unsigned char *p = (const unsigned char *)PyBytes_AS_STRING(data);
-    if (self->footer_len && memcmp(p + self->body, self->footer, (size_t)self->footer_len) != 0) {
+    const unsigned char *p = record_of(self, args[0]);
+    if (p == NULL) {
         goto fallback;
     }
     /* Sized for every key at once: no table growth while it is filled. */
@@ -377,19 +485,7 @@ RawCodec_decode(RawCodec *self, PyObject *const *args, Py_ssize_t nargs, PyObjec
         return NULL;
     }
     for (Py_ssize_t i = 0; i < self->n; i++) {
-        const unsigned char *at = p + self->offsets[i];
-        PyObject *v;
-        double x;
-        switch (self->kinds[i]) {
-        case 'd':
-        case 'f':
-            x = self->kinds[i] == 'd' ? PyFloat_Unpack8((const char *)at, self->le)
-                                      : PyFloat_Unpack4((const char *)at, self->le);
-            v = x == -1.0 && PyErr_Occurred() ? NULL : PyFloat_FromDouble(x);
-            break;
-        default: /* '?': any non-zero byte reads true, as struct's '?' */
-            v = Py_NewRef(*at ? Py_True : Py_False);
-        }
+        PyObject *v = unpack_value(self, i, p);
         if (v == NULL || PyDict_SetItem(result, self->nodes[i], v) < 0) {
             Py_XDECREF(v);
             Py_DECREF(result);
@@ -408,6 +504,28 @@ fallback:
 }
 
 static PyObject *
+RawCodec_decode_tuple(RawCodec *self, PyObject *data)
+{
+    const unsigned char *p = record_of(self, data);
+    if (p == NULL) {
+        Py_RETURN_NONE;
+    }
+    PyObject *result = PyTuple_New(self->n);
+    if (result == NULL) {
+        return NULL;
+    }
+    for (Py_ssize_t i = 0; i < self->n; i++) {
+        PyObject *v = unpack_value(self, i, p);
+        if (v == NULL) {
+            Py_DECREF(result);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(result, i, v);
+    }
+    return result;
+}
+
+static PyObject *
 RawCodec_get_size(RawCodec *self, void *closure)
 {
     return PyLong_FromSsize_t(self->body + self->footer_len);
@@ -420,6 +538,9 @@ static PyMethodDef RawCodec_methods[] = {
      "encode_sources(sources, extras) -> bytes: encode() of the values the sources give."},
     {"decode", (PyCFunction)(void (*)(void))RawCodec_decode, METH_FASTCALL | METH_KEYWORDS,
      "decode(data, current=None) -> dict: the property values a receiver recovers."},
+    {"decode_tuple", (PyCFunction)RawCodec_decode_tuple, METH_O,
+     "decode_tuple(data) -> tuple | None: decode's values in chunk order; None where decode "
+     "would fall back."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -14,8 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import protocol
-from agents.aircraft_state import EPISODE, SEQ, AircraftState
+from agents.aircraft_state import EPISODE, SEQ, AircraftState, compile_state_from_values
 from protocol import generic
+from tests.protocol.test_generic_config import BINARY, chunk, make
 
 STATE = generic.load(protocol.xml_path("testbed-state")).output
 assert STATE is not None
@@ -91,3 +92,46 @@ def test_controls_to_wire_equals_the_reference(data: st.DataObject) -> None:
     seq, episode = data.draw(st.integers(0, 2**40)), data.draw(st.integers(0, 1000))
     got, expected = controls.to_wire(seq, episode), controls._to_wire_reference(seq, episode)
     assert repr(got) == repr(expected) and list(got) == list(expected)  # values, -0.0, NaN, key order
+
+
+def _built_both_ways(direction: generic.Direction, data: bytes) -> tuple[str, str]:
+    """repr of from_wire(decode(data)) and of the tuple path's state, or of the errors they raise."""
+    decoder = direction.tuple_decoder()
+    chunks = direction.chunks
+    build = compile_state_from_values([c.node for c in chunks],
+                                      {i for i, c in enumerate(chunks) if c.type is generic.ChunkType.BOOL})
+    assert decoder is not None and build is not None
+    values_in_order = decoder(data)
+    assert values_in_order is not None
+
+    def outcome(make: Any) -> str:
+        try:
+            return repr(make())
+        except (ValueError, OverflowError) as exc:  # int() of a NaN or infinite seq
+            return repr(type(exc))
+
+    return (outcome(lambda: AircraftState.from_wire(direction.decode(data))),
+            outcome(lambda: build(values_in_order)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(min_size=STATE.record_size or 0, max_size=STATE.record_size or 0))
+def test_states_built_from_the_values_in_order_equal_from_wire(body: bytes) -> None:
+    """The lockstep client's path (C tuple decoder, then a builder indexed by chunk) gives the state
+    ``from_wire`` of the decoded dict gives, for any datagram of the right size (NaN, inf, -0.0)."""
+    footer = STATE.encode(_values(lambda p: 1.0))[len(body):]
+    got, expected = _built_both_ways(STATE, body + footer)
+    assert got == expected
+
+
+def test_the_values_in_order_handle_bools_repeats_and_missing_paths() -> None:
+    # Every chunk a bool but the lockstep numbers, the altitude sent twice (the last one counts).
+    chunks = [chunk(p, "double" if p in (SEQ, EPISODE) else "bool") for p in PATHS]
+    chunks.append(chunk("/position/altitude-ft", "double"))
+    odd = make("output", BINARY, chunks)
+    values: dict[str, object] = {p: True for p in PATHS}
+    values[SEQ], values[EPISODE] = 5.0, 2.0
+    data = odd.encode({**values, "/position/altitude-ft": 1000.0})
+    got, expected = _built_both_ways(odd, data)
+    assert got == expected and "alt_m=304.8" in got and "time_s=1.0" in got
+    assert compile_state_from_values([p for p in PATHS if p != SEQ], set()) is None

@@ -214,7 +214,8 @@ def test_disallowed_sender_is_dropped(make_core: Core, encode_ctrl: Enc) -> None
     assert allowing.counters.rejected["disallowed"] == 1
 
 
-def test_out_of_range_controls_are_clamped(make_core: Core, ctrls_codec: generic.Direction) -> None:
+def test_out_of_range_controls_are_clamped(make_core: Core, ctrls_codec: generic.Direction,
+                                          shared_sim: Sim) -> None:
     # The shipped file clips to min/max itself; a file without min/max relies on the catalogue.
     text = Path(ctrls_codec.section.source).read_text()
     stripped = "\n".join(line for line in text.splitlines() if "<min>" not in line and "<max>" not in line)
@@ -224,8 +225,8 @@ def test_out_of_range_controls_are_clamped(make_core: Core, ctrls_codec: generic
     core.receive_datagram(loose.encode(Controls(aileron=5.0, throttle=-3.0).to_wire(1, 1)), CLIENT, 100.0)
     assert len(core.datagrams_to_send(100.0)) == 1
     assert core.counters.controls_clamped == 2
-    assert core._controls["/controls/flight/aileron"] == 1.0
-    assert core._controls["/controls/engines/engine/throttle"] == 0.0
+    assert shared_sim.get("fcs/aileron-cmd-norm") == 1.0  # what JSBSim was given
+    assert shared_sim.get("fcs/throttle-cmd-norm[0]") == 0.0
 
 
 # ----------------------------------------------------------------- realtime
