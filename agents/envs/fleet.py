@@ -42,6 +42,11 @@ class LinkConfig:
     keep_trim: bool = True
     """Keep the trim each reset found (elevator, aileron, rudder trim) under every command, so a
     neutral surface action is trimmed flight."""
+    spin_us: float = 0.0
+    """Busy-poll this many microseconds for each reply, client and started servers alike
+    (``--spin-us``), before blocking: about twice the steps per second of one aircraft, at the
+    price of a core kept busy on each side (bench/lockstep.py, docs/RESULTS.md). For one or two
+    aircraft on a machine with a core each; 0 (the default) blocks, which suits fleets."""
 
     @property
     def dt_s(self) -> float:
@@ -53,6 +58,8 @@ class LinkConfig:
             raise ValueError(
                 f"frames_per_step {self.frames_per_step} and physics_hz {self.physics_hz} must be positive"
             )
+        if not 0.0 <= self.spin_us <= 1e6:
+            raise ValueError(f"spin_us {self.spin_us} must be in 0..1e6 microseconds")
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,7 +99,8 @@ class Fleet:
             addrs = list(link.attach) or [self._start() for _ in range(n)]
             for ctrl, mgmt in addrs:
                 self.clients.append(
-                    LockstepClient(ctrl, mgmt, timeout_s=link.timeout_s, retries=link.retries)
+                    LockstepClient(ctrl, mgmt, timeout_s=link.timeout_s, retries=link.retries,
+                                   spin_s=link.spin_us * 1e-6)
                 )
         except BaseException:
             self.close()
@@ -109,6 +117,8 @@ class Fleet:
                 repr(link.physics_hz),
                 "--frames-per-step",
                 str(link.frames_per_step),
+                "--spin-us",
+                repr(link.spin_us),
             ],
             mode="lockstep",
         )

@@ -161,6 +161,28 @@ def rewards_of(env: SwarmEnv, steps: int) -> np.ndarray:
     return np.asarray(out)
 
 
+def test_a_spinning_link_flies_the_same_episode(pool: list[tuple[Addr, Addr]]) -> None:
+    """``LinkConfig(spin_us=...)``: started servers get ``--spin-us`` and the client busy-polls;
+    only the waiting changes, so the same seed and actions give the same observations."""
+    def episode(config: TargetEnvConfig) -> tuple[np.ndarray, list[str]]:
+        env = TargetEnv(config)
+        try:
+            fleet = env._fleet
+            assert fleet is not None
+            obs, _ = env.reset(seed=21)
+            trace = [obs] + [env.step(np.array([0.3, -0.1, 0.0, 0.5], np.float32))[0] for _ in range(8)]
+            return np.asarray(trace), [" ".join(map(str, s.proc.args)) for s in fleet.servers]
+        finally:
+            env.close()
+
+    blocking, _ = episode(TargetEnvConfig(link=link(pool, 1), episode_s=2.0))
+    spinning, args = episode(TargetEnvConfig(link=LinkConfig(spin_us=200.0), episode_s=2.0))
+    np.testing.assert_array_equal(blocking, spinning)
+    assert len(args) == 1 and "--spin-us 200.0" in args[0]
+    with pytest.raises(ValueError, match="spin_us"):
+        LinkConfig(spin_us=-1.0)
+
+
 def test_reward_modes_dense_delayed_sparse(pool: list[tuple[Addr, Addr]]) -> None:
     base = swarm_config(pool, 2)
     results = {}
