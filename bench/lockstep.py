@@ -33,8 +33,12 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
   step on the other core.)
 
 Value: median over ``--runs`` runs of steps per second over ``--steps`` steps; baseline and UDP
-runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8. For scale,
-jsbgym's in-process env was measured at about 7.8k steps/s on this machine (issue 3, not re-run).
+runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8; the last line says
+which lockstep rows meet it. On this 2-core KVM guest the spinning row and the 4-server row do
+(0.8-0.85 on a quiet host) and the blocking row cannot (the floor row, which has no Python work at
+all, stays near 0.55: a wake-up after a blocking wait costs tens of microseconds here). For
+scale, jsbgym's in-process env was measured at about 7.8k steps/s on this machine (issue 3, not
+re-run).
 
     python bench/lockstep.py [--json] [--runs 5] [--steps 2000]
 
@@ -315,7 +319,10 @@ def _table(rows: list[dict[str, Any]]) -> str:
             cpu = r["cpu_us_per_step"]
             lines.append(f"  CPU us/step: in-process {cpu['in_process']:.0f}, server {cpu['server']:.0f}, "
                          f"client {cpu['client']:.0f}")
-    lines.append(f"goal: lockstep over UDP / in-process >= {GOAL_RATIO}")
+    lockstep = [r for r in rows if r["name"].startswith("lockstep over UDP")]
+    met = [r["name"] for r in lockstep if r["ratio"] >= GOAL_RATIO]
+    lines.append(f"goal: lockstep over UDP / in-process >= {GOAL_RATIO}: "
+                 + (f"met by {', '.join(met)}" if met else "missed by every lockstep row"))
     return "\n".join(lines)
 
 

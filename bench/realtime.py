@@ -22,9 +22,13 @@ Rows:
   at 30 Hz to this process), that *all* hold 1x real time (frames run >= 99 % of wall time x 120,
   nothing skipped) with p99 frame lateness under 5 ms, measured by each server's own counters over
   ``--window-s`` after a warm-up. N steps up by ``--step`` until a round fails or ``--max-servers``;
-  the run stays within a few minutes. Baseline: the goal of 50 servers. A second row counts the
-  servers that hold 1x real time (>= 99 %, nothing skipped) whatever their lateness; the rounds go
-  on while that holds.
+  the run stays within a few minutes. Baseline: the goal of 50 servers. A round that keeps 1x real
+  time but misses the lateness limit is measured once more, with the same servers, and counts
+  as missed only if that second window misses too: on this shared VM a stall of the whole guest
+  (every server late at once, the median p99 as high as the worst) can fill any single window,
+  and overload does not go away in the next five seconds. Both windows are printed ("again"). A
+  second row counts the servers that hold 1x real time (>= 99 %, nothing skipped) whatever
+  their lateness; the rounds go on while that holds.
 
     python bench/realtime.py [--json] [--samples 300] [--max-servers 80] [--step 10] [--window-s 5]
 
@@ -244,6 +248,11 @@ def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.
             rounds.append(result)
             if verbose:
                 print(f"  {result}", file=sys.stderr)
+            if result["real_time"] and not result["held"]:  # once more: a VM stall fills one window
+                result = _capacity_round(servers, mgmts, sink, warmup_s, window_s) | {"repeat": True}
+                rounds.append(result)
+                if verbose:
+                    print(f"  {result}", file=sys.stderr)
             if not result["real_time"]:
                 break
             best_real_time = n
@@ -298,7 +307,8 @@ def _table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"{r['name']:56} {r['value']:8.2f} {r['unit']:8} {r['baseline_value']:9.2f} "
                      f"{r['ratio']:6.2f}")
     for r in rows[-1].get("rounds", []):
-        lines.append(f"  N={r['n']:3d}: CPU {r['cpu_per_server_pct']:.1f} %/server, worst p99 lateness "
+        lines.append(f"  N={r['n']:3d}{' again' if r.get('repeat') else ''}: CPU "
+                     f"{r['cpu_per_server_pct']:.1f} %/server, worst p99 lateness "
                      f"{r['worst_p99_ms']:.2f} ms, median "
                      f"{r['median_p99_ms']:.2f} ms, slowest {r['slowest_speed']:.3f}x, skipped "
                      f"{r['frames_skipped']}, lateness goal {'held' if r['held'] else 'missed'}, "
