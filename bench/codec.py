@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Encode/decode time per datagram of the testbed's wire codecs, against ``struct`` as the floor.
 
-Rows: the testbed's binary state protocol through ``protocol.generic`` (testbed-state.xml, 31
-chunks + footer, 149 bytes) and FGNetFDM v24 through ``protocol.net_fdm`` (58 fields, 108 values,
-408 bytes). The floor is a bare ``struct.Struct.pack(*flat)`` / ``unpack(data)`` of the same byte
-layout (footer included), fed a tuple that is already flat and returning one: it does none of the
-work the API has to do (read a dict / build a dict or a dataclass, check footer, counts, version,
-finiteness, -0.0). Ours and the floor are timed alternately, ``--repeats`` times ``--number`` calls
-each, so a noisy neighbour hits both alike.
+Rows: the testbed's binary state protocol through ``protocol.generic`` (testbed-state.xml, 31 chunks
++ footer, 149 bytes), its controls protocol as the server decodes it (testbed-ctrls.xml <input>: 12
+floats clipped to their bounds and 2 doubles, 64 bytes) and FGNetFDM v24 through
+``protocol.net_fdm`` (58 fields, 108 values, 408 bytes). The floor is a bare
+``struct.Struct.pack(*flat)`` / ``unpack(data)`` of the same byte layout (footer included), fed a
+tuple that is already flat and returning one: it does none of the work the API has to do (read a
+dict / build a dict or a dataclass, check footer, counts, version, finiteness, -0.0). Ours and the
+floor are timed alternately, ``--repeats`` times ``--number`` calls each, so a noisy neighbour hits
+both alike.
 
 Time is this thread's CPU time (``--clock thread``, the default): on a machine shared with other
 jobs a preemption lands in whichever timed block is running, far more often in the longer one (ours),
@@ -113,9 +115,23 @@ def _generic_cases() -> list[Case]:
            "py_encode": pure.encode, "py_decode": pure.decode}  # fmt: skip
     if not c_codec:
         UNAVAILABLE["generic C codec"] = "protocol.generic._rawcodec not built: every generic row is Python"
+    # The controls the fdm_server decodes every step: 12 floats clipped to their <min>/<max>.
+    ctrls_path = protocol.xml_path("testbed-ctrls")
+    ctrls = generic.load(ctrls_path).input
+    if ctrls is None:
+        raise RuntimeError(f"{ctrls_path} has no <input> section")
+    ctrl_chunks = ET.parse(ctrls_path).getroot().findall("generic/input/chunk")
+    ctrl_types = [str(c.findtext("type", "int")) for c in ctrl_chunks]
+    ctrl_floor = struct.Struct(">" + "".join(_GENERIC_CODES[t] for t in ctrl_types))
+    ctrl_data = ctrls.encode({c.node: 0.1 * i for i, c in enumerate(ctrls.chunks)})
+    if ctrl_floor.size != len(ctrl_data):
+        raise RuntimeError(f"floor layout is {ctrl_floor.size} bytes but the datagram is {len(ctrl_data)}")
+    env.update(ctrl_decode=ctrls.decode, ctrl_unpack=ctrl_floor.unpack, ctrl_data=ctrl_data)
     return [
         Case("generic.testbed-state.encode", "encode(values)", "pack(*flat)", env, "struct.pack"),
         Case("generic.testbed-state.decode", "decode(data)", "unpack(data)", env, "struct.unpack"),
+        Case("generic.testbed-ctrls.decode", "ctrl_decode(ctrl_data)", "ctrl_unpack(ctrl_data)", env,
+             "struct.unpack"),
         Case(f"{PURE} generic encode", "py_encode(values)", "pack(*flat)", env, "struct.pack"),
         Case(f"{PURE} generic decode", "py_decode(data)", "unpack(data)", env, "struct.unpack"),
     ]
