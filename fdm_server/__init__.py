@@ -12,7 +12,10 @@ Module boundaries:
                      strictness on input (short/long/malformed) and start-up checks of every property.
 * ``core``        -- sans-IO server core: ``receive_datagram(data, addr, now)`` and
                      ``datagrams_to_send(now)``; lockstep and realtime clocks; counters. No sockets,
-                     no clock of its own: tests drive it with a fake clock.
+                     no clock of its own: tests drive it with a fake clock. The adapter's lockstep
+                     path uses ``lockstep_reply``, which returns the reply instead of queuing it;
+                     the reply is then written straight from JSBSim's nodes where the C codec is
+                     built (``Sim.state_sources`` + ``Direction.bind_sources``).
 * ``counters``    -- what the core counts (datagrams, rejections by reason, frames, lateness).
 * ``visual``      -- realtime viewer outputs: FGNetFDM and multiplayer position messages.
 * ``management``  -- the JSON management channel (initial conditions, seed, reset, pause, counters).

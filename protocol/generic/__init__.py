@@ -12,6 +12,10 @@
   builds a datagram that it reads back as those values; ``input.reader()`` keeps FlightGear's ASCII
   line buffer across datagrams.
 * ``layout()`` / ``record_size`` describe the packet; :func:`lint` lists FlightGear's pitfalls.
+* For loops that run every lockstep step, where the C codec fronts a section (raw chunks, see
+  ``_rawcodec.c``): ``output.bind_sources(sources)`` encodes values read from getters with no
+  dict in between, and ``output.tuple_decoder()`` decodes into a tuple in chunk order; both are
+  None without the C module, and give what ``encode`` / ``decode`` give.
 
 Values are keyed by each chunk's ``<node>`` text. Our misuse raises ``LocalProtocolError``;
 decoding bytes raises nothing but ``RemoteProtocolError``. Every rule cites FlightGear's source
