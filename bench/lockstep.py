@@ -32,13 +32,17 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
   throughput can beat it: after ``sendto`` wakes the client, each side finishes its own tail of the
   step on the other core.)
 
+* ``jsbgym env in-process`` (extra row, where jsbgym is installed: the ``bench`` extra): jsbgym's
+  c172p heading task (the env ``bench/a2c_throughput.py`` uses; 12 JSBSim frames a step at its
+  60 Hz), zero actions, time inside ``env.step`` only (its episode resets reload the model and are
+  left out, as the in-process loop has none). The table's last lines put each lockstep row next
+  to it. Without jsbgym the in-process row quotes issue 3's 7.8k steps/s instead.
+
 Value: median over ``--runs`` runs of steps per second over ``--steps`` steps; baseline and UDP
 runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8; the last line says
 which lockstep rows meet it. On this 2-core KVM guest the spinning row and the 4-server row do
 (0.8-0.85 on a quiet host) and the blocking row cannot (the floor row, which has no Python work at
-all, stays near 0.55: a wake-up after a blocking wait costs tens of microseconds here). For
-scale, jsbgym's in-process env was measured at about 7.8k steps/s on this machine (issue 3, not
-re-run).
+all, stays near 0.55: a wake-up after a blocking wait costs tens of microseconds here).
 
     python bench/lockstep.py [--json] [--runs 5] [--steps 2000]
 
@@ -112,6 +116,36 @@ def _in_process(steps: int) -> float:
         sim.step(12)
         sim.read_state()
     return steps / (time.perf_counter() - start)
+
+
+def _jsbgym_env() -> Any | None:
+    """jsbgym's c172p env (the ``bench`` extra), or None where jsbgym is not installed."""
+    try:
+        from bench.a2c_throughput import _jsbgym_factory
+    except ImportError:
+        return None
+    try:
+        with _quiet_stdout():
+            env = _jsbgym_factory()()
+            env.reset(seed=0)
+    except Exception:  # jsbgym missing or broken: the row says it was not measured
+        return None
+    return env
+
+
+def _jsbgym(env: Any, steps: int) -> float:
+    """jsbgym env steps per second (12 JSBSim frames a step at its 60 Hz), time in ``step`` only:
+    its episode resets reload the model and are left out, as the in-process loop has none."""
+    action = env.action_space.sample() * 0
+    step, clock, spent = env.step, time.perf_counter, 0.0
+    for _ in range(steps):
+        start = clock()
+        _, _, terminated, truncated, _ = step(action)
+        spent += clock() - start
+        if terminated or truncated:
+            with _quiet_stdout():
+                env.reset()
+    return steps / spent
 
 
 def _over_udp(client: Any, steps: int) -> float:
@@ -191,7 +225,9 @@ def _step_after_wait(sock: Any, steps: int) -> tuple[float, float]:
         sim = Sim("c172p", 1.0 / 120.0)
         sim.select_state(_state_keys())
         controls = dict(sim.reset(InitialConditions(), 0).controls)
-    clock, hot, woken = time.perf_counter, [], []
+    clock = time.perf_counter
+    hot: list[float] = []
+    woken: list[float] = []
     datagram = struct.pack("d", 0.0).ljust(_state_record_size(), b"\0")
     for i in range(2 * steps):
         if i % 2:
@@ -246,6 +282,7 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
     from agents.servers import start_servers
 
     baseline: list[float] = []
+    jsbgym: list[float] = []
     udp: list[float] = []
     parallel: list[float] = []
     floor: list[float] = []
@@ -255,6 +292,7 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
     spinner = servers.pop()
     spin_client = LockstepClient(spinner.ctrl_addr, spinner.mgmt_addr, timeout_s=1.0, spin_s=SPIN_US * 1e-6)
     clients = [LockstepClient(s.ctrl_addr, s.mgmt_addr, timeout_s=1.0) for s in servers]
+    gym_env = _jsbgym_env()
     try:
         client = clients[0]
         _over_udp(client, 200)  # warm up both ends
@@ -262,6 +300,8 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
         with _echo_peer() as peer:
             for _ in range(runs):
                 baseline.append(_in_process(steps))
+                if gym_env is not None:
+                    jsbgym.append(_jsbgym(gym_env, steps))
                 udp.append(_over_udp(client, steps))
                 floor.append(_round_trip_floor(peer, 1.0 / baseline[-1], steps))
                 spun.append(_over_udp(spin_client, steps))
@@ -271,16 +311,19 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
         cpu = _cpu_per_step(client, servers[0].pid, max(steps, 2000))
         resends = sum(c.resends for c in clients)
     finally:
+        if gym_env is not None:
+            gym_env.close()
         for c in [*clients, spin_client]:
             c.close()
         for s in [*servers, spinner]:
             s.close()
     base = statistics.median(baseline)
     ours = statistics.median(udp)
+    gym_rate = statistics.median(jsbgym) if jsbgym else JSBGYM_STEPS_PER_S
+    gym_name = "jsbgym in-process env" if jsbgym else "jsbgym in-process (issue 3, not re-run)"
     rows = [
         {"name": "in-process JSBSim (12 frames/step)", "value": base, "unit": "steps/s",
-         "baseline": "jsbgym in-process (issue 3, not re-run)", "baseline_value": JSBGYM_STEPS_PER_S,
-         "ratio": base / JSBGYM_STEPS_PER_S},
+         "baseline": gym_name, "baseline_value": gym_rate, "ratio": base / gym_rate},
         {"name": "lockstep over UDP (12 frames/step)", "value": ours, "unit": "steps/s",
          "baseline": "in-process JSBSim (12 frames/step)", "baseline_value": base, "ratio": ours / base,
          "resends": resends, "runs": runs, "steps": steps},
@@ -301,6 +344,10 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
     rows.append({"name": "JSBSim step right after a socket wait (p50)", "value": woken_us, "unit": "us",
                  "baseline": "the same step in a tight loop (p50)", "baseline_value": hot_us,
                  "ratio": woken_us / hot_us})
+    if jsbgym:
+        rows.append({"name": "jsbgym env in-process (12 frames, 60 Hz)", "value": gym_rate,
+                     "unit": "steps/s", "baseline": "in-process JSBSim (12 frames/step)",
+                     "baseline_value": base, "ratio": gym_rate / base})
     if parallel:
         together = statistics.median(parallel)
         rows.append({"name": f"lockstep over UDP, {fleet} servers together", "value": together,
@@ -319,7 +366,13 @@ def _table(rows: list[dict[str, Any]]) -> str:
             cpu = r["cpu_us_per_step"]
             lines.append(f"  CPU us/step: in-process {cpu['in_process']:.0f}, server {cpu['server']:.0f}, "
                          f"client {cpu['client']:.0f}")
+    gym = next((r for r in rows if r["name"].startswith("jsbgym")), None)
     lockstep = [r for r in rows if r["name"].startswith("lockstep over UDP")]
+    if gym is not None:
+        label = {"lockstep over UDP (12 frames/step)": "blocking"}
+        lines.append("lockstep against jsbgym's env in the same run: " + ", ".join(
+            f"{label.get(r['name'], r['name'].removeprefix('lockstep over UDP, '))} "
+            f"{r['value'] / gym['value']:.2f}x" for r in lockstep))
     met = [r["name"] for r in lockstep if r["ratio"] >= GOAL_RATIO]
     lines.append(f"goal: lockstep over UDP / in-process >= {GOAL_RATIO}: "
                  + (f"met by {', '.join(met)}" if met else "missed by every lockstep row"))
