@@ -274,15 +274,7 @@ class ServerCore:
             self._run_frames(delay)  # still on the previous step's controls
         self._apply(values)
         self._run_frames(self.config.frames_per_step - delay)
-        if self._pack_generation != self._sim.generation:
-            self._bind_state_encoder()
-        pack = self._pack_state
-        if pack is not None:
-            reply = self._last_reply = pack((*self._read_derived(), seq, episode))
-        else:
-            state = self._read_state()
-            state.update(echo)
-            reply = self._last_reply = self._state.encode(state)
+        reply = self._last_reply = self._encode_reply(echo)
         self.counters.steps += 1
         if self.config.state_to or self._subscribers:
             self._send(reply, [addr, *self._destinations()])
@@ -468,6 +460,20 @@ class ServerCore:
         self._pristine = True
         return report
 
+    def _encode_reply(self, echo: dict[str, float]) -> bytes:
+        """The state datagram of this step, echoing ``echo`` (the lockstep numbers)."""
+        if self._pack_generation != self._sim.generation:
+            self._bind_state_encoder()
+        pack = self._pack_state
+        if pack is not None:
+            try:
+                return pack((*self._read_derived(), echo[_SEQ], echo[_EPISODE]))
+            except (TypeError, IndexError):  # a value the C path does not write: the dict path says
+                self._pack_state = None
+        state = self._read_state()
+        state.update(echo)
+        return self._state.encode(state)
+
     def _bind_state_encoder(self) -> None:
         sim = self._sim
         self._pack_generation = sim.generation
@@ -475,7 +481,10 @@ class ServerCore:
             sources = sim.state_sources()
             extras = len(sim.read_derived())
             sources.update({_SEQ: extras, _EPISODE: extras + 1})
-            self._pack_state = self._state.bind_sources(sources)
+            try:
+                self._pack_state = self._state.bind_sources(sources)
+            except KeyError:  # a chunk no source covers: the dict path encodes (and names it)
+                self._pack_state = None
 
     def _apply(self, values: dict[str, float]) -> None:
         if self._apply_direct:  # the sim reads the controls it maps and ignores the other keys

@@ -154,6 +154,25 @@ def test_replies_written_from_the_nodes_equal_the_dict_path(
             assert one_reply(core) == expected
 
 
+def test_a_source_the_c_path_cannot_write_falls_back_to_the_dict_path(
+        make_core: Core, encode_ctrl: Enc, shared_sim: Sim, wires: tuple[GenericControls, GenericState],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    real = shared_sim.state_sources
+
+    def odd_sources() -> dict[str, object]:
+        sources: dict[str, object] = dict(real())
+        sources["/sim/time/elapsed-sec"] = (lambda: 7, 1.0)  # an int: encode_sources refuses it
+        return sources
+
+    monkeypatch.setattr(shared_sim, "state_sources", odd_sources)
+    core = make_core(frames_per_step=2)
+    for seq in (1, 2, 3):
+        core.receive_datagram(encode_ctrl(seq), CLIENT, 100.0)
+        expected = wires[1].encode({**shared_sim.read_state(), "/testbed/lockstep/seq": float(seq),
+                                    "/testbed/lockstep/episode": 1.0})
+        assert one_reply(core) == expected  # the real time, from the dict path, every step
+
+
 def test_fan_out_to_state_to_and_subscribers(make_core: Core, encode_ctrl: Enc) -> None:
     core = make_core(state_to=(("127.0.0.1", 41000),))
     core.subscribe(("127.0.0.1", 42000))
