@@ -158,6 +158,7 @@ class ServerCore:
         self.paused = False
         self.shutdown_requested = False
         self.allowed = AllowList(config.allow)
+        self._allowed_host: str | None = None  # the last sender host found allowed (the list is fixed)
         self._sim = sim
         # Read only what goes on the wire; the viewer outputs need the whole catalogue.
         sim.select_state(properties.STATE_BY_PATH if visual is not None else state.keys)
@@ -225,9 +226,12 @@ class ServerCore:
         # Runs for every control datagram; in lockstep, on the critical path of every step.
         counters = self.counters
         counters.datagrams_in += 1
-        if not self.allowed(addr[0]):
-            counters.reject("disallowed")
-            return None
+        host = addr[0]
+        if host != self._allowed_host:  # a lockstep client sends from one address: ask once
+            if not self.allowed(host):
+                counters.reject("disallowed")
+                return None
+            self._allowed_host = host
         try:
             values = self._decode(data, {**self._controls, **self._echo} if self._relative else None)
         except Rejected as exc:

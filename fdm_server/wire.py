@@ -51,9 +51,18 @@ class GenericControls:
         """True when a chunk is ``relative``: only then does ``decode`` read ``current``."""
         floats = (generic.ChunkType.FLOAT, generic.ChunkType.DOUBLE)
         self._all_float = all(c.type in floats for c in direction.chunks)
+        # The usual datagram (binary, float chunks, the record's size) takes one length test and
+        # the codec's own function; everything else the checks below.
+        self._usual_size = self._size if self._binary and self._all_float else -1
+        self._decoder = direction.decoder()
 
     def decode(self, data: bytes, current: Mapping[str, float] | None) -> dict[str, float]:
         """Values keyed by FlightGear path; raises ``Rejected`` (short, long, malformed)."""
+        if len(data) == self._usual_size:
+            try:
+                return cast(dict[str, float], self._decoder(data, current))
+            except RemoteProtocolError as exc:
+                raise Rejected("malformed", str(exc)) from None
         if self._binary:
             size = self._size or 0
             if len(data) > size:

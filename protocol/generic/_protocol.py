@@ -123,6 +123,13 @@ class Direction:
         encoder: Callable[[tuple[Value, ...]], bytes] = functools.partial(encode_sources, aligned)
         return encoder
 
+    def decoder(self) -> Callable[..., dict[str, Value]]:
+        """The function :meth:`decode` ends in (``decoder()(data)``, and for an input section
+        ``decoder()(data, current)``), to bind once where a loop decodes every step: the same
+        values and errors without this method's own layer."""
+        decode: Callable[..., dict[str, Value]] = self._codec.decode
+        return decode
+
     def tuple_decoder(self) -> Callable[[bytes], tuple[Value, ...] | None] | None:
         """For a receiver that builds its own object from every datagram, without a dict in
         between: a function giving the values :meth:`decode` gives, as a tuple in chunk order

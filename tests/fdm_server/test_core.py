@@ -231,6 +231,12 @@ def test_disallowed_sender_is_dropped(make_core: Core, encode_ctrl: Enc) -> None
     allowing.receive_datagram(encode_ctrl(1), ("127.0.0.1", 5000), 100.0)
     assert len(allowing.datagrams_to_send(100.0)) == 1
     assert allowing.counters.rejected["disallowed"] == 1
+    # An allowed sender, then a stranger, then the allowed one again: each judged on its own.
+    core.receive_datagram(encode_ctrl(1), CLIENT, 100.0)
+    core.receive_datagram(encode_ctrl(2), ("192.0.2.7", 5000), 100.0)
+    core.receive_datagram(encode_ctrl(2), CLIENT, 100.0)
+    assert [addr for _, addr in core.datagrams_to_send(100.0)] == [CLIENT, CLIENT]
+    assert core.counters.rejected["disallowed"] == 2
 
 
 def test_out_of_range_controls_are_clamped(make_core: Core, ctrls_codec: generic.Direction,
