@@ -126,6 +126,10 @@ class Args:
     """TensorBoard events, checkpoint.pt and checkpoint.json go here."""
     checkpoint_every_s: float = 60.0
     """Seconds between checkpoints (one more is always written at the end)."""
+    stop_grace_s: float = 15.0
+    """Once the run is stopping (budget, time limit, a failed worker), seconds the learner waits for
+    every worker to finish before it ends the run and terminates the rest. A worker that died while
+    holding the message queue's lock can leave another unable to report or exit."""
     resume: bool = False
     """Continue from ``run_dir/checkpoint.pt``: networks, optimiser state, SRCW state, step count."""
     init_policy: str | None = None
@@ -360,6 +364,7 @@ class Learner:
         self.result = TrainResult(0, 0, 0.0, initial)
         self._window: list[UpdateReport] = []
         self._failures: list[WorkerFailed] = []
+        self._gave_up = False  # _watch stopped waiting for stuck workers (see Args.stop_grace_s)
         self._started: set[int] = set()
         self._t_go = math.nan  # when every worker was ready: throughput is measured from here
         self._tb: Any = None
@@ -411,7 +416,16 @@ class Learner:
     def _watch(self, procs: list[Any], out: Any, t0: float) -> None:
         finished: set[int] = set()
         last_ckpt = time.monotonic()
+        stopping_since: float | None = None
         while len(finished) < len(procs):
+            if self.g.stop.is_set():
+                stopping_since = stopping_since or time.monotonic()
+                if time.monotonic() - stopping_since > self.args.stop_grace_s:
+                    waiting = [p.name for i, p in enumerate(procs) if i not in finished]
+                    log.warning("workers %s did not finish within %.0f s of the stop; ending the run",
+                                waiting, self.args.stop_grace_s)
+                    self._gave_up = True
+                    return
             try:
                 self._handle(out.get(timeout=0.5), finished)
             except queue_mod.Empty:
@@ -476,7 +490,8 @@ class Learner:
             elif isinstance(msg, EpisodeReport):
                 self.result.episodes.append(msg)
 
-        stop_workers(procs, out, self.g.stop, late)
+        # After the grace the stragglers are stuck: terminate them at once rather than wait again.
+        stop_workers(procs, out, self.g.stop, late, timeout_s=1.0 if self._gave_up else 30.0)
 
 
 def train(args: Args, env_factory: EnvFactory) -> TrainResult:

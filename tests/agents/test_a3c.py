@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -25,8 +26,9 @@ class PointEnv(gym.Env):  # type: ignore[type-arg]
     observation_space = gym.spaces.Box(-10.0, 10.0, (2,), np.float32)
     action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
 
-    def __init__(self, crash_at: int | None = None, hard_exit_at: int | None = None) -> None:
-        self.crash_at, self.hard_exit_at, self.steps = crash_at, hard_exit_at, 0
+    def __init__(self, crash_at: int | None = None, hard_exit_at: int | None = None,
+                 hang_at: int | None = None) -> None:
+        self.crash_at, self.hard_exit_at, self.hang_at, self.steps = crash_at, hard_exit_at, hang_at, 0
         self.x = self.v = 0.0
         self.last_action = 0.0
 
@@ -45,6 +47,8 @@ class PointEnv(gym.Env):  # type: ignore[type-arg]
             raise RuntimeError(f"boom at step {self.steps}")
         if self.hard_exit_at is not None and self.steps >= self.hard_exit_at:
             os._exit(3)
+        if self.hang_at is not None and self.steps >= self.hang_at:
+            time.sleep(3600)  # stuck for good (as behind a lock a dead worker held): never finishes
         self.last_action = float(action[0])
         self.v = 0.9 * self.v + 0.1 * self.last_action
         self.x = float(np.clip(self.x + 0.1 * self.v, -10, 10))
@@ -86,9 +90,11 @@ class TwoPoints:
 
 
 def point_env(worker_id: int, seed: int, crash_worker: int | None = None,
-              hard_exit: bool = False) -> PointEnv:
+              hard_exit: bool = False, hang_worker: int | None = None) -> PointEnv:
     if worker_id == crash_worker:
         return PointEnv(hard_exit_at=7) if hard_exit else PointEnv(crash_at=7)
+    if worker_id == hang_worker:
+        return PointEnv(hang_at=3)
     return PointEnv()
 
 
@@ -161,6 +167,21 @@ def test_a_worker_crash_stops_the_run_with_its_id_and_traceback(tmp_path: Path, 
     assert "worker 1 failed" in str(info.value)
     assert mp.active_children() == []
     assert (tmp_path / "checkpoint.pt").is_file()  # the clean stop still checkpoints
+
+
+def test_a_worker_stuck_after_a_crash_is_terminated_after_the_grace(tmp_path: Path) -> None:
+    """Worker 1 dies, worker 0 is stuck in its env and never reports: the run still ends, after
+    ``stop_grace_s``, with worker 1's failure, no process left and the checkpoint written."""
+    factory = functools.partial(point_env, crash_worker=1, hard_exit=True, hang_worker=0)
+    args = Args(mode="a3c-icm", workers=2, t_max=5, total_env_steps=10**9, max_seconds=60,
+                stop_grace_s=2.0, run_dir=str(tmp_path), tensorboard=False, hidden=(16,))
+    start = time.monotonic()
+    with pytest.raises(WorkerError) as info:
+        Learner(args, factory).run()
+    assert time.monotonic() - start < 45.0  # the grace and a terminate, not the 60 s limit or more
+    assert [f.worker_id for f in info.value.failures] == [1]
+    assert mp.active_children() == []
+    assert (tmp_path / "checkpoint.pt").is_file()
 
 
 def test_plain_a3c_has_no_icm(tmp_path: Path) -> None:
