@@ -346,6 +346,21 @@ unpack_value(RawCodec *self, Py_ssize_t i, const unsigned char *p)
     }
 }
 
+/* A new datagram of the record's size with its footer in place; *p points at its first byte. */
+static PyObject *
+new_record(RawCodec *self, unsigned char **p)
+{
+    PyObject *result = PyBytes_FromStringAndSize(NULL, self->body + self->footer_len);
+    if (result == NULL) {
+        return NULL;
+    }
+    *p = (unsigned char *)PyBytes_AS_STRING(result);
+    if (self->footer_len) {
+        memcpy(*p + self->body, self->footer, (size_t)self->footer_len);
+    }
+    return result;
+}
+
 static PyObject *
 RawCodec_encode(RawCodec *self, PyObject *values)
 {
@@ -353,11 +368,11 @@ RawCodec_encode(RawCodec *self, PyObject *values)
     if (self->min_size >= 0 || !PyDict_CheckExact(values) || PyDict_GET_SIZE(values) != self->distinct) {
         goto fallback;
     }
-    PyObject *result = PyBytes_FromStringAndSize(NULL, self->body + self->footer_len);
+    unsigned char *p;
+    PyObject *result = new_record(self, &p);
     if (result == NULL) {
         return NULL;
     }
-    unsigned char *p = (unsigned char *)PyBytes_AS_STRING(result);
     for (Py_ssize_t i = 0; i < self->n; i++) {
         PyObject *v = PyDict_GetItemWithError(values, self->nodes[i]); /* borrowed */
         int ok;
@@ -376,9 +391,6 @@ RawCodec_encode(RawCodec *self, PyObject *values)
             }
             goto fallback;
         }
-    }
-    if (self->footer_len) {
-        memcpy(p + self->body, self->footer, (size_t)self->footer_len);
     }
     return result;
 
@@ -406,11 +418,11 @@ RawCodec_encode_sources(RawCodec *self, PyObject *const *args, Py_ssize_t nargs)
         PyErr_Format(PyExc_ValueError, "%zd sources for %zd chunks", PyTuple_GET_SIZE(sources), self->n);
         return NULL;
     }
-    PyObject *result = PyBytes_FromStringAndSize(NULL, self->body + self->footer_len);
+    unsigned char *p;
+    PyObject *result = new_record(self, &p);
     if (result == NULL) {
         return NULL;
     }
-    unsigned char *p = (unsigned char *)PyBytes_AS_STRING(result);
     for (Py_ssize_t i = 0; i < self->n; i++) {
         PyObject *source = PyTuple_GET_ITEM(sources, i);
         unsigned char *at = p + self->offsets[i];
@@ -455,9 +467,6 @@ RawCodec_encode_sources(RawCodec *self, PyObject *const *args, Py_ssize_t nargs)
         if (pack_double(self, i, d, at) < 0) {
             goto error;
         }
-    }
-    if (self->footer_len) {
-        memcpy(p + self->body, self->footer, (size_t)self->footer_len);
     }
     return result;
 
