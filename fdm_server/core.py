@@ -158,7 +158,6 @@ class ServerCore:
         self.paused = False
         self.shutdown_requested = False
         self.allowed = AllowList(config.allow)
-        self._allowed_host: str | None = None  # the last sender host found allowed (the list is fixed)
         self._sim = sim
         # Read only what goes on the wire; the viewer outputs need the whole catalogue.
         sim.select_state(properties.STATE_BY_PATH if visual is not None else state.keys)
@@ -167,7 +166,6 @@ class ServerCore:
         # Bound once: the lockstep path calls these on every step.
         self._decode = ctrls.decode
         self._relative = ctrls.relative
-        self._read_state = sim.read_state
         self._lockstep_mode = config.mode == "lockstep"
         self._visual = visual
         self._outbox: list[Datagram] = []
@@ -226,12 +224,9 @@ class ServerCore:
         # Runs for every control datagram; in lockstep, on the critical path of every step.
         counters = self.counters
         counters.datagrams_in += 1
-        host = addr[0]
-        if host != self._allowed_host:  # a lockstep client sends from one address: ask once
-            if not self.allowed(host):
-                counters.reject("disallowed")
-                return None
-            self._allowed_host = host
+        if not self.allowed(addr[0]):
+            counters.reject("disallowed")
+            return None
         try:
             values = self._decode(data, {**self._controls, **self._echo} if self._relative else None)
         except Rejected as exc:
@@ -272,13 +267,13 @@ class ServerCore:
                 return self._last_reply  # to its sender only
             self.counters.reject("old")
             return None
-        self._echo = echo = {_SEQ: seq, _EPISODE: episode}
+        self._echo = {_SEQ: seq, _EPISODE: episode}
         delay = self.control_delay_frames
         if delay:
             self._run_frames(delay)  # still on the previous step's controls
         self._apply(values)
         self._run_frames(self.config.frames_per_step - delay)
-        reply = self._last_reply = self._encode_reply(echo)
+        reply = self._last_reply = self._encode_reply()
         self.counters.steps += 1
         if self.config.state_to or self._subscribers:
             self._send(reply, [addr, *self._destinations()])
@@ -464,19 +459,17 @@ class ServerCore:
         self._pristine = True
         return report
 
-    def _encode_reply(self, echo: dict[str, float]) -> bytes:
-        """The state datagram of this step, echoing ``echo`` (the lockstep numbers)."""
+    def _encode_reply(self) -> bytes:
+        """This step's state datagram, echoing the lockstep numbers."""
         if self._pack_generation != self._sim.generation:
             self._bind_state_encoder()
         pack = self._pack_state
         if pack is not None:
             try:
-                return pack((*self._read_derived(), echo[_SEQ], echo[_EPISODE]))
+                return pack((*self._read_derived(), self._echo[_SEQ], self._echo[_EPISODE]))
             except (TypeError, IndexError):  # a value the C path does not write: the dict path says
                 self._pack_state = None
-        state = self._read_state()
-        state.update(echo)
-        return self._state.encode(state)
+        return self._state.encode(self._state_values())
 
     def _bind_state_encoder(self) -> None:
         sim = self._sim

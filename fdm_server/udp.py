@@ -158,10 +158,7 @@ class UdpServer:
             return
         reply = self._core.lockstep_reply(data, addr, self._clock())
         if reply is not None:
-            try:
-                self._ctrl.sendto(reply, addr)
-            except OSError:  # full buffer, unreachable host: UDP may drop, the server keeps serving
-                self._core.counters.send_errors += 1
+            self._sendto(self._ctrl, reply, addr)
 
     def _drain_mgmt(self) -> None:
         for _ in range(DRAIN_LIMIT):

@@ -39,7 +39,6 @@ class GenericControls:
     """``ControlsWire`` over the ``<input>`` section of a generic-protocol file."""
 
     def __init__(self, direction: generic.Direction) -> None:
-        self._direction = direction
         self._binary = direction.binary
         self._size = direction.record_size
         section = direction.section
@@ -51,28 +50,24 @@ class GenericControls:
         """True when a chunk is ``relative``: only then does ``decode`` read ``current``."""
         floats = (generic.ChunkType.FLOAT, generic.ChunkType.DOUBLE)
         self._all_float = all(c.type in floats for c in direction.chunks)
-        # The usual datagram (binary, float chunks, the record's size) takes one length test and
-        # the codec's own function; everything else the checks below.
+        # The usual datagram (binary, float chunks, the record's size) takes one length test; all
+        # take the codec's own function, bound once.
         self._usual_size = self._size if self._binary and self._all_float else -1
         self._decoder = direction.decoder()
 
     def decode(self, data: bytes, current: Mapping[str, float] | None) -> dict[str, float]:
         """Values keyed by FlightGear path; raises ``Rejected`` (short, long, malformed)."""
-        if len(data) == self._usual_size:
-            try:
-                return cast(dict[str, float], self._decoder(data, current))
-            except RemoteProtocolError as exc:
-                raise Rejected("malformed", str(exc)) from None
-        if self._binary:
-            size = self._size or 0
-            if len(data) > size:
-                raise Rejected("long", f"{len(data)} bytes, the record is {size}")
-            if len(data) < size:
-                raise Rejected("short", f"{len(data)} bytes, the record is {size}")
-        else:
-            self._check_ascii(data)
+        if len(data) != self._usual_size:  # the usual datagram passes every check below
+            if self._binary:
+                size = self._size or 0
+                if len(data) > size:
+                    raise Rejected("long", f"{len(data)} bytes, the record is {size}")
+                if len(data) < size:
+                    raise Rejected("short", f"{len(data)} bytes, the record is {size}")
+            else:
+                self._check_ascii(data)
         try:
-            values = self._direction.decode(data, current)
+            values = self._decoder(data, current)
         except RemoteProtocolError as exc:
             raise Rejected("malformed", str(exc)) from None
         if self._all_float:
