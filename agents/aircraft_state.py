@@ -121,33 +121,39 @@ _WIRE_TAIL: tuple[tuple[str, float], ...] = (
 )
 
 
-def _compile_state_from_wire() -> Callable[[Mapping[str, object]], AircraftState]:
-    """``from_wire`` as one generated function (this runs for every aircraft every step): each
-    field's conversion inline, stored into an instance of the slotted class's layout twin (one
-    pointer write per field), whose class is then switched to ``AircraftState``. The frozen
-    ``__init__`` it replaces makes one ``object.__setattr__`` call per field: 5.4 us -> ~2 us."""
+def _define_state_builder(name: str, param: str, read: Callable[[str, float], str],
+                          raw: Callable[[str], str]) -> Callable[[Any], AircraftState]:
+    """A generated ``name(param) -> AircraftState``: ``read(path, scale)`` is the expression of a
+    converted float field, ``raw(path)`` the value as it came (the running flag and the lockstep
+    numbers are converted here). Each field is stored into an instance of the slotted class's
+    layout twin (one pointer write per field), whose class is then switched to
+    ``AircraftState``: the frozen ``__init__`` makes one ``object.__setattr__`` call per field
+    (5.4 us -> ~2 us for ``from_wire``). KeyError where ``read`` or ``raw`` has no such path."""
     names = [f.name for f in dataclasses.fields(AircraftState)]
-
-    def read(path: str, scale: float = 1.0) -> str:
-        # x * 1.0 is x exactly (-0.0 and NaN included), so a unit scale is left out.
-        return f"float(v[{path!r}])" + ("" if scale == 1.0 else f" * {scale!r}")
-
     left, right = "/surface-positions/left-aileron-pos-norm", "/surface-positions/right-aileron-pos-norm"
     exprs = [read(path, scale) for path, scale in _WIRE_HEAD]
-    exprs.append(f"0.5 * ({read(left)} + {read(right)})")
+    exprs.append(f"0.5 * ({read(left, 1.0)} + {read(right, 1.0)})")
     exprs += [read(path, scale) for path, scale in _WIRE_TAIL]
-    exprs += ["bool(v['/engines/engine/running'])", f"int(float(v[{SEQ!r}]))", f"int(float(v[{EPISODE!r}]))"]
+    exprs += [f"bool({raw('/engines/engine/running')})", f"int(float({raw(SEQ)}))",
+              f"int(float({raw(EPISODE)}))"]
     if len(exprs) != len(names):
         raise TypeError("AircraftState's fields and the wire table disagree")
     body = ["obj = _new(_twin)", *(f"obj.{n} = {e}" for n, e in zip(names, exprs, strict=True)),
             "obj.__class__ = _cls", "return obj"]  # fmt: skip
     namespace: dict[str, Any] = {"float": float, "bool": bool, "int": int, "_new": object.__new__,
-                                 "_twin": _STATE_TWIN,
-                                 "_cls": AircraftState}  # fmt: skip
-    built: Callable[[Mapping[str, object]], AircraftState] = define_function(
-        "from_wire", "v", body, namespace
-    )
+                                 "_twin": _STATE_TWIN, "_cls": AircraftState}  # fmt: skip
+    built: Callable[[Any], AircraftState] = define_function(name, param, body, namespace)
     return built
+
+
+def _compile_state_from_wire() -> Callable[[Mapping[str, object]], AircraftState]:
+    """``from_wire`` as one generated function (this runs for every aircraft every step)."""
+
+    def read(path: str, scale: float) -> str:
+        # x * 1.0 is x exactly (-0.0 and NaN included), so a unit scale is left out.
+        return f"float(v[{path!r}])" + ("" if scale == 1.0 else f" * {scale!r}")
+
+    return _define_state_builder("from_wire", "v", read, lambda path: f"v[{path!r}]")
 
 
 def compile_state_from_values(nodes: Sequence[str], bools: Collection[int]) -> (
@@ -158,10 +164,9 @@ def compile_state_from_values(nodes: Sequence[str], bools: Collection[int]) -> (
     exact floats, but bools where ``bools`` lists the chunk: those get the ``float()`` that
     ``from_wire`` applies. The result equals ``from_wire`` of the decoded dict (tests compare).
     None when the datagram lacks a path ``from_wire`` reads."""
-    names = [f.name for f in dataclasses.fields(AircraftState)]
     where = {node: i for i, node in enumerate(nodes)}  # the last chunk of a node wins
 
-    def read(path: str, scale: float = 1.0) -> str:
+    def read(path: str, scale: float) -> str:
         i = where[path]
         # A float times a scale is what float(x) * scale gives, and so is a bool times a scale;
         # an unscaled bool needs the float() (x * 1.0 is x exactly, so a unit scale is left out).
@@ -169,26 +174,10 @@ def compile_state_from_values(nodes: Sequence[str], bools: Collection[int]) -> (
             return f"w[{i}] * {scale!r}"
         return f"float(w[{i}])" if i in bools else f"w[{i}]"
 
-    left, right = "/surface-positions/left-aileron-pos-norm", "/surface-positions/right-aileron-pos-norm"
     try:
-        exprs = [read(path, scale) for path, scale in _WIRE_HEAD]
-        exprs.append(f"0.5 * ({read(left)} + {read(right)})")
-        exprs += [read(path, scale) for path, scale in _WIRE_TAIL]
-        # int(x) of a float or bool is int(float(x)); bool(x) of either is what from_wire gives.
-        exprs += [f"bool(w[{where['/engines/engine/running']}])", f"int(w[{where[SEQ]}])",
-                  f"int(w[{where[EPISODE]}])"]
+        return _define_state_builder("state_from_values", "w", read, lambda path: f"w[{where[path]}]")
     except KeyError:
         return None
-    if len(exprs) != len(names):
-        raise TypeError("AircraftState's fields and the wire table disagree")
-    body = ["obj = _new(_twin)", *(f"obj.{n} = {e}" for n, e in zip(names, exprs, strict=True)),
-            "obj.__class__ = _cls", "return obj"]  # fmt: skip
-    namespace: dict[str, Any] = {"float": float, "bool": bool, "int": int, "_new": object.__new__,
-                                 "_twin": _STATE_TWIN, "_cls": AircraftState}  # fmt: skip
-    built: Callable[[tuple[object, ...]], AircraftState] = define_function(
-        "state_from_values", "w", body, namespace
-    )
-    return built
 
 
 @dataclass(frozen=True, slots=True)
