@@ -26,13 +26,14 @@ false) is the same documented state.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from fdm_server import properties
 from fdm_server.config import InitialConditions
+from protocol.generic import Source
 
 _LAT = "/position/latitude-deg"
 _ALT = "/position/altitude-ft"
@@ -238,13 +239,13 @@ class Sim:
             out[_LAT], out[_ALT] = properties.geocentric_to_geodetic(self._vrp_lat(), self._vrp_radius())
         return out
 
-    def state_sources(self) -> dict[str, tuple[Callable[[], float], float] | int]:
+    def state_sources(self) -> dict[str, Source]:
         """Where ``read_state`` takes each selected value, for an encoder that reads them itself
         (``protocol.generic.Direction.bind_sources``): ``(getter, scale)`` for a path read from
         one JSBSim node, whose value is ``getter() * scale + 0.0`` as in ``read_state``, and for a
         derived path its index in the tuple ``read_derived()`` returns. The getters belong to the
         current FGFDMExec: ask again once ``generation`` has changed."""
-        sources: dict[str, tuple[Callable[[], float], float] | int] = {
+        sources: dict[str, Source] = {
             fg: (get, scale) for fg, get, scale in self._reader
         }
         if self._geodetic:
