@@ -16,6 +16,9 @@ Module boundaries:
                      path uses ``lockstep_reply``, which returns the reply instead of queuing it;
                      the reply is then written straight from JSBSim's nodes where the C codec is
                      built (``Sim.state_sources`` + ``Direction.bind_sources``).
+* ``ports``       -- what the core needs of ``wire``, ``sim`` and ``visual`` (structural types) and
+                     ``Rejected``, the controls decoder's refusal.
+* ``allow``       -- ``AllowList``: which sender addresses may talk to the server.
 * ``counters``    -- what the core counts (datagrams, rejections by reason, frames, lateness).
 * ``visual``      -- realtime viewer outputs: FGNetFDM and multiplayer position messages.
 * ``management``  -- the JSON management channel (initial conditions, seed, reset, pause, counters).

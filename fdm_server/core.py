@@ -41,19 +41,17 @@ and changes nothing else.
 
 from __future__ import annotations
 
-import ipaddress
 import math
-from collections.abc import Callable, Collection, Mapping
-from typing import Protocol
+from collections.abc import Callable, Mapping
 
 from fdm_server import properties
+from fdm_server.allow import AllowList
 from fdm_server.config import Addr, InitialConditions, ServerConfig
 from fdm_server.counters import Counters
+from fdm_server.ports import ControlsWire, Datagram, Rejected, SimLike, StateWire, VisualWire
 from fdm_server.sim import ResetReport, SimError
 from protocol.errors import ProtocolError
-from protocol.generic import Source
 
-Datagram = tuple[bytes, Addr]
 _SEQ, _EPISODE = properties.SEQ, properties.EPISODE
 MAX_SUBSCRIBERS = 64
 _PRIMARY = (
@@ -64,79 +62,6 @@ _PRIMARY = (
     "/controls/gear/brake-right",
     "/controls/gear/brake-parking",
 )
-
-
-class Rejected(Exception):
-    """A control datagram that is dropped; ``reason`` is one of ``counters.REJECT_REASONS``."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(f"{reason}: {detail}")
-        self.reason = reason
-
-
-class ControlsWire(Protocol):
-    """Decodes one control datagram into values keyed by FlightGear path; raises ``Rejected``."""
-
-    relative: bool
-    """True when a chunk is ``relative``: only then does ``decode`` read ``current``."""
-    keys: frozenset[str]
-    """The paths every decoded datagram holds."""
-
-    def decode(self, data: bytes, current: Mapping[str, float] | None) -> dict[str, float]: ...
-
-
-class StateWire(Protocol):
-    """Encodes state values keyed by FlightGear path into one datagram."""
-
-    keys: tuple[str, ...]
-    """The FlightGear paths the datagram carries."""
-
-    def encode(self, values: Mapping[str, float]) -> bytes: ...
-    def bind_sources(self, sources: Mapping[str, Source]) -> Callable[[tuple[float, ...]], bytes] | None: ...
-
-
-class VisualWire(Protocol):
-    """Optional realtime viewer outputs (FGNetFDM, multiplayer) built from the state values."""
-
-    def datagrams(self, state: Mapping[str, float], time_s: float) -> list[Datagram]: ...
-
-
-class SimLike(Protocol):
-    """What the core needs of ``sim.Sim``."""
-
-    frames: int
-    generation: int
-
-    def reset(self, ic: InitialConditions, seed: int) -> ResetReport: ...
-    def apply_controls(self, controls: Mapping[str, float]) -> None: ...
-    def step(self, frames: int) -> None: ...
-    def read_state(self) -> dict[str, float]: ...
-    def select_state(self, paths: Collection[str]) -> None: ...
-    def state_sources(self) -> dict[str, Source]: ...
-    def read_derived(self) -> tuple[float, ...]: ...
-
-
-class AllowList:
-    """Which sender addresses may talk to the server (default: any loopback address)."""
-
-    def __init__(self, networks: tuple[str, ...]) -> None:
-        self._networks = tuple(ipaddress.ip_network(n, strict=False) for n in networks)
-        self._cache: dict[str, bool] = {}
-
-    def __call__(self, host: str) -> bool:
-        known = self._cache.get(host)
-        if known is not None:
-            return known
-        try:
-            ip = ipaddress.ip_address(host.split("%", 1)[0])
-        except ValueError:
-            verdict = False
-        else:
-            verdict = any(ip in n for n in self._networks) if self._networks else ip.is_loopback
-        if len(self._cache) > 4096:  # bounded: a spoofing flood cannot grow it forever
-            self._cache.clear()
-        self._cache[host] = verdict
-        return verdict
 
 
 class ServerCore:

@@ -25,7 +25,7 @@ from typing import cast
 
 import protocol.generic as generic
 from fdm_server import properties
-from fdm_server.core import Rejected
+from fdm_server.ports import Rejected
 from protocol.errors import ProtocolError, RemoteProtocolError
 
 _NUMBER = re.compile(rb"^[ \t]*[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?[ \t]*$")
