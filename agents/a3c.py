@@ -65,6 +65,7 @@ from agents.srcw import SRCW, Hyperparams, SRCWRanges, SRCWThresholds
 from agents.worker_messages import (
     EpisodeReport,
     UpdateReport,
+    WorkerError,
     WorkerFailed,
     WorkerFinished,
     WorkerMessage,
@@ -165,15 +166,6 @@ class Args:
         """Plain JSON form for checkpoints and policy cards."""
         out: dict[str, Any] = json_safe(asdict(self))
         return out
-
-
-class WorkerError(RuntimeError):
-    """One or more workers failed; the run was stopped cleanly. ``failures`` holds their reports."""
-
-    def __init__(self, failures: list[WorkerFailed]) -> None:
-        self.failures = failures
-        lines = [f"worker {f.worker_id} failed: {f.exc_type}: {f.message}\n{f.traceback}" for f in failures]
-        super().__init__("A3C run stopped:\n" + "\n".join(lines))
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -364,7 +356,6 @@ class Learner:
         self.result = TrainResult(0, 0, 0.0, initial)
         self._window: list[UpdateReport] = []
         self._failures: list[WorkerFailed] = []
-        self._gave_up = False  # _watch stopped waiting for stuck workers (see Args.stop_grace_s)
         self._started: set[int] = set()
         self._t_go = math.nan  # when every worker was ready: throughput is measured from here
         self._tb: Any = None
@@ -395,10 +386,11 @@ class Learner:
         t0 = time.monotonic()
         for p in procs:
             p.start()
+        gave_up = False
         try:
-            self._watch(procs, out, t0)
+            gave_up = self._watch(procs, out, t0)
         finally:
-            self._shutdown(procs, out)
+            self._shutdown(procs, out, gave_up)
             self.result.wall_s = time.monotonic() - t0
             self.result.env_steps = int(self.g.env_steps.value)
             self.result.updates = self.g.policy_opt.steps
@@ -413,7 +405,9 @@ class Learner:
             raise WorkerError(self._failures)
         return self.result
 
-    def _watch(self, procs: list[Any], out: Any, t0: float) -> None:
+    def _watch(self, procs: list[Any], out: Any, t0: float) -> bool:
+        """Serve the workers' messages until all have finished (False) or, once the run is stopping,
+        until ``stop_grace_s`` has passed with some still running (True: they are stuck)."""
         finished: set[int] = set()
         last_ckpt = time.monotonic()
         stopping_since: float | None = None
@@ -424,8 +418,7 @@ class Learner:
                     waiting = [p.name for i, p in enumerate(procs) if i not in finished]
                     log.warning("workers %s did not finish within %.0f s of the stop; ending the run",
                                 waiting, self.args.stop_grace_s)
-                    self._gave_up = True
-                    return
+                    return True
             try:
                 self._handle(out.get(timeout=0.5), finished)
             except queue_mod.Empty:
@@ -440,6 +433,7 @@ class Learner:
             if time.monotonic() - last_ckpt > self.args.checkpoint_every_s:
                 self.checkpoint()
                 last_ckpt = time.monotonic()
+        return False
 
     def _fail(self, msg: WorkerFailed) -> None:
         log.error("worker %d failed: %s: %s\n%s", msg.worker_id, msg.exc_type, msg.message, msg.traceback)
@@ -481,7 +475,7 @@ class Learner:
         if self._tb is not None:
             log_episode(self._tb, e, hp)
 
-    def _shutdown(self, procs: list[Any], out: Any) -> None:
+    def _shutdown(self, procs: list[Any], out: Any, gave_up: bool) -> None:
         """Stop every worker; failures and episodes they report while closing still count."""
 
         def late(msg: WorkerMessage) -> None:
@@ -491,7 +485,7 @@ class Learner:
                 self.result.episodes.append(msg)
 
         # After the grace the stragglers are stuck: terminate them at once rather than wait again.
-        stop_workers(procs, out, self.g.stop, late, timeout_s=1.0 if self._gave_up else 30.0)
+        stop_workers(procs, out, self.g.stop, late, timeout_s=1.0 if gave_up else 30.0)
 
 
 def train(args: Args, env_factory: EnvFactory) -> TrainResult:

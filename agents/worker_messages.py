@@ -71,3 +71,13 @@ class WorkerFinished:
 
 
 WorkerMessage = WorkerStarted | UpdateReport | EpisodeReport | WorkerFailed | WorkerFinished
+
+
+class WorkerError(RuntimeError):
+    """One or more workers failed; the run was stopped cleanly. ``failures`` holds their reports
+    (raised by ``agents.a3c.Learner.run``)."""
+
+    def __init__(self, failures: list[WorkerFailed]) -> None:
+        self.failures = failures
+        lines = [f"worker {f.worker_id} failed: {f.exc_type}: {f.message}\n{f.traceback}" for f in failures]
+        super().__init__("A3C run stopped:\n" + "\n".join(lines))
