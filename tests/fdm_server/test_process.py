@@ -246,7 +246,9 @@ def test_realtime_rate_and_subscribers() -> None:
     skipped_s = (after["frames_skipped"] - before["frames_skipped"]) / 120.0
     assert (end.time_s - start.time_s) + skipped_s == pytest.approx(wall, abs=0.25)  # 1x real time
     assert watched is not None and watched.time_s >= end.time_s
-    assert after["lateness"]["frames"] >= 240 + before["lateness"]["frames"]
+    # Every frame of the window is flown (and timed) or, after a stall past max_lag_s, counted skipped.
+    flown = after["lateness"]["frames"] - before["lateness"]["frames"]
+    assert flown + (after["frames_skipped"] - before["frames_skipped"]) >= 240
 
 
 def test_startup_errors_exit_2_with_one_line() -> None:
