@@ -1,4 +1,4 @@
-# Generated from testbed/scenarios/default.toml by `python -m testbed.compose` -- do not edit by hand;
+# Generated from testbed/scenarios/default.toml by `python -m testbed.run.compose` -- do not edit by hand;
 # tests/testbed/test_compose.py checks it against the Compose specification and the scenario.
 #   docker compose up --build                    # servers + agents of the built-in scenario
 #   docker compose --profile viewer up --build   # ... and a FlightGear window (host X display)
@@ -17,7 +17,7 @@ services:
   agent-tgt:
     image: swarm-testbed:latest
     build: {context: ., target: testbed}
-    command: [python, -m, testbed.agent_proc, --role, target, --callsign, TGT, --ctrl, 'fdm-tgt:5500', --mgmt,
+    command: [python, -m, testbed.run.agent_proc, --role, target, --callsign, TGT, --ctrl, 'fdm-tgt:5500', --mgmt,
       'fdm-tgt:5501', --state-listen, '0.0.0.0:5502', --policy, scripted, --agent-hz, '10', --course-seed, '1',
       --course-duration-s, '600', --start, '280,3000,95']
     restart: on-failure
@@ -36,8 +36,8 @@ services:
   agent-trk1:
     image: swarm-testbed:latest
     build: {context: ., target: testbed}
-    command: [python, -m, testbed.agent_proc, --role, tracker, --callsign, TRK1, --ctrl, 'fdm-trk1:5510', --mgmt,
-      'fdm-trk1:5511', --state-listen, '0.0.0.0:5512', --policy, scripted, --agent-hz, '10', --target-listen,
+    command: [python, -m, testbed.run.agent_proc, --role, tracker, --callsign, TRK1, --ctrl, 'fdm-trk1:5510',
+      --mgmt, 'fdm-trk1:5511', --state-listen, '0.0.0.0:5512', --policy, scripted, --agent-hz, '10', --target-listen,
       '0.0.0.0:5513', --slot, '60,40,0']
     restart: on-failure
     networks: [swarm]
@@ -55,8 +55,8 @@ services:
   agent-trk2:
     image: swarm-testbed:latest
     build: {context: ., target: testbed}
-    command: [python, -m, testbed.agent_proc, --role, tracker, --callsign, TRK2, --ctrl, 'fdm-trk2:5520', --mgmt,
-      'fdm-trk2:5521', --state-listen, '0.0.0.0:5522', --policy, scripted, --agent-hz, '10', --target-listen,
+    command: [python, -m, testbed.run.agent_proc, --role, tracker, --callsign, TRK2, --ctrl, 'fdm-trk2:5520',
+      --mgmt, 'fdm-trk2:5521', --state-listen, '0.0.0.0:5522', --policy, scripted, --agent-hz, '10', --target-listen,
       '0.0.0.0:5523', --slot, '60,-40,0']
     restart: on-failure
     networks: [swarm]

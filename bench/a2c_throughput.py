@@ -5,7 +5,7 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, 4 envs, one t
 * ``sb3_a2c_jsbgym``: SB3 2.x ``A2C("MlpPolicy")`` with its defaults (n_steps 5) on jsbgym's
   in-process C172 heading env (``C172-HeadingControlTask-Shaping.STANDARD-NoFG-v0``) in a
   ``DummyVecEnv`` -- the baseline the issue names.
-* ``a2c_jsbgym``: our A2C (``agents.a2c.train``, default ``Args``: n_steps 5 as SB3, 64-64 MLPs as
+* ``a2c_jsbgym``: our A2C (``agents.rl.a2c.train``, default ``Args``: n_steps 5 as SB3, 64-64 MLPs as
   SB3's ``MlpPolicy``) on the same jsbgym env: the learner's own overhead, like for like.
 * ``a2c_target_env``: our A2C on ``TargetEnv`` (each env its own fdm_server over UDP, lockstep;
   ``EnvSet`` sends every env's controls, then collects every state, so the servers integrate at
@@ -78,7 +78,7 @@ def sb3_steps_per_s(steps: int, n_steps: int, seed: int) -> float:
 def ours_steps_per_s(steps: int, seed: int, factory: Callable[[], Any], threads: bool,
                      split: bool = True) -> float:
     """Our A2C's training-loop throughput (env construction excluded, as for SB3)."""
-    from agents.a2c import Args, train
+    from agents.rl.a2c import Args, train
 
     with tempfile.TemporaryDirectory(prefix="a2c-bench-") as run_dir:
         args = replace(Args(), seed=seed, total_timesteps=steps, run_dir=run_dir, log_every=10**9,

@@ -5,9 +5,9 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
 
 * ``in-process JSBSim``: the baseline. One ``FGFDMExec`` stepped in this process: set the controls,
   ``run()`` 12 times, read the state file's properties (``fdm_server.sim.Sim``, no sockets).
-* ``lockstep over UDP``: an ``fdm_server`` process started with ``agents.servers.start_server``,
+* ``lockstep over UDP``: an ``fdm_server`` process started with ``agents.link.servers.start_server``,
   driven from this process (the client is another process than the server) with
-  ``agents.fdm_client.LockstepClient.step``: encode, send, server decodes, applies, steps 12 frames,
+  ``agents.link.fdm_client.LockstepClient.step``: encode, send, server decodes, applies, steps 12 frames,
   encodes, replies, client decodes into ``AircraftState``.
 
 * ``lockstep over UDP, N servers together`` (extra row): ``--fleet`` servers stepped by one client
@@ -278,8 +278,8 @@ SPIN_US = 300.0  # the spin row: both ends busy-poll this long for the next data
 
 def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]]:
     """Measure; returns the rows (see the module docstring)."""
-    from agents.fdm_client import LockstepClient
-    from agents.servers import start_servers
+    from agents.link.fdm_client import LockstepClient
+    from agents.link.servers import start_servers
 
     baseline: list[float] = []
     jsbgym: list[float] = []

@@ -66,9 +66,9 @@ def _percentile(values: list[float], q: float) -> float:
 
 def measure_latency(samples: int = 300) -> tuple[float, float]:
     """(p50, p99) control-to-state latency in ms."""
-    from agents.aircraft_state import Controls
-    from agents.fdm_client import RealtimeClient
-    from agents.servers import start_server
+    from agents.link.aircraft_state import Controls
+    from agents.link.fdm_client import RealtimeClient
+    from agents.link.servers import start_server
 
     rng = random.Random(1)
     latencies: list[float] = []
@@ -226,8 +226,8 @@ def measure_capacity(max_servers: int = 80, step: int = 10, window_s: float = 5.
 
     Rounds go on while 1x real time holds, so a busy machine that spoils the lateness goal early
     still shows how far the servers keep up."""
-    from agents.fdm_client import _Management
-    from agents.servers import start_servers
+    from agents.link.fdm_client import _Management
+    from agents.link.servers import start_servers
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))

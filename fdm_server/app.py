@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import time
 
+from fdm_server.collaborators import VisualWire
 from fdm_server.config import ServerConfig
 from fdm_server.core import ServerCore
 from fdm_server.management import Management
-from fdm_server.ports import VisualWire
+from fdm_server.protocol_files import WireError, load_wires
 from fdm_server.sim import Sim, SimError
 from fdm_server.udp import StartupError, UdpServer, ready_line
-from fdm_server.wire import WireError, load_wires
 
 __all__ = ["StartupError", "build_server"]
 

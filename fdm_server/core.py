@@ -46,9 +46,9 @@ from collections.abc import Callable, Mapping
 
 from fdm_server import properties
 from fdm_server.allow import AllowList
+from fdm_server.collaborators import ControlsWire, Datagram, Rejected, SimLike, StateWire, VisualWire
 from fdm_server.config import Addr, InitialConditions, ServerConfig
 from fdm_server.counters import Counters
-from fdm_server.ports import ControlsWire, Datagram, Rejected, SimLike, StateWire, VisualWire
 from fdm_server.sim import ResetReport, SimError
 from protocol.errors import ProtocolError
 

@@ -369,7 +369,7 @@ def _names_in(expr: str) -> set[str]:
 def define_function(name: str, params: str, body: list[str], namespace: dict[str, Any]) -> Callable[..., Any]:
     """``def name(params): body`` compiled in ``namespace`` with no builtins (bind the ones the body
     uses in ``namespace``). For the generated hot-path functions of the testbed (here, in
-    ``agents.aircraft_state``, ``fdm_server.properties``): their source holds only identifiers and
+    ``agents.link.aircraft_state``, ``fdm_server.properties``): their source holds only identifiers and
     ``repr()`` literals the caller made, never file content."""
     source = f"def {name}({params}):\n" + "".join(f"    {line}\n" for line in body)
     namespace["__builtins__"] = {}

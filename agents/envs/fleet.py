@@ -1,10 +1,10 @@
 """The environments' only link to aircraft: lockstep fdm_servers over UDP, started or attached.
 
 ``Fleet`` owns one ``LockstepClient`` per aircraft. It starts its own ``python -m fdm_server``
-processes on ephemeral loopback ports (``agents.servers``) unless given addresses of running
+processes on ephemeral loopback ports (``agents.link.servers``) unless given addresses of running
 servers, and ``close()`` stops exactly what it started. ``step`` sends every aircraft's controls
 first and then gathers every reply, so the servers integrate in parallel; ``send`` and ``receive``
-are its two halves, for callers that step several fleets at once (``agents.a2c.EnvSet``).
+are its two halves, for callers that step several fleets at once (``agents.rl.a2c.EnvSet``).
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from agents.aircraft_state import AircraftState, Controls
-from agents.fdm_client import Addr, LockstepClient
-from agents.servers import ServerProcess, start_server
+from agents.link.aircraft_state import AircraftState, Controls
+from agents.link.fdm_client import Addr, LockstepClient
+from agents.link.servers import ServerProcess, start_server
 
 FT_PER_M = 1.0 / 0.3048
 

@@ -20,9 +20,8 @@ from typing import Literal
 
 import numpy as np
 
-from agents.aircraft_state import AircraftState, Controls
-from agents.course import Setpoint
-from agents.geometry import (
+from agents.envs.course import Setpoint
+from agents.envs.geometry import (
     GRAVITY_MPS2,
     Slot,
     ned_to_heading_frame,
@@ -32,7 +31,8 @@ from agents.geometry import (
     velocity_ned_mps,
     wrap_pi,
 )
-from agents.stabiliser import AttitudeCommand, Stabiliser
+from agents.envs.stabiliser import AttitudeCommand, Stabiliser
+from agents.link.aircraft_state import AircraftState, Controls
 
 ActionMode = Literal["attitude", "surface"]
 ACTION_MODES: tuple[ActionMode, ...] = ("attitude", "surface")

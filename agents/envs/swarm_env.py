@@ -26,9 +26,9 @@ import numpy as np
 import pymap3d
 from pettingzoo import ParallelEnv  # type: ignore[import-untyped]
 
-from agents.aircraft_state import AircraftState, Controls
-from agents.course import Course, CourseConfig, Setpoint
+from agents.envs.course import Course, CourseConfig, Setpoint
 from agents.envs.fleet import Fleet, FleetOwner, LinkConfig, StartState
+from agents.envs.geometry import Slot, default_slots, heading_frame_to_ned, slot_distance_m
 from agents.envs.observations import (
     ACTION_MODES,
     ACTION_SIZE,
@@ -40,10 +40,10 @@ from agents.envs.observations import (
     tracker_observation,
     tracker_observation_size,
 )
-from agents.geometry import Slot, default_slots, heading_frame_to_ned, slot_distance_m
-from agents.pilot import Autopilot, AutopilotGains, FormationGuidance, GuidanceGains
-from agents.rewards import TrackerReward, TrackerRewardConfig, measure
-from agents.stabiliser import Stabiliser
+from agents.envs.rewards import TrackerReward, TrackerRewardConfig, measure
+from agents.envs.stabiliser import Stabiliser
+from agents.link.aircraft_state import AircraftState, Controls
+from agents.pilots.guidance import Autopilot, AutopilotGains, FormationGuidance, GuidanceGains
 
 TargetPolicy = Callable[[np.ndarray], np.ndarray]
 

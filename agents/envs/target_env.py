@@ -20,9 +20,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.aircraft_state import AircraftState
-from agents.course import Course, CourseConfig, Setpoint
+from agents.envs.course import Course, CourseConfig, Setpoint
 from agents.envs.fleet import Fleet, FleetOwner, LinkConfig, StartState
+from agents.envs.geometry import turn_bank_rad, wrap_pi
 from agents.envs.observations import (
     ACTION_MODES,
     ACTION_SIZE,
@@ -33,9 +33,9 @@ from agents.envs.observations import (
     action_to_controls,
     target_observation,
 )
-from agents.geometry import turn_bank_rad, wrap_pi
-from agents.rewards import TargetRewardConfig, target_reward
-from agents.stabiliser import Stabiliser
+from agents.envs.rewards import TargetRewardConfig, target_reward
+from agents.envs.stabiliser import Stabiliser
+from agents.link.aircraft_state import AircraftState
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,7 +151,7 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
 
     def step_send(self, action: np.ndarray) -> None:
         """First half of ``step``: send the controls; the server integrates while the caller does
-        other work (``agents.a2c.EnvSet`` sends to every env before it waits for any)."""
+        other work (``agents.rl.a2c.EnvSet`` sends to every env before it waits for any)."""
         cfg = self.config
         controls = action_to_controls(
             action, cfg.action_mode, self.state, self._stabiliser, cfg.link.dt_s, cfg.action_scales

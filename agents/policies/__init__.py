@@ -40,7 +40,7 @@ def save_policy(path: Path | str, model: Any, *, obs_names: list[str] | None = N
     """
     import torch
 
-    from agents.checkpoints import atomic_write, atomic_write_json
+    from agents.rl.checkpoints import atomic_write, atomic_write_json
 
     path = Path(path)
     keep = {k: v.detach().clone() for k, v in model.state_dict().items()
@@ -55,7 +55,7 @@ def save_policy(path: Path | str, model: Any, *, obs_names: list[str] | None = N
 
 def load_policy_file(path: Path | str) -> dict[str, Any]:
     """The raw payload of a policy file (``weights_only=True``); raises ``PolicyFileError``."""
-    from agents.checkpoints import load_tagged
+    from agents.rl.checkpoints import load_tagged
 
     return load_tagged(Path(path), FORMAT, PolicyFileError, "policy file")
 
@@ -68,7 +68,7 @@ def load_target_policy(path: Path | str = TARGET_POLICY_PATH) -> Policy:
     """
     import torch
 
-    from agents.networks import ActorCritic, NetworkConfig
+    from agents.rl.networks import ActorCritic, NetworkConfig
 
     payload = load_policy_file(path)
     model = ActorCritic(NetworkConfig.from_dict(payload["network"]))

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import pymap3d
 
-from agents.aircraft_state import AircraftState
+from agents.link.aircraft_state import AircraftState
 
 LAT0, LON0, ALT0_M = 37.6189, -122.375, 900.0
 

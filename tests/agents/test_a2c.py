@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from agents import logging_tb as tb
-from agents.a2c import Args, EnvSet, _Tally, collect, train
-from agents.checkpoints import load_checkpoint
-from agents.networks import ActorCritic, FastActor, NetworkConfig
 from agents.policies import PolicyFileError, load_target_policy, save_policy
-from agents.rollout import RolloutStorage
+from agents.rl import tensorboard as tb
+from agents.rl.a2c import Args, EnvSet, _Tally, collect, train
+from agents.rl.checkpoints import load_checkpoint
+from agents.rl.networks import ActorCritic, FastActor, NetworkConfig
+from agents.rl.rollout import RolloutStorage
 
 
 class Reach(gym.Env[np.ndarray, np.ndarray]):

@@ -15,9 +15,16 @@ import pytest
 import torch
 import torch.multiprocessing as mp
 
-from agents.a3c import AgentsView, Args, Learner, WorkerError, load_tracker_policy, save_tracker_policy
-from agents.networks import ActorCritic, NetworkConfig
 from agents.policies import PolicyFileError
+from agents.rl.a3c.learner import (
+    AgentsView,
+    Args,
+    Learner,
+    WorkerError,
+    load_tracker_policy,
+    save_tracker_policy,
+)
+from agents.rl.networks import ActorCritic, NetworkConfig
 
 
 class PointEnv(gym.Env):  # type: ignore[type-arg]
@@ -209,7 +216,7 @@ def test_tracker_policy_round_trip(tmp_path: Path) -> None:
 
 # -- fine-tuning a warm start: critic warm-up, slow actor, reward scale, the target's loader ----------
 def test_critic_warmup_loss_leaves_the_actor_without_gradient() -> None:
-    from agents.a3c import update_loss
+    from agents.rl.a3c.learner import update_loss
 
     torch.manual_seed(0)
     net = ActorCritic(NetworkConfig(3, 2))
@@ -226,8 +233,8 @@ def test_critic_warmup_loss_leaves_the_actor_without_gradient() -> None:
 
 @pytest.mark.parametrize("kind", ["adam", "rmsprop"])
 def test_actor_learning_rate_scale_moves_the_actor_that_much_less(kind: str) -> None:
-    from agents.a3c_global import actor_lr_scales
-    from agents.shared_optim import make_shared_optimiser
+    from agents.rl.a3c.shared import actor_lr_scales
+    from agents.rl.shared_optim import make_shared_optimiser
 
     nets = []
     for scale in (1.0, 0.1):
@@ -250,7 +257,7 @@ def test_actor_learning_rate_scale_moves_the_actor_that_much_less(kind: str) -> 
 
 
 def test_scale_value_head_scales_the_critic_exactly_and_args_check_the_new_fields() -> None:
-    from agents.a3c_global import scale_value_head
+    from agents.rl.a3c.shared import scale_value_head
 
     torch.manual_seed(0)
     net = ActorCritic(NetworkConfig(3, 2))
@@ -265,8 +272,8 @@ def test_scale_value_head_scales_the_critic_exactly_and_args_check_the_new_field
 
 
 def test_swarm_spec_target_policy_is_loaded_as_a_target_policy() -> None:
-    from agents.a3c import SwarmSpec, swarm_config
     from agents.policies import TARGET_POLICY_PATH
+    from agents.rl.a3c.learner import SwarmSpec, swarm_config
 
     cfg = swarm_config(SwarmSpec(target_policy=str(TARGET_POLICY_PATH)))
     action = cfg.target_policy(np.zeros(18, np.float32))  # TargetEnv's 18-number observation

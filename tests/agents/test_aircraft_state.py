@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import protocol
-from agents.aircraft_state import EPISODE, SEQ, AircraftState, compile_state_from_values
+from agents.link.aircraft_state import EPISODE, SEQ, AircraftState, compile_state_from_values
 from protocol import generic
 from protocol.generic import _binary_fast
 from tests.protocol.test_generic_config import BINARY, chunk, make
@@ -85,7 +85,7 @@ def test_a_subclass_is_built_through_its_own_constructor() -> None:
 @settings(max_examples=100, deadline=None)
 @given(st.data())
 def test_controls_to_wire_equals_the_reference(data: st.DataObject) -> None:
-    from agents.aircraft_state import Controls
+    from agents.link.aircraft_state import Controls
 
     number = st.floats(allow_nan=True, allow_infinity=True) | st.integers(-5, 5) | st.sampled_from([-0.0])
     fields = {f.name: data.draw(number) for f in dataclasses.fields(Controls)}

@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from agents import checkpoints
-from agents.checkpoints import CheckpointError, config_path, load_checkpoint, restore, save_checkpoint
-from agents.networks import ActorCritic, NetworkConfig
+from agents.rl import checkpoints
+from agents.rl.checkpoints import CheckpointError, config_path, load_checkpoint, restore, save_checkpoint
+from agents.rl.networks import ActorCritic, NetworkConfig
 
 CFG = NetworkConfig(obs_dim=4, act_dim=2, hidden=(8,))
 
@@ -96,7 +96,7 @@ def test_failure_mid_write_keeps_the_previous_checkpoint(tmp_path: Path,
 WRITER = textwrap.dedent("""
     import sys, torch
     from torch import nn
-    from agents.checkpoints import save_checkpoint
+    from agents.rl.checkpoints import save_checkpoint
     model = nn.Linear(1024, 512)  # 2 MB of weights: a write takes long enough to be interrupted
     step = 0
     print("ready", flush=True)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from agents.course import Course, CourseConfig, Segment
-from agents.geometry import wrap_pi
+from agents.envs.course import Course, CourseConfig, Segment
+from agents.envs.geometry import wrap_pi
 
 DEFAULT = CourseConfig()
 

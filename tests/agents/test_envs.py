@@ -24,9 +24,9 @@ from agents.envs import (
     TrackerEnv,
     TrackerEnvConfig,
 )
-from agents.fdm_client import Addr
-from agents.rewards import TrackerRewardConfig
-from agents.servers import ServerProcess, start_server
+from agents.envs.rewards import TrackerRewardConfig
+from agents.link.fdm_client import Addr
+from agents.link.servers import ServerProcess, start_server
 
 POOL_SIZE = 6
 
@@ -282,7 +282,7 @@ def test_bad_configs_are_refused() -> None:
 def test_split_step_envset_matches_stepping_each_env_alone(pool: list[tuple[Addr, Addr]]) -> None:
     """EnvSet's split mode (send to every server, then read every reply) flies exactly the episodes
     that stepping each TargetEnv on its own flies, resets at truncation included."""
-    from agents.a2c import EnvSet
+    from agents.rl.a2c import EnvSet
 
     actions = np.random.default_rng(5).uniform(-0.4, 0.4, size=(30, 2, 4)).astype(np.float32)
     cfg = [TargetEnvConfig(link=link(pool[i:], 1), episode_s=2.0) for i in range(2)]

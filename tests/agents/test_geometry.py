@@ -9,7 +9,7 @@ import pymap3d
 import pytest
 from helpers import ALT0_M, LAT0, LON0, at_ned, level_state
 
-from agents.geometry import (
+from agents.envs.geometry import (
     GeodeticPoint,
     Slot,
     body_matrix,

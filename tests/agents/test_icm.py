@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from agents.icm import ICM, CuriosityReward, ICMConfig, RunningStd
+from agents.rl.icm import ICM, CuriosityReward, ICMConfig, RunningStd
 
 OBS, ACT = 6, 2
 
@@ -97,7 +97,7 @@ def test_reward_normalisation() -> None:
 def test_icm_loss_has_no_gradient_path_into_the_actor_critic() -> None:
     """The A3C worker backpropagates the actor-critic and ICM losses in one pass; that is exact only
     because the ICM, fed observations through the policy's normaliser, reaches none of its parameters."""
-    from agents.networks import ActorCritic, NetworkConfig
+    from agents.rl.networks import ActorCritic, NetworkConfig
 
     policy = ActorCritic(NetworkConfig(obs_dim=6, act_dim=2))
     policy.obs_norm.update(torch.randn(40, 6) * 2.0)

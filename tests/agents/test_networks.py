@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from agents.networks import ActorCritic, NetworkConfig, ObsNormalizer, clip_action
+from agents.rl.networks import ActorCritic, NetworkConfig, ObsNormalizer, clip_action
 
 CFG = NetworkConfig(obs_dim=5, act_dim=3, hidden=(32, 16), log_std_init=-0.5)
 
@@ -98,7 +98,7 @@ def test_config_round_trip_and_state_dict_rebuild() -> None:
 
 
 def test_fast_actor_matches_the_torch_model_and_follows_its_updates() -> None:
-    from agents.networks import FastActor
+    from agents.rl.networks import FastActor
 
     model = ActorCritic(NetworkConfig(obs_dim=5, act_dim=3, hidden=(16, 8)))
     fast = FastActor(model, seed=0)
@@ -135,7 +135,7 @@ def test_fast_actor_matches_the_torch_model_and_follows_its_updates() -> None:
 
 
 def test_fast_actor_refuses_a_network_it_cannot_mirror() -> None:
-    from agents.networks import FastActor
+    from agents.rl.networks import FastActor
 
     model = ActorCritic(NetworkConfig(obs_dim=2, act_dim=1))
     model.actor[1] = torch.nn.ReLU()

@@ -14,11 +14,11 @@ import pymap3d
 import pytest
 from helpers import ALT0_M, LAT0, LON0, at_ne, at_ned, level_state
 
-from agents.aircraft_state import EPISODE, SEQ, AircraftState, Controls
-from agents.course import Course, Setpoint
-from agents.geometry import Slot, default_slots, slot_distance_m
-from agents.pilot import Autopilot, FormationGuidance
-from agents.stabiliser import AttitudeCommand, Stabiliser
+from agents.envs.course import Course, Setpoint
+from agents.envs.geometry import Slot, default_slots, slot_distance_m
+from agents.envs.stabiliser import AttitudeCommand, Stabiliser
+from agents.link.aircraft_state import EPISODE, SEQ, AircraftState, Controls
+from agents.pilots.guidance import Autopilot, FormationGuidance
 from fdm_server.config import InitialConditions
 from fdm_server.properties import clamp_controls
 from fdm_server.sim import Sim
@@ -217,7 +217,7 @@ def test_guidance_steps_away_from_a_close_neighbour() -> None:
 def test_controls_with_trims_takes_only_the_three_trims() -> None:
     from dataclasses import fields, replace
 
-    from agents.aircraft_state import Controls
+    from agents.link.aircraft_state import Controls
 
     values = {f.name: 0.01 * (i + 1) for i, f in enumerate(fields(Controls))}
     c, trim = Controls(**values), Controls(aileron_trim=-0.3, elevator_trim=0.2, rudder_trim=0.1)

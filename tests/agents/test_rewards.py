@@ -8,9 +8,8 @@ from dataclasses import replace
 import pytest
 from helpers import at_ned
 
-from agents.aircraft_state import AircraftState
-from agents.geometry import Slot
-from agents.rewards import (
+from agents.envs.geometry import Slot
+from agents.envs.rewards import (
     TargetRewardConfig,
     TrackerReward,
     TrackerRewardConfig,
@@ -20,6 +19,7 @@ from agents.rewards import (
     safety_penalty,
     target_reward,
 )
+from agents.link.aircraft_state import AircraftState
 
 
 def inputs(**kw: object) -> TrackerRewardInputs:

@@ -1,6 +1,6 @@
 """Rollout maths against hand-computed values (in the style of SB3's tests/test_gae.py).
 
-Every expected number below was worked out by hand from the definitions in agents/rollout.py:
+Every expected number below was worked out by hand from the definitions in agents/rl/rollout.py:
 delta[t] = r[t] + gamma * V(s_{t+1}) * (1 - terminated[t]) - V(s_t), A[t] = delta[t] + gamma*lam*A[t+1]
 within an episode. The shared fixture: rewards 1, 2, 3; values 0.5, 1, 1.5; V(obs[T]) = 2;
 gamma = lam = 0.5, so gamma*lam = 0.25.
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.rollout import RolloutStorage, compute_gae, n_step_returns
+from agents.rl.rollout import RolloutStorage, compute_gae, n_step_returns
 
 R = [[1.0], [2.0], [3.0]]
 V = [[0.5], [1.0], [1.5]]

@@ -6,7 +6,7 @@ import torch
 import torch.multiprocessing as mp
 from torch import nn
 
-from agents.shared_optim import (
+from agents.rl.shared_optim import (
     SharedAdam,
     SharedRMSprop,
     load_state_tensors,

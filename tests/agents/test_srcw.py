@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch.multiprocessing as mp
 
-from agents.srcw import (
+from agents.rl.srcw import (
     NAMES,
     SRCW,
     EpisodeMetrics,
@@ -180,7 +180,7 @@ def test_shared_hyperparams_reach_a_live_worker() -> None:
 
 
 def test_fine_tune_ranges_are_inside_the_paper_ranges_and_cap_entropy() -> None:
-    from agents.srcw import FINE_TUNE_RANGES
+    from agents.rl.srcw import FINE_TUNE_RANGES
 
     paper = SRCWRanges()
     for name in NAMES:

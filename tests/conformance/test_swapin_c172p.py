@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 import protocol
-from agents.aircraft_state import AircraftState, Controls
+from agents.link.aircraft_state import AircraftState, Controls
 from protocol import generic
 from testbed.fg.headless import FlightGear, FlightGearConfig
 from testbed.fg.install import install_protocols

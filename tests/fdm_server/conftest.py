@@ -10,11 +10,11 @@ import pytest
 
 import protocol
 import protocol.generic as generic
-from agents.aircraft_state import Controls
+from agents.link.aircraft_state import Controls
 from fdm_server.config import ServerConfig
 from fdm_server.core import ServerCore
+from fdm_server.protocol_files import GenericControls, GenericState, load_wires
 from fdm_server.sim import Sim
-from fdm_server.wire import GenericControls, GenericState, load_wires
 
 CLIENT = ("127.0.0.1", 40000)
 

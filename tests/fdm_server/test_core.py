@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 
 import protocol.generic as generic
-from agents.aircraft_state import Controls
+from agents.link.aircraft_state import Controls
 from fdm_server.config import InitialConditions
 from fdm_server.core import ServerCore
+from fdm_server.protocol_files import GenericControls, GenericState
 from fdm_server.sim import Sim
-from fdm_server.wire import GenericControls, GenericState
 
 from .conftest import CLIENT
 

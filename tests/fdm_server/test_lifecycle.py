@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from agents.fdm_client import LockstepClient
-from agents.servers import ServerStartError, start_server, start_servers
+from agents.link.fdm_client import LockstepClient
+from agents.link.servers import ServerStartError, start_server, start_servers
 
 
 def _alive(pid: int) -> bool:
@@ -41,7 +41,7 @@ def test_shutdown_op_exits_zero() -> None:
 def test_servers_die_with_a_killed_parent() -> None:
     parent = subprocess.Popen(
         [sys.executable, "-c",
-         "import time; from agents.servers import start_servers;"
+         "import time; from agents.link.servers import start_servers;"
          "s = start_servers([[], []]); print(*(x.pid for x in s), flush=True); time.sleep(60)"],
         stdout=subprocess.PIPE, text=True,
     )

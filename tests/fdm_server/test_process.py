@@ -1,4 +1,4 @@
-"""Whole servers over real loopback UDP, through agents.servers and agents.fdm_client."""
+"""Whole servers over real loopback UDP, through agents.link.servers and agents.link.fdm_client."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ import pytest
 
 import protocol
 import protocol.generic as generic
-from agents.aircraft_state import Controls
-from agents.fdm_client import FdmError, FdmTimeout, LockstepClient, RealtimeClient, subscribe_to
-from agents.servers import ServerProcess, start_server
+from agents.link.aircraft_state import Controls
+from agents.link.fdm_client import FdmError, FdmTimeout, LockstepClient, RealtimeClient, subscribe_to
+from agents.link.servers import ServerProcess, start_server
 
 
 @pytest.fixture(scope="module")

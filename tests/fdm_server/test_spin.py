@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from agents.aircraft_state import Controls
-from agents.fdm_client import LockstepClient
-from agents.servers import start_server
+from agents.link.aircraft_state import Controls
+from agents.link.fdm_client import LockstepClient
+from agents.link.servers import start_server
 
 
 def _fly(spin_us: float, steps: int = 60) -> tuple[list[tuple[float, ...]], dict[str, object]]:

@@ -1,4 +1,4 @@
-"""``python -m testbed.agent_proc`` as a real process over loopback: it flies on the state it is
+"""``python -m testbed.run.agent_proc`` as a real process over loopback: it flies on the state it is
 sent and answers with control datagrams (scripted tracker, scripted target, a policy file)."""
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def fly(args: list[str], feed: dict[int, bytes], seconds: float = 2.5) -> tuple[
     ctrl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     ctrl.bind(("127.0.0.1", 0))
     ctrl.settimeout(0.05)
-    argv = [sys.executable, "-m", "testbed.agent_proc", "--ctrl", f"127.0.0.1:{ctrl.getsockname()[1]}",
+    argv = [sys.executable, "-m", "testbed.run.agent_proc", "--ctrl", f"127.0.0.1:{ctrl.getsockname()[1]}",
             "--mgmt", "127.0.0.1:9", *args]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     got: list[dict[str, float]] = []
@@ -91,8 +91,8 @@ def test_scripted_target_flies_the_course() -> None:
 def test_policy_file_target(tmp_path: Path) -> None:
     import torch
 
-    from agents.networks import ActorCritic, NetworkConfig
     from agents.policies import save_policy
+    from agents.rl.networks import ActorCritic, NetworkConfig
 
     torch.manual_seed(0)
     path = save_policy(tmp_path / "t.pt", ActorCritic(NetworkConfig(obs_dim=18, act_dim=4)),
@@ -108,7 +108,8 @@ def test_policy_file_target(tmp_path: Path) -> None:
 
 
 def test_bad_arguments_exit_2_with_one_line() -> None:
-    proc = subprocess.run([sys.executable, "-m", "testbed.agent_proc", "--role", "tracker", "--callsign", "K",
+    proc = subprocess.run([sys.executable, "-m", "testbed.run.agent_proc", "--role", "tracker",
+                           "--callsign", "K",
                            "--ctrl", "127.0.0.1:9", "--mgmt", "127.0.0.1:9", "--state-listen", "127.0.0.1:0"],
                           capture_output=True, text=True, timeout=30)
     assert proc.returncode == 2
@@ -118,9 +119,9 @@ def test_bad_arguments_exit_2_with_one_line() -> None:
 def test_policy_file_tracker_sees_its_neighbours(tmp_path: Path) -> None:
     import torch
 
-    from agents.a3c import save_tracker_policy
     from agents.envs.observations import tracker_observation_size
-    from agents.networks import ActorCritic, NetworkConfig
+    from agents.rl.a3c.learner import save_tracker_policy
+    from agents.rl.networks import ActorCritic, NetworkConfig
 
     torch.manual_seed(0)
     net = ActorCritic(NetworkConfig(obs_dim=tracker_observation_size(3), act_dim=4))
@@ -137,7 +138,8 @@ def test_policy_file_tracker_sees_its_neighbours(tmp_path: Path) -> None:
 def test_bad_policy_file_is_a_one_line_error(tmp_path: Path) -> None:
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a policy")
-    proc = subprocess.run([sys.executable, "-m", "testbed.agent_proc", "--role", "target", "--callsign", "T",
+    proc = subprocess.run([sys.executable, "-m", "testbed.run.agent_proc", "--role", "target",
+                           "--callsign", "T",
                            "--ctrl", "127.0.0.1:9", "--mgmt", "127.0.0.1:9", "--state-listen", "127.0.0.1:0",
                            "--policy", str(junk)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2

@@ -241,8 +241,8 @@ def test_train_target_tiny_budget_writes_a_checkpoint_and_a_policy(tmp_path: Pat
     result = invoke("train", "target", "--budget-s", "6", "--num-envs", "1", "--eval-episodes", "1",
                     "--run-dir", str(run))
     assert result.exit_code == 0, result.output
-    from agents.checkpoints import load_checkpoint
     from agents.policies import load_target_policy
+    from agents.rl.checkpoints import load_checkpoint
 
     ckpt = load_checkpoint(run / "checkpoint.pt")
     assert ckpt.step > 0
@@ -256,7 +256,7 @@ def test_train_target_tiny_budget_writes_a_checkpoint_and_a_policy(tmp_path: Pat
 
 
 def test_train_options_are_mapped_onto_the_scripts(tmp_path: Path) -> None:
-    from testbed.train_cmd import TargetTraining, TrackerTraining, TrainError
+    from testbed.cli.training import TargetTraining, TrackerTraining, TrainError
 
     argv = TargetTraining(budget_s=90.0, run_dir=tmp_path, resume=True, eval_episodes=2).argv([1_000_000])
     assert argv == ["--budget-min", "1.5", "--run-dir", str(tmp_path), "--eval-seeds", "1000000", "1000001",
@@ -269,9 +269,9 @@ def test_train_options_are_mapped_onto_the_scripts(tmp_path: Path) -> None:
     with pytest.raises(TrainError, match="--ship or --out"):
         TrackerTraining(ship=True, out=tmp_path / "x.pt").argv("runs/trackers", shipped)
     # every argument list is accepted by the script's own parser, with the meaning intended
-    from testbed.train_cmd import load_script
+    from testbed.cli.training import load_script
 
-    target = load_script("train_target").parse(
+    target = load_script("target").parse(
         TargetTraining(budget_s=30.0, run_dir=tmp_path, seed=3, num_envs=2, num_steps=8, learning_rate=1e-3,
                        episode_s=60.0, eval_episodes=1, ship=True).argv([1_000_000]))
     assert (target.budget_min, target.run_dir, target.seed, target.num_envs, target.num_steps, target.lr,
@@ -280,7 +280,7 @@ def test_train_options_are_mapped_onto_the_scripts(tmp_path: Path) -> None:
     full = TrackerTraining(budget_s=60.0, run_dir=tmp_path, resume=True, seed=2, mode="a3c", workers=1,
                            reward_mode="delayed", episode_s=30.0, warm_start_steps=100, learning_rate=1e-4,
                            eval_episodes=2).argv("runs/trackers", shipped)
-    cli = load_script("train_trackers").parse(full)
+    cli = load_script("trackers").parse(full)
     assert (cli.minutes, cli.run_dir, cli.resume, cli.seed, cli.mode, cli.workers, cli.reward_mode,
             cli.episode_s, cli.warm_start_steps, cli.learning_rate, cli.eval_episodes, cli.out) == (
         1.0, str(tmp_path), True, 2, "a3c", 1, "delayed", 30.0, 100, 1e-4, 2,

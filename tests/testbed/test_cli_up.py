@@ -7,8 +7,8 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from testbed import scenario
 from testbed.cli import main
+from testbed.run import scenario
 
 
 def test_up_help_lists_every_option() -> None:

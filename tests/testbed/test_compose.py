@@ -13,7 +13,7 @@ import jsonschema
 import pytest
 import yaml
 
-from testbed import compose, scenario
+from testbed.run import compose, scenario
 
 ROOT = Path(__file__).resolve().parents[2]
 SCHEMA = json.loads((ROOT / "testbed" / "schemas" / "compose-spec.json").read_text())
@@ -108,7 +108,7 @@ def test_services_ports_and_commands_match_default_toml() -> None:
         assert sorted(fdm["ports"]) == sorted(published)
 
         cmd = agent["command"]
-        assert cmd[:3] == ["python", "-m", "testbed.agent_proc"]
+        assert cmd[:3] == ["python", "-m", "testbed.run.agent_proc"]
         assert arg(cmd, "--role") == a["role"] and arg(cmd, "--callsign") == cs
         assert arg(cmd, "--ctrl") == f"fdm-{low}:{port(i, 'ctrl')}"
         assert arg(cmd, "--state-listen") == f"0.0.0.0:{port(i, 'agent')}"

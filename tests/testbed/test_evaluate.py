@@ -1,4 +1,4 @@
-"""``testbed.evaluate`` without click: options, pilot choice, metrics, and real lockstep episodes
+"""``testbed.run.evaluate`` without click: options, pilot choice, metrics, and real lockstep episodes
 flown by policy files (untrained networks saved in the real formats, so the loading and the
 observation wiring are exercised end to end)."""
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from testbed import evaluate as ev
+from testbed.run import evaluate as ev
 
 
 def test_seeds_are_distinct_per_seed_set_and_far_from_training_seeds() -> None:
@@ -60,13 +60,13 @@ def test_slot_stats_and_pooling() -> None:
 
 
 def _untrained_policies(tmp_path: Path) -> tuple[Path, Path]:
-    """A tracker policy (agents.a3c format) and a target policy (agents.policies format)."""
+    """A tracker policy (agents.rl.a3c.learner format) and a target policy (agents.policies format)."""
     import torch
 
-    from agents.a3c import save_tracker_policy
     from agents.envs.observations import TARGET_OBS_SIZE, tracker_observation_size
-    from agents.networks import ActorCritic, NetworkConfig
     from agents.policies import save_policy
+    from agents.rl.a3c.learner import save_tracker_policy
+    from agents.rl.networks import ActorCritic, NetworkConfig
 
     torch.manual_seed(0)
     tracker = ActorCritic(NetworkConfig(tracker_observation_size(8), 4, (16, 16)))
@@ -103,8 +103,8 @@ def test_policy_files_fly_a_real_episode(tmp_path: Path) -> None:
 def test_a_policy_for_other_observations_is_refused_in_one_line(tmp_path: Path) -> None:
     import torch
 
-    from agents.a3c import save_tracker_policy
-    from agents.networks import ActorCritic, NetworkConfig
+    from agents.rl.a3c.learner import save_tracker_policy
+    from agents.rl.networks import ActorCritic, NetworkConfig
 
     torch.manual_seed(0)
     path = save_tracker_policy(tmp_path / "small.pt", ActorCritic(NetworkConfig(5, 4, (8,))), {})

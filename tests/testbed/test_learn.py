@@ -1,6 +1,7 @@
 """``testbed up --learn``: the learner-link codec, the learner process, and an end-to-end run.
 
-Real processes and real TCP on loopback: the learner is ``python -m testbed.learner``; its client is
+Real processes and real TCP on loopback: the learner is ``python -m agents.rl.a3c.online.learner``;
+its client is
 the same ``LearnLink`` + ``LearningTracker`` a tracker agent runs, fed synthetic aircraft states.
 """
 
@@ -21,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.aircraft_state import AircraftState
-from agents.geometry import Slot
-from testbed import learn_wire as wire
+from agents.envs.geometry import Slot
+from agents.link.aircraft_state import AircraftState
+from agents.rl.a3c.online import wire as wire
 
 # -- codec ------------------------------------------------------------------------------------------
 
@@ -108,7 +109,8 @@ def _state(north_m: float, alt_m: float = 900.0, heading_deg: float = 0.0,
 
 
 def _start_learner(learn_dir: Path, *extra: str) -> tuple[subprocess.Popen[str], tuple[str, int], dict]:
-    argv = [sys.executable, "-m", "testbed.learner", "--listen", "127.0.0.1:0", "--learn-dir", str(learn_dir),
+    argv = [sys.executable, "-m", "agents.rl.a3c.online.learner", "--listen", "127.0.0.1:0",
+            "--learn-dir", str(learn_dir),
             "--obs-dim", "24", "--t-max", "5", "--checkpoint-every", "1000", *extra]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert proc.stdout is not None
@@ -146,8 +148,8 @@ def _stop(proc: subprocess.Popen[str]) -> str:
 def test_learner_applies_gradients_rejects_junk_and_checkpoints(tmp_path: Path) -> None:
     import torch
 
-    from agents.a3c import load_tracker_policy
-    from testbed.learn_tracker import LearningTracker, LearnLink
+    from agents.rl.a3c.learner import load_tracker_policy
+    from agents.rl.a3c.online.tracker import LearningTracker, LearnLink
 
     learn_dir = tmp_path / "learn"
     proc, addr, ready = _start_learner(learn_dir, "--no-tensorboard")
@@ -223,8 +225,8 @@ def _alive(pid: int) -> bool:
 def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     import torch
 
-    from agents.logging_tb import read_scalars
-    from testbed import scenario
+    from agents.rl.tensorboard import read_scalars
+    from testbed.run import scenario
 
     # Short rollouts (0.5 s at 10 Hz): start-up on a loaded 2-core machine eats much of the 20 s.
     toml = tmp_path / "learn.toml"

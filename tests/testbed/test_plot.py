@@ -1,5 +1,5 @@
 """``testbed plot`` on a run folder made by really flying: a short lockstep SwarmEnv episode (three
-fdm_servers over UDP) written in ``testbed.runfolder``'s CSV format, plus real TensorBoard events."""
+fdm_servers over UDP) written in ``testbed.run.runfolder``'s CSV format, plus real TensorBoard events."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import pytest
 from click.testing import CliRunner
 
 from testbed.cli import main
-from testbed.plot import PlotError, plot_run, read_tracks
-from testbed.runfolder import FLIGHT_COLUMNS, FlightLog, write_json
+from testbed.run.plot import PlotError, plot_run, read_tracks
+from testbed.run.runfolder import FLIGHT_COLUMNS, FlightLog, write_json
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 CALLSIGNS = ("TGT", "TRK1", "TRK2")
@@ -95,7 +95,7 @@ def test_plot_command_writes_the_run_pngs(run_folder: Path, tmp_path: Path) -> N
 
 
 def test_training_curves_from_real_tensorboard_events(tmp_path: Path) -> None:
-    from agents.logging_tb import PAPER_METRICS, TensorBoardLogger
+    from agents.rl.tensorboard import PAPER_METRICS, TensorBoardLogger
 
     run = tmp_path / "train"
     with TensorBoardLogger(run / "tb") as tb:

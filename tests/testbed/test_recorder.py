@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from protocol import generic, xml_path
-from testbed import runfolder, scenario, wiring
-from testbed.recorder import Recorder
-from testbed.wire import state_decoder
+from testbed.run import runfolder, scenario, wiring
+from testbed.run.codecs import state_decoder
+from testbed.run.recorder import Recorder
 
 STATE = generic.load(xml_path("testbed-state")).output
 assert STATE is not None

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from testbed import scenario as sc
+from testbed.run import scenario as sc
 
 GOOD = """
 name = "two"

@@ -6,7 +6,7 @@ import io
 
 from rich.console import Console
 
-from testbed.status import AircraftRow, StatusView, table
+from testbed.run.status import AircraftRow, StatusView, table
 
 ROWS = [
     AircraftRow("TGT", "target", 37.61891, -122.37502, 914.0, 49.0, 280.0, None, 30.0, "scripted", "running",

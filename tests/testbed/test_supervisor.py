@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from testbed.supervisor import Backoff, Event, ProcessSpec, StartError, Supervisor
+from testbed.run.supervisor import Backoff, Event, ProcessSpec, StartError, Supervisor
 
 PY = sys.executable
 
@@ -150,7 +150,7 @@ def test_stop_all_ends_children_and_grandchildren(tmp_path: Path) -> None:
 
 def test_children_die_with_a_killed_supervisor(tmp_path: Path) -> None:
     script = (
-        "import sys, time; from pathlib import Path; from testbed.supervisor import *; "
+        "import sys, time; from pathlib import Path; from testbed.run.supervisor import *; "
         "s = Supervisor(); "
         f"c = s.start(ProcessSpec('k', (sys.executable, '-c', {READY!r}), Path({str(tmp_path / 'k.log')!r}), "
         "ready_prefix='READY')); print(c.pid, flush=True); time.sleep(60)"

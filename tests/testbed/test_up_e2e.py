@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from testbed import runfolder
+from testbed.run import runfolder
 
 pytestmark = pytest.mark.slow
 

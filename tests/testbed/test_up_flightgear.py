@@ -25,10 +25,11 @@ from pathlib import Path
 import pytest
 
 from protocol import multiplayer
-from testbed import fg_server, runfolder, scenario, wiring
+from testbed.fg import server as fg_server
 from testbed.fg.headless import find_programs
-from testbed.recorder import Recorder
-from testbed.wire import state_decoder
+from testbed.run import runfolder, scenario, wiring
+from testbed.run.codecs import state_decoder
+from testbed.run.recorder import Recorder
 from tests.testbed.test_up_e2e import _low_port_socket, alive, metres, started
 
 DURATION_S = 400  # a ceiling: --duration counts FlightGear's start (20-90 s here, 2 min more when cold)
@@ -87,7 +88,7 @@ def _run_processes(run_dir: Path) -> list[int]:
 # The scripted pilot, and "auto": the shipped A2C target policy (agents/policies/target_a2c.pt), trained
 # on our lockstep server. It needs fg_server's low-latency FlightGear (120 fps drawing nothing, input
 # polled every frame): at FlightGear's old 30 fps under Xvfb it fell into an aileron limit cycle and, on
-# a loaded machine, bled its airspeed toward 30 m/s within the 60 s (see testbed/fg_server.py).
+# a loaded machine, bled its airspeed toward 30 m/s within the 60 s (see testbed/fg/server.py).
 @pytest.mark.parametrize("target_policy", ["scripted", "auto"])
 def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_cache: Path,
                                                           target_policy: str) -> None:
@@ -179,7 +180,7 @@ def test_flightgear_server_gets_the_routes_of_the_fdm_server(tmp_path: Path) -> 
     plan, s = _fg_plan("127.0.0.1:25000")
     fdm = wiring.server_argv(plan, s.target, s.target.initial, s.course.seed)
     fg = fg_server.plan_argv(plan, s.target, s.target.initial, tmp_path)
-    assert fg[1:3] == ("-m", "testbed.fg_server")
+    assert fg[1:3] == ("-m", "testbed.fg.server")
     tgt, trk = plan.of("TGT"), plan.of("TRK1")
     assert _values(fg, "--state-to") == _values(fdm, "--state-to") == [
         f"127.0.0.1:{tgt.agent}", f"127.0.0.1:{tgt.recorder}", f"127.0.0.1:{trk.target}"]

@@ -1,0 +1,174 @@
+"""Frames and formation slots (pure, numpy).
+
+Conventions, everywhere in ``agents``:
+
+* NED: north, east, down in metres, relative to a reference point (``pymap3d.geodetic2ned``, WGS-84).
+* Body: forward (x), right wing (y), down (z), rotated from NED by heading, pitch and roll (3-2-1).
+* Heading frame: forward along the heading, right, down -- the body frame without pitch and roll.
+  Formation slots live in the *target's* heading frame, so a slot stays behind and beside the
+  target whatever it does with its wings.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+
+from agents.link.aircraft_state import AircraftState
+
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True, slots=True)
+class Slot:
+    """A formation slot relative to the target, in the target's heading frame (metres).
+
+    ``aft_m`` positive is behind the target, ``right_m`` positive to its right, ``up_m`` above it.
+    """
+
+    aft_m: float
+    right_m: float
+    up_m: float = 0.0
+
+    def heading_frame_m(self) -> np.ndarray:
+        """The slot as a forward-right-down vector in the target's heading frame."""
+        return np.array([-self.aft_m, self.right_m, -self.up_m])
+
+
+@dataclass(frozen=True, slots=True)
+class GeodeticPoint:
+    """A point on the WGS-84 ellipsoid: geodetic latitude/longitude and altitude above it."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+def default_slots(n: int, spacing_m: float = 60.0, aft_m: float = 60.0) -> tuple[Slot, ...]:
+    """``n`` slots in two columns behind the target: right and left in turn, each pair ``aft_m`` further aft.
+
+    The columns stay ``spacing_m`` either side of the target's track however many trackers there
+    are: in a turn a slot ``y`` metres to the side must fly ``1 + y / R`` times the target's speed
+    (R the turn radius, ~430 m in a 6 deg/s evasive turn at 45 m/s), and a c172p's 42-68 m/s
+    leaves room for ~70 m on the inside of such a turn, not for a wide "V".
+    """
+    if n < 0:
+        raise ValueError(f"number of slots must be >= 0, got {n}")
+    slots = []
+    for i in range(n):
+        row = i // 2 + 1
+        side = 1.0 if i % 2 == 0 else -1.0
+        slots.append(Slot(aft_m=aft_m * row, right_m=side * spacing_m, up_m=0.0))
+    return tuple(slots)
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Angle wrapped into [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def ned_offset_m(reference: GeodeticPoint, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
+    """NED vector (m) from ``reference`` to the point (lat_deg, lon_deg, alt_m)."""
+    ref = reference
+    return np.array(_geodetic_to_ned(lat_deg, lon_deg, alt_m, ref.lat_deg, ref.lon_deg, ref.alt_m))
+
+
+@functools.lru_cache(maxsize=512)
+def _geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float, lat0_deg: float, lon0_deg: float,
+                     alt0_m: float) -> tuple[float, float, float]:
+    # Memoised: one swarm step asks for the same pair of aircraft several times (reward inputs,
+    # observation, info, separations), and pymap3d's WGS-84 conversion (~25 us) is the dearest part.
+    n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, lat0_deg, lon0_deg, alt0_m)
+    return float(n), float(e), float(d)
+
+
+def position_of(state: AircraftState) -> GeodeticPoint:
+    """Where the aircraft is."""
+    return GeodeticPoint(state.lat_deg, state.lon_deg, state.alt_m)
+
+
+def relative_ned_m(reference: AircraftState, other: AircraftState) -> np.ndarray:
+    """NED vector (m) from ``reference`` to ``other``."""
+    return ned_offset_m(position_of(reference), other.lat_deg, other.lon_deg, other.alt_m)
+
+
+def velocity_ned_mps(state: AircraftState) -> np.ndarray:
+    """Inertial velocity in NED (m/s)."""
+    return np.array([state.v_north_mps, state.v_east_mps, state.v_down_mps])
+
+
+def heading_matrix(heading_rad: float) -> np.ndarray:
+    """Rotation taking NED vectors into the heading frame (forward, right, down)."""
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def body_matrix(roll_rad: float, pitch_rad: float, heading_rad: float) -> np.ndarray:
+    """Rotation taking NED vectors into the body frame (3-2-1 Euler: heading, pitch, roll)."""
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    pitch = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, cr, sr], [0.0, -sr, cr]])
+    return np.asarray(roll @ pitch @ heading_matrix(heading_rad), dtype=float)
+
+
+def ned_to_heading_frame(vec_ned: np.ndarray, heading_rad: float) -> np.ndarray:
+    """A NED vector expressed in the heading frame (forward, right, down)."""
+    return np.asarray(heading_matrix(heading_rad) @ np.asarray(vec_ned, dtype=float), dtype=float)
+
+
+def heading_frame_to_ned(vec_frd: np.ndarray, heading_rad: float) -> np.ndarray:
+    """A heading-frame vector (forward, right, down) expressed in NED."""
+    return np.asarray(heading_matrix(heading_rad).T @ np.asarray(vec_frd, dtype=float), dtype=float)
+
+
+def ned_to_body(vec_ned: np.ndarray, state: AircraftState) -> np.ndarray:
+    """A NED vector expressed in ``state``'s body frame (forward, right wing, down)."""
+    rotation = body_matrix(state.roll_rad, state.pitch_rad, state.heading_rad)
+    return np.asarray(rotation @ np.asarray(vec_ned, dtype=float), dtype=float)
+
+
+def slot_offset_ned_m(target: AircraftState, slot: Slot) -> np.ndarray:
+    """NED vector (m) from the target to its slot."""
+    return heading_frame_to_ned(slot.heading_frame_m(), target.heading_rad)
+
+
+def slot_position(target: AircraftState, slot: Slot) -> GeodeticPoint:
+    """Geodetic position of ``slot`` (lat_deg, lon_deg, alt_m)."""
+    n, e, d = slot_offset_ned_m(target, slot)
+    lat, lon, alt = pymap3d.ned2geodetic(n, e, d, target.lat_deg, target.lon_deg, target.alt_m)
+    return GeodeticPoint(float(lat), float(lon), float(alt))
+
+
+def slot_relative_ned_m(target: AircraftState, tracker: AircraftState, slot: Slot) -> np.ndarray:
+    """NED vector (m) from the tracker to the target's slot (axes of the target's local NED frame)."""
+    return np.asarray(slot_offset_ned_m(target, slot) - relative_ned_m(target, tracker), dtype=float)
+
+
+def slot_distance_m(target: AircraftState, tracker: AircraftState, slot: Slot) -> float:
+    """Straight-line distance (m) from the tracker to the target's slot."""
+    return float(np.linalg.norm(slot_relative_ned_m(target, tracker, slot)))
+
+
+def turn_rate_radps(state: AircraftState) -> float:
+    """Rate of change of the heading (rad/s, positive turning right) of a coordinated turn at this bank."""
+    speed = max(state.groundspeed_mps, 1.0)
+    return GRAVITY_MPS2 * math.tan(max(-1.2, min(1.2, state.roll_rad))) / speed
+
+
+def turn_bank_rad(turn_rate_radps: float, groundspeed_mps: float) -> float:
+    """Bank (rad, positive right) of a coordinated turn at ``turn_rate_radps``: the inverse of
+    ``turn_rate_radps`` (ground speed floored at 1 m/s)."""
+    return math.atan(turn_rate_radps * max(groundspeed_mps, 1.0) / GRAVITY_MPS2)
+
+
+def slot_velocity_ned_mps(target: AircraftState, slot: Slot) -> np.ndarray:
+    """Velocity of the slot: the target's plus the rotation of the slot offset as the target turns."""
+    offset = slot_offset_ned_m(target, slot)
+    omega = turn_rate_radps(target)
+    # Heading increasing clockwise rotates a horizontal (n, e) vector at rate omega * (-e, n).
+    return velocity_ned_mps(target) + omega * np.array([-offset[1], offset[0], 0.0])

@@ -1,0 +1,1 @@
+"""agents.rl.a3c.online."""

@@ -1,0 +1,266 @@
+"""The global model of the online learner: networks, shared optimisers, SRCW, checkpoints. No sockets.
+
+``read_init`` decides what ``--init`` is (a learner checkpoint to resume from, or a tracker policy
+file to warm-start from); ``GlobalModel`` picks the start (see ``agents.rl.a3c.online.learner``), checks and
+applies ``GRADS`` messages (``agents.rl.a3c.online.wire``), builds ``PARAMS`` replies and writes the
+checkpoint files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.pilots.live import card_action_mode
+from agents.rl.a3c.online import wire as wire
+
+MAX_OBS_ROWS = 10_000
+
+
+@dataclass(frozen=True)
+class OnlineConfig:
+    """The learner process's settings (the algorithm's are ``agents.rl.a3c.learner.Args``)."""
+
+    learn_dir: Path
+    """Checkpoints, status.json and tb/ go here (``<run>/learn``)."""
+    listen: tuple[str, int] = ("127.0.0.1", 0)
+    obs_dim: int = 24
+    """Observation size for fresh weights (``tracker_observation_size(n_trackers)``)."""
+    act_dim: int = 4
+    init: str | None = None
+    """A learner checkpoint (resume) or tracker policy file (warm start); None: fresh weights."""
+    reward_mode: str = "dense"
+    action_mode: str = "attitude"
+    checkpoint_every: int = 20
+    """Updates between checkpoints."""
+    episode_s: float = 30.0
+    """Told to the agents: flight time per episode report (SRCW's evaluation period)."""
+    max_staleness: int = 50
+    """A gradient computed on parameters more than this many updates old is rejected."""
+
+
+
+@dataclass(frozen=True)
+class Start:
+    """What the learner starts from (see the module docstring)."""
+
+    source: str
+    """restart, resume, warm or fresh."""
+    path: str | None
+    network: dict[str, Any] | None
+    card: dict[str, Any]
+    """Config or card of the file (its action mode)."""
+    checkpoint: Any = None
+    """restart/resume: the ``agents.rl.checkpoints.Checkpoint``."""
+    policy_state: dict[str, Any] | None = None
+    """warm: the actor-critic state (a policy file holds no critic)."""
+
+
+def read_init(path: str) -> Start:
+    """``--init``: a learner checkpoint (this module's or ``testbed train trackers``') to resume from,
+    or a tracker policy file (``agents.policies`` format, or an older checkpoint-format one)."""
+    from agents.policies import FORMAT as POLICY_FORMAT
+    from agents.policies import PolicyFileError, load_policy_file, policy_card
+    from agents.rl import checkpoints
+
+    try:
+        ck = checkpoints.load_checkpoint(path)
+    except checkpoints.CheckpointError as exc:
+        try:
+            payload = load_policy_file(path)
+        except PolicyFileError:
+            raise exc from None
+        try:
+            card = policy_card(path)
+        except PolicyFileError:
+            card = {}
+        assert payload["format"] == POLICY_FORMAT
+        return Start("warm", path, dict(payload["network"]), card, policy_state=payload["state_dict"])
+    if "policy_opt" in ck.extra and "network" in ck.extra:
+        return Start("resume", path, ck.extra["network"], ck.config, ck)
+    if isinstance(ck.config.get("network"), dict):
+        return Start("warm", path, ck.config["network"], ck.config, policy_state=ck.model_state)
+    raise checkpoints.CheckpointError(f"{path}: neither a learner checkpoint nor a tracker policy")
+
+
+class GlobalModel:
+    """Global actor-critic + ICM, shared optimisers, SRCW; checkpoints. No sockets here."""
+
+    def __init__(self, cfg: OnlineConfig, args: Any) -> None:
+        import torch
+
+        from agents.rl.icm import ICM
+        from agents.rl.networks import ActorCritic, NetworkConfig
+        from agents.rl.shared_optim import make_shared_optimiser
+        from agents.rl.srcw import SRCW
+
+        torch.set_num_threads(1)
+        torch.manual_seed(args.seed)
+        self.cfg, self.args, self.torch = cfg, args, torch
+        self.ckpt_path = cfg.learn_dir / "checkpoint.pt"
+        self.env_steps = 0
+        start = self._pick_start()
+        net_cfg = NetworkConfig(cfg.obs_dim, cfg.act_dim, tuple(args.hidden), args.log_std_init)
+        if start.network is not None:
+            net_cfg = NetworkConfig.from_dict(start.network)
+        self.policy = ActorCritic(net_cfg)
+        self.policy.share_memory()
+        self.icm = None if args.mode == "a3c" else ICM(net_cfg.obs_dim, net_cfg.act_dim, args.icm)
+        self.srcw = SRCW(args.srcw_ranges, args.srcw_thresholds, seed=args.seed) \
+            if args.mode == "a3c-icm-srcw" else None
+        self.hyper = self.srcw.current if self.srcw is not None else args.hyper
+        self.policy_opt = make_shared_optimiser(args.optimiser, self.policy.parameters(), args.learning_rate)
+        self.icm_opt = None
+        if self.icm is not None:
+            self.icm.share_memory()
+            self.icm_opt = make_shared_optimiser("adam", self.icm.parameters(), self.hyper.icm_learning_rate)
+        self.start = self._load(start)
+        self.action_mode = card_action_mode(start.card, cfg.action_mode)
+        self.policy_names = [n for n, p in self.policy.named_parameters() if p.requires_grad]
+        self.icm_names = [n for n, p in self.icm.named_parameters()] if self.icm is not None else []
+
+    # -- start -------------------------------------------------------------------------------------
+    def _pick_start(self) -> Start:
+        from agents.rl import checkpoints
+
+        if self.ckpt_path.is_file():
+            ck = checkpoints.load_checkpoint(self.ckpt_path)
+            return Start("restart", str(self.ckpt_path), ck.extra["network"], ck.config, ck)
+        if self.cfg.init is None:
+            return Start("fresh", None, None, {})
+        return read_init(self.cfg.init)
+
+    def _load(self, start: Start) -> str:
+        from agents.rl.shared_optim import load_state_tensors
+        from agents.rl.srcw import Hyperparams
+
+        if start.source == "fresh":
+            return f"fresh weights (seed {self.args.seed})"
+        if start.source == "warm":
+            missing, unexpected = self.policy.load_state_dict(start.policy_state or {}, strict=False)
+            if unexpected or any(not k.startswith("critic.") for k in missing):
+                raise ValueError(f"{start.path}: does not fit its network: missing {missing}, "
+                                 f"unexpected {unexpected}")
+            critic = " and a fresh critic" if missing else ""
+            return f"tracker policy {start.path} (warm start: new optimiser and SRCW{critic})"
+        ck = start.checkpoint
+        self._modules().load_state_dict(ck.model_state, strict=self.icm is not None)
+        load_state_tensors(self.policy_opt, ck.extra["policy_opt"])
+        if self.icm_opt is not None and "icm_opt" in ck.extra:
+            load_state_tensors(self.icm_opt, ck.extra["icm_opt"])
+        if self.srcw is not None and "srcw" in ck.extra:
+            self.srcw.load_state_dict(ck.extra["srcw"])
+        self.hyper = self.srcw.current if self.srcw is not None else Hyperparams(**ck.extra["hyper"])
+        self.env_steps = ck.step
+        what = "restarted from its checkpoint" if start.source == "restart" else "resumed from"
+        return f"{what} {ck.path} at update {self.updates}, {ck.step} environment steps"
+
+    def _modules(self) -> Any:
+        parts: dict[str, Any] = {"policy": self.policy}
+        if self.icm is not None:
+            parts["icm"] = self.icm
+        return self.torch.nn.ModuleDict(parts)
+
+    @property
+    def updates(self) -> int:
+        """Updates applied to the global policy (its optimiser's global step count)."""
+        return int(self.policy_opt.steps)
+
+    # -- messages ----------------------------------------------------------------------------------
+    def config_doc(self) -> dict[str, Any]:
+        """What an agent needs to learn with this model (sent in every PARAMS)."""
+        a = self.args
+        return {"network": self.policy.config.to_dict(), "mode": a.mode, "t_max": a.t_max, "gamma": a.gamma,
+                "gae_lambda": a.gae_lambda, "value_coef": a.value_coef, "icm": asdict(a.icm),
+                "reward_mode": self.cfg.reward_mode, "action_mode": self.action_mode,
+                "episode_s": self.cfg.episode_s}
+
+    def params_frame(self) -> bytes:
+        """PARAMS: every parameter and buffer, the config and the live hyperparameters."""
+        policy = {k: v.detach().numpy() for k, v in self.policy.state_dict().items()}
+        tensors = wire.prefixed("policy", policy)
+        if self.icm is not None:
+            icm = {k: v.detach().numpy() for k, v in self.icm.state_dict().items()}
+            tensors.update(wire.prefixed("icm", icm))
+        return wire.encode(wire.Kind.PARAMS, {"version": self.updates, "config": self.config_doc(),
+                                              "hyper": self.hyper.as_dict()}, tensors)
+
+    def check_grads(self, msg: wire.Message) -> str:
+        """Why a GRADS message cannot be applied ('' if it can)."""
+        version, now = int(msg.meta["version"]), self.updates
+        if version > now:
+            return f"gradient computed on update {version}, newer than the learner's {now} (it restarted)"
+        if now - version > self.cfg.max_staleness:
+            return f"gradient {now - version} updates stale (limit {self.cfg.max_staleness})"
+        for prefix, module, names in (("policy", self.policy, self.policy_names),
+                                      ("icm", self.icm, self.icm_names)):
+            got = wire.unprefixed(prefix, msg.tensors)
+            if module is None:
+                continue
+            if set(got) != set(names):
+                missing, extra = sorted(set(names) - set(got)), sorted(set(got) - set(names))
+                return (f"{prefix} gradients do not match the network: missing {missing[:3]}, "
+                        f"unexpected {extra[:3]}")
+            params = dict(module.named_parameters())
+            for name in names:
+                if tuple(got[name].shape) != tuple(params[name].shape):
+                    return f"{prefix}/{name}: shape {tuple(got[name].shape)} != {tuple(params[name].shape)}"
+                if not np.isfinite(got[name]).all():
+                    return f"{prefix}/{name}: non-finite gradient"
+        obs, obs_dim = msg.tensors.get("obs_batch"), self.policy.config.obs_dim
+        if obs is not None and (obs.ndim != 2 or obs.shape[1] != obs_dim
+                                or obs.shape[0] > MAX_OBS_ROWS or not np.isfinite(obs).all()):
+            return f"obs_batch: shape {obs.shape}, not finite (n <= {MAX_OBS_ROWS}, {obs_dim})"
+        if not 0 <= int(msg.meta["steps"]) <= MAX_OBS_ROWS:
+            return f"steps {msg.meta['steps']} out of range"
+        return ""
+
+    def apply(self, msg: wire.Message) -> int:
+        """Apply a checked GRADS message; returns the new update count."""
+        torch, hp = self.torch, self.hyper
+        grads = wire.unprefixed("policy", msg.tensors)
+        self._step(self.policy_opt, self.policy_names, grads, hp.grad_clip_norm, None)
+        if self.icm is not None and self.icm_opt is not None:
+            self._step(self.icm_opt, self.icm_names, wire.unprefixed("icm", msg.tensors), hp.grad_clip_norm,
+                       hp.icm_learning_rate)
+        obs = msg.tensors.get("obs_batch")
+        if obs is not None and len(obs) and not self.args.freeze_obs_norm:
+            self.policy.obs_norm.update(torch.from_numpy(np.array(obs)))
+        self.env_steps += int(msg.meta["steps"])
+        return self.updates
+
+    def _step(self, opt: Any, names: list[str], grads: dict[str, np.ndarray], clip: float,
+              lr: float | None) -> None:
+        torch = self.torch
+        g = [torch.from_numpy(np.array(grads[n], dtype=np.float32)) for n in names]
+        norm = float(torch.linalg.vector_norm(torch.stack([x.norm() for x in g])))
+        if norm > clip:  # the agent clipped already; a client that did not is clipped here
+            g = [x * (clip / (norm + 1e-6)) for x in g]
+        opt.apply(g, lr=lr)
+
+    # -- checkpoints -------------------------------------------------------------------------------
+    def checkpoint(self, extra_status: dict[str, Any]) -> None:
+        """checkpoint.pt/json (resumable), tracker_policy.pt (flyable), atomically."""
+        from agents.rl import checkpoints
+        from agents.rl.a3c.policy_files import json_safe, save_tracker_policy
+        from agents.rl.shared_optim import state_tensors
+
+        extra: dict[str, Any] = {"policy_opt": state_tensors(self.policy_opt), "hyper": self.hyper.as_dict(),
+                                 "network": self.policy.config.to_dict(), "updates": self.updates,
+                                 "online": json_safe(extra_status)}
+        if self.icm_opt is not None:
+            extra["icm_opt"] = state_tensors(self.icm_opt)
+        if self.srcw is not None:
+            extra["srcw"] = self.srcw.state_dict()
+        online = json_safe({**asdict(self.cfg), "learn_dir": str(self.cfg.learn_dir)})
+        config = {**self.args.to_dict(), "online": online, "action_mode": self.action_mode,
+                  "updates": self.updates}
+        checkpoints.save_checkpoint(self.ckpt_path, model=self._modules(), optimizer=None,
+                                    step=self.env_steps, config=config, extra=extra)
+        card = {"env_steps": self.env_steps, "updates": self.updates, "action_mode": self.action_mode,
+                "source": "testbed up --learn", "reward_mode": self.cfg.reward_mode}
+        save_tracker_policy(self.cfg.learn_dir / "tracker_policy.pt", self.policy, card)
+

@@ -1,0 +1,385 @@
+"""A tracker that keeps learning while it flies (``testbed up --learn``): the agent side of A3C.
+
+``LearningTracker`` is a ``Pilot``. Every decision it builds the observation exactly as
+``PolicyTracker`` and ``SwarmEnv`` do (``tracker_observation``), scores the transition that just
+ended with ``agents.envs.rewards`` in the scenario's reward mode, samples an action from its local
+actor-critic and flies it through the stabiliser. Every ``t_max`` decisions it adds the ICM's
+intrinsic reward (``r_ext + icm_beta * r_int``), computes n-step returns and ``A = R - V(s)``
+(``agents.rl.rollout``), backpropagates the A3C loss and the ICM loss on its local copy, clips with
+the live ``grad_clip_norm`` and hands the gradients to ``LearnLink``.
+
+``LearnLink`` is a thread that owns the TCP connection to the learner: it (re)connects with
+back-off, sends queued gradient frames and keeps the newest ``PARAMS`` reply. The decision loop
+only ever touches two in-memory slots, so it never blocks on the learner: while the learner is
+slow or down the tracker keeps flying on its last parameters, at most ``MAX_QUEUED`` gradients
+wait and older ones are dropped (and counted). Fresh parameters are loaded at the next decision.
+Until the first parameters arrive the tracker flies the scripted ``FormationGuidance``. A gap in
+the state stream drops the partial rollout (an n-step return must not span it).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import selectors
+import socket
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from agents.envs.geometry import Slot
+from agents.link.aircraft_state import AircraftState, Controls
+from agents.pilots.live import Peers, ScriptedTracker
+from agents.rl.a3c.online import wire as wire
+
+log = logging.getLogger("agents.rl.a3c.online.tracker")
+
+MAX_QUEUED = 4
+
+
+@dataclass
+class LinkCounters:
+    """What the link did (printed when the agent stops)."""
+
+    queued: int = 0
+    sent: int = 0
+    dropped: int = 0
+    params: int = 0
+    rejected: int = 0
+    connects: int = 0
+    last_reject: str = ""
+
+
+class LearnLink:
+    """Background TCP client of the learner; ``submit`` and ``take_params`` never block."""
+
+    def __init__(self, addr: tuple[str, int], callsign: str, max_queued: int = MAX_QUEUED) -> None:
+        self.addr, self.callsign = addr, callsign
+        self.counters = LinkCounters()
+        self._queue: deque[bytes] = deque()
+        self._max = max_queued
+        self._params: wire.Message | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"learn-link-{callsign}", daemon=True)
+
+    def start(self) -> LearnLink:
+        """Start the link thread."""
+        self._thread.start()
+        return self
+
+    def submit(self, frame: bytes) -> None:
+        """Queue a gradient frame; the oldest is dropped when ``max_queued`` are waiting."""
+        with self._lock:
+            if len(self._queue) >= self._max:
+                self._queue.popleft()
+                self.counters.dropped += 1
+            self._queue.append(frame)
+            self.counters.queued += 1
+
+    def take_params(self) -> wire.Message | None:
+        """The newest PARAMS received since the last call (None if none)."""
+        with self._lock:
+            msg, self._params = self._params, None
+            return msg
+
+    def close(self) -> None:
+        """Stop the thread (a frame half sent is abandoned)."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    # -- the thread ----------------------------------------------------------------------------
+    def _run(self) -> None:
+        _preload()
+        backoff = 0.2
+        while not self._stop.is_set():
+            sock = self._connect()
+            if sock is None:
+                self._stop.wait(backoff)
+                backoff = min(2.0, backoff * 2)
+                continue
+            backoff = 0.2
+            try:
+                self._talk(sock)
+            except (OSError, wire.WireError) as exc:
+                log.warning("learner link %s:%d lost: %s", *self.addr, exc)
+            finally:
+                sock.close()
+
+    def _connect(self) -> socket.socket | None:
+        try:
+            sock = socket.create_connection(self.addr, timeout=1.0)
+        except OSError:
+            return None
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.setblocking(False)
+        self.counters.connects += 1
+        return sock
+
+    def _talk(self, sock: socket.socket) -> None:
+        reader, out = wire.FrameReader(), bytearray(wire.hello(self.callsign, os.getpid()))
+        sel = selectors.DefaultSelector()
+        sel.register(sock, selectors.EVENT_READ | selectors.EVENT_WRITE)
+        try:
+            while not self._stop.is_set():
+                if not out:
+                    with self._lock:
+                        if self._queue:
+                            out += self._queue.popleft()
+                            self.counters.sent += 1
+                sel.modify(sock, selectors.EVENT_READ | (selectors.EVENT_WRITE if out else 0))
+                for _, events in sel.select(timeout=0.05):
+                    if events & selectors.EVENT_WRITE and out:
+                        try:
+                            del out[:sock.send(out)]
+                        except BlockingIOError:
+                            pass
+                    if events & selectors.EVENT_READ:
+                        self._receive(sock, reader)
+        finally:
+            sel.close()
+
+    def _receive(self, sock: socket.socket, reader: wire.FrameReader) -> None:
+        try:
+            data = sock.recv(1 << 20)
+        except BlockingIOError:
+            return
+        if not data:
+            raise OSError("closed by the learner")
+        for msg in reader.feed(data):
+            if msg.kind == wire.Kind.PARAMS:
+                with self._lock:
+                    self._params = msg
+                    self.counters.params += 1
+            elif msg.kind == wire.Kind.REJECT:
+                self.counters.rejected += 1
+                self.counters.last_reject = str(msg.meta["reason"])
+                log.warning("learner rejected our gradients: %s", msg.meta["reason"])
+
+
+def _preload() -> None:
+    """Import torch and the learning modules in the link thread, before it first connects.
+
+    On a busy 2-core machine that takes seconds to tens of seconds. Here the agent is READY and
+    flying the scripted guidance at once, and the decision loop only loses the odd tick while the
+    thread holds the GIL; importing first and flying after would leave the aircraft on held
+    controls for the whole import (and after every restart of the agent)."""
+    import torch
+
+    torch.set_num_threads(1)
+    import agents.envs.observations
+    import agents.envs.rewards
+    import agents.envs.stabiliser  # noqa: F401
+
+
+@dataclass
+class _Tally:
+    """Sums over the current episode (a window of ``episode_s`` of flight)."""
+
+    ext: float = 0.0
+    int_: float = 0.0
+    steps: int = 0
+    dist: list[float] = field(default_factory=list)
+
+    def report(self) -> dict[str, float]:
+        d = np.asarray(self.dist) if self.dist else np.array([math.nan])
+        return {"ext_return": self.ext, "int_return": self.int_, "length": float(self.steps),
+                "mean_slot_distance_m": float(np.mean(d)),
+                "time_within_150m_frac": float(np.mean(d <= 150.0)) if self.dist else math.nan}
+
+
+class LearningTracker:
+    """The learning pilot of one tracker (see the module docstring)."""
+
+    def __init__(self, slot: Slot, link: LearnLink, agent_hz: float, callsign: str) -> None:
+        self.torch: Any = None  # the link thread imports it before any parameters can arrive
+        self.slot, self.link, self.callsign = slot, link, callsign
+        self.agent_hz = agent_hz
+        self.fallback = ScriptedTracker(slot)
+        self.config: dict[str, Any] | None = None
+        self.version = -1
+        self.hyper: dict[str, float] = {}
+        self.net: Any = None
+        self.icm: Any = None
+        self.compute_ms: deque[float] = deque(maxlen=200)
+        self.updates_sent = 0
+        self._pending: tuple[np.ndarray, np.ndarray, float, float] | None = None
+        self._episode_report: dict[str, float] | None = None
+
+    # -- parameters ------------------------------------------------------------------------------
+    def _poll_params(self) -> None:
+        msg = self.link.take_params()
+        if msg is None:
+            return
+        cfg = msg.meta["config"]
+        if self.config is None or cfg != self.config:
+            self._build(cfg)
+        self.net.load_state_dict(self._state("policy", msg))
+        if self.icm is not None:
+            self.icm.load_state_dict(self._state("icm", msg))
+        self.version, self.hyper = int(msg.meta["version"]), dict(msg.meta["hyper"])
+
+    def _state(self, prefix: str, msg: wire.Message) -> dict[str, Any]:
+        arrays = wire.unprefixed(prefix, msg.tensors)
+        return {k: self.torch.from_numpy(np.array(v)) for k, v in arrays.items()}
+
+    def _build(self, cfg: dict[str, Any]) -> None:
+        import torch
+
+        from agents.envs.rewards import TrackerReward, TrackerRewardConfig
+        from agents.envs.stabiliser import Stabiliser
+        from agents.rl.icm import ICM, CuriosityReward, ICMConfig
+        from agents.rl.networks import ActorCritic, NetworkConfig
+        from agents.rl.rollout import RolloutStorage
+
+        torch.set_num_threads(1)
+        self.torch = torch
+        net_cfg = NetworkConfig.from_dict(cfg["network"])
+        self.max_trackers = (net_cfg.obs_dim - 20) // 4 + 1
+        self.net = ActorCritic(net_cfg)
+        icm_cfg = ICMConfig(**cfg["icm"])
+        self.icm = ICM(net_cfg.obs_dim, net_cfg.act_dim, icm_cfg) if cfg["mode"] != "a3c" else None
+        self.curiosity = CuriosityReward(icm_cfg)
+        self.reward = TrackerReward(TrackerRewardConfig(mode=cfg["reward_mode"]))
+        self.t_max = int(cfg["t_max"])
+        self.storage = RolloutStorage(self.t_max, 1, (net_cfg.obs_dim,), (net_cfg.act_dim,))
+        self.next_obs = np.zeros((self.t_max, net_cfg.obs_dim), np.float32)
+        self.dist = np.zeros(self.t_max)
+        self.episode_steps = max(1, round(float(cfg["episode_s"]) * self.agent_hz))
+        self.stabiliser = Stabiliser()
+        self.tally = _Tally()
+        self.config = cfg
+        self._pending = None
+
+    # -- flying ----------------------------------------------------------------------------------
+    def command(self, own: AircraftState, target: AircraftState | None, dt_s: float,
+                peers: Peers = ()) -> Controls | None:
+        """Controls from the local policy (the scripted guidance until the first parameters)."""
+        from agents.envs.observations import action_to_controls, tracker_observation
+        from agents.rl.networks import clip_action
+
+        self._poll_params()
+        if target is None:
+            self._break()
+            return None
+        if self.net is None:
+            return self.fallback.command(own, target, dt_s, peers)
+        others = list(peers)[: self.max_trackers - 1]
+        obs = tracker_observation(own, target, self.slot, others, self.max_trackers)
+        if self._pending is not None:
+            self._record(obs, own, target, [p for p in others if p is not None])
+        action, logp, value = self.net.act(self.torch.from_numpy(obs))
+        self._pending = (obs, action.numpy(), float(logp), float(value))
+        return action_to_controls(clip_action(action).numpy(), self.config["action_mode"],  # type: ignore[index]
+                                  own, self.stabiliser, dt_s)
+
+    def _record(self, obs: np.ndarray, own: AircraftState, target: AircraftState,
+                others: list[AircraftState]) -> None:
+        from agents.envs.rewards import measure
+
+        assert self._pending is not None
+        prev_obs, action, logp, value = self._pending
+        x = measure(target, own, self.slot, others)
+        r = self.reward.step(x)
+        t = self.storage.step
+        self.storage.add(prev_obs[None], action[None], [logp], [value], [r], [False], [False])
+        self.next_obs[t], self.dist[t] = obs, x.slot_distance_m
+        self.tally.ext += r
+        self.tally.steps += 1
+        self.tally.dist.append(x.slot_distance_m)
+        if self.tally.steps >= self.episode_steps:
+            self._episode_report, self.tally = self.tally.report(), _Tally()
+        if self.storage.full:
+            self._learn(obs)
+            self.storage.reset()
+
+    def _break(self) -> None:
+        """A gap: no transition or n-step return may span it."""
+        self._pending = None
+        if self.net is not None:
+            self.storage.reset()
+
+    def reset(self) -> None:
+        """Forget integrators and the partial rollout (after a gap in the state stream)."""
+        self.fallback.reset()
+        if self.net is not None:
+            self.stabiliser.reset()
+        self._break()
+
+    # -- learning --------------------------------------------------------------------------------
+    def _intrinsic(self) -> tuple[np.ndarray, Any, float, float]:
+        torch, st = self.torch, self.storage
+        if self.icm is None:
+            return np.zeros(self.t_max, np.float32), None, math.nan, math.nan
+        from agents.rl.networks import clip_action
+
+        norm = self.net.obs_norm
+        obs = norm(torch.from_numpy(st.obs[:, 0]))
+        nxt = norm(torch.from_numpy(self.next_obs))
+        out = self.icm(obs, clip_action(torch.from_numpy(st.actions[:, 0])), nxt)
+        r_int = self.curiosity(out.intrinsic_reward).numpy().astype(np.float32)
+        return r_int, out.loss, float(out.inverse_loss.detach()), float(out.forward_loss.detach())
+
+    def _learn(self, last_obs: np.ndarray) -> None:
+        """n-step returns, A = R - V(s), the A3C and ICM losses, clipped gradients to the link."""
+        t0 = time.perf_counter()
+        torch, st, cfg, hp = self.torch, self.storage, self.config, self.hyper
+        assert cfg is not None
+        r_int, icm_loss, inv_l, fwd_l = self._intrinsic()
+        ext_mean = float(st.rewards.mean())
+        st.rewards[:, 0] += hp["icm_beta"] * r_int
+        self.tally.int_ += float(r_int.sum())
+        with torch.no_grad():
+            last_v = self.net.value(torch.from_numpy(last_obs[None])).numpy()
+        adv, ret = st.advantages_and_returns(last_v, gamma=cfg["gamma"], gae_lambda=cfg["gae_lambda"])
+        obs = torch.from_numpy(st.obs[:, 0])
+        logp, ent, v = self.net.evaluate(obs, torch.from_numpy(st.actions[:, 0]))
+        policy_loss = -(logp * torch.from_numpy(adv[:, 0])).mean()
+        value_loss = 0.5 * (torch.from_numpy(ret[:, 0]) - v).pow(2).mean()
+        entropy = ent.mean()
+        loss = policy_loss + cfg["value_coef"] * value_loss - hp["entropy_coefficient"] * entropy
+        grads, norm = self._grads(self.net, loss, hp["grad_clip_norm"])
+        tensors = wire.prefixed("policy", grads)
+        if icm_loss is not None:
+            icm_grads, _ = self._grads(self.icm, icm_loss, hp["grad_clip_norm"])
+            tensors.update(wire.prefixed("icm", icm_grads))
+        if not math.isfinite(norm):
+            return  # never sent; the learner would refuse it anyway
+        tensors["obs_batch"] = st.obs[:, 0].copy()
+        act_dim = self.net.config.act_dim
+        ms = 1000 * (time.perf_counter() - t0)
+        self.compute_ms.append(ms)
+        meta: dict[str, Any] = {
+            "callsign": self.callsign, "version": self.version, "steps": self.t_max,
+            "stats": {"policy_loss": float(policy_loss.detach()), "value_loss": float(value_loss.detach()),
+                      "entropy": float(entropy.detach()) / act_dim, "grad_norm": norm, "inverse_loss": inv_l,
+                      "forward_loss": fwd_l, "ext_reward_mean": ext_mean,
+                      "int_reward_mean": float(r_int.mean()), "slot_distance_m": float(self.dist.mean()),
+                      "compute_ms": ms}}
+        if self._episode_report is not None:
+            meta["episode"], self._episode_report = self._episode_report, None
+        self.link.submit(wire.encode(wire.Kind.GRADS, meta, tensors))
+        self.updates_sent += 1
+
+    def _grads(self, module: Any, loss: Any, clip: float) -> tuple[dict[str, np.ndarray], float]:
+        module.zero_grad(set_to_none=True)
+        loss.backward()
+        named = [(n, p) for n, p in module.named_parameters() if p.requires_grad]
+        norm = float(self.torch.nn.utils.clip_grad_norm_([p for _, p in named], clip))
+        zeros = self.torch.zeros_like
+        out = {n: (p.grad if p.grad is not None else zeros(p)).numpy().copy() for n, p in named}
+        return out, norm
+
+    def summary(self) -> str:
+        """One line for the agent's log at exit."""
+        c = self.link.counters
+        ms = sorted(self.compute_ms)
+        median = f"{ms[len(ms) // 2]:.1f} ms" if ms else "-"
+        return (f"learned online: {self.updates_sent} gradients computed (median {median}), {c.sent} sent, "
+                f"{c.dropped} dropped, {c.rejected} rejected, {c.params} parameter sets received "
+                f"(last version {self.version}), {c.connects} connections")

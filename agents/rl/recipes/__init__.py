@@ -1,0 +1,1 @@
+"""Training recipes: the runs that made the shipped policies, callable from ``testbed train``."""

@@ -1,0 +1,303 @@
+"""Train the tracker policy (A3C-ICM-SRCW, 2 workers, SwarmEnv with 2 trackers) and ship it.
+
+Within one wall-clock budget (``--minutes``, default 30, the issue's limit):
+
+1. optional warm start (``--warm-start-steps N``, 0 = off): fly N swarm steps with the scripted
+   ``FormationGuidance`` (with exploration noise on what is flown, the clean command recorded),
+   fit the actor to those attitude commands and the critic to their discounted dense returns
+   (behaviour cloning); disclosed in the card as part of the budget;
+   ``--warm-start-from PATH --warm-start-seconds S`` reuses one an earlier run wrote, its cost S
+   charged to the budget;
+2. A3C-ICM-SRCW for the rest of the budget, from the warm start (or from scratch). After a warm
+   start the fine-tuning settings apply unless overridden: rewards x ``--reward-scale`` 0.05 (the
+   warm-start critic rescaled to match), a critic warm-up of 500 updates with the actor frozen, the
+   actor's learning rate 0.1 x the critic's, and SRCW over ``agents.rl.srcw.FINE_TUNE_RANGES``;
+3. evaluation on unseen seeded courses (120 s episodes, 2 trackers): the learned policy, the
+   behaviour-cloned start, and the scripted guidance law, on the same seeds;
+4. the policy to ``--out`` (default ``agents/policies/tracker_a3c.pt``) with a JSON card beside it
+   (command, seed, budget, metrics).
+
+    python -m agents.rl.recipes.trackers --minutes 30 --seed 1 --warm-start-steps 6000
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from agents.rl import checkpoints
+from agents.rl.a3c.learner import (
+    Args,
+    Learner,
+    SwarmSpec,
+    load_tracker_policy,
+    make_swarm_env,
+    save_tracker_policy,
+    save_warm_start,
+)
+from agents.rl.networks import ActorCritic, NetworkConfig
+
+EVAL_SEED_BASE = 900_000  # far from every training seed (worker seeds are seed * 1000 + id)
+
+
+# -- warm start: behaviour cloning of the scripted guidance law -----------------------------------------
+def expert_action(guidance: Any, own: Any, target: Any, dt_s: float, scales: Any) -> np.ndarray:
+    """The guidance law's attitude command, as an attitude-mode action in [-1, 1]."""
+    cmd = guidance.autopilot.attitude(own, guidance.setpoint(own, target), dt_s)
+    a = [cmd.roll_rad / scales.max_roll_rad, cmd.pitch_rad / scales.max_pitch_rad,
+         cmd.yaw_rate_radps / scales.max_yaw_rate_radps, 2.0 * cmd.throttle - 1.0]
+    return np.clip(np.asarray(a, np.float32), -1.0, 1.0)
+
+
+def collect_demos(spec: SwarmSpec, steps: int, seed: int, noise: float, gamma: float,
+                  learner: Any = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(obs, expert action, discounted return) for every tracker-step of ``steps`` swarm steps.
+
+    ``learner`` None: the guidance law flies (plus ``noise``); else ``learner(obs)`` flies and the
+    guidance law only labels (DAgger: the states the learner reaches get the expert's answer).
+    """
+    from agents.envs import SwarmEnv
+    from agents.pilots.guidance import FormationGuidance
+    from agents.rl.a3c.learner import swarm_config
+
+    cfg = swarm_config(spec)
+    env = SwarmEnv(cfg)
+    rng = np.random.default_rng(seed)
+    obs_l, act_l, ret_l = [], [], []
+    try:
+        done = 0
+        while done < steps:
+            obs, _ = env.reset(seed=int(rng.integers(0, 2**31 - 1)))
+            guides = [FormationGuidance(slot) for slot in env.slots]
+            traj: dict[str, list[tuple[np.ndarray, np.ndarray, float]]] = {a: [] for a in env.agents}
+            while env.agents and done < steps:
+                acts, labels = {}, {}
+                for a in env.agents:
+                    i = env.possible_agents.index(a)
+                    labels[a] = expert_action(guides[i], env.tracker_states[i], env.target_state,
+                                              cfg.link.dt_s, cfg.action_scales)
+                    flown = labels[a] if learner is None else learner(obs[a])
+                    acts[a] = np.clip(flown + rng.normal(0, noise, 4), -1, 1).astype(np.float32)
+                nxt, rew, _, _, _ = env.step(acts)
+                for a in acts:
+                    traj[a].append((obs[a], labels[a], float(rew[a])))
+                obs = {**obs, **nxt}
+                done += 1
+            for rows in traj.values():
+                g, rets = 0.0, []
+                for _, _, r in reversed(rows):
+                    g = r + gamma * g
+                    rets.append(g)
+                rets.reverse()
+                obs_l += [o for o, _, _ in rows]
+                act_l += [x for _, x, _ in rows]
+                ret_l += rets
+    finally:
+        env.close()
+    return np.asarray(obs_l, np.float32), np.asarray(act_l, np.float32), np.asarray(ret_l, np.float32)
+
+
+def behaviour_clone(net: ActorCritic, obs: np.ndarray, act: np.ndarray, ret: np.ndarray,
+                    epochs: int, seed: int, log_std: float) -> dict[str, float]:
+    """Fit actor mean (MSE to the expert) and critic (MSE to returns); set the policy's log-std."""
+    torch.manual_seed(seed)
+    o, a, r = torch.from_numpy(obs), torch.from_numpy(act), torch.from_numpy(ret)
+    if float(net.obs_norm.count) == 0.0:
+        net.obs_norm.update(o)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    n, r_var = len(o), float(r.var()) + 1e-6
+    for _ in range(epochs):
+        perm = torch.randperm(n)
+        for k in range(0, n, 256):
+            idx = perm[k:k + 256]
+            mean = net.actor(net.obs_norm(o[idx]))
+            # actor and critic are separate MLPs: the variance-scaled critic term only sets its pace
+            loss = (mean - a[idx]).pow(2).mean() + (net.value(o[idx]) - r[idx]).pow(2).mean() / r_var
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        net.log_std.fill_(log_std)
+        act_mse = float((net.actor(net.obs_norm(o)) - a).pow(2).mean())
+        v_r2 = 1.0 - float((net.value(o) - r).pow(2).mean() / r.var())
+    return {"bc_action_mse": round(act_mse, 5), "bc_value_r2": round(v_r2, 4), "bc_samples": n}
+
+
+def warm_start(spec: SwarmSpec, cli: argparse.Namespace, base: Args, path: str) -> dict[str, Any]:
+    """Behaviour cloning then ``--dagger`` DAgger rounds; the policy is written to ``path``."""
+    per_round = cli.warm_start_steps // (cli.dagger + 1)
+    obs, act, ret = collect_demos(spec, per_round, cli.seed, cli.warm_start_noise, base.gamma)
+    net = ActorCritic(NetworkConfig(obs.shape[1], act.shape[1], tuple(base.hidden), base.log_std_init))
+    stats = behaviour_clone(net, obs, act, ret, epochs=30, seed=cli.seed, log_std=-1.6)
+    for k in range(cli.dagger):
+        save_tracker_policy(path + ".actor", net, {"what": "warm start in progress"})
+        o2, a2, r2 = collect_demos(spec, per_round, cli.seed + 100 + k, 0.05, base.gamma,
+                                   learner=load_tracker_policy(path + ".actor"))
+        obs, act, ret = np.concatenate([obs, o2]), np.concatenate([act, a2]), np.concatenate([ret, r2])
+        stats = behaviour_clone(net, obs, act, ret, epochs=20, seed=cli.seed + k, log_std=-1.6)
+    card = {"what": "behaviour-cloned guidance law + DAgger (warm start)"}
+    save_warm_start(path, net, card)  # with its critic, for the A3C run
+    save_tracker_policy(path + ".actor", net, card)  # the shared format, for evaluation
+    return stats | {"dagger_rounds": cli.dagger}
+
+
+# -- evaluation ---------------------------------------------------------------------------------------
+def evaluate(spec: SwarmSpec, policy: Any, seeds: list[int]) -> dict[str, float]:
+    """Fly 120 s episodes; ``policy`` None = the scripted guidance law flies every tracker."""
+    from agents.envs import SwarmEnv
+    from agents.rl.a3c.learner import swarm_config
+
+    env = SwarmEnv(replace(swarm_config(spec), episode_s=120.0))
+    dists: list[float] = []
+    lost = 0
+    try:
+        for seed in seeds:
+            obs, info = env.reset(seed=seed)
+            while env.agents:
+                acts = {} if policy is None else {a: policy(obs[a]) for a in env.agents}
+                obs, _, term, _, info = env.step(acts)
+                dists += [info[a]["slot_distance_m"] for a in info]
+                lost += sum(bool(t) for t in term.values())
+    finally:
+        env.close()
+    d = np.asarray(dists)
+    return {"mean_slot_distance_m": round(float(d.mean()), 1),
+            "p95_slot_distance_m": round(float(np.percentile(d, 95)), 1),
+            "time_within_150m_frac": round(float((d <= 150.0).mean()), 3),
+            "trackers_terminated": lost, "episodes": len(seeds)}
+
+
+def reuse_warm_start(path: str, run_dir: Path) -> str:
+    """Copy an earlier run's warm start into ``run_dir`` (whole actor-critic + its actor for eval)."""
+    import shutil
+
+    from agents.rl.a3c.shared import warm_start as load_warm_start
+
+    dst = str(run_dir / "bc_policy.pt")
+    if Path(path).resolve() != Path(dst).resolve():
+        shutil.copyfile(path, dst)
+    net = ActorCritic(NetworkConfig.from_dict(checkpoints.load_checkpoint(dst).config["network"]))
+    load_warm_start(dst, net)  # checks the shape against the file's own config
+    save_tracker_policy(dst + ".actor", net, {"what": f"warm start reused from {path}"})
+    return dst
+
+
+def a3c_args(cli: argparse.Namespace, base: Args, bc_path: str | None) -> Args:
+    """The run's ``Args``: after a warm start, a slow actor, a critic warm-up and fine-tuning ranges."""
+    from agents.rl.srcw import FINE_TUNE_RANGES, SRCWRanges
+
+    warm = bc_path is not None
+    lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else base.learning_rate)
+    ranges = cli.srcw_ranges or ("fine-tune" if warm else "paper")
+    actor_scale = cli.actor_lr_scale if cli.actor_lr_scale is not None else (0.1 if warm else 1.0)
+    warmup = cli.critic_warmup if cli.critic_warmup is not None else (500 if warm else 0)
+    return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm,
+                   reward_scale=cli.reward_scale, actor_lr_scale=actor_scale, critic_warmup_updates=warmup,
+                   srcw_ranges=FINE_TUNE_RANGES if ranges == "fine-tune" else SRCWRanges())
+
+
+# -- main ---------------------------------------------------------------------------------------------
+def parse(argv: list[str]) -> argparse.Namespace:
+    """Command line."""
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--minutes", type=float, default=30.0,
+                   help="total wall-clock budget (warm start included)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--mode", default="a3c-icm-srcw", choices=["a3c", "a3c-icm", "a3c-icm-srcw"])
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--reward-mode", default="dense", choices=["dense", "delayed", "sparse"])
+    p.add_argument("--episode-s", type=float, default=60.0, help="training episode length")
+    p.add_argument("--warm-start-steps", type=int, default=0,
+                   help="guidance demonstrations (0 = from scratch)")
+    p.add_argument("--warm-start-noise", type=float, default=0.15)
+    p.add_argument("--dagger", type=int, default=2, help="DAgger rounds after behaviour cloning")
+    p.add_argument("--warm-start-from", default=None, metavar="PATH",
+                   help="reuse a warm start file an earlier run wrote (its bc_policy.pt) instead of cloning")
+    p.add_argument("--warm-start-seconds", type=float, default=0.0,
+                   help="with --warm-start-from: what that warm start cost; charged to --minutes")
+    p.add_argument("--learning-rate", type=float, default=None,
+                   help="critic learning rate; default: Args' (1e-4 after a warm start)")
+    p.add_argument("--actor-lr-scale", type=float, default=None,
+                   help="actor lr = learning rate x this (default 0.1 after a warm start, else 1)")
+    p.add_argument("--reward-scale", type=float, default=0.05,
+                   help="Args.reward_scale (dense returns ~100 -> ~5)")
+    p.add_argument("--critic-warmup", type=int, default=None,
+                   help="updates with the actor frozen (default 500 after a warm start, else 0)")
+    p.add_argument("--srcw-ranges", default=None, choices=["paper", "fine-tune"],
+                   help="SRCW ranges: SRCWRanges() or srcw.FINE_TUNE_RANGES (default after a warm start)")
+    p.add_argument("--target-policy", default=None, help="target policy file (default: scripted autopilot)")
+    p.add_argument("--eval-episodes", type=int, default=5)
+    p.add_argument("--run-dir", default="runs/trackers")
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--out", default="agents/policies/tracker_a3c.pt")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Warm start, train, evaluate, ship."""
+    cli = parse(sys.argv[1:] if argv is None else argv)
+    t_start = time.monotonic()
+    spec = SwarmSpec(n_trackers=2, reward_mode=cli.reward_mode, episode_s=cli.episode_s,
+                     target_policy=cli.target_policy)
+    run_dir = Path(cli.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    base = Args(mode=cli.mode, seed=cli.seed, workers=cli.workers, run_dir=str(run_dir), resume=cli.resume,
+                total_env_steps=10**9)
+    card: dict[str, Any] = {"command": " ".join(["python", "agents/rl/recipes/trackers.py", *sys.argv[1:]]),
+                            "seed": cli.seed, "machine": f"{platform.node()}, {platform.machine()}, 2 cores "
+                                                         "shared with other engineers' jobs",
+                            "spec": vars(cli) | {"swarm": spec.__dict__}}
+    bc_path = None
+    if cli.warm_start_from is not None and not cli.resume:
+        bc_path = reuse_warm_start(cli.warm_start_from, run_dir)
+        card["warm_start"] = {"reused": cli.warm_start_from, "seconds": cli.warm_start_seconds}
+    elif cli.warm_start_steps > 0 and not cli.resume:
+        bc_path = str(run_dir / "bc_policy.pt")
+        card["warm_start"] = warm_start(spec, cli, base, bc_path)
+        card["warm_start"]["seconds"] = round(time.monotonic() - t_start, 1)
+        print("warm start:", card["warm_start"], flush=True)
+    args = a3c_args(cli, base, bc_path)
+    remaining = cli.minutes * 60.0 - cli.warm_start_seconds - (time.monotonic() - t_start)
+    args = replace(args, max_seconds=max(remaining, 10.0))
+    card["a3c_args"] = {k: v for k, v in args.to_dict().items()
+                        if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
+                                 "srcw_ranges", "freeze_obs_norm", "t_max", "gamma", "max_seconds")}
+    import functools
+
+    learner = Learner(args, functools.partial(make_swarm_env, spec=spec))
+    result = learner.run()
+    eps = sorted(result.episodes, key=lambda e: e.env_steps)
+    last = eps[-10:]
+    card["training"] = {
+        "env_steps": result.env_steps, "updates": result.updates, "a3c_wall_s": round(result.wall_s, 1),
+        "env_steps_per_s": round(result.env_steps_per_s, 1), "episodes": len(eps),
+        "last10_mean_slot_distance_m": round(float(np.nanmean([e.mean_slot_distance_m for e in last])), 1)
+        if last else math.nan,
+        "final_hyperparameters": result.hyper.as_dict(), "srcw_changes": len(result.srcw_changes),
+        "total_wall_s": round(time.monotonic() - t_start, 1)}
+    print("training:", card["training"], flush=True)
+    save_tracker_policy(cli.out, learner.g.policy, card)
+    seeds = [EVAL_SEED_BASE + i for i in range(cli.eval_episodes)]
+    card["evaluation"] = {"seeds": seeds, "episode_s": 120.0,
+                          "target": cli.target_policy or "scripted autopilot",
+                          "a3c_policy": evaluate(spec, load_tracker_policy(cli.out), seeds),
+                          "scripted_guidance": evaluate(spec, None, seeds)}
+    if bc_path:
+        card["evaluation"]["warm_start_only"] = evaluate(spec, load_tracker_policy(bc_path + ".actor"), seeds)
+    print(json.dumps(card["evaluation"], indent=1), flush=True)
+    save_tracker_policy(cli.out, learner.g.policy, card | {"env_steps": result.env_steps})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

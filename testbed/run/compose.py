@@ -1,0 +1,87 @@
+"""docker-compose.yml from a scenario: the same servers, agents and routes as ``testbed up``.
+
+``python -m testbed.run.compose [SCENARIO] > docker-compose.yml`` writes it (the committed file is the
+built-in scenario's). Each aircraft's server is service ``fdm-<cs>``, its agent ``agent-<cs>``; the
+routes are ``wiring``'s, with service names for hosts, on a private network whose subnet the
+servers are told to accept senders from. There is no recorder or stand-in pilot (those are
+``testbed up``'s); ``restart: on-failure`` restarts what dies. A FlightGear viewer (profile
+``viewer``) receives every aircraft as multiplayer traffic on the host's X display.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from testbed.run import scenario as sc
+from testbed.run import wiring
+from testbed.run.scenario import Scenario
+
+SUBNET = "10.55.0.0/24"
+IMAGE = "swarm-testbed:latest"
+VIEWER_IMAGE = "swarm-testbed:viewer"
+VIEWER_MP_IN = 5000
+VIEWER_MP_OUT = 5001
+HEADER = """\
+# Generated from testbed/scenarios/default.toml by `python -m testbed.run.compose` -- do not edit by hand;
+# tests/testbed/test_compose.py checks it against the Compose specification and the scenario.
+#   docker compose up --build                    # servers + agents of the built-in scenario
+#   docker compose --profile viewer up --build   # ... and a FlightGear window (host X display)
+"""
+
+
+def service_name(kind: str, callsign: str) -> str:
+    """``fdm-tgt``, ``agent-trk1``: compose service (and host) names are lower case."""
+    return f"{kind}-{callsign.lower()}"
+
+
+def _host_of(kind: str, callsign: str) -> str | None:
+    return {"bind": "0.0.0.0", "server": service_name("fdm", callsign),
+            "agent": service_name("agent", callsign), "recorder": None}[kind]
+
+
+def document(s: Scenario) -> dict[str, Any]:
+    """The compose document for scenario ``s`` (its ``ports.base`` must be fixed, not 0)."""
+    if s.ports.base == 0:
+        raise ValueError(f"{s.source}: ports.base = 0 (automatic) cannot be written into a compose file")
+    plan = wiring.Plan(s, s.ports.host, wiring.plan(s).ports, viewer=f"viewer:{VIEWER_MP_IN}")
+    services: dict[str, Any] = {}
+    for a in s.aircraft:
+        ports = plan.of(a.callsign)
+        server = list(wiring.server_argv(plan, a, a.initial, s.course.seed, "python", _host_of))
+        services[service_name("fdm", a.callsign)] = _service(
+            server + ["--allow", SUBNET],
+            ports=[f"127.0.0.1:{p}:{p}/udp" for p in (ports.ctrl, ports.mgmt)])
+        agent = list(wiring.agent_argv(plan, a, "scripted", None, "python", _host_of))
+        services[service_name("agent", a.callsign)] = _service(
+            agent, depends_on=[service_name("fdm", a.callsign)])
+    services["viewer"] = _viewer()
+    return {"services": services, "networks": {"swarm": {"ipam": {"config": [{"subnet": SUBNET}]}}}}
+
+
+def _service(command: list[str], **extra: Any) -> dict[str, Any]:
+    return {"image": IMAGE, "build": {"context": ".", "target": "testbed"}, "command": command,
+            "restart": "on-failure", "networks": ["swarm"], **extra}
+
+
+def _viewer() -> dict[str, Any]:
+    from testbed.fg.command import viewer_command
+
+    return {
+        "image": VIEWER_IMAGE, "build": {"context": ".", "target": "viewer"}, "profiles": ["viewer"],
+        "command": viewer_command(VIEWER_MP_IN, VIEWER_MP_OUT, host="0.0.0.0"),
+        "environment": {"DISPLAY": "${DISPLAY:-:0}"},
+        "volumes": ["/tmp/.X11-unix:/tmp/.X11-unix"], "networks": ["swarm"],
+    }
+
+
+def render(s: Scenario) -> str:
+    """The YAML text (header comment + document)."""
+    import yaml  # type: ignore[import-untyped]
+
+    body: str = yaml.safe_dump(document(s), sort_keys=False, width=108, default_flow_style=None)
+    return HEADER + body
+
+
+if __name__ == "__main__":
+    sys.stdout.write(render(sc.load(sys.argv[1] if len(sys.argv) > 1 else None)))

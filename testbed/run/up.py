@@ -1,0 +1,439 @@
+"""``testbed up``: fly a scenario in realtime -- servers, agents, recorder, stand-in pilot, status view.
+
+Order of events: load and check the scenario, resolve and check every port, make the run folder,
+bind the recorder, start one fdm_server per aircraft (each waits for its ``READY`` line), start the
+agents, then supervise until ``--duration`` elapses or SIGINT/SIGTERM arrives; stop everything
+(process groups, SIGTERM then SIGKILL) and write ``summary.json``. A server that dies is restarted
+from its aircraft's last known position; an agent that dies is restarted while the stand-in pilot
+flies its aircraft.
+
+``--learn`` adds one process, ``agents.rl.a3c.online.learner`` (started with the servers, before the agents):
+the global A3C-ICM-SRCW learner. Every tracker agent then flies a local copy of its policy and
+sends it gradients over TCP (``agents.rl.a3c.online.tracker``); it checkpoints into ``<run>/learn/``
+and, if it dies, is restarted from its last checkpoint like any other process.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import signal
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from testbed.run import runfolder, scenario, wiring
+from testbed.run.scenario import AircraftSpec, InitialConditions, Scenario
+from testbed.run.status import AircraftRow, StatusView
+from testbed.run.supervisor import Event, ProcessSpec, StartError, Supervisor
+
+SERVER_SILENT_S = 3.0  # a server whose state stops for this long is unhealthy
+FG_SILENT_S = 15.0  # the same for a FlightGear server: a loaded machine stalls its frames for seconds
+HANDOVER_S = 0.5  # the stand-in keeps flying this long after an agent (re)starts
+
+
+class UpError(RuntimeError):
+    """A problem that stops ``testbed up`` before it flies; one line, exit code 2."""
+
+
+@dataclass(frozen=True)
+class UpOptions:
+    """The options of ``testbed up``, built once by the CLI."""
+
+    scenario_path: Path | None = None
+    trackers: int | None = None
+    duration_s: float | None = None
+    run_dir: Path | None = None
+    viewer: str | None = None
+    server: str | None = None
+    learn: bool = False
+    quiet: bool = False
+    base_port: int | None = None
+    """Overrides ``ports.base`` of the scenario (0: automatic free ports)."""
+    learn_from: Path | None = None
+    """``--learn``: start the learner from this checkpoint (resume) or tracker policy (warm start)."""
+
+
+def prepare(opts: UpOptions) -> Scenario:
+    """The scenario with the command-line overrides applied; ``UpError`` on anything unusable."""
+    try:
+        s = scenario.load(opts.scenario_path)
+        if opts.trackers is not None:
+            s = scenario.with_trackers(s, opts.trackers)
+    except scenario.ScenarioError as exc:
+        raise UpError(str(exc)) from None
+    if opts.base_port is not None:
+        if 0 < opts.base_port < 1024:
+            raise UpError(f"--base-port {opts.base_port}: a privileged port; use >= 1024 or 0 (automatic)")
+        s = replace(s, ports=replace(s.ports, base=opts.base_port))
+    if opts.server is not None:
+        s = replace(s, aircraft=tuple(replace(a, server=opts.server) for a in s.aircraft))
+    if any(a.server == "flightgear" for a in s.aircraft):
+        _check_flightgear()
+    if opts.learn_from is not None and not opts.learn:
+        raise UpError("--learn-from: only with --learn")
+    if opts.learn and not s.trackers:
+        raise UpError("--learn: the scenario has no trackers to learn")
+    if opts.learn_from is not None and not opts.learn_from.is_file():
+        raise UpError(f"--learn-from {opts.learn_from}: no such file")
+    if opts.viewer is not None:
+        _check_viewer(opts.viewer)
+    return s
+
+
+def _check_flightgear() -> None:
+    """FlightGear servers need fgfs and the headless recipe's programs: one clear line if any lacks."""
+    from testbed.fg.headless import FlightGearNotFound, find_programs
+
+    try:
+        find_programs()
+    except FlightGearNotFound as exc:
+        raise UpError(f"server = \"flightgear\": {exc}") from None
+
+
+def _check_viewer(text: str) -> None:
+    try:
+        _, port = wiring_addr(text)
+    except ValueError as exc:
+        raise UpError(f"--viewer: {exc}") from None
+    if port > 32767:
+        raise UpError(f"--viewer {text}: FlightGear multiplayer ports must be below 32768")
+
+
+def wiring_addr(text: str) -> tuple[str, int]:
+    """Parse ``HOST:PORT``."""
+    from testbed.run.codecs import parse_addr
+
+    return parse_addr(text)
+
+
+def shipped_policy(role: str) -> Path:
+    """Where the shipped policy of a role lives (``agents/policies``)."""
+    import agents.policies as shipped
+
+    if role == "target":
+        return shipped.TARGET_POLICY_PATH
+    return Path(getattr(shipped, "TRACKER_POLICY_PATH", shipped.POLICY_DIR / "tracker_a3c.pt"))
+
+
+def resolve_policy(spec: AircraftSpec) -> tuple[str, str]:
+    """(policy the agent runs, the sentence that says so).
+
+    ``auto``: the shipped policy of the aircraft's role (``agents/policies/target_a2c.pt``, A2C;
+    ``tracker_a3c.pt``, A3C) when it exists, else the scripted pilot. A policy file path is checked
+    to exist; its content is checked by the agent, whose one-line error ``testbed up`` reports.
+    """
+    scripted = "the scripted pilot (" + ("autopilot on the course" if spec.role == "target"
+                                         else "FormationGuidance on its slot") + ")"
+    if spec.policy == "scripted":
+        return "scripted", f"{spec.callsign}: {scripted}, as the scenario asks"
+    if spec.policy == "auto":
+        path = shipped_policy(spec.role)
+        if not path.exists():
+            return "scripted", f"{spec.callsign}: no shipped policy ({path.name} missing): {scripted}"
+        algo = "A2C" if spec.role == "target" else "A3C"
+        return str(path), f"{spec.callsign}: the shipped {algo} policy {path.name}"
+    path = Path(spec.policy)
+    if not path.is_file():
+        raise UpError(f"{spec.callsign}: policy file {path} does not exist")
+    return str(path.resolve()), f"{spec.callsign}: the policy file {path}"
+
+
+class Run:
+    """One ``testbed up`` run: owns the supervisor, the recorder and the stand-in pilot."""
+
+    def __init__(self, opts: UpOptions, s: Scenario, view: StatusView) -> None:
+        self.opts, self.scenario, self.view = opts, s, view
+        self.policies = {a.callsign: resolve_policy(a) for a in s.aircraft}
+        self.learn_init = learn_init(opts, s, self.policies) if opts.learn else None
+        if opts.learn:
+            said = "learns online (A3C-ICM-SRCW) with the run's learner; scripted guidance until its first " \
+                   "parameters"
+            self.policies.update({a.callsign: ("learn", f"{a.callsign}: {said}") for a in s.trackers})
+        learned_trackers = any(self.policies[a.callsign][0] != "scripted" for a in s.trackers)
+        try:
+            self.plan = wiring.plan(s, opts.viewer, peer_routes=learned_trackers, learner=opts.learn)
+            wiring.check_free(self.plan)
+            self.folder = runfolder.create(opts.run_dir)
+        except (wiring.PortError, FileExistsError) as exc:
+            raise UpError(str(exc)) from None
+        self.t0_epoch, self.t0 = time.time(), time.monotonic()
+        self.supervisor = Supervisor(on_event=self._on_event)
+        self._events = open(self.folder.events_path, "a", encoding="utf-8")  # noqa: SIM115
+        self.stop_reason = ""
+        self._stop: list[int] = []
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def fly(self) -> int:
+        """Start everything, supervise, stop; returns the exit code."""
+        with _signals_to(self._stop):
+            return self._fly()
+
+    def _fly(self) -> int:
+        from testbed.run.codecs import state_decoder
+        from testbed.run.recorder import Recorder
+        from testbed.run.standin import StandIn
+
+        self._write_scenario()
+        addrs = {cs: (self.plan.host, p.recorder) for cs, p in self.plan.ports}
+        try:
+            self.recorder = Recorder(self.scenario.aircraft, addrs, self.folder, state_decoder(), self.t0)
+        except OSError as exc:
+            raise UpError(f"recorder: cannot bind its state ports: {exc.strerror}") from None
+        self.recorder.start()
+        ctrl = {cs: (self.plan.host, p.ctrl) for cs, p in self.plan.ports}
+        self.standin = StandIn(self.scenario, self.recorder, ctrl, self.t0_epoch, self._agent_down)
+        code = 0
+        try:
+            for message in (m for _, m in self.policies.values()):
+                self.view.announce(message)
+            self._start_all()
+            self.standin.start()
+            code = self._supervise()
+        except StartError as exc:
+            self.stop_reason = "error"
+            raise UpError(str(exc)) from None
+        finally:
+            self.standin.close()
+            self.supervisor.stop_all()
+            self.recorder.close()
+            self._write_summary()
+            self._events.close()
+        return code
+
+    def _start_all(self) -> None:
+        """Every server (in parallel, each until READY), then every agent (and the learner).
+
+        The learner starts with the agents rather than with the servers: its torch import is the
+        long pole of start-up, and run alongside the servers' JSBSim start it only slows both down
+        (measured); the learning trackers import torch in the background while they fly the
+        scripted guidance.
+        """
+        # FlightGear servers first (20-90 s to fly): the fdm aircraft start beside them only then,
+        # so the formation is as the scenario lays it out when the agents take over.
+        fg_first = [a for a in self.scenario.aircraft if a.server == "flightgear"]
+        for group in (fg_first, [a for a in self.scenario.aircraft if a not in fg_first]):
+            if group:
+                self.supervisor.start_many([
+                    (self._server_spec(a, a.initial), self._server_health(a.callsign),
+                     functools.partial(self._respawn_server, a)) for a in group])
+        threads = (("OMP_NUM_THREADS", "1"),)  # torch in every agent: one thread each (2 cores, many procs)
+        agents: list[tuple[ProcessSpec, Any, Any]] = []
+        if self.opts.learn:
+            agents.append((self._learner_spec(), None, None))
+        for a in self.scenario.aircraft:
+            name = wiring.agent_name(a.callsign)
+            argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.t0_epoch)
+            agents.append((ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
+                                       ready_timeout_s=60.0, env=threads), None, None))
+        self.supervisor.start_many(agents)
+        if self.opts.learn:
+            self._announce_learner()
+
+    def _learner_spec(self) -> ProcessSpec:
+        # The same spec serves every restart: the learner resumes from <run>/learn/checkpoint.pt itself.
+        argv = wiring.learner_argv(self.plan, str(self.learn_dir), self.learn_init)
+        return ProcessSpec(wiring.LEARNER_NAME, argv, self.folder.process_log(wiring.LEARNER_NAME),
+                           ready_prefix="READY ", ready_timeout_s=90.0, env=(("OMP_NUM_THREADS", "1"),))
+
+    @property
+    def learn_dir(self) -> Path:
+        """``<run>/learn``: the learner's checkpoints, status.json and TensorBoard events."""
+        return self.folder.root / "learn"
+
+    def _announce_learner(self) -> None:
+        child = self.supervisor.children[wiring.LEARNER_NAME]
+        try:
+            ready = json.loads(child.ready_line.split(" ", 1)[1])
+            start = ready["start"]
+        except (IndexError, ValueError, KeyError):
+            start = "?"
+        shipped = shipped_policy("tracker")
+        if self.learn_init is None:
+            start += f" (no tracker policy file, and no shipped {shipped.name})"
+        elif Path(self.learn_init) == shipped:
+            start = f"the shipped tracker policy: {start}"
+        self.view.announce(f"learner: A3C-ICM-SRCW on {self.plan.addr(self.plan.learner or 0)}, "
+                           f"starting from {start}; checkpoints in {self.learn_dir}")
+
+    def _server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
+        if a.server == "flightgear":
+            return self._fg_server_spec(a, ic)
+        argv = wiring.server_argv(self.plan, a, ic, self.scenario.course.seed)
+        name = wiring.server_name(a.callsign)
+        return ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
+                           ready_timeout_s=60.0)
+
+    def _fg_server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
+        """A headless FlightGear (``testbed.fg.server``) in place of the aircraft's fdm_server."""
+        from testbed.fg import server as fg_server
+
+        name = wiring.server_name(a.callsign)
+        argv = fg_server.plan_argv(self.plan, a, ic, self.folder.root / "fg" / a.callsign)
+        # READY comes with FlightGear's first flying state datagram: seconds to minutes on a loaded machine.
+        return ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
+                           ready_timeout_s=fg_server.READY_TIMEOUT_S + 30.0)
+
+    def _respawn_server(self, a: AircraftSpec) -> ProcessSpec:
+        return self._server_spec(a, self._resume_from(a))
+
+    def _resume_from(self, a: AircraftSpec) -> InitialConditions:
+        """Where a restarted server starts: the aircraft's last known state (else the scenario's)."""
+        last = self.recorder.snapshot()[a.callsign].state
+        if last is None:
+            return a.initial
+        return InitialConditions(lat_deg=last.lat_deg, lon_deg=last.lon_deg, alt_ft=last.alt_m / 0.3048,
+                                 heading_deg=math.degrees(last.heading_rad) % 360.0,
+                                 speed_kt=max(50.0, last.airspeed_mps / 0.514444))
+
+    def _server_health(self, callsign: str) -> Callable[[], bool]:
+        fg = self.scenario_aircraft(callsign).server == "flightgear"
+        silent_s = FG_SILENT_S if fg else SERVER_SILENT_S
+        return lambda: self.recorder.snapshot()[callsign].age_s < silent_s
+
+    def scenario_aircraft(self, callsign: str) -> AircraftSpec:
+        """The scenario's spec of one aircraft."""
+        return next(a for a in self.scenario.aircraft if a.callsign == callsign)
+
+    def _agent_down(self, callsign: str) -> bool:
+        child = self.supervisor.children.get(wiring.agent_name(callsign))
+        if child is None:
+            return False
+        return child.state != "running" or time.monotonic() - child.started_at < HANDOVER_S
+
+    def _supervise(self) -> int:
+        while not self._stop:
+            elapsed = time.monotonic() - self.t0
+            if self.opts.duration_s is not None and elapsed >= self.opts.duration_s:
+                self.stop_reason = "duration"
+                return 0
+            self.supervisor.tick()
+            if self.supervisor.failed():
+                self.stop_reason = "failed: " + ", ".join(self.supervisor.failed())
+                self.view.announce(f"giving up: {self.stop_reason}")
+                return 1
+            self.view.update(self.rows(), elapsed, self.opts.duration_s)
+            time.sleep(0.1)
+        self.stop_reason = f"signal {signal.Signals(self._stop[0]).name}"
+        return 0
+
+    # -- reporting ---------------------------------------------------------------------------
+
+    def _on_event(self, e: Event) -> None:
+        line = f"{e.time_s - self.t0_epoch:8.2f}s {e.name} {e.kind} {e.detail}"
+        self._events.write(line + "\n")
+        self._events.flush()
+        if e.kind in ("exited", "restarting", "unhealthy", "failed"):
+            self.view.announce(line)
+
+    def rows(self) -> list[AircraftRow]:
+        """The status view's rows."""
+        seen = self.recorder.snapshot()
+        return [self._row(a, seen[a.callsign]) for a in self.scenario.aircraft]
+
+    def _row(self, a: AircraftSpec, seen: Any) -> AircraftRow:
+        s = seen.state
+        server = self.supervisor.children.get(wiring.server_name(a.callsign))
+        agent = self.supervisor.children.get(wiring.agent_name(a.callsign))
+        restarts = (server.restarts if server else 0) + (agent.restarts if agent else 0)
+        policy = self.policies[a.callsign][0]
+        pilot = "stand-in" if self.standin.engaged(a.callsign) else Path(policy).stem
+        if s is None:
+            return AircraftRow(a.callsign, a.role, None, None, None, None, None, None, seen.rate_hz, pilot,
+                               server.state if server else "-", restarts)
+        return AircraftRow(a.callsign, a.role, s.lat_deg, s.lon_deg, s.alt_m, s.airspeed_mps,
+                           math.degrees(s.heading_rad) % 360.0, seen.slot_distance_m, seen.rate_hz, pilot,
+                           server.state if server else "-", restarts)
+
+    def _write_scenario(self) -> None:
+        ports = {cs: {k: v for k, v in vars(p).items() if v is not None} for cs, p in self.plan.ports}
+        doc = runfolder.scenario_doc(self.scenario, ports)
+        doc["viewer"] = self.opts.viewer
+        runfolder.write_json(self.folder.scenario_path, doc)
+
+    def _write_summary(self) -> None:
+        rec = self.recorder
+        aircraft = []
+        for a in self.scenario.aircraft:
+            aircraft.append({"callsign": a.callsign, "role": a.role, "model": a.model, "server": a.server,
+                             "policy": self.policies[a.callsign][0], "flight_log": f"flight/{a.callsign}.csv",
+                             "rows": rec.rows(a.callsign),
+                             "stand_in_datagrams": self.standin.datagrams[a.callsign]})
+        summary = {
+            "scenario": self.scenario.name,
+            "run_dir": str(self.folder.root),
+            "duration_s": round(time.monotonic() - self.t0, 3),
+            "stop_reason": self.stop_reason,
+            "aircraft": aircraft,
+            "trackers": [runfolder.tracker_stats(a.callsign, rec.distances(a.callsign))
+                         for a in self.scenario.trackers],
+            "restarts": self.supervisor.restarts(),
+        }
+        if self.opts.learn:
+            summary["learn"] = self._learn_summary()
+        runfolder.write_json(self.folder.summary_path, summary)
+
+    def _learn_summary(self) -> dict[str, Any]:
+        status_path = self.learn_dir / "status.json"
+        try:
+            status = json.loads(status_path.read_text())
+        except (OSError, ValueError):
+            status = {}
+        return {"checkpoint": str(self.learn_dir / "checkpoint.pt"),
+                "tracker_policy": str(self.learn_dir / "tracker_policy.pt"),
+                "tensorboard": str(self.learn_dir / "tb"), "init": self.learn_init,
+                "start": status.get("start"), "updates": status.get("updates"),
+                "env_steps": status.get("env_steps"), "rejected": status.get("rejected"),
+                "episodes": status.get("episodes"), "hyper": status.get("hyper")}
+
+
+def learn_init(opts: UpOptions, s: Scenario, policies: dict[str, tuple[str, str]]) -> str | None:
+    """What the learner starts from: ``--learn-from``, else the first tracker's policy file (the
+    shipped one with ``policy = "auto"``), else None (fresh weights)."""
+    if opts.learn_from is not None:
+        return str(opts.learn_from.resolve())
+    files = [policies[a.callsign][0] for a in s.trackers
+             if policies[a.callsign][0] not in ("scripted", "learn")]
+    if files:
+        return files[0]
+    shipped = shipped_policy("tracker")
+    return str(shipped) if shipped.exists() else None
+
+
+@contextmanager
+def _signals_to(flag: list[int]) -> Iterator[None]:
+    """SIGINT and SIGTERM append to ``flag`` instead of killing us, for a clean shutdown."""
+    def handler(signum: int, frame: object) -> None:
+        flag.append(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+def up(opts: UpOptions) -> int:
+    """Run ``testbed up``; returns the exit code (``UpError`` for problems before flying)."""
+    s = prepare(opts)
+    view = StatusView("quiet" if opts.quiet else "auto")
+    run = Run(opts, s, view)
+    with view:
+        code = run.fly()
+    summary = json.loads(run.folder.summary_path.read_text())
+    if opts.quiet:
+        view.final(json.dumps({"summary": str(run.folder.summary_path), "exit": code}))
+    else:
+        for t in summary["trackers"]:
+            mean = t["mean_slot_distance_m"]
+            within = t["time_within_150m_frac"]
+            view.final(f"{t['callsign']}: mean slot distance {mean if mean is None else round(mean)} m, "
+                       f"time within 150 m {'-' if within is None else f'{100 * within:.0f} %'}")
+        view.final(f"run folder: {run.folder.root}  summary: {run.folder.summary_path}")
+    return code

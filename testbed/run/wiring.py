@@ -1,0 +1,240 @@
+"""Every port and route of a run, and the command line of every process ``testbed up`` starts.
+
+Routes (all UDP): aircraft i's server listens for controls on ``ctrl`` and management on ``mgmt``,
+and streams its state (``--state-to``) to its agent (``agent``), to the recorder (``recorder``) and,
+for the target, to every tracker agent's ``target`` port. Fixed ``--state-to`` routes, not
+subscriptions, so a restarted server streams to the same places without anyone re-subscribing.
+
+With ``--learn`` one more process, ``agents.rl.a3c.online.learner``, listens on a TCP port (``Plan.learner``:
+``base + n_aircraft * stride`` with fixed ports, a free one otherwise) and every tracker agent
+connects to it (``--learn HOST:PORT``).
+"""
+
+from __future__ import annotations
+
+import socket
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from testbed.run.scenario import AircraftSpec, InitialConditions, Scenario
+
+
+class PortError(RuntimeError):
+    """A port the scenario needs is taken; one line naming port, aircraft and role."""
+
+
+@dataclass(frozen=True)
+class AircraftPorts:
+    """The ports of one aircraft (``target`` only for trackers)."""
+
+    ctrl: int
+    mgmt: int
+    agent: int
+    recorder: int
+    target: int | None
+    peers: int | None = None
+    """Trackers: where the agent receives the other trackers' state (learned policies only)."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The resolved wiring of a run."""
+
+    scenario: Scenario
+    host: str
+    ports: tuple[tuple[str, AircraftPorts], ...]
+    viewer: str | None = None
+    """``HOST:PORT`` of a FlightGear multiplayer viewer, or None."""
+    peer_routes: bool = False
+    """Every tracker's server also streams to every other tracker agent (a learned tracker policy
+    observes its neighbours; the scripted pilot does not need them)."""
+    learner: int | None = None
+    """TCP port of the online learner (``testbed up --learn``), or None."""
+
+    def of(self, callsign: str) -> AircraftPorts:
+        """Ports of one aircraft."""
+        return dict(self.ports)[callsign]
+
+    def addr(self, port: int) -> str:
+        """``HOST:PORT`` on the run's host."""
+        return f"{self.host}:{port}"
+
+
+def _free_udp_ports(host: str, count: int) -> list[int]:
+    # Hold every socket until all are chosen so the ports are distinct; the kernel picks them.
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
+    try:
+        for s in socks:
+            s.bind((host, 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def _free_tcp_port(host: str) -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = False,
+         learner: bool = False) -> Plan:
+    """Resolve the ports (``ports.base = 0``: free ports picked now) of every aircraft (and the learner's)."""
+    p = scenario.ports
+    fixed = p.base != 0
+    free = iter([] if fixed else _free_udp_ports(p.host, 6 * len(scenario.aircraft)))
+    out = []
+    for i, a in enumerate(scenario.aircraft):
+        def pick(offset: int, i: int = i) -> int:
+            return p.port(i, offset) if fixed else next(free)
+        ctrl, mgmt, agent, rec, tgt, peers = (pick(o) for o in (p.ctrl, p.mgmt, p.agent, p.recorder, p.target,
+                                                                 p.peers))
+        tracker = a.role == "tracker"
+        out.append((a.callsign, AircraftPorts(ctrl, mgmt, agent, rec, tgt if tracker else None,
+                                              peers if tracker and peer_routes else None)))
+    learner_port = None
+    if learner:
+        learner_port = p.port(len(scenario.aircraft), 0) if fixed else _free_tcp_port(p.host)
+    resolved = Plan(scenario, p.host, tuple(out), viewer, peer_routes, learner_port)
+    top = max(max(pt.ctrl, pt.mgmt, pt.agent, pt.recorder, pt.target or 0, pt.peers or 0) for _, pt in out)
+    top = max(top, learner_port or 0)
+    if top > 65535:
+        raise PortError(f"{scenario.source}: ports: base + stride * aircraft reaches {top}, above 65535")
+    return resolved
+
+
+def check_free(plan: Plan) -> None:
+    """Raise ``PortError`` naming the first port of the plan that is already bound."""
+    for callsign, ports in plan.ports:
+        for role in ("ctrl", "mgmt", "agent", "recorder", "target", "peers"):
+            port = getattr(ports, role)
+            if port is None:
+                continue
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                try:
+                    s.bind((plan.host, port))
+                except OSError as exc:
+                    raise PortError(f"UDP port {port} ({callsign} {role}) on {plan.host} is not free: "
+                                    f"{exc.strerror}") from None
+    if plan.learner is not None:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind((plan.host, plan.learner))
+            except OSError as exc:
+                raise PortError(f"TCP port {plan.learner} (learner) on {plan.host} is not free: "
+                                f"{exc.strerror}") from None
+
+
+def server_name(callsign: str) -> str:
+    """Process name of an aircraft's server."""
+    return f"fdm-{callsign}"
+
+
+def agent_name(callsign: str) -> str:
+    """Process name of an aircraft's agent."""
+    return f"agent-{callsign}"
+
+
+HostOf = Callable[[str, str], str | None]
+"""``host_of(kind, callsign)``: the host for a route of that kind ending at that aircraft's process.
+
+Kinds: ``bind`` (a server or agent's own sockets), ``server`` (an aircraft's server, seen from its
+agent), ``agent`` (an aircraft's agent), ``recorder``. None drops the route (compose has no recorder).
+"""
+
+
+def local_hosts(plan: Plan) -> HostOf:
+    """Every route on the run's one host (``testbed up``)."""
+    return lambda kind, callsign: plan.host
+
+
+def server_argv(plan: Plan, spec: AircraftSpec, initial: InitialConditions, seed: int,
+                python: str = sys.executable, host_of: HostOf | None = None) -> tuple[str, ...]:
+    """``python -m fdm_server ...`` for one aircraft, starting at ``initial``."""
+    s, ports, host = plan.scenario, plan.of(spec.callsign), host_of or local_hosts(plan)
+    routes: list[tuple[str | None, int]] = [(host("agent", spec.callsign), ports.agent),
+                                            (host("recorder", spec.callsign), ports.recorder)]
+    if spec.role == "target":
+        routes += [(host("agent", t.callsign), plan.of(t.callsign).target or 0) for t in s.trackers]
+    elif plan.peer_routes:
+        routes += [(host("agent", t.callsign), plan.of(t.callsign).peers or 0)
+                   for t in s.trackers if t.callsign != spec.callsign]
+    bind = host("bind", spec.callsign)
+    argv = [
+        python, "-m", "fdm_server", "--aircraft", spec.model,
+        "--lat-deg", f"{initial.lat_deg:.7f}", "--lon-deg", f"{initial.lon_deg:.7f}",
+        "--alt-ft", f"{initial.alt_ft:.1f}", "--heading-deg", f"{initial.heading_deg:.2f}",
+        "--speed-kt", f"{initial.speed_kt:.1f}", "--trim",
+        "--listen", f"{bind}:{ports.ctrl}", "--mgmt", f"{bind}:{ports.mgmt}",
+        "--mode", "realtime", "--physics-hz", str(s.rates.physics_hz),
+        "--frames-per-step", str(s.rates.frames_per_step), "--state-hz", str(s.rates.state_hz),
+        "--callsign", spec.callsign, "--on-silence", "hold", "--seed", str(seed),
+    ]
+    for route_host, port in routes:
+        if route_host is not None:
+            argv += ["--state-to", f"{route_host}:{port}"]
+    if plan.viewer:
+        argv += ["--mp-to", plan.viewer]
+    return tuple(argv)
+
+
+LEARNER_NAME = "learner"
+"""Process name of the online learner."""
+
+
+def learner_argv(plan: Plan, learn_dir: str, init: str | None,
+                 python: str = sys.executable) -> tuple[str, ...]:
+    """``python -m agents.rl.a3c.online.learner ...`` (``testbed up --learn``).
+
+    ``init``: policy/checkpoint or None."""
+    from agents.envs.observations import tracker_observation_size
+
+    s = plan.scenario
+    assert plan.learner is not None
+    argv = [python, "-m", "agents.rl.a3c.online.learner", "--listen", plan.addr(plan.learner),
+            "--learn-dir", learn_dir,
+            "--obs-dim", str(tracker_observation_size(max(1, len(s.trackers)))),
+            "--reward-mode", s.learn.reward_mode, "--t-max", str(s.learn.t_max),
+            "--checkpoint-every", str(s.learn.checkpoint_every), "--episode-s", f"{s.learn.episode_s:g}",
+            "--seed", str(s.course.seed)]
+    if init is not None:
+        argv += ["--init", init]
+    return tuple(argv)
+
+
+def agent_argv(plan: Plan, spec: AircraftSpec, policy: str, t0_epoch: float | None,
+               python: str = sys.executable, host_of: HostOf | None = None) -> tuple[str, ...]:
+    """``python -m testbed.run.agent_proc ...`` for one aircraft (``policy``: scripted, a file, or ``learn``).
+
+    ``policy = "learn"``: a tracker that learns online with the run's learner (``plan.learner``).
+    ``t0_epoch`` None: the agent takes its own start as the course's time 0.
+    """
+    s, ports, host = plan.scenario, plan.of(spec.callsign), host_of or local_hosts(plan)
+    server, bind = host("server", spec.callsign), host("bind", spec.callsign)
+    argv = [
+        python, "-m", "testbed.run.agent_proc", "--role", spec.role, "--callsign", spec.callsign,
+        "--ctrl", f"{server}:{ports.ctrl}", "--mgmt", f"{server}:{ports.mgmt}",
+        "--state-listen", f"{bind}:{ports.agent}", "--policy", "scripted" if policy == "learn" else policy,
+        "--agent-hz", str(s.rates.agent_hz),
+    ]
+    if policy == "learn" and spec.role == "tracker":
+        assert plan.learner is not None, "policy 'learn' needs a plan with a learner port"
+        argv += ["--learn", plan.addr(plan.learner)]
+    if t0_epoch is not None:
+        argv += ["--t0-epoch", f"{t0_epoch:.3f}"]
+    if spec.role == "tracker":
+        assert spec.slot is not None and ports.target is not None
+        argv += ["--target-listen", f"{bind}:{ports.target}",
+                 "--slot", f"{spec.slot.aft_m:g},{spec.slot.right_m:g},{spec.slot.up_m:g}"]
+        if ports.peers is not None:
+            # Neighbours are told apart by the source port of their state: their server's ctrl port.
+            others = [plan.of(t.callsign).ctrl for t in s.trackers if t.callsign != spec.callsign]
+            argv += ["--peers-listen", f"{bind}:{ports.peers}",
+                     "--peer-ports", ",".join(str(p) for p in others)]
+    else:
+        ic = spec.initial
+        argv += ["--course-seed", str(s.course.seed), "--course-duration-s", f"{s.course.duration_s:g}",
+                 "--start", f"{ic.heading_deg:g},{ic.alt_ft:g},{ic.speed_kt:g}"]
+    return tuple(argv)
