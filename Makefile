@@ -1,16 +1,26 @@
-# `make test` is the project's test command: lint, type-check, then the whole suite.
+# `make test` is the project's test command: what the tests need (FlightGear, Xvfb, dbus; the dev
+# extra), lint, type-check, the whole suite, then the protocol tests once more without the C modules.
+# `make test-fast` is the quick loop: lint and the tests that start no process and need no FlightGear.
 PY ?= python3
+export PATH := /usr/games:$(PATH)
 
-.PHONY: test lint typecheck install
+.PHONY: test test-fast test-deps lint typecheck install
 
 install:
 	$(PY) -m pip install -e '.[dev]'
 
+test-deps:
+	PY=$(PY) bash scripts/install-test-deps.sh
+
 lint:
-	$(PY) -m ruff check protocol fdm_server agents testbed tests bench
+	$(PY) -m ruff check protocol fdm_server agents testbed bench scripts tests setup.py
 
 typecheck:
 	$(PY) -m mypy
 
-test: lint typecheck
+test: test-deps lint typecheck
 	$(PY) -m pytest -q
+	TESTBED_PURE_PYTHON=1 $(PY) -m pytest -q -p no:cacheprovider tests/protocol
+
+test-fast: lint
+	$(PY) -m pytest -q -m "not process and not flightgear"

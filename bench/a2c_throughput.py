@@ -72,7 +72,7 @@ def sb3_steps_per_s(steps: int, n_steps: int, seed: int) -> float:
     model.learn(total_timesteps=steps)
     elapsed = time.perf_counter() - start
     venv.close()
-    return model.num_timesteps / elapsed
+    return float(model.num_timesteps) / elapsed
 
 
 def ours_steps_per_s(steps: int, seed: int, factory: Callable[[], Any], threads: bool,

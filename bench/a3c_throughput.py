@@ -58,9 +58,8 @@ def a3c_steps_per_s(steps: int, seed: int, factory: Callable[[int, int], Any]) -
 
 def run(steps: int, repeats: int, seed: int) -> list[dict[str, Any]]:
     """Measure every row; ``[{name, value, unit, baseline, baseline_value, ratio, samples}]``."""
-    from bench.a2c_throughput import quiet_stdout, sb3_steps_per_s
-
     from agents.rl.a3c.learner import SwarmSpec, make_swarm_env
+    from bench.a2c_throughput import quiet_stdout, sb3_steps_per_s
 
     swarm = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
     cases: dict[str, Callable[[int], float]] = {

@@ -171,4 +171,6 @@ def slot_velocity_ned_mps(target: AircraftState, slot: Slot) -> np.ndarray:
     offset = slot_offset_ned_m(target, slot)
     omega = turn_rate_radps(target)
     # Heading increasing clockwise rotates a horizontal (n, e) vector at rate omega * (-e, n).
-    return velocity_ned_mps(target) + omega * np.array([-offset[1], offset[0], 0.0])
+    spin: np.ndarray = omega * np.array([-offset[1], offset[0], 0.0])
+    moving: np.ndarray = velocity_ned_mps(target) + spin
+    return moving

@@ -106,8 +106,8 @@ class SharedAdam(_SharedOptimiser):
         live = [i for i, g in enumerate(grads) if g is not None]
         if not live:
             return
-        gs = [grads[i] for i in live]
-        ps = [self.params[i] for i in live]
+        gs = [g for g in grads if g is not None]
+        ps: list[torch.Tensor] = [self.params[i] for i in live]
         ms, vs = [self.exp_avg[i] for i in live], [self.exp_avg_sq[i] for i in live]
         # The same arithmetic as one loop of mul_/add_/addcmul_/sqrt/addcdiv_ per parameter, in a few
         # multi-tensor kernels (about 5x fewer dispatches for the 10-20 small tensors here).
@@ -138,8 +138,9 @@ class SharedRMSprop(_SharedOptimiser):
         live = [i for i, g in enumerate(grads) if g is not None]
         if not live:
             return
-        gs = [grads[i] for i in live]
-        ps, ss = [self.params[i] for i in live], [self.square_avg[i] for i in live]
+        gs = [g for g in grads if g is not None]
+        ps: list[torch.Tensor] = [self.params[i] for i in live]
+        ss = [self.square_avg[i] for i in live]
         torch._foreach_mul_(ss, self.alpha)
         torch._foreach_addcmul_(ss, gs, gs, value=1.0 - self.alpha)
         denom = torch._foreach_sqrt(ss)
