@@ -8,7 +8,7 @@ Module boundaries:
 * ``config``      -- ``ServerConfig`` and ``InitialConditions``: frozen dataclasses, built once.
 * ``sim``         -- the JSBSim wrapper: load model, set initial conditions, trim, step N frames,
                      read the catalogue; JSBSim's ``False`` returns become exceptions.
-* ``wire``        -- the two protocol files through ``protocol.generic``, with the server's own
+* ``protocol_files`` -- the two protocol files through ``protocol.generic``, with the server's own
                      strictness on input (short/long/malformed) and start-up checks of every property.
 * ``core``        -- sans-IO server core: ``receive_datagram(data, addr, now)`` and
                      ``datagrams_to_send(now)``; lockstep and realtime clocks; counters. No sockets,
@@ -16,8 +16,8 @@ Module boundaries:
                      path uses ``lockstep_reply``, which returns the reply instead of queuing it;
                      the reply is then written straight from JSBSim's nodes where the C codec is
                      built (``Sim.state_sources`` + ``Direction.bind_sources``).
-* ``ports``       -- what the core needs of ``wire``, ``sim`` and ``visual`` (structural types) and
-                     ``Rejected``, the controls decoder's refusal.
+* ``collaborators`` -- what the core needs of ``protocol_files``, ``sim`` and ``visual``
+                     (structural types) and ``Rejected``, the controls decoder's refusal.
 * ``allow``       -- ``AllowList``: which sender addresses may talk to the server.
 * ``counters``    -- what the core counts (datagrams, rejections by reason, frames, lateness).
 * ``visual``      -- realtime viewer outputs: FGNetFDM and multiplayer position messages.

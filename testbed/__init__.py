@@ -1,20 +1,17 @@
-"""The ``testbed`` command line: scenarios, supervision, FlightGear viewing, plots.
+"""The ``testbed`` command line and the orchestration of a run. Nothing here trains.
 
-Module boundaries:
+Module boundaries, one sub-package per concept:
 
-* ``cli``         -- the click group; thin and lazy (torch and jsbsim imported inside commands).
-* ``commands``, ``cmd_*`` -- the commands other than ``up`` (fdm, protocol, fg, bench, plot, eval, train),
-                     one small module per group; ``evaluate``, ``train_cmd``, ``bench_runner`` do their work.
-* ``scenario``    -- scenario files (TOML) -> frozen ``Scenario`` dataclasses, with clear errors.
-* ``scenarios/``  -- the built-in scenario(s).
-* ``supervisor``  -- start, watch, restart with back-off and stop every process of a run.
-* ``agent_proc``  -- the realtime agent processes (target and trackers) that ``testbed up`` starts.
-* ``learner``     -- ``testbed up --learn``: the global A3C-ICM-SRCW learner process (TCP server).
-                     Its parts: ``learner_model`` (networks, apply, checkpoints), ``learner_server``.
-* ``learn_wire``  -- the learner link's frames: gradients, parameters (sans-IO codec).
-* ``learn_tracker`` -- the learning tracker pilot and its non-blocking link thread (agent side).
-* ``runfolder``   -- flight logs (CSV), resolved scenario, process logs, ``summary.json``.
-* ``status``      -- the live status view (rich) and the quiet mode.
-* ``fg``          -- FlightGear: headless launch, command lines for viewers, protocol install.
-* ``plot``        -- PNG plots of runs and training.
+* ``cli``        -- the click group and one module per command (``up``, ``train``, ``eval``, ``plot``,
+                    ``fdm``, ``bench``, ``fg``, ``protocol``); thin and lazy: torch and jsbsim are
+                    imported inside commands, the work is done by ``run``, ``fg`` or ``agents``.
+* ``run``        -- one run: ``scenario`` (TOML -> frozen dataclasses, clear errors), ``wiring``
+                    (ports and command lines of every process), ``supervisor`` (start, watch,
+                    restart, stop), ``up`` (the run itself), ``agent_proc`` (the realtime agent
+                    processes), ``recorder``, ``standin``, ``status``, ``runfolder``, ``compose``
+                    (docker-compose.yml), ``codecs`` (the two wire formats as the processes use
+                    them); ``evaluate``, ``plot`` and ``bench_runner`` behind their commands.
+* ``fg``         -- FlightGear: headless launcher, the server swap-in, protocol install, viewer
+                    command, port rules.
+* ``scenarios/`` -- the built-in scenario(s); ``schemas/`` -- JSON schemas of the run folder files.
 """

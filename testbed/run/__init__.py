@@ -1,1 +1,1 @@
-"""testbed.run."""
+"""One run of ``testbed up`` and the work behind ``testbed eval``, ``plot`` and ``bench``."""
