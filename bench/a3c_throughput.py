@@ -3,7 +3,7 @@
 Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, interleaved):
 
 * ``sb3_a2c_jsbgym``: SB3 ``A2C("MlpPolicy")`` with its defaults on jsbgym's in-process C172 heading
-  env, 4 envs in a ``DummyVecEnv`` (the baseline of issue 4 and 5; ``bench/a2c_throughput.py``).
+  env, 4 envs in a ``DummyVecEnv`` (the A2C throughput baseline of ``bench/a2c_throughput.py``).
 * ``a3c_icm_jsbgym``: our A3C with the ICM on (``agents.rl.a3c.learner``, mode ``a3c-icm``, 2 worker
   processes, each with its own jsbgym env): like for like on the same environment.
 * ``a3c_icm_swarm``: the same on ``SwarmEnv`` (1 target + 2 trackers, every aircraft its own

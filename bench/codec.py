@@ -16,7 +16,7 @@ jobs a preemption lands in whichever timed block is running, far more often in t
 so wall-clock numbers (``--clock wall``) are inflated and their ratios biased against ours.
 
 Columns: ``ours us`` and ``floor us`` are medians over the repeats; ``ratio`` is their quotient (the
-goal, issue 2: ratio <= 3 and ours < 5 us). ``best`` is the ratio of the fastest repeats: on a
+goal: ratio <= 3 and ours < 5 us). ``best`` is the ratio of the fastest repeats: on a
 machine shared by other jobs the medians swing with the load, the minima much less, so both are
 shown. Run it niced on a busy machine (``nice -n -5 python bench/codec.py``).
 

@@ -17,9 +17,9 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
 * ``floor: bare UDP round trip, peer busy one in-process step`` (extra row): no JSBSim, no codec;
   a child process answers each datagram after spinning for the in-process step time of the same
   round (measured just before). What
-  lockstep would reach with zero Python overhead on this machine: the price of waking a process
-  that blocked for the length of a step (on this KVM guest, with guest halt-polling off, it is far
-  larger than a syscall), which no server or client code can remove.
+  lockstep would reach with zero Python overhead on the machine running the bench: the price of
+  waking a process that blocked for the length of a step (on a KVM guest with halt-polling off it
+  is far larger than a syscall), which no server or client code can remove.
 
 * ``JSBSim step right after a socket wait`` (extra row): p50 time of one in-process step taken just
   after this process blocked in ``recv`` for the echo peer's immediate answer, against the same
@@ -36,13 +36,13 @@ Rows (c172p, 120 Hz, 12 frames per step, the same trimmed initial conditions):
   c172p heading task (the env ``bench/a2c_throughput.py`` uses; 12 JSBSim frames a step at its
   60 Hz), zero actions, time inside ``env.step`` only (its episode resets reload the model and are
   left out, as the in-process loop has none). The table's last lines put each lockstep row next
-  to it. Without jsbgym the in-process row quotes issue 3's 7.8k steps/s instead.
+  to it. Without jsbgym the in-process row is compared with a recorded jsbgym figure instead
+  (``JSBGYM_STEPS_PER_S``, measured on the project's 2-core KVM guest).
 
 Value: median over ``--runs`` runs of steps per second over ``--steps`` steps; baseline and UDP
-runs alternate so machine noise hits both alike. Goal (issue 3): ratio >= 0.8; the last line says
-which lockstep rows meet it. On this 2-core KVM guest the spinning row and the 4-server row do
-(0.8-0.85 on a quiet host) and the blocking row cannot (the floor row, which has no Python work at
-all, stays near 0.55: a wake-up after a blocking wait costs tens of microseconds here).
+runs alternate so machine noise hits both alike. Goal: ratio >= 0.8; the last line says which
+lockstep rows meet it (docs/results.md has the current figures and why the blocking row cannot:
+its floor row, with no Python work at all, is the limit).
 
     python bench/lockstep.py [--json] [--runs 5] [--steps 2000]
 
@@ -66,7 +66,7 @@ if __package__ in (None, ""):  # run as a script: make the checkout importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 GOAL_RATIO = 0.8
-JSBGYM_STEPS_PER_S = 7800.0  # issue 3's figure for jsbgym on this machine (not measured here)
+JSBGYM_STEPS_PER_S = 7800.0  # jsbgym's c172p env on the project's 2-core KVM guest (recorded, not re-run)
 
 
 @contextlib.contextmanager
@@ -320,7 +320,7 @@ def run(runs: int = 5, steps: int = 2000, fleet: int = 4) -> list[dict[str, Any]
     base = statistics.median(baseline)
     ours = statistics.median(udp)
     gym_rate = statistics.median(jsbgym) if jsbgym else JSBGYM_STEPS_PER_S
-    gym_name = "jsbgym in-process env" if jsbgym else "jsbgym in-process (issue 3, not re-run)"
+    gym_name = "jsbgym in-process env" if jsbgym else "jsbgym in-process (recorded figure, not re-run)"
     rows = [
         {"name": "in-process JSBSim (12 frames/step)", "value": base, "unit": "steps/s",
          "baseline": gym_name, "baseline_value": gym_rate, "ratio": base / gym_rate},

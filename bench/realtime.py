@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Realtime mode: control-to-state latency, and how many servers hold 1x real time on this machine.
+"""Realtime mode: control-to-state latency, and how many servers hold 1x real time on the machine.
 
 Rows:
 
@@ -7,7 +7,7 @@ Rows:
   its longest gap between two readings, p99 over the frames, and the guest's "steal" time from
   /proc/stat over the same seconds. On an otherwise idle guest a gap there is time the vCPU itself
   was stopped by the hypervisor (the steal column says how much): a floor under every lateness and
-  latency figure below, which issue 3 asks to keep under 5 ms at p99.
+  latency figure below (the goal: frame lateness under 5 ms at p99).
 * ``VM floor: socket wake-up``: a child process busy-waits to a 120 Hz grid and sends this process,
   blocked in ``recv``, a datagram with the send time; p99 of send-to-wake-up. No timer is involved
   on either side: what waking any blocked process costs here, a realtime server's included.
@@ -122,7 +122,7 @@ def measure_stall_floor(seconds: float = 5.0) -> tuple[float, float]:
     reads the clock: it never sleeps nor makes a syscall that could block, so a gap in its clock
     readings is time it did not run: another guest process's (on a busy guest) or, on an idle one,
     the hypervisor's, which no guest process can undo. Where this p99 is above the lateness limit
-    on an idle guest, no server can meet that limit on this machine."""
+    on an idle guest, no server can meet that limit on that machine."""
     clock, dt = time.perf_counter, 1.0 / PHYSICS_HZ
     frames = int(seconds * PHYSICS_HZ)
     worst = [0.0] * frames
