@@ -45,7 +45,7 @@ class LinkConfig:
     spin_us: float = 0.0
     """Busy-poll this many microseconds for each reply, client and started servers alike
     (``--spin-us``), before blocking: about twice the steps per second of one aircraft, at the
-    price of a core kept busy on each side (bench/lockstep.py, docs/RESULTS.md). For one or two
+    price of a core kept busy on each side (bench/lockstep.py, docs/results.md). For one or two
     aircraft on a machine with a core each; 0 (the default) blocks, which suits fleets."""
 
     @property

@@ -149,7 +149,7 @@ class EnvSet:
     * **split** (every env ``splits_step``, e.g. ``TargetEnv``): send every env's controls first,
       then collect every reply, in this thread. Every server integrates at once while the others'
       datagrams are on their way; no thread hand-offs. 1.4-2.3x the env steps/s of a plain loop and
-      of worker threads on 4 TargetEnvs here (``bench/a2c_throughput.py``, docs/RESULTS.md).
+      of worker threads on 4 TargetEnvs here (``bench/a2c_throughput.py``, docs/results.md).
     * **threads** (``threads=True``, envs that block without splitting): each env steps in its own
       worker thread, so their waits overlap (the GIL is released while a socket waits).
     * **loop**: one env after another (in-process envs such as jsbgym's, toy envs: ``threads=False``).
