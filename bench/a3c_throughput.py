@@ -4,7 +4,7 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, interleaved):
 
 * ``sb3_a2c_jsbgym``: SB3 ``A2C("MlpPolicy")`` with its defaults on jsbgym's in-process C172 heading
   env, 4 envs in a ``DummyVecEnv`` (the A2C throughput baseline of ``bench/a2c_throughput.py``).
-* ``a3c_icm_jsbgym``: our A3C with the ICM on (``agents.rl.a3c.learner``, mode ``a3c-icm``, 2 worker
+* ``a3c_icm_jsbgym``: our A3C with the ICM on (``agents.rl.a3c.train``, mode ``a3c-icm``, 2 worker
   processes, each with its own jsbgym env): like for like on the same environment.
 * ``a3c_icm_swarm``: the same on ``SwarmEnv`` (1 target + 2 trackers, every aircraft its own
   fdm_server over UDP): the testbed as the trackers train (steps of the swarm, 2 agent-steps each).
@@ -48,7 +48,7 @@ def jsbgym_env(worker_id: int, seed: int) -> Any:
 
 def a3c_steps_per_s(steps: int, seed: int, factory: Callable[[int, int], Any]) -> float:
     """Our A3C-ICM with 2 workers: env steps/s once every worker is ready."""
-    from agents.rl.a3c.learner import Args, train
+    from agents.rl.a3c import Args, train
 
     with tempfile.TemporaryDirectory(prefix="a3c-bench-") as run_dir:
         args = Args(mode="a3c-icm", seed=seed, workers=2, total_env_steps=steps, run_dir=run_dir,
@@ -58,7 +58,7 @@ def a3c_steps_per_s(steps: int, seed: int, factory: Callable[[int, int], Any]) -
 
 def run(steps: int, repeats: int, seed: int) -> list[dict[str, Any]]:
     """Measure every row; ``[{name, value, unit, baseline, baseline_value, ratio, samples}]``."""
-    from agents.rl.a3c.learner import SwarmSpec, make_swarm_env
+    from agents.rl.a3c import SwarmSpec, make_swarm_env
     from bench.a2c_throughput import quiet_stdout, sb3_steps_per_s
 
     swarm = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))

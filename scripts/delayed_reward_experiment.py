@@ -49,7 +49,7 @@ def best_smoothed(dist_m: list[float], smooth: int) -> float:
 
 def run_one(reward_mode: str, algo: str, seed: int, cli: argparse.Namespace) -> dict[str, Any]:
     """Train one configuration and return its learning curve."""
-    from agents.rl.a3c.learner import Args, SwarmSpec, make_swarm_env, train_with_spec
+    from agents.rl.a3c import Args, SwarmSpec, make_swarm_env, train_with_spec
 
     spec = SwarmSpec(n_trackers=cli.trackers, reward_mode=reward_mode, episode_s=cli.episode_s)
     args = Args(mode=algo, seed=seed, workers=cli.workers, total_env_steps=cli.budget_steps,

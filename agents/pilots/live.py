@@ -5,7 +5,7 @@
 * ``PolicyTarget``: a learned target policy file (``agents.policies``, A2C) on the same course:
   observation ``target_observation(state, setpoint)``, action through ``action_to_controls``.
 * ``ScriptedTracker``: ``FormationGuidance`` onto the tracker's slot behind the target.
-* ``PolicyTracker``: a learned tracker policy file (``agents.rl.a3c.learner``): observation
+* ``PolicyTracker``: a learned tracker policy file (``agents.rl.a3c.save_tracker_policy``): observation
   ``tracker_observation(own, target, slot, peers, max_trackers)``, where ``peers`` are the other
   trackers' latest states (None for one not heard from).
 
@@ -131,7 +131,7 @@ def card_action_mode(card: dict[str, Any], default: str = "attitude") -> str:
 
 def _tracker_policy_description(path: str | Path) -> tuple[int, dict[str, Any]]:
     """(observation size, card) of a tracker policy file: the ``agents.policies`` format that
-    ``agents.rl.a3c.learner.save_tracker_policy`` writes, or the older checkpoint-format file."""
+    ``agents.rl.a3c.save_tracker_policy`` writes, or the older checkpoint-format file."""
     from agents.policies import PolicyFileError, load_policy_file, policy_card
     from agents.rl import checkpoints
 
@@ -154,7 +154,7 @@ class PolicyTracker:
         import torch
 
         from agents.envs.stabiliser import Stabiliser
-        from agents.rl.a3c.learner import load_tracker_policy
+        from agents.rl.a3c import load_tracker_policy
 
         torch.set_num_threads(1)
         self.slot = slot

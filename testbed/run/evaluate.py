@@ -7,7 +7,7 @@ no training run flies (training seeds are small integers), and the same seeds
 
 Who flies:
 
-* trackers: a tracker policy file (``agents.rl.a3c.learner.load_tracker_policy``; by default the shipped
+* trackers: a tracker policy file (``agents.rl.a3c.load_tracker_policy``; by default the shipped
   ``agents/policies/tracker_a3c.pt`` if present), else the scripted ``FormationGuidance``;
 * target: a target policy file (``agents.policies.load_target_policy``; by default the shipped
   ``target_a2c.pt`` if present), else the scripted ``Autopilot`` on the episode's evasive course.
@@ -140,7 +140,7 @@ def load_tracker(choice: PilotChoice) -> Policy | None:
     if choice.path is None:
         return None
     from agents.policies import PolicyFileError
-    from agents.rl.a3c.learner import load_tracker_policy
+    from agents.rl.a3c import load_tracker_policy
     from agents.rl.checkpoints import CheckpointError
 
     try:
@@ -162,7 +162,7 @@ def load_target(choice: PilotChoice) -> Policy | None:
     try:
         return load_target_policy(choice.path)
     except PolicyFileError as first:
-        from agents.rl.a3c.learner import load_tracker_policy
+        from agents.rl.a3c import load_tracker_policy
         from agents.rl.checkpoints import CheckpointError
 
         try:

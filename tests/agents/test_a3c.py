@@ -16,7 +16,7 @@ import torch
 import torch.multiprocessing as mp
 
 from agents.policies import PolicyFileError
-from agents.rl.a3c.learner import (
+from agents.rl.a3c import (
     AgentsView,
     Args,
     Learner,
@@ -216,7 +216,7 @@ def test_tracker_policy_round_trip(tmp_path: Path) -> None:
 
 # -- fine-tuning a warm start: critic warm-up, slow actor, reward scale, the target's loader ----------
 def test_critic_warmup_loss_leaves_the_actor_without_gradient() -> None:
-    from agents.rl.a3c.learner import update_loss
+    from agents.rl.a3c import update_loss
 
     torch.manual_seed(0)
     net = ActorCritic(NetworkConfig(3, 2))
@@ -273,7 +273,7 @@ def test_scale_value_head_scales_the_critic_exactly_and_args_check_the_new_field
 
 def test_swarm_spec_target_policy_is_loaded_as_a_target_policy() -> None:
     from agents.policies import TARGET_POLICY_PATH
-    from agents.rl.a3c.learner import SwarmSpec, swarm_config
+    from agents.rl.a3c import SwarmSpec, swarm_config
 
     cfg = swarm_config(SwarmSpec(target_policy=str(TARGET_POLICY_PATH)))
     action = cfg.target_policy(np.zeros(18, np.float32))  # TargetEnv's 18-number observation

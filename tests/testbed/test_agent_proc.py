@@ -120,7 +120,7 @@ def test_policy_file_tracker_sees_its_neighbours(tmp_path: Path) -> None:
     import torch
 
     from agents.envs.observations import tracker_observation_size
-    from agents.rl.a3c.learner import save_tracker_policy
+    from agents.rl.a3c import save_tracker_policy
     from agents.rl.networks import ActorCritic, NetworkConfig
 
     torch.manual_seed(0)

@@ -60,12 +60,12 @@ def test_slot_stats_and_pooling() -> None:
 
 
 def _untrained_policies(tmp_path: Path) -> tuple[Path, Path]:
-    """A tracker policy (agents.rl.a3c.learner format) and a target policy (agents.policies format)."""
+    """A tracker policy (agents.rl.a3c.save_tracker_policy format) and a target policy (agents.policies format)."""
     import torch
 
     from agents.envs.observations import TARGET_OBS_SIZE, tracker_observation_size
     from agents.policies import save_policy
-    from agents.rl.a3c.learner import save_tracker_policy
+    from agents.rl.a3c import save_tracker_policy
     from agents.rl.networks import ActorCritic, NetworkConfig
 
     torch.manual_seed(0)
@@ -103,7 +103,7 @@ def test_policy_files_fly_a_real_episode(tmp_path: Path) -> None:
 def test_a_policy_for_other_observations_is_refused_in_one_line(tmp_path: Path) -> None:
     import torch
 
-    from agents.rl.a3c.learner import save_tracker_policy
+    from agents.rl.a3c import save_tracker_policy
     from agents.rl.networks import ActorCritic, NetworkConfig
 
     torch.manual_seed(0)

@@ -148,7 +148,7 @@ def _stop(proc: subprocess.Popen[str]) -> str:
 def test_learner_applies_gradients_rejects_junk_and_checkpoints(tmp_path: Path) -> None:
     import torch
 
-    from agents.rl.a3c.learner import load_tracker_policy
+    from agents.rl.a3c import load_tracker_policy
     from agents.rl.a3c.online.tracker import LearningTracker, LearnLink
 
     learn_dir = tmp_path / "learn"

@@ -1,8 +1,7 @@
 """The trackers' A3C environment: one ``SwarmEnv`` (its own fdm_servers) per worker.
 
 ``SwarmSpec`` is a picklable description; each spawned worker builds its env from it with
-``functools.partial(make_swarm_env, spec=...)`` (the ``agents.rl.a3c.learner.EnvFactory`` shape). Re-exported
-by ``agents.rl.a3c.learner``.
+``functools.partial(make_swarm_env, spec=...)`` (the ``agents.rl.a3c.agents_view.EnvFactory`` shape).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
-"""Shipping and loading a trained tracker policy (re-exported by ``agents.rl.a3c.learner``).
+"""Shipping and loading a trained tracker policy (re-exported by ``agents.rl.a3c``).
 
 Two files: a *warm start* (the whole actor-critic, critic included, in ``agents.rl.checkpoints``
-format, for ``agents.rl.a3c.learner.Args.init_policy``) and a *tracker policy* (the actor, in the shared
+format, for ``agents.rl.a3c.args.Args.init_policy``) and a *tracker policy* (the actor, in the shared
 policy format of ``agents.policies`` with a JSON card beside it, for ``testbed up`` and evaluation).
 """
 

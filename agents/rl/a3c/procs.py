@@ -16,22 +16,20 @@ import queue as queue_mod
 import time
 import traceback
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 
 from agents.rl.a3c.agents_view import AgentsView, EnvFactory
+from agents.rl.a3c.args import Args
 from agents.rl.a3c.messages import WorkerFailed, WorkerFinished, WorkerMessage, WorkerStarted
-
-if TYPE_CHECKING:
-    from agents.rl.a3c.learner import Args, Worker
-    from agents.rl.a3c.shared import Shared
+from agents.rl.a3c.shared import Shared
+from agents.rl.a3c.worker import Worker
 
 log = logging.getLogger("agents.rl.a3c.learner")
 
 
-def worker_main(worker_cls: type[Worker], worker_id: int, args: Args, env_factory: EnvFactory, shared: Shared,
-                out: Any) -> None:
+def worker_main(worker_id: int, args: Args, env_factory: EnvFactory, shared: Shared, out: Any) -> None:
     """Entry point of a spawned worker process: build the env, report, wait for ``go``, run, close."""
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)
@@ -40,7 +38,7 @@ def worker_main(worker_cls: type[Worker], worker_id: int, args: Args, env_factor
     worker: Worker | None = None
     try:
         view = AgentsView(env_factory(worker_id, args.seed * 1000 + worker_id))
-        worker = worker_cls(worker_id, args, view, shared, out)
+        worker = Worker(worker_id, args, view, shared, out)
         out.put(WorkerStarted(worker_id, os.getpid(), view.n))
         while not (shared.go.wait(timeout=0.5) or shared.stop.is_set()):
             pass

@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import torch
 import torch.multiprocessing as mp
@@ -20,14 +20,12 @@ from torch import nn
 
 from agents.rl import checkpoints
 from agents.rl.a3c.agents_view import AgentsView, EnvFactory
+from agents.rl.a3c.args import Args
 from agents.rl.a3c.messages import EpisodeReport
 from agents.rl.icm import ICM
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.shared_optim import load_state_tensors, make_shared_optimiser, state_tensors
 from agents.rl.srcw import SRCW, Hyperparams, SharedHyperparams
-
-if TYPE_CHECKING:
-    from agents.rl.a3c.learner import Args
 
 log = logging.getLogger("agents.rl.a3c.learner")
 

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from agents.rl import checkpoints
-from agents.rl.a3c.learner import (
+from agents.rl.a3c import (
     Args,
     Learner,
     SwarmSpec,
@@ -68,7 +68,7 @@ def collect_demos(spec: SwarmSpec, steps: int, seed: int, noise: float, gamma: f
     """
     from agents.envs import SwarmEnv
     from agents.pilots.guidance import FormationGuidance
-    from agents.rl.a3c.learner import swarm_config
+    from agents.rl.a3c import swarm_config
 
     cfg = swarm_config(spec)
     env = SwarmEnv(cfg)
@@ -155,7 +155,7 @@ def warm_start(spec: SwarmSpec, cli: argparse.Namespace, base: Args, path: str) 
 def evaluate(spec: SwarmSpec, policy: Any, seeds: list[int]) -> dict[str, float]:
     """Fly 120 s episodes; ``policy`` None = the scripted guidance law flies every tracker."""
     from agents.envs import SwarmEnv
-    from agents.rl.a3c.learner import swarm_config
+    from agents.rl.a3c import swarm_config
 
     env = SwarmEnv(replace(swarm_config(spec), episode_s=120.0))
     dists: list[float] = []

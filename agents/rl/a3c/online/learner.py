@@ -13,7 +13,7 @@ Where it starts from, first match wins (the ``READY`` line and the log say which
 1. ``LEARN_DIR/checkpoint.pt`` exists: this is a restart (the supervisor restarts a dead learner)
    -- resume networks, optimiser moments, SRCW state and counters from it;
 2. ``--init FILE`` is a learner checkpoint (this module's or ``testbed train trackers``'): resume
-   from it; a tracker policy file (``agents.rl.a3c.learner.save_tracker_policy``): warm-start the policy;
+   from it; a tracker policy file (``agents.rl.a3c.save_tracker_policy``): warm-start the policy;
 3. fresh weights (seeded).
 
 Every ``--checkpoint-every`` updates and at shutdown (SIGTERM/SIGINT) it writes, atomically,
@@ -70,7 +70,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def build(ns: argparse.Namespace) -> tuple[GlobalModel, OnlineConfig]:
     """The model from parsed arguments."""
-    from agents.rl.a3c.learner import Args
+    from agents.rl.a3c import Args
     from testbed.run.codecs import parse_addr
 
     cfg = OnlineConfig(learn_dir=ns.learn_dir, listen=parse_addr(ns.listen), obs_dim=ns.obs_dim, init=ns.init,

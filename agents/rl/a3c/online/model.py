@@ -22,7 +22,7 @@ MAX_OBS_ROWS = 10_000
 
 @dataclass(frozen=True)
 class OnlineConfig:
-    """The learner process's settings (the algorithm's are ``agents.rl.a3c.learner.Args``)."""
+    """The learner process's settings (the algorithm's are ``agents.rl.a3c.args.Args``)."""
 
     learn_dir: Path
     """Checkpoints, status.json and tb/ go here (``<run>/learn``)."""

@@ -1,0 +1,105 @@
+"""Every setting of an A3C-ICM-SRCW run: ``Args`` (one frozen dataclass, each field documented) and ``Mode``.
+
+Both learners read it: the offline ``agents.rl.a3c.learner`` (worker processes on shared memory) and
+the online ``agents.rl.a3c.online`` learner of ``testbed up --learn``, which refuses the fields it has
+no meaning for (``agents.rl.a3c.online.model.check_online_args``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+from agents.rl.a3c.policy_files import json_safe
+from agents.rl.icm import ICMConfig
+from agents.rl.srcw import Hyperparams, SRCWRanges, SRCWThresholds
+
+__all__ = ["MODES", "Args", "Mode"]
+
+Mode = Literal["a3c", "a3c-icm", "a3c-icm-srcw"]
+MODES: tuple[Mode, ...] = ("a3c", "a3c-icm", "a3c-icm-srcw")
+"""Plain A3C, A3C with the ICM, A3C-ICM tuned online by SRCW."""
+
+
+@dataclass(frozen=True)
+class Args:
+    """Every A3C-ICM-SRCW setting. Defaults: ``shared/reference`` section 5 unless said otherwise."""
+
+    mode: Mode = "a3c-icm-srcw"
+    """Plain A3C, A3C with a fixed-hyperparameter ICM, or A3C-ICM tuned online by SRCW."""
+    seed: int = 1
+    """Seeds torch in the learner and ``seed * 1000 + worker_id`` in each worker and its env."""
+    workers: int = 2
+    """Asynchronous worker processes (more workers than CPU cores only interleave)."""
+    t_max: int = 20
+    """Rollout length per update, steps of the worker's environment (A3C and noreward-rl: 20)."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 1.0
+    """1.0 gives A3C's bootstrapped n-step return A = R - V(s); below 1 is GAE."""
+    value_coef: float = 0.5
+    """Weight of the critic loss 0.5 * (R - V)^2."""
+    learning_rate: float = 3e-4
+    """Actor-critic learning rate. The references use 1e-4 with 16-20 workers; with 2 we take 3e-4."""
+    optimiser: Literal["adam", "rmsprop"] = "adam"
+    """Shared optimiser for the actor-critic (the ICM always uses shared Adam)."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Actor and critic MLP widths (``agents.rl.networks``)."""
+    log_std_init: float = -0.5
+    """Initial Gaussian log-std of the policy."""
+    icm: ICMConfig = field(default_factory=ICMConfig)
+    """Shape and loss weights of the curiosity module (unused in plain A3C)."""
+    hyper: Hyperparams = field(default_factory=Hyperparams)
+    """icm_beta, entropy coefficient, clip norm, ICM lr: fixed values (modes a3c, a3c-icm); with SRCW
+    the tuner's random start in ``srcw_ranges`` replaces them. Plain A3C ignores icm_beta."""
+    srcw_ranges: SRCWRanges = field(default_factory=SRCWRanges)
+    """SRCW search ranges (our reading of the paper's Table 1)."""
+    srcw_thresholds: SRCWThresholds = field(default_factory=SRCWThresholds)
+    """SRCW rule thresholds."""
+    total_env_steps: int = 20_000
+    """Stop when the workers together have taken this many environment steps."""
+    max_seconds: float = 1800.0
+    """...or after this much wall-clock time (the training budget: at most 30 minutes)."""
+    run_dir: str = "runs/trackers"
+    """TensorBoard events, checkpoint.pt and checkpoint.json go here."""
+    checkpoint_every_s: float = 60.0
+    """Seconds between checkpoints (one more is always written at the end)."""
+    stop_grace_s: float = 15.0
+    """Once the run is stopping (budget, time limit, a failed worker), seconds the learner waits for
+    every worker to finish before it ends the run and terminates the rest. A worker that died while
+    holding the message queue's lock can leave another unable to report or exit."""
+    resume: bool = False
+    """Continue from ``run_dir/checkpoint.pt``: networks, optimiser state, SRCW state, step count."""
+    init_policy: str | None = None
+    """Start the global actor-critic from this tracker policy file (a warm start; ignored on resume)."""
+    reward_scale: float = 1.0
+    """Multiplies every reward (extrinsic + icm_beta * intrinsic) before the returns are formed. The
+    dense tracker reward gives discounted returns of ~100; a critic regressing those has gradient
+    norms of 15-740 (measured), which dominate the global clip norm the actor shares and which SRCW
+    reads as instability. 0.05 brings returns to ~5. A warm-start critic's output is rescaled by
+    the same factor (``agents.rl.a3c.shared.scale_value_head``), so it stays exact."""
+    critic_warmup_updates: int = 0
+    """For this many global updates only the critic (and the ICM) learn; the actor is frozen. After a
+    warm start the policy is good and the critic only roughly fitted (R^2 ~0.7 on demonstrations):
+    policy gradients through its errors are noise that pulls the actor off the cloned law."""
+    actor_lr_scale: float = 1.0
+    """The actor's (and log-std's) learning rate is ``learning_rate * actor_lr_scale``; the critic
+    keeps ``learning_rate``. Below 1 when fine-tuning: the critic has to move, the actor little."""
+    freeze_obs_norm: bool = False
+    """Keep the observation statistics fixed (fine-tuning a warm start: moving statistics would shift
+    every input of a policy that was fitted to the old ones)."""
+    tensorboard: bool = True
+    """Write TensorBoard events (off in the unit tests to save a second)."""
+
+    def __post_init__(self) -> None:
+        if self.workers < 1 or self.t_max < 1:
+            raise ValueError("Args: workers and t_max must be >= 1")
+        if not (self.reward_scale > 0.0 and self.actor_lr_scale > 0.0) or self.critic_warmup_updates < 0:
+            raise ValueError("Args: reward_scale and actor_lr_scale must be > 0, critic_warmup_updates >= 0")
+        if self.mode not in MODES:
+            raise ValueError(f"Args.mode must be a3c, a3c-icm or a3c-icm-srcw, got {self.mode!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON form for checkpoints and policy cards."""
+        out: dict[str, Any] = json_safe(asdict(self))
+        return out

@@ -1,0 +1,164 @@
+"""One asynchronous A3C actor-learner (``Worker``): collect ``t_max`` steps, compute the update, apply it.
+
+A worker runs in its own spawned process (``agents.rl.a3c.procs.worker_main``). Each round it copies
+the global weights into its local networks, collects a rollout from its ``AgentsView`` (every agent of
+the swarm acts with the same policy; their transitions are rows of one rollout), computes the losses and
+gradients with ``agents.rl.a3c.losses`` and hands the clipped gradients to the shared optimisers of
+``agents.rl.a3c.shared.Shared``. Episode and update reports go to the learner over ``out``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from agents.rl.a3c.agents_view import AgentsView, EpisodeTally, StepResult
+from agents.rl.a3c.args import Args
+from agents.rl.a3c.losses import (
+    ActorCriticLoss,
+    Intrinsic,
+    actor_critic_loss,
+    backward,
+    clip_gradients,
+    intrinsic_reward,
+)
+from agents.rl.a3c.messages import EpisodeReport, UpdateReport
+from agents.rl.a3c.shared import Shared
+from agents.rl.icm import ICM, CuriosityReward
+from agents.rl.networks import ActorCritic, FastActor
+from agents.rl.rollout import RolloutStorage
+from agents.rl.srcw import Hyperparams
+
+__all__ = ["Rollout", "Worker"]
+
+
+@dataclass
+class Rollout:
+    """One collected rollout of a worker: the storage, the observation after each step, the mask of
+    flying rows, the observation after the last step."""
+
+    storage: RolloutStorage
+    next_obs: np.ndarray  # (T, N, obs_dim)
+    active: np.ndarray  # (T, N) bool
+    last_obs: np.ndarray  # (N, obs_dim)
+
+
+class Worker:
+    """One asynchronous actor-learner. ``run`` loops until the stop event or the step budget."""
+
+    def __init__(self, worker_id: int, args: Args, view: AgentsView, shared: Shared,
+                 out: Any) -> None:
+        self.id, self.args, self.view, self.g, self.out = worker_id, args, view, shared, out
+        self.local = ActorCritic(shared.policy.config)
+        self.local_icm = ICM(view.obs_dim, view.act_dim, args.icm) if shared.icm is not None else None
+        self.curiosity = CuriosityReward(args.icm)
+        self.storage = RolloutStorage(args.t_max, view.n, (view.obs_dim,), (view.act_dim,))
+        self.episode = 0
+        self.local_steps = 0
+        self.obs = view.reset(seed=args.seed * 1000 + worker_id)
+        self.tally = EpisodeTally(view.n)
+        self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
+        self._policy_params = [p for p in self.local.parameters() if p.requires_grad]
+        self._icm_params = [p for p in self.local_icm.parameters() if p.requires_grad] \
+            if self.local_icm is not None else []
+        self._sync_pairs = self._pairs(self.local, shared.policy)
+        if self.local_icm is not None and shared.icm is not None:
+            self._sync_pairs += self._pairs(self.local_icm, shared.icm)
+
+    @staticmethod
+    def _pairs(local: nn.Module, shared: nn.Module) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """(local tensor, shared tensor) for every parameter and buffer, in state-dict order."""
+        mine, theirs = local.state_dict(keep_vars=True), shared.state_dict(keep_vars=True)
+        if mine.keys() != theirs.keys():
+            raise ValueError("worker: local and shared networks differ in shape")
+        return [(mine[k].data, theirs[k].data) for k in mine]
+
+    def run(self) -> None:
+        """Collect, learn, repeat."""
+        while not self.g.stop.is_set() and self.g.env_steps.value < self.args.total_env_steps:
+            self._sync()
+            hp = self.g.hyper.read()
+            roll = self._collect()
+            self._learn(roll, hp)
+
+    def _sync(self) -> None:
+        """Copy the shared weights (and normaliser statistics) into the local networks, in place, so
+        ``self.actor``'s numpy views see them."""
+        with torch.no_grad():
+            for mine, theirs in self._sync_pairs:
+                mine.copy_(theirs)
+
+    def _collect(self) -> Rollout:
+        st, v = self.storage, self.view
+        st.reset()
+        next_obs = np.zeros((self.args.t_max, v.n, v.obs_dim), np.float32)
+        active = np.zeros((self.args.t_max, v.n), bool)
+        for t in range(self.args.t_max):
+            action, logp, value = self.actor.act(self.obs)
+            res = v.step(np.clip(action, -1.0, 1.0))
+            final = None
+            if res.truncated.any():  # bootstrap a time-limit cut from the pre-reset observation
+                final = self.actor.value(res.obs)
+            rewards = np.where(res.active, res.rewards, 0.0)
+            dead = ~res.active  # inactive slots: a terminal no-op row, masked out of every loss
+            st.add(self.obs, action, logp, value, rewards, res.terminated | dead, res.truncated, final)
+            next_obs[t], active[t] = res.obs, res.active
+            self._count_step(res)
+            self.obs = res.obs
+            if res.episode_over:
+                self._end_episode()
+        return Rollout(st, next_obs, active, self.obs.copy())
+
+    def _count_step(self, res: StepResult) -> None:
+        self.local_steps += 1
+        with self.g.env_steps.get_lock():
+            self.g.env_steps.value += 1
+        self.tally.add(res)
+
+    def _end_episode(self) -> None:
+        mean_d, within = self.tally.slot_stats()
+        t = self.tally
+        self.out.put(EpisodeReport(self.id, self.episode, int(self.g.env_steps.value), t.length,
+                                   float(t.ext.mean()), float(t.int_.mean()), mean_d, within))
+        self.episode += 1
+        self.tally = EpisodeTally(self.view.n)
+        self.obs = self.view.reset()
+
+    def gradients(self, roll: Rollout, hp: Hyperparams) -> tuple[ActorCriticLoss, Intrinsic, float, float]:
+        """The update of ``roll`` on the local networks (``agents.rl.a3c.losses``): their ``.grad`` are
+        left clipped; returns the losses and the actor-critic's and the ICM's norms before clipping."""
+        a, st = self.args, roll.storage
+        intrinsic = intrinsic_reward(self.local_icm, self.curiosity, self.local.obs_norm, st.obs, st.actions,
+                                     roll.next_obs, roll.active)
+        warming = self.g.policy_opt.steps < a.critic_warmup_updates
+        ac = actor_critic_loss(self.local, st, roll.active, intrinsic.reward, roll.last_obs, gamma=a.gamma,
+                               gae_lambda=a.gae_lambda, value_coef=a.value_coef,
+                               entropy_coef=hp.entropy_coefficient, icm_beta=hp.icm_beta,
+                               reward_scale=a.reward_scale, critic_only=warming)
+        backward(ac, intrinsic, self.local, self.local_icm)
+        grad_norm = clip_gradients(self._policy_params, hp.grad_clip_norm)
+        icm_norm = clip_gradients(self._icm_params, hp.grad_clip_norm) \
+            if intrinsic.loss is not None else math.nan
+        return ac, intrinsic, grad_norm, icm_norm
+
+    def _learn(self, roll: Rollout, hp: Hyperparams) -> None:
+        ac, intrinsic, grad_norm, icm_norm = self.gradients(roll, hp)
+        self.tally.int_ += intrinsic.reward.sum(0)
+        # a non-finite gradient is reported (SRCW reacts), never applied
+        if math.isfinite(grad_norm):
+            self.g.policy_opt.apply([p.grad for p in self._policy_params])
+        if intrinsic.loss is not None and math.isfinite(icm_norm):
+            self.g.icm_opt.apply([p.grad for p in self._icm_params], lr=hp.icm_learning_rate)
+        if not self.args.freeze_obs_norm:
+            obs = torch.from_numpy(roll.storage.obs[roll.active])
+            with self.g.policy_opt.lock:  # the normaliser's buffers are shared too; one writer at a time
+                self.g.policy.obs_norm.update(obs)
+        self.out.put(UpdateReport(
+            self.id, self.g.policy_opt.steps, int(self.g.env_steps.value), float(ac.policy_loss.detach()),
+            float(ac.value_loss.detach()), float(ac.entropy.detach()) / self.view.act_dim, grad_norm,
+            intrinsic.inverse_loss, intrinsic.forward_loss, ac.ext_reward_mean, ac.int_reward_mean))
