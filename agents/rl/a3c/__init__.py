@@ -38,7 +38,12 @@ if TYPE_CHECKING:
     from agents.rl.a3c.learner import Learner, train, train_with_spec
     from agents.rl.a3c.losses import actor_critic_loss, intrinsic_reward, update_loss
     from agents.rl.a3c.messages import WorkerError
-    from agents.rl.a3c.policy_files import json_safe, load_tracker_policy, save_tracker_policy, save_warm_start
+    from agents.rl.a3c.policy_files import (
+        json_safe,
+        load_tracker_policy,
+        save_tracker_policy,
+        save_warm_start,
+    )
     from agents.rl.a3c.shared import Shared, TrainResult, build_shared, probe_spaces
     from agents.rl.a3c.worker import Worker
 
@@ -53,7 +58,12 @@ _HOMES = {
     "build_shared": "shared", "probe_spaces": "shared", "Worker": "worker",
 }
 
-__all__ = sorted(_HOMES)
+__all__ = [
+    "MODES", "SLOT_DISTANCE_KEYS", "AgentsView", "Args", "EnvFactory", "Learner", "Mode", "Shared",
+    "StepResult", "SwarmSpec", "TrainResult", "Worker", "WorkerError", "actor_critic_loss", "build_shared",
+    "intrinsic_reward", "json_safe", "load_tracker_policy", "make_swarm_env", "probe_spaces",
+    "save_tracker_policy", "save_warm_start", "swarm_config", "train", "train_with_spec", "update_loss",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -128,9 +128,9 @@ def backward(ac: ActorCriticLoss, intrinsic: Intrinsic, net: nn.Module, icm: nn.
     net.zero_grad(set_to_none=True)
     if icm is not None and intrinsic.loss is not None:
         icm.zero_grad(set_to_none=True)
-        (ac.loss + intrinsic.loss).backward()
+        torch.autograd.backward(ac.loss + intrinsic.loss)
     else:
-        ac.loss.backward()
+        torch.autograd.backward(ac.loss)
 
 
 def clip_gradients(params: list[nn.Parameter], max_norm: float) -> float:

@@ -36,6 +36,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from agents.rl.a3c.args import MODES, Args
 from agents.rl.a3c.online.model import MAX_OBS_ROWS, GlobalModel, OnlineConfig, Start, read_init
 from agents.rl.a3c.online.server import (
     MAX_CLIENTS,
@@ -47,7 +48,7 @@ from agents.rl.a3c.online.server import (
 )
 
 __all__ = ["MAX_CLIENTS", "MAX_OBS_ROWS", "MAX_OUTBOX_BYTES", "UPDATE_STATS", "Conn", "GlobalModel",
-           "LearnerServer", "OnlineConfig", "Start", "Stats", "build", "main", "read_init"]
+           "LearnerServer", "OnlineConfig", "Start", "Stats", "build", "main", "online_args", "read_init"]
 
 log = logging.getLogger("agents.rl.a3c.online.learner")
 
@@ -58,29 +59,39 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--learn-dir", required=True, type=Path, help="checkpoints, status.json, tb/")
     p.add_argument("--obs-dim", type=int, default=24, help="observation size for fresh weights")
     p.add_argument("--init", default=None, help="learner checkpoint (resume) or tracker policy (warm start)")
-    p.add_argument("--mode", default="a3c-icm-srcw", choices=("a3c", "a3c-icm", "a3c-icm-srcw"))
+    p.add_argument("--mode", default=Args.mode, choices=MODES)
     p.add_argument("--reward-mode", default="dense", choices=("dense", "delayed", "sparse"))
-    p.add_argument("--t-max", type=int, default=20)
+    p.add_argument("--t-max", type=int, default=Args.t_max)
+    p.add_argument("--reward-scale", type=float, default=Args.reward_scale, help="Args.reward_scale")
+    p.add_argument("--actor-lr-scale", type=float, default=Args.actor_lr_scale, help="Args.actor_lr_scale")
+    p.add_argument("--critic-warmup-updates", type=int, default=Args.critic_warmup_updates,
+                   help="Args.critic_warmup_updates")
     p.add_argument("--checkpoint-every", type=int, default=20, help="updates between checkpoints")
     p.add_argument("--episode-s", type=float, default=30.0)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=int, default=Args.seed)
     p.add_argument("--no-tensorboard", action="store_true")
     return p
 
 
+def online_args(ns: argparse.Namespace) -> Args:
+    """The algorithm's settings of the online learner: ``Args`` defaults, and the fields its command
+    line sets (the rest of ``Args`` is either a default it honours or refused by ``GlobalModel``)."""
+    # A warm or resumed start keeps the observation statistics its policy was fitted to
+    # (freeze_obs_norm); fresh weights learn them. Restarts get the same argv, hence the same choice.
+    return Args(mode=ns.mode, seed=ns.seed, t_max=ns.t_max, run_dir=str(ns.learn_dir),
+                tensorboard=not ns.no_tensorboard, freeze_obs_norm=ns.init is not None,
+                reward_scale=ns.reward_scale, actor_lr_scale=ns.actor_lr_scale,
+                critic_warmup_updates=ns.critic_warmup_updates)
+
+
 def build(ns: argparse.Namespace) -> tuple[GlobalModel, OnlineConfig]:
     """The model from parsed arguments."""
-    from agents.rl.a3c import Args
     from testbed.run.codecs import parse_addr
 
     cfg = OnlineConfig(learn_dir=ns.learn_dir, listen=parse_addr(ns.listen), obs_dim=ns.obs_dim, init=ns.init,
                        reward_mode=ns.reward_mode, checkpoint_every=max(1, ns.checkpoint_every),
                        episode_s=ns.episode_s)
-    # A warm or resumed start keeps the observation statistics its policy was fitted to (a3c's
-    # freeze_obs_norm); fresh weights learn them. Restarts get the same argv, hence the same choice.
-    args = Args(mode=ns.mode, seed=ns.seed, workers=1, t_max=ns.t_max, run_dir=str(ns.learn_dir),
-                tensorboard=not ns.no_tensorboard, freeze_obs_norm=ns.init is not None)
-    return GlobalModel(cfg, args), cfg
+    return GlobalModel(cfg, online_args(ns)), cfg
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -96,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         ns.learn_dir.mkdir(parents=True, exist_ok=True)
         model, cfg = build(ns)
-        server = LearnerServer(model, cfg, tensorboard=not ns.no_tensorboard)
+        server = LearnerServer(model, cfg, tensorboard=model.args.tensorboard)
     except OSError as exc:
         print(f"learner: error: cannot listen on {ns.listen}: {exc.strerror or exc}", flush=True)
         return 2

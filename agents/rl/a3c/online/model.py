@@ -8,16 +8,46 @@ checkpoint files.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.pilots.live import card_action_mode
+from agents.rl.a3c.args import Args
 from agents.rl.a3c.online import wire as wire
 
 MAX_OBS_ROWS = 10_000
+
+ONLINE_HONOURED = {
+    "mode": "which networks and whether SRCW tunes", "seed": "torch and SRCW in the learner",
+    "t_max": "rollout length of every tracker (sent with PARAMS)", "gamma": "sent with PARAMS",
+    "gae_lambda": "sent with PARAMS", "value_coef": "sent with PARAMS",
+    "learning_rate": "the learner's shared optimiser", "optimiser": "the learner's shared optimiser",
+    "hidden": "fresh weights", "log_std_init": "fresh weights", "icm": "the ICM's shape (sent with PARAMS)",
+    "hyper": "the fixed hyperparameters of modes a3c and a3c-icm (sent with PARAMS)",
+    "srcw_ranges": "the learner's SRCW", "srcw_thresholds": "the learner's SRCW",
+    "run_dir": "must be the learner's LEARN_DIR", "reward_scale": "every tracker's rewards (sent with "
+    "PARAMS); a warm-start critic is rescaled to match", "critic_warmup_updates": "trackers send critic-only "
+    "gradients and the learner applies none to the actor while its update count is below it",
+    "actor_lr_scale": "the actor's and log-std's learning rate in the learner's optimiser",
+    "freeze_obs_norm": "the learner's observation statistics", "tensorboard": "the learner's event file",
+}
+"""``Args`` fields the online learner honours, and where."""
+
+ONLINE_REFUSED = {
+    "workers": "the workers of --learn are the scenario's tracker agents; set the trackers in the scenario",
+    "total_env_steps": "the online learner runs until the run stops (testbed up --duration)",
+    "max_seconds": "the online learner runs until the run stops (testbed up --duration)",
+    "checkpoint_every_s": "the online learner checkpoints every N updates (OnlineConfig.checkpoint_every, "
+                          "[learn] checkpoint_every)",
+    "stop_grace_s": "the online learner starts no worker processes to wait for",
+    "resume": "the online learner always resumes from LEARN_DIR/checkpoint.pt when it exists; "
+              "--init names another checkpoint",
+    "init_policy": "the online learner's start is OnlineConfig.init (--init, testbed up --learn-from)",
+}
+"""``Args`` fields that mean nothing online: a value other than the default is refused, with the reason."""
 
 
 @dataclass(frozen=True)
@@ -86,17 +116,45 @@ def read_init(path: str) -> Start:
     raise checkpoints.CheckpointError(f"{path}: neither a learner checkpoint nor a tracker policy")
 
 
-class GlobalModel:
-    """Global actor-critic + ICM, shared optimisers, SRCW; checkpoints. No sockets here."""
+def check_online_args(args: Args, learn_dir: Path) -> None:
+    """Refuse ``args`` the online learner cannot honour (``ONLINE_REFUSED``), naming every field and why.
 
-    def __init__(self, cfg: OnlineConfig, args: Any) -> None:
+    Every ``Args`` field is either in ``ONLINE_HONOURED`` or in ``ONLINE_REFUSED``.
+    """
+    default = Args()
+    bad = [f"{name}={getattr(args, name)!r}: {why}" for name, why in ONLINE_REFUSED.items()
+           if getattr(args, name) != getattr(default, name)]
+    if Path(args.run_dir) != Path(learn_dir):
+        bad.append(f"run_dir={args.run_dir!r}: must be the learner's LEARN_DIR {str(learn_dir)!r}")
+    if bad:
+        raise ValueError("the online learner cannot honour " + "; ".join(bad))
+
+
+def _check_coverage() -> None:
+    names, ruled = {f.name for f in fields(Args)}, set(ONLINE_HONOURED) | set(ONLINE_REFUSED)
+    if names != ruled or set(ONLINE_HONOURED) & set(ONLINE_REFUSED):
+        raise AssertionError(f"Args fields without exactly one online rule: {sorted(names ^ ruled)}")
+
+
+_check_coverage()
+
+
+class GlobalModel:
+    """Global actor-critic + ICM, shared optimisers, SRCW; checkpoints. No sockets here.
+
+    ``args`` are the algorithm's settings; ``check_online_args`` refuses those that mean nothing online.
+    """
+
+    def __init__(self, cfg: OnlineConfig, args: Args) -> None:
         import torch
 
+        from agents.rl.a3c.shared import actor_lr_scales
         from agents.rl.icm import ICM
         from agents.rl.networks import ActorCritic, NetworkConfig
         from agents.rl.shared_optim import make_shared_optimiser
         from agents.rl.srcw import SRCW
 
+        check_online_args(args, cfg.learn_dir)
         torch.set_num_threads(1)
         torch.manual_seed(args.seed)
         self.cfg, self.args, self.torch = cfg, args, torch
@@ -112,7 +170,8 @@ class GlobalModel:
         self.srcw = SRCW(args.srcw_ranges, args.srcw_thresholds, seed=args.seed) \
             if args.mode == "a3c-icm-srcw" else None
         self.hyper = self.srcw.current if self.srcw is not None else args.hyper
-        self.policy_opt = make_shared_optimiser(args.optimiser, self.policy.parameters(), args.learning_rate)
+        self.policy_opt = make_shared_optimiser(args.optimiser, self.policy.parameters(), args.learning_rate,
+                                                actor_lr_scales(self.policy, args.actor_lr_scale))
         self.icm_opt = None
         if self.icm is not None:
             self.icm.share_memory()
@@ -120,6 +179,7 @@ class GlobalModel:
         self.start = self._load(start)
         self.action_mode = card_action_mode(start.card, cfg.action_mode)
         self.policy_names = [n for n, p in self.policy.named_parameters() if p.requires_grad]
+        self.actor_names = {n for n in self.policy_names if n.startswith(("actor.", "log_std"))}
         self.icm_names = [n for n, p in self.icm.named_parameters()] if self.icm is not None else []
 
     # -- start -------------------------------------------------------------------------------------
@@ -145,6 +205,10 @@ class GlobalModel:
                 raise ValueError(f"{start.path}: does not fit its network: missing {missing}, "
                                  f"unexpected {unexpected}")
             critic = " and a fresh critic" if missing else ""
+            if self.args.reward_scale != 1.0 and not missing:  # as the offline learner's warm start
+                from agents.rl.a3c.shared import scale_value_head
+
+                scale_value_head(self.policy, self.args.reward_scale)
             return f"tracker policy {start.path} (warm start: new optimiser and SRCW{critic})"
         ck = start.checkpoint
         self._modules().load_state_dict(ck.model_state, strict=self.icm is not None)
@@ -175,6 +239,7 @@ class GlobalModel:
         a = self.args
         return {"network": self.policy.config.to_dict(), "mode": a.mode, "t_max": a.t_max, "gamma": a.gamma,
                 "gae_lambda": a.gae_lambda, "value_coef": a.value_coef, "icm": asdict(a.icm),
+                "reward_scale": a.reward_scale, "critic_warmup_updates": a.critic_warmup_updates,
                 "reward_mode": self.cfg.reward_mode, "action_mode": self.action_mode,
                 "episode_s": self.cfg.episode_s}
 
@@ -221,7 +286,9 @@ class GlobalModel:
     def apply(self, msg: wire.Message) -> int:
         """Apply a checked GRADS message; returns the new update count."""
         torch, hp = self.torch, self.hyper
-        grads = wire.unprefixed("policy", msg.tensors)
+        grads: dict[str, np.ndarray | None] = dict(wire.unprefixed("policy", msg.tensors))
+        if self.warming_up:  # the actor is frozen here, whatever a client sent for it
+            grads.update(dict.fromkeys(self.actor_names))
         self._step(self.policy_opt, self.policy_names, grads, hp.grad_clip_norm, None)
         if self.icm is not None and self.icm_opt is not None:
             self._step(self.icm_opt, self.icm_names, wire.unprefixed("icm", msg.tensors), hp.grad_clip_norm,
@@ -232,13 +299,20 @@ class GlobalModel:
         self.env_steps += int(msg.meta["steps"])
         return self.updates
 
-    def _step(self, opt: Any, names: list[str], grads: dict[str, np.ndarray], clip: float,
-              lr: float | None) -> None:
+    @property
+    def warming_up(self) -> bool:
+        """The critic warm-up (``Args.critic_warmup_updates``): no update reaches the actor yet."""
+        return self.updates < self.args.critic_warmup_updates
+
+    def _step(self, opt: Any, names: list[str], grads: dict[str, np.ndarray] | dict[str, np.ndarray | None],
+              clip: float, lr: float | None) -> None:
         torch = self.torch
-        g = [torch.from_numpy(np.array(grads[n], dtype=np.float32)) for n in names]
-        norm = float(torch.linalg.vector_norm(torch.stack([x.norm() for x in g])))
+        g = [None if grads[n] is None else torch.from_numpy(np.array(grads[n], dtype=np.float32))
+             for n in names]
+        live = [x for x in g if x is not None]
+        norm = float(torch.linalg.vector_norm(torch.stack([x.norm() for x in live]))) if live else 0.0
         if norm > clip:  # the agent clipped already; a client that did not is clipped here
-            g = [x * (clip / (norm + 1e-6)) for x in g]
+            g = [None if x is None else x * (clip / (norm + 1e-6)) for x in g]
         opt.apply(g, lr=lr)
 
     # -- checkpoints -------------------------------------------------------------------------------

@@ -3,10 +3,12 @@
 ``LearningTracker`` is a ``Pilot``. Every decision it builds the observation exactly as
 ``PolicyTracker`` and ``SwarmEnv`` do (``tracker_observation``), scores the transition that just
 ended with ``agents.envs.rewards`` in the scenario's reward mode, samples an action from its local
-actor-critic and flies it through the stabiliser. Every ``t_max`` decisions it adds the ICM's
-intrinsic reward (``r_ext + icm_beta * r_int``), computes n-step returns and ``A = R - V(s)``
-(``agents.rl.rollout``), backpropagates the A3C loss and the ICM loss on its local copy, clips with
-the live ``grad_clip_norm`` and hands the gradients to ``LearnLink``.
+actor-critic and flies it through the stabiliser. Every ``t_max`` decisions it computes the update
+of that rollout exactly as an offline worker does (``agents.rl.a3c.losses``: the ICM's intrinsic
+reward, ``reward_scale * (r_ext + icm_beta * r_int)``, n-step returns and ``A = R - V(s)``, only the
+critic's terms during the critic warm-up), backpropagates it on its local copy, clips with the live
+``grad_clip_norm`` and hands the gradients to ``LearnLink``. The settings come with every ``PARAMS``
+(``agents.rl.a3c.online.model.GlobalModel.config_doc``).
 
 ``LearnLink`` is a thread that owns the TCP connection to the learner: it (re)connects with
 back-off, sends queued gradient frames and keeps the newest ``PARAMS`` reply. The decision loop
@@ -174,7 +176,8 @@ def _preload() -> None:
     torch.set_num_threads(1)
     import agents.envs.observations
     import agents.envs.rewards
-    import agents.envs.stabiliser  # noqa: F401
+    import agents.envs.stabiliser
+    import agents.rl.a3c.losses  # noqa: F401
 
 
 @dataclass
@@ -312,68 +315,64 @@ class LearningTracker:
         self._break()
 
     # -- learning --------------------------------------------------------------------------------
-    def _intrinsic(self) -> tuple[np.ndarray, Any, float, float]:
-        torch, st = self.torch, self.storage
-        if self.icm is None:
-            return np.zeros(self.t_max, np.float32), None, math.nan, math.nan
-        from agents.rl.networks import clip_action
+    def gradients(self, last_obs: np.ndarray) -> tuple[Any, Any, float]:
+        """The update of the stored rollout on the local networks (``agents.rl.a3c.losses``, as the
+        offline workers compute it): their ``.grad`` are left clipped; returns the actor-critic loss,
+        the ICM part and the actor-critic's norm before clipping."""
+        from agents.rl.a3c.losses import actor_critic_loss, backward, clip_gradients, intrinsic_reward
 
-        norm = self.net.obs_norm
-        obs = norm(torch.from_numpy(st.obs[:, 0]))
-        nxt = norm(torch.from_numpy(self.next_obs))
-        out = self.icm(obs, clip_action(torch.from_numpy(st.actions[:, 0])), nxt)
-        r_int = self.curiosity(out.intrinsic_reward).numpy().astype(np.float32)
-        return r_int, out.loss, float(out.inverse_loss.detach()), float(out.forward_loss.detach())
+        st, cfg, hp = self.storage, self.config, self.hyper
+        assert cfg is not None
+        active = np.ones((self.t_max, 1), bool)  # one agent, flying every row of the rollout
+        intrinsic = intrinsic_reward(self.icm, self.curiosity, self.net.obs_norm, st.obs, st.actions,
+                                     self.next_obs[:, None], active)
+        ac = actor_critic_loss(self.net, st, active, intrinsic.reward, last_obs[None], gamma=cfg["gamma"],
+                               gae_lambda=cfg["gae_lambda"], value_coef=cfg["value_coef"],
+                               entropy_coef=hp["entropy_coefficient"], icm_beta=hp["icm_beta"],
+                               reward_scale=cfg["reward_scale"],
+                               critic_only=self.version < int(cfg["critic_warmup_updates"]))
+        backward(ac, intrinsic, self.net, self.icm)
+        norm = clip_gradients(self._trainable(self.net), hp["grad_clip_norm"])
+        if intrinsic.loss is not None:
+            clip_gradients(self._trainable(self.icm), hp["grad_clip_norm"])
+        return ac, intrinsic, norm
 
     def _learn(self, last_obs: np.ndarray) -> None:
-        """n-step returns, A = R - V(s), the A3C and ICM losses, clipped gradients to the link."""
+        """The update of the rollout, its clipped gradients to the link."""
         t0 = time.perf_counter()
-        torch, st, cfg, hp = self.torch, self.storage, self.config, self.hyper
-        assert cfg is not None
-        r_int, icm_loss, inv_l, fwd_l = self._intrinsic()
-        ext_mean = float(st.rewards.mean())
-        st.rewards[:, 0] += hp["icm_beta"] * r_int
-        self.tally.int_ += float(r_int.sum())
-        with torch.no_grad():
-            last_v = self.net.value(torch.from_numpy(last_obs[None])).numpy()
-        adv, ret = st.advantages_and_returns(last_v, gamma=cfg["gamma"], gae_lambda=cfg["gae_lambda"])
-        obs = torch.from_numpy(st.obs[:, 0])
-        logp, ent, v = self.net.evaluate(obs, torch.from_numpy(st.actions[:, 0]))
-        policy_loss = -(logp * torch.from_numpy(adv[:, 0])).mean()
-        value_loss = 0.5 * (torch.from_numpy(ret[:, 0]) - v).pow(2).mean()
-        entropy = ent.mean()
-        loss = policy_loss + cfg["value_coef"] * value_loss - hp["entropy_coefficient"] * entropy
-        grads, norm = self._grads(self.net, loss, hp["grad_clip_norm"])
-        tensors = wire.prefixed("policy", grads)
-        if icm_loss is not None:
-            icm_grads, _ = self._grads(self.icm, icm_loss, hp["grad_clip_norm"])
-            tensors.update(wire.prefixed("icm", icm_grads))
+        ac, intrinsic, norm = self.gradients(last_obs)
+        self.tally.int_ += float(intrinsic.reward.sum())
         if not math.isfinite(norm):
             return  # never sent; the learner would refuse it anyway
-        tensors["obs_batch"] = st.obs[:, 0].copy()
+        tensors = wire.prefixed("policy", self._grads(self.net))
+        if intrinsic.loss is not None:
+            tensors.update(wire.prefixed("icm", self._grads(self.icm)))
+        tensors["obs_batch"] = self.storage.obs[:, 0].copy()
         act_dim = self.net.config.act_dim
         ms = 1000 * (time.perf_counter() - t0)
         self.compute_ms.append(ms)
         meta: dict[str, Any] = {
             "callsign": self.callsign, "version": self.version, "steps": self.t_max,
-            "stats": {"policy_loss": float(policy_loss.detach()), "value_loss": float(value_loss.detach()),
-                      "entropy": float(entropy.detach()) / act_dim, "grad_norm": norm, "inverse_loss": inv_l,
-                      "forward_loss": fwd_l, "ext_reward_mean": ext_mean,
-                      "int_reward_mean": float(r_int.mean()), "slot_distance_m": float(self.dist.mean()),
-                      "compute_ms": ms}}
+            "stats": {"policy_loss": float(ac.policy_loss.detach()),
+                      "value_loss": float(ac.value_loss.detach()),
+                      "entropy": float(ac.entropy.detach()) / act_dim, "grad_norm": norm,
+                      "inverse_loss": intrinsic.inverse_loss, "forward_loss": intrinsic.forward_loss,
+                      "ext_reward_mean": ac.ext_reward_mean, "int_reward_mean": ac.int_reward_mean,
+                      "slot_distance_m": float(self.dist.mean()), "compute_ms": ms}}
         if self._episode_report is not None:
             meta["episode"], self._episode_report = self._episode_report, None
         self.link.submit(wire.encode(wire.Kind.GRADS, meta, tensors))
         self.updates_sent += 1
 
-    def _grads(self, module: Any, loss: Any, clip: float) -> tuple[dict[str, np.ndarray], float]:
-        module.zero_grad(set_to_none=True)
-        loss.backward()
-        named = [(n, p) for n, p in module.named_parameters() if p.requires_grad]
-        norm = float(self.torch.nn.utils.clip_grad_norm_([p for _, p in named], clip))
+    @staticmethod
+    def _trainable(module: Any) -> list[Any]:
+        return [p for p in module.parameters() if p.requires_grad]
+
+    def _grads(self, module: Any) -> dict[str, np.ndarray]:
+        """Every trainable parameter's gradient by name (zeros where it got none: the critic warm-up)."""
         zeros = self.torch.zeros_like
-        out = {n: (p.grad if p.grad is not None else zeros(p)).numpy().copy() for n, p in named}
-        return out, norm
+        return {n: (p.grad if p.grad is not None else zeros(p)).numpy().copy()
+                for n, p in module.named_parameters() if p.requires_grad}
 
     def summary(self) -> str:
         """One line for the agent's log at exit."""
