@@ -1,21 +1,72 @@
-"""``testbed train target|trackers``: the recipes in ``agents.rl.recipes``."""
+"""``testbed train target|trackers``: the recipes in ``agents.rl.recipes``, called directly.
+
+Each command builds the recipe's options dataclass (``TargetOptions``, ``TrackerOptions``) from its
+click options and calls the recipe's ``run``. The defaults, also those its ``--help`` shows, are read
+from that dataclass (whose defaults in turn come from the learner's ``Args``) when the command runs
+or shows its help: ``testbed --help`` imports no recipe, hence no torch.
+
+Unlike ``python -m agents.rl.recipes.trackers --out``, the trackers' policy goes into the run folder
+unless ``--ship`` is given, and the recipe refuses to write the shipped file without it.
+"""
 
 from __future__ import annotations
 
+import importlib
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 import click
 
 from testbed.cli.output import time_progress
 
 
+def _options(recipe: str) -> Any:
+    """The options dataclass of ``agents.rl.recipes.<recipe>`` (imported on first use)."""
+    module = importlib.import_module(f"agents.rl.recipes.{recipe}")
+    return module.TargetOptions if recipe == "target" else module.TrackerOptions
+
+
+class RecipeOption(click.Option):
+    """A click option whose default is a recipe's: ``default`` is a callable, called (importing the
+    recipe) both when the command runs and when its help is shown; ``shown`` replaces the default
+    the help shows where the option's own default is None (the recipe decides later)."""
+
+    def __init__(self, *args: Any, shown: Callable[[], str] | None = None, **kwargs: Any) -> None:
+        kwargs.setdefault("show_default", True)
+        super().__init__(*args, **kwargs)
+        self.shown = shown
+
+    def get_default(self, ctx: click.Context, call: bool = True) -> Any:
+        return super().get_default(ctx, call=True)
+
+    def get_help_extra(self, ctx: click.Context) -> Any:
+        extra = super().get_help_extra(ctx)
+        if self.shown is not None:
+            extra["default"] = self.shown()
+        return extra
+
+
+def _default(recipe: str, pick: Callable[[Any], Any]) -> Callable[[], Any]:
+    return lambda: pick(_options(recipe))
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _opt(*decls: str, recipe: str, pick: Callable[[Any], Any] | None = None,
+         **kwargs: Any) -> Callable[[_F], _F]:
+    """An option whose default is ``pick(options class)`` (or None, shown by ``shown``)."""
+    default = _default(recipe, pick) if pick is not None else None
+    return click.option(*decls, cls=RecipeOption, default=default, **kwargs)
+
+
 @click.group("train")
 def train_group() -> None:
     """Train the target (A2C) or the trackers (A3C-ICM-SRCW) for a wall-clock budget.
 
-    Thin wrappers around agents/rl/recipes/target.py and agents/rl/recipes/trackers.py: they train,
+    Each runs its recipe (agents/rl/recipes/target.py, agents/rl/recipes/trackers.py): train,
     checkpoint into the run folder (RUN_DIR/checkpoint.pt, TensorBoard events), evaluate on unseen
     courses and write a policy file with a JSON card.
 
@@ -27,50 +78,44 @@ def train_group() -> None:
     """
 
 
-def _run_training(kind: str, budget_s: float | None, default_budget_s: float, job: Callable[[], int]) -> None:
-    from testbed.cli.training import TrainError
-
-    budget = budget_s if budget_s is not None else default_budget_s
+def _run(kind: str, build: Callable[[], Any]) -> None:
+    """Build the options (a bad combination is a usage error), run the recipe, exit with its code."""
     try:
-        with time_progress(f"train {kind} (budget {budget:g} s, then evaluation)", budget):
-            code = job()
-    except TrainError as exc:
+        opts = build()
+    except ValueError as exc:
         raise click.UsageError(str(exc)) from exc
+    module = importlib.import_module(f"agents.rl.recipes.{kind}")
+    with time_progress(f"train {kind} (budget {opts.budget_s:g} s, then evaluation)", opts.budget_s):
+        code = int(module.run(opts))
     sys.exit(code)
 
 
-_budget = click.option("--budget-s", type=click.FloatRange(min=0.0, min_open=True), default=None,
-                       help="Wall-clock training budget in seconds (evaluation comes after it).")
-_run_dir = click.option("--run-dir", type=click.Path(path_type=Path, file_okay=False), default=None,
-                        help="Checkpoints, TensorBoard events and the policy go here.")
+_positive = click.FloatRange(min=0.0, min_open=True)
 _resume = click.option("--resume", is_flag=True, help="Continue from RUN_DIR/checkpoint.pt.")
-_seed = click.option("--seed", type=int, default=None,
-                     help="Seeds torch and the training courses (default 1).")
-_episode = click.option("--episode-s", type=click.FloatRange(min=0.0, min_open=True), default=None,
-                        help="Training episode length, simulated seconds.")
-_eval_eps = click.option("--eval-episodes", type=click.IntRange(min=1), default=None,
-                         help="Episodes of the evaluation after training (unseen seeds).")
-_ship = click.option("--ship", is_flag=True,
-                     help="Also write the policy to agents/policies/ (the shipped one).")
 
 
 @train_group.command("target")
-@_budget
-@_run_dir
+@_opt("--budget-s", recipe="target", pick=lambda o: o.budget_s, type=_positive,
+      help="Wall-clock training budget in seconds (evaluation comes after it).")
+@_opt("--run-dir", recipe="target", pick=lambda o: o.run_dir,
+      type=click.Path(path_type=Path, file_okay=False),
+      help="Checkpoints, TensorBoard events and the policy go here.")
 @_resume
-@_seed
-@click.option("--num-envs", type=click.IntRange(min=1), default=None,
-              help="TargetEnvs (fdm_servers) stepped together (default 4).")
-@click.option("--num-steps", type=click.IntRange(min=1), default=None,
-              help="Rollout length per env (default 16).")
-@click.option("--lr", "learning_rate", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Initial learning rate (default 7e-4, linearly annealed).")
-@_episode
-@_eval_eps
-@_ship
-def train_target_cmd(budget_s: float | None, run_dir: Path | None, resume: bool, seed: int | None,
-                     num_envs: int | None, num_steps: int | None, learning_rate: float | None,
-                     episode_s: float | None, eval_episodes: int | None, ship: bool) -> None:
+@_opt("--seed", recipe="target", pick=lambda o: o.seed, type=int,
+      help="Seeds torch and the training courses.")
+@_opt("--num-envs", recipe="target", pick=lambda o: o.num_envs, type=click.IntRange(min=1),
+      help="TargetEnvs (fdm_servers) stepped together.")
+@_opt("--num-steps", recipe="target", pick=lambda o: o.num_steps, type=click.IntRange(min=1),
+      help="Rollout length per env.")
+@_opt("--lr", "learning_rate", recipe="target", pick=lambda o: o.lr, type=_positive,
+      help="Initial learning rate (linearly annealed).")
+@_opt("--episode-s", recipe="target", pick=lambda o: o.episode_s[0], type=_positive,
+      help="Training episode length, simulated seconds.")
+@_opt("--eval-episodes", recipe="target", pick=lambda o: len(o.eval_seeds), type=click.IntRange(min=1),
+      help="Episodes of the evaluation after training (unseen seeds).")
+@click.option("--ship", is_flag=True, help="Also write the policy to agents/policies/ (the shipped one).")
+def train_target_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, num_envs: int, num_steps: int,
+                     learning_rate: float, episode_s: float, eval_episodes: int, ship: bool) -> None:
     """Train the target's A2C policy on TargetEnv (agents/rl/recipes/target.py).
 
     Writes RUN_DIR/checkpoint.pt (resumable) and RUN_DIR/policy.pt with its card, then prints the
@@ -81,38 +126,60 @@ def train_target_cmd(budget_s: float | None, run_dir: Path | None, resume: bool,
       testbed train target --budget-s 840 --ship
       testbed train target --budget-s 60 --num-envs 2 --eval-episodes 2 --run-dir runs/try
     """
-    from testbed.cli.training import TargetTraining, train_target
+    _run("target", lambda: target_options(budget_s=budget_s, run_dir=run_dir, resume=resume, seed=seed,
+                                          num_envs=num_envs, num_steps=num_steps, learning_rate=learning_rate,
+                                          episode_s=episode_s, eval_episodes=eval_episodes, ship=ship))
 
-    opts = TargetTraining(budget_s=budget_s, run_dir=run_dir, resume=resume, seed=seed, num_envs=num_envs,
-                          num_steps=num_steps, learning_rate=learning_rate, episode_s=episode_s,
-                          eval_episodes=eval_episodes, ship=ship)
-    _run_training("target", budget_s, 14 * 60.0, lambda: train_target(opts))
+
+def target_options(*, budget_s: float, run_dir: Path, resume: bool, seed: int, num_envs: int, num_steps: int,
+                   learning_rate: float, episode_s: float, eval_episodes: int, ship: bool) -> Any:
+    """``TargetOptions`` of ``testbed train target``: the evaluation flies the first ``eval_episodes``
+    of the recipe's own unseen seeds (continued past them if more are asked for)."""
+    from agents.rl.recipes.target import DEFAULT_EVAL_SEEDS, TargetOptions
+
+    first = DEFAULT_EVAL_SEEDS[0]
+    return TargetOptions(budget_s=budget_s, run_dir=str(run_dir), resume=resume, seed=seed, num_envs=num_envs,
+                         num_steps=num_steps, lr=learning_rate, episode_s=(episode_s,),
+                         eval_seeds=tuple(first + k for k in range(eval_episodes)), ship=ship)
+
+
+def _lr_shown() -> str:
+    from agents.rl.a3c import Args
+
+    return f"Args.learning_rate, {Args.learning_rate:g}; 1e-4 after a warm start"
 
 
 @train_group.command("trackers")
-@_budget
-@_run_dir
+@_opt("--budget-s", recipe="trackers", pick=lambda o: o.budget_s, type=_positive,
+      help="Wall-clock budget in seconds, warm start included (evaluation comes after it).")
+@_opt("--run-dir", recipe="trackers", pick=lambda o: o.run_dir,
+      type=click.Path(path_type=Path, file_okay=False),
+      help="Checkpoints, TensorBoard events and the policy go here.")
 @_resume
-@_seed
-@click.option("--mode", type=click.Choice(["a3c", "a3c-icm", "a3c-icm-srcw"]), default=None,
-              help="Plain A3C, with the ICM, or ICM tuned online by SRCW (default a3c-icm-srcw).")
-@click.option("--workers", type=click.IntRange(min=1), default=None, help="Asynchronous workers (default 2).")
-@click.option("--reward-mode", type=click.Choice(["dense", "delayed", "sparse"]), default=None,
-              help="Tracker reward (default dense).")
-@_episode
-@click.option("--warm-start-steps", type=click.IntRange(min=0), default=None,
-              help="Swarm steps of scripted-guidance demonstrations to clone first (default 0: off).")
-@click.option("--lr", "learning_rate", type=click.FloatRange(min=0.0, min_open=True), default=None,
-              help="Actor-critic learning rate.")
-@_eval_eps
+@_opt("--seed", recipe="trackers", pick=lambda o: o.seed, type=int,
+      help="Seeds torch and the training courses.")
+@_opt("--mode", recipe="trackers", pick=lambda o: o.mode,
+      type=click.Choice(["a3c", "a3c-icm", "a3c-icm-srcw"]),
+      help="Plain A3C, with the ICM, or ICM tuned online by SRCW.")
+@_opt("--workers", recipe="trackers", pick=lambda o: o.workers, type=click.IntRange(min=1),
+      help="Asynchronous workers.")
+@_opt("--reward-mode", recipe="trackers", pick=lambda o: o.reward_mode,
+      type=click.Choice(["dense", "delayed", "sparse"]), help="Tracker reward.")
+@_opt("--episode-s", recipe="trackers", pick=lambda o: o.episode_s, type=_positive,
+      help="Training episode length, simulated seconds.")
+@_opt("--warm-start-steps", recipe="trackers", pick=lambda o: o.warm_start_steps, type=click.IntRange(min=0),
+      help="Swarm steps of scripted-guidance demonstrations to clone first (0: off).")
+@_opt("--lr", "learning_rate", recipe="trackers", type=_positive, shown=_lr_shown,
+      help="Actor-critic learning rate.")
+@_opt("--eval-episodes", recipe="trackers", pick=lambda o: o.eval_episodes, type=click.IntRange(min=1),
+      help="Episodes of the evaluation after training (unseen seeds).")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=None,
-              help="Policy file to write (default: RUN_DIR/tracker_a3c.pt).")
+              help="Policy file to write (default: RUN_DIR/tracker_a3c.pt; never the shipped one).")
 @click.option("--ship", is_flag=True,
               help="Write the policy to agents/policies/tracker_a3c.pt (the shipped one) instead.")
-def train_trackers_cmd(budget_s: float | None, run_dir: Path | None, resume: bool, seed: int | None,
-                       mode: str | None, workers: int | None, reward_mode: str | None,
-                       episode_s: float | None, warm_start_steps: int | None, learning_rate: float | None,
-                       eval_episodes: int | None, out: Path | None, ship: bool) -> None:
+def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, mode: str, workers: int,
+                       reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
+                       eval_episodes: int, out: Path | None, ship: bool) -> None:
     """Train the trackers' shared policy with A3C-ICM-SRCW on SwarmEnv (agents/rl/recipes/trackers.py).
 
     The budget includes the optional warm start; the evaluation of the policy against the
@@ -123,11 +190,10 @@ def train_trackers_cmd(budget_s: float | None, run_dir: Path | None, resume: boo
       testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship
       testbed train trackers --budget-s 300 --mode a3c --reward-mode sparse --run-dir runs/sparse
     """
-    from testbed.cli.training import TrackerTraining, train_trackers
+    from agents.rl.recipes.trackers import TrackerOptions
 
-    opts = TrackerTraining(budget_s=budget_s, run_dir=run_dir, resume=resume, seed=seed, mode=mode,
-                           workers=workers, reward_mode=reward_mode, episode_s=episode_s,
-                           warm_start_steps=warm_start_steps, learning_rate=learning_rate,
-                           eval_episodes=eval_episodes, out=out, ship=ship)
-    _run_training("trackers", budget_s, 30 * 60.0, lambda: train_trackers(opts))
-
+    _run("trackers", lambda: TrackerOptions(
+        budget_s=budget_s, run_dir=str(run_dir), resume=resume, seed=seed, mode=mode,  # type: ignore[arg-type]
+        workers=workers, reward_mode=reward_mode, episode_s=episode_s, warm_start_steps=warm_start_steps,
+        learning_rate=learning_rate, eval_episodes=eval_episodes, out=None if out is None else str(out),
+        ship=ship))

@@ -236,6 +236,18 @@ def test_eval_table_and_bad_options(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------------------------- train
 
 
+def test_train_help_shows_the_recipes_real_defaults() -> None:
+    from agents.rl.a2c import Args as A2CArgs
+    from agents.rl.a3c import Args as A3CArgs
+
+    target = " ".join(invoke("train", "target", "--help").output.split())
+    assert f"--num-steps INTEGER RANGE Rollout length per env. [default: {A2CArgs.num_steps};" in target
+    assert f"[default: {A2CArgs.num_envs};" in target and f"[default: {A2CArgs.learning_rate};" in target
+    trackers = " ".join(invoke("train", "trackers", "--help").output.split())
+    assert f"Asynchronous workers. [default: {A3CArgs.workers};" in trackers
+    assert f"Args.learning_rate, {A3CArgs.learning_rate:g}" in trackers
+
+
 def test_train_target_tiny_budget_writes_a_checkpoint_and_a_policy(tmp_path: Path) -> None:
     run = tmp_path / "run"
     result = invoke("train", "target", "--budget-s", "6", "--num-envs", "1", "--eval-episodes", "1",
@@ -255,35 +267,39 @@ def test_train_target_tiny_budget_writes_a_checkpoint_and_a_policy(tmp_path: Pat
     assert policy(__import__("numpy").zeros(18, "float32")).shape == (4,)
 
 
-def test_train_options_are_mapped_onto_the_scripts(tmp_path: Path) -> None:
-    from testbed.cli.training import TargetTraining, TrackerTraining, TrainError
+def test_train_options_are_mapped_onto_the_recipes(tmp_path: Path) -> None:
+    from agents.rl.recipes import target, trackers
+    from testbed.cli.train import target_options
 
-    argv = TargetTraining(budget_s=90.0, run_dir=tmp_path, resume=True, eval_episodes=2).argv([1_000_000])
-    assert argv == ["--budget-min", "1.5", "--run-dir", str(tmp_path), "--eval-seeds", "1000000", "1000001",
-                    "--resume"]
-    shipped = tmp_path / "shipped.pt"
-    trackers = TrackerTraining(budget_s=120.0, reward_mode="sparse").argv("runs/trackers", shipped)
-    assert trackers == ["--minutes", "2.0", "--reward-mode", "sparse",
-                        "--out", "runs/trackers/tracker_a3c.pt"]
-    assert TrackerTraining(ship=True).argv("runs/trackers", shipped)[-1] == str(shipped)
-    with pytest.raises(TrainError, match="--ship or --out"):
-        TrackerTraining(ship=True, out=tmp_path / "x.pt").argv("runs/trackers", shipped)
-    # every argument list is accepted by the script's own parser, with the meaning intended
-    from testbed.cli.training import load_script
-
-    target = load_script("target").parse(
-        TargetTraining(budget_s=30.0, run_dir=tmp_path, seed=3, num_envs=2, num_steps=8, learning_rate=1e-3,
-                       episode_s=60.0, eval_episodes=1, ship=True).argv([1_000_000]))
-    assert (target.budget_min, target.run_dir, target.seed, target.num_envs, target.num_steps, target.lr,
-            target.episode_s, target.eval_seeds, target.ship, target.resume) == (
-        0.5, str(tmp_path), 3, 2, 8, 1e-3, [60.0], [1_000_000], True, False)
-    full = TrackerTraining(budget_s=60.0, run_dir=tmp_path, resume=True, seed=2, mode="a3c", workers=1,
-                           reward_mode="delayed", episode_s=30.0, warm_start_steps=100, learning_rate=1e-4,
-                           eval_episodes=2).argv("runs/trackers", shipped)
-    cli = load_script("trackers").parse(full)
-    assert (cli.minutes, cli.run_dir, cli.resume, cli.seed, cli.mode, cli.workers, cli.reward_mode,
-            cli.episode_s, cli.warm_start_steps, cli.learning_rate, cli.eval_episodes, cli.out) == (
-        1.0, str(tmp_path), True, 2, "a3c", 1, "delayed", 30.0, 100, 1e-4, 2,
-        str(tmp_path / "tracker_a3c.pt"))
+    # testbed train target: the recipe's TargetOptions, with the first N of its own evaluation seeds
+    opts = target_options(budget_s=30.0, run_dir=tmp_path, resume=False, seed=3, num_envs=2, num_steps=8,
+                          learning_rate=1e-3, episode_s=60.0, eval_episodes=2, ship=True)
+    assert (opts.budget_s, opts.run_dir, opts.seed, opts.num_envs, opts.num_steps, opts.lr, opts.episode_s,
+            opts.eval_seeds, opts.ship, opts.resume) == (
+        30.0, str(tmp_path), 3, 2, 8, 1e-3, (60.0,), (1_000_000, 1_000_001), True, False)
+    # the card's command reproduces the options through the recipe's own command line
+    assert target.parse(target.command(opts).split()[3:]) == opts
+    assert target.parse(["--budget-min", "1.5", "--resume"]) == target.TargetOptions(budget_s=90.0, resume=True)
+    # testbed train trackers: the policy goes into the run folder; the shipped file only with --ship
+    shipped = trackers.shipped_policy()
+    assert trackers.TrackerOptions(run_dir=str(tmp_path)).policy_path() == tmp_path / "tracker_a3c.pt"
+    assert trackers.TrackerOptions(ship=True).policy_path() == shipped
+    assert trackers.TrackerOptions(out=str(tmp_path / "x.pt")).policy_path() == tmp_path / "x.pt"
+    with pytest.raises(ValueError, match="ship or out"):
+        trackers.TrackerOptions(ship=True, out=str(tmp_path / "x.pt"))
+    with pytest.raises(ValueError, match="only ship writes it"):
+        trackers.TrackerOptions(out=str(shipped))
+    full = trackers.TrackerOptions(budget_s=60.0, run_dir=str(tmp_path), resume=True, seed=2, mode="a3c",
+                                   workers=1, reward_mode="delayed", episode_s=30.0, warm_start_steps=100,
+                                   learning_rate=1e-4, eval_episodes=2)
+    assert trackers.parse(trackers.command(full).split()[3:]) == full
+    assert trackers.parse(["--minutes", "2", "--reward-mode", "sparse"]) == trackers.TrackerOptions(
+        budget_s=120.0, reward_mode="sparse")
+    before = shipped.read_bytes() if shipped.exists() else None
+    for argv in (["train", "trackers", "--ship", "--out", str(tmp_path / "x.pt")],
+                 ["train", "trackers", "--out", str(shipped)]):
+        refused = invoke(*argv)
+        assert refused.exit_code == 2 and ("ship or out" in refused.stderr or "shipped" in refused.stderr)
+    assert (shipped.read_bytes() if shipped.exists() else None) == before  # the shipped policy is untouched
     bad = invoke("train", "target", "--budget-s", "0")
     assert bad.exit_code == 2 and "--budget-s" in bad.stderr

@@ -38,10 +38,10 @@ import platform
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -51,7 +51,9 @@ from agents.envs.geometry import GRAVITY_MPS2
 from agents.envs.rewards import TargetRewardConfig, target_reward
 from agents.pilots.guidance import Autopilot
 from agents.policies import TARGET_POLICY_PATH, load_target_policy, save_policy
-from agents.rl.a2c import Args, config_dict, train
+from agents.rl.a2c import Args as A2CArgs
+from agents.rl.a2c import config_dict, train
+from agents.rl.recipes import command_argv
 
 HEADING_BAND_DEG = 5.0
 ALT_BAND_M = 15.0
@@ -154,47 +156,132 @@ def evaluate(pilot: Pilot, seeds: list[int], env_config: TargetEnvConfig,
 
 
 def print_table(results: dict[str, dict[str, float]]) -> None:
+    """The evaluation as a table, one column per pilot."""
     keys = list(next(iter(results.values())))
     print(f"{'metric':<24}" + "".join(f"{name:>14}" for name in results))
     for key in keys:
         print(f"{key:<24}" + "".join(f"{r[key]:>14.3f}" for r in results.values()))
 
 
-def parse(argv: list[str] | None) -> argparse.Namespace:
+DEFAULT_EVAL_SEEDS = tuple(range(1_000_000, 1_000_008))
+"""Unseen course seeds of the evaluation (training envs are seeded from ``seed``, far below)."""
+
+
+@dataclass(frozen=True)
+class TargetOptions:
+    """Every setting of the recipe (``python -m agents.rl.recipes.target --help`` lists the flags)."""
+
+    budget_s: float = 14 * 60.0
+    """Training wall-clock budget, seconds (``--budget-min`` on the command line); evaluation follows."""
+    num_envs: int = A2CArgs.num_envs
+    num_steps: int = A2CArgs.num_steps
+    lr: float = A2CArgs.learning_rate
+    optimizer: str = A2CArgs.optimizer
+    log_std_init: float = A2CArgs.log_std_init
+    gamma: float = A2CArgs.gamma
+    gae_lambda: float = A2CArgs.gae_lambda
+    normalize_advantage: bool = False
+    heading_scale_deg: float | None = None
+    """Training reward's heading scale (None: ``TargetRewardConfig``'s)."""
+    alt_scale_m: float | None = None
+    """Training reward's altitude scale (None: ``TargetRewardConfig``'s)."""
+    wide_weight: float = 0.0
+    """Weight of the wide-scale reward blend (0: off; ``BlendedReward``)."""
+    wide_heading_deg: float = 30.0
+    wide_alt_m: float = 60.0
+    episode_s: tuple[float, ...] = (120.0,)
+    """Training episode lengths (s), cycled over the envs."""
+    start_alt_m: tuple[float, ...] = (TargetEnvConfig().start_alt_m,)
+    """Training start altitudes (m), cycled over the envs."""
+    seed: int = 1
+    control_delay_frames: tuple[int, int] = (0, 0)
+    """Simulated control latency per training episode, physics frames drawn from LOW..HIGH."""
+    eval_delay_frames: int = 0
+    run_dir: str = "runs/target_a2c"
+    resume: bool = False
+    eval_seeds: tuple[int, ...] = DEFAULT_EVAL_SEEDS
+    ship: bool = False
+    """Also write the shipped ``agents/policies/target_a2c.pt`` and its card."""
+    eval_only: Path | None = None
+    """Evaluate this policy file against the scripted autopilot; no training."""
+
+    def __post_init__(self) -> None:
+        if not (self.budget_s > 0.0 and math.isfinite(self.budget_s)):
+            raise ValueError(f"budget must be a positive number of seconds, got {self.budget_s}")
+        if self.num_envs < 1 or self.num_steps < 1:
+            raise ValueError(f"num_envs and num_steps must be >= 1, got {self.num_envs}, {self.num_steps}")
+        if not (self.eval_seeds and self.episode_s and self.start_alt_m):
+            raise ValueError("eval_seeds, episode_s and start_alt_m need at least one value each")
+
+    def a2c_args(self) -> A2CArgs:
+        """The learner's settings."""
+        return A2CArgs(num_envs=self.num_envs, num_steps=self.num_steps, learning_rate=self.lr,
+                       optimizer=self.optimizer, log_std_init=self.log_std_init, gamma=self.gamma,
+                       gae_lambda=self.gae_lambda, normalize_advantage=self.normalize_advantage,
+                       seed=self.seed, run_dir=self.run_dir, resume=self.resume, budget_s=self.budget_s,
+                       total_timesteps=10**9)
+
+
+_FLAGS = {f: "--" + f.replace("_", "-") for f in (
+    "num_envs", "num_steps", "lr", "optimizer", "log_std_init", "gamma", "gae_lambda", "normalize_advantage",
+    "heading_scale_deg", "alt_scale_m", "wide_weight", "wide_heading_deg", "wide_alt_m", "episode_s",
+    "start_alt_m", "seed", "control_delay_frames", "eval_delay_frames", "run_dir", "resume", "eval_seeds",
+    "ship", "eval_only")}
+
+
+def command(opts: TargetOptions) -> str:
+    """The command line that runs ``opts``."""
+    budget = [] if opts.budget_s == TargetOptions.budget_s else ["--budget-min", repr(opts.budget_s / 60.0)]
+    return " ".join(["python -m agents.rl.recipes.target", *budget, *command_argv(opts, _FLAGS)])
+
+
+def parse(argv: list[str] | None) -> TargetOptions:
+    """Options from a command line (``None``: ``sys.argv``); argparse errors exit 2."""
+    d = TargetOptions()
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--budget-min", type=float, default=14.0, help="training wall-clock budget (minutes)")
-    p.add_argument("--num-envs", type=int, default=Args.num_envs)
-    p.add_argument("--num-steps", type=int, default=Args.num_steps)
-    p.add_argument("--lr", type=float, default=Args.learning_rate)
-    p.add_argument("--optimizer", default=Args.optimizer, choices=["rmsprop", "adam"])
-    p.add_argument("--log-std-init", type=float, default=Args.log_std_init)
-    p.add_argument("--gamma", type=float, default=Args.gamma)
-    p.add_argument("--gae-lambda", type=float, default=Args.gae_lambda)
+    p.add_argument("--budget-min", type=float, default=d.budget_s / 60.0,
+                   help="training wall-clock budget (minutes)")
+    p.add_argument("--num-envs", type=int, default=d.num_envs)
+    p.add_argument("--num-steps", type=int, default=d.num_steps)
+    p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--optimizer", default=d.optimizer, choices=["rmsprop", "adam"])
+    p.add_argument("--log-std-init", type=float, default=d.log_std_init)
+    p.add_argument("--gamma", type=float, default=d.gamma)
+    p.add_argument("--gae-lambda", type=float, default=d.gae_lambda)
     p.add_argument("--normalize-advantage", action="store_true")
     p.add_argument("--heading-scale-deg", type=float, default=None,
                    help="training reward's heading scale (default: TargetRewardConfig's)")
     p.add_argument("--alt-scale-m", type=float, default=None, help="training reward's altitude scale")
-    p.add_argument("--wide-weight", type=float, default=0.0, help="weight of the wide-scale reward (0: off)")
-    p.add_argument("--wide-heading-deg", type=float, default=30.0, help="heading scale of the wide reward")
-    p.add_argument("--wide-alt-m", type=float, default=60.0, help="altitude scale of the wide reward")
-    p.add_argument("--episode-s", type=float, nargs="+", default=[120.0],
+    p.add_argument("--wide-weight", type=float, default=d.wide_weight,
+                   help="weight of the wide-scale reward (0: off)")
+    p.add_argument("--wide-heading-deg", type=float, default=d.wide_heading_deg,
+                   help="heading scale of the wide reward")
+    p.add_argument("--wide-alt-m", type=float, default=d.wide_alt_m, help="altitude scale of the wide reward")
+    p.add_argument("--episode-s", type=float, nargs="+", default=list(d.episode_s),
                    help="training episode lengths (s), cycled over the envs")
-    p.add_argument("--start-alt-m", type=float, nargs="+", default=[TargetEnvConfig().start_alt_m],
+    p.add_argument("--start-alt-m", type=float, nargs="+", default=list(d.start_alt_m),
                    help="training start altitudes (m), cycled over the envs")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--control-delay-frames", type=int, nargs=2, default=[0, 0], metavar=("LOW", "HIGH"),
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--control-delay-frames", type=int, nargs=2, default=list(d.control_delay_frames),
+                   metavar=("LOW", "HIGH"),
                    help="simulated control latency per episode, physics frames drawn from LOW..HIGH "
                         "(120 Hz: 3 frames = 25 ms); the servers fly that many frames of each step "
                         "on the previous controls")
-    p.add_argument("--eval-delay-frames", type=int, default=0,
+    p.add_argument("--eval-delay-frames", type=int, default=d.eval_delay_frames,
                    help="evaluate with this simulated control latency (frames of each step flown on "
                         "the previous controls; 0: none)")
-    p.add_argument("--run-dir", default="runs/target_a2c")
+    p.add_argument("--run-dir", default=d.run_dir)
     p.add_argument("--resume", action="store_true")
-    p.add_argument("--eval-seeds", type=int, nargs="+", default=list(range(1_000_000, 1_000_008)))
+    p.add_argument("--eval-seeds", type=int, nargs="+", default=list(d.eval_seeds))
     p.add_argument("--ship", action="store_true", help=f"write {TARGET_POLICY_PATH} and its card")
     p.add_argument("--eval-only", type=Path, default=None, help="evaluate this policy file, no training")
-    return p.parse_args(argv)
+    ns = p.parse_args(argv)
+    values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in vars(ns).items()
+                              if k != "budget_min"}
+    try:
+        return TargetOptions(budget_s=ns.budget_min * 60.0, **values)
+    except ValueError as exc:
+        p.error(str(exc))
 
 
 class BlendedReward(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
@@ -219,7 +306,7 @@ class BlendedReward(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray])
     def step_receive(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         return self._blend(*self.env.unwrapped.step_receive())  # type: ignore[attr-defined]
 
-    def _blend(self, obs: np.ndarray, reward: float, term: bool, trunc: bool,
+    def _blend(self, obs: np.ndarray, reward: SupportsFloat, term: bool, trunc: bool,
                info: dict[str, Any]) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         env: TargetEnv = self.env.unwrapped  # type: ignore[assignment]
         sp, s = env.setpoint(), env.state
@@ -229,7 +316,7 @@ class BlendedReward(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray])
         return obs, (1.0 - self.weight) * float(reward) + self.weight * wide, term, trunc, info
 
 
-def make_train_envs(opts: argparse.Namespace) -> list[Callable[[], gym.Env[np.ndarray, np.ndarray]]]:
+def make_train_envs(opts: TargetOptions) -> list[Callable[[], gym.Env[np.ndarray, np.ndarray]]]:
     """One factory per training env: env ``i`` takes the ``i``-th (cycled) ``--episode-s`` and
     ``--start-alt-m``, so the batch mixes fresh starts with late-course states and covers altitudes
     the courses wander to; blended reward when ``--wide-weight`` > 0."""
@@ -249,31 +336,36 @@ def make_train_envs(opts: argparse.Namespace) -> list[Callable[[], gym.Env[np.nd
     return [factory(i) for i in range(opts.num_envs)]
 
 
-def train_env_config(opts: argparse.Namespace) -> TargetEnvConfig:
+def train_env_config(opts: TargetOptions) -> TargetEnvConfig:
+    """The training envs' config: reward scales and simulated latency from ``opts``."""
     reward = TargetRewardConfig()
     if opts.heading_scale_deg is not None:
         reward = replace(reward, heading_scale_rad=math.radians(opts.heading_scale_deg))
     if opts.alt_scale_m is not None:
         reward = replace(reward, alt_scale_m=opts.alt_scale_m)
-    return TargetEnvConfig(reward=reward, control_delay_frames=tuple(opts.control_delay_frames))
+    return TargetEnvConfig(reward=reward, control_delay_frames=opts.control_delay_frames)
 
 
 def main(argv: list[str] | None = None) -> int:
-    opts = parse(argv)
+    """``python -m agents.rl.recipes.target``: ``run`` with the options of the command line."""
+    return run(parse(argv))
+
+
+def run(opts: TargetOptions) -> int:
+    """Train (or, with ``eval_only``, only evaluate), evaluate against the autopilot, write the policy
+    and its card to ``run_dir`` (and the shipped files with ``ship``); the exit code."""
     eval_config = TargetEnvConfig(control_delay_frames=(opts.eval_delay_frames, opts.eval_delay_frames))
+    seeds = list(opts.eval_seeds)
     if opts.eval_only is not None:
-        results = {"a2c": evaluate(policy_pilot(opts.eval_only), opts.eval_seeds, eval_config),
-                   "pid": evaluate(pid_pilot(), opts.eval_seeds, eval_config)}
+        results = {"a2c": evaluate(policy_pilot(opts.eval_only), seeds, eval_config),
+                   "pid": evaluate(pid_pilot(), seeds, eval_config)}
         print_table(results)
         return 0
-    args = Args(num_envs=opts.num_envs, num_steps=opts.num_steps, learning_rate=opts.lr,
-                optimizer=opts.optimizer, log_std_init=opts.log_std_init, gamma=opts.gamma,
-                gae_lambda=opts.gae_lambda, normalize_advantage=opts.normalize_advantage, seed=opts.seed,
-                run_dir=opts.run_dir, resume=opts.resume, budget_s=opts.budget_min * 60.0,
-                total_timesteps=10**9)
+    args = opts.a2c_args()
     cfg = train_env_config(opts)
     env_desc = {"name": "TargetEnv", "reward": {k: getattr(cfg.reward, k) for k in cfg.reward.__slots__},
-                "episode_s": opts.episode_s, "start_alt_m": opts.start_alt_m, "action_mode": cfg.action_mode,
+                "episode_s": list(opts.episode_s), "start_alt_m": list(opts.start_alt_m),
+                "action_mode": cfg.action_mode,
                 "wide_reward": {"weight": opts.wide_weight, "heading_deg": opts.wide_heading_deg,
                                 "alt_m": opts.wide_alt_m},
                 "control_delay_frames": list(cfg.control_delay_frames)}
@@ -281,12 +373,12 @@ def main(argv: list[str] | None = None) -> int:
     result = train(args, make_train_envs(opts), env_config=env_desc)
     policy_path = Path(opts.run_dir) / "policy.pt"
     save_policy(policy_path, result.model)
-    results = {"a2c": evaluate(policy_pilot(policy_path), opts.eval_seeds, eval_config),
-               "pid": evaluate(pid_pilot(), opts.eval_seeds, eval_config)}
+    results = {"a2c": evaluate(policy_pilot(policy_path), seeds, eval_config),
+               "pid": evaluate(pid_pilot(), seeds, eval_config)}
     print_table(results)
     card = {
-        "command": "python -m agents.rl.recipes.target " + " ".join(sys.argv[1:] if argv is None else argv),
-        "seed": opts.seed, "eval_seeds": opts.eval_seeds, "metrics": results,
+        "command": command(opts),
+        "seed": opts.seed, "eval_seeds": seeds, "metrics": results,
         "training": {"env_steps": result.global_step, "updates": result.updates,
                      "train_s": round(result.elapsed_s, 1),
                      "steps_per_s": round(result.global_step / result.elapsed_s, 1)},
@@ -307,7 +399,7 @@ def provenance(started: datetime) -> dict[str, Any]:
     """Where and from what this policy came, without git: hashes of the source files that shaped it."""
     import torch
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[3]  # the tree that holds agents/
     files = ["agents/rl/a2c.py", "agents/rl/rollout.py", "agents/rl/networks.py", "agents/envs/target_env.py",
              "agents/envs/observations.py", "agents/envs/rewards.py", "agents/envs/course.py",
              "agents/envs/stabiliser.py",

@@ -1,6 +1,6 @@
 """Train the tracker policy (A3C-ICM-SRCW, 2 workers, SwarmEnv with 2 trackers) and ship it.
 
-Within one wall-clock budget (``--minutes``, default 30, the issue's limit):
+Within one wall-clock budget (``--minutes``, default 30, the training limit):
 
 1. optional warm start (``--warm-start-steps N``, 0 = off): fly N swarm steps with the scripted
    ``FormationGuidance`` (with exploration noise on what is flown, the clean command recorded),
@@ -14,21 +14,23 @@ Within one wall-clock budget (``--minutes``, default 30, the issue's limit):
    actor's learning rate 0.1 x the critic's, and SRCW over ``agents.rl.srcw.FINE_TUNE_RANGES``;
 3. evaluation on unseen seeded courses (120 s episodes, 2 trackers): the learned policy, the
    behaviour-cloned start, and the scripted guidance law, on the same seeds;
-4. the policy to ``--out`` (default ``agents/policies/tracker_a3c.pt``) with a JSON card beside it
+4. the policy to ``--out`` (default ``RUN_DIR/tracker_a3c.pt``; with ``--ship`` the shipped
+   ``agents/policies/tracker_a3c.pt``, which nothing else overwrites) with a JSON card beside it
    (command, seed, budget, metrics).
 
-    python -m agents.rl.recipes.trackers --minutes 30 --seed 1 --warm-start-steps 6000
+    python -m agents.rl.recipes.trackers --minutes 30 --seed 1 --warm-start-steps 6000 --ship
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
+import os
 import platform
-import sys
 import time
-from dataclasses import replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,15 +39,19 @@ import torch
 
 from agents.rl import checkpoints
 from agents.rl.a3c import (
+    MODES,
     Args,
     Learner,
+    Mode,
     SwarmSpec,
+    json_safe,
     load_tracker_policy,
     make_swarm_env,
     save_tracker_policy,
     save_warm_start,
 )
 from agents.rl.networks import ActorCritic, NetworkConfig
+from agents.rl.recipes import command_argv
 
 EVAL_SEED_BASE = 900_000  # far from every training seed (worker seeds are seed * 1000 + id)
 
@@ -133,7 +139,7 @@ def behaviour_clone(net: ActorCritic, obs: np.ndarray, act: np.ndarray, ret: np.
     return {"bc_action_mse": round(act_mse, 5), "bc_value_r2": round(v_r2, 4), "bc_samples": n}
 
 
-def warm_start(spec: SwarmSpec, cli: argparse.Namespace, base: Args, path: str) -> dict[str, Any]:
+def warm_start(spec: SwarmSpec, cli: TrackerOptions, base: Args, path: str) -> dict[str, Any]:
     """Behaviour cloning then ``--dagger`` DAgger rounds; the policy is written to ``path``."""
     per_round = cli.warm_start_steps // (cli.dagger + 1)
     obs, act, ret = collect_demos(spec, per_round, cli.seed, cli.warm_start_noise, base.gamma)
@@ -192,7 +198,7 @@ def reuse_warm_start(path: str, run_dir: Path) -> str:
     return dst
 
 
-def a3c_args(cli: argparse.Namespace, base: Args, bc_path: str | None) -> Args:
+def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
     """The run's ``Args``: after a warm start, a slow actor, a critic warm-up and fine-tuning ranges."""
     from agents.rl.srcw import FINE_TUNE_RANGES, SRCWRanges
 
@@ -206,74 +212,169 @@ def a3c_args(cli: argparse.Namespace, base: Args, bc_path: str | None) -> Args:
                    srcw_ranges=FINE_TUNE_RANGES if ranges == "fine-tune" else SRCWRanges())
 
 
-# -- main ---------------------------------------------------------------------------------------------
-def parse(argv: list[str]) -> argparse.Namespace:
-    """Command line."""
+# -- options, run, main ---------------------------------------------------------------------------------
+TRACKER_POLICY_NAME = "tracker_a3c.pt"
+"""File name of the policy, in ``run_dir`` (or, with ``ship``, in ``agents/policies/``)."""
+
+
+@dataclass(frozen=True)
+class TrackerOptions:
+    """Every setting of the recipe (``python -m agents.rl.recipes.trackers --help`` lists the flags)."""
+
+    budget_s: float = 30 * 60.0
+    """Total wall-clock budget, warm start included, seconds (``--minutes`` on the command line)."""
+    seed: int = Args.seed
+    mode: Mode = Args.mode
+    workers: int = Args.workers
+    reward_mode: str = "dense"
+    episode_s: float = 60.0
+    """Training episode length, simulated seconds."""
+    warm_start_steps: int = 0
+    """Swarm steps of guidance demonstrations to clone first (0: from scratch)."""
+    warm_start_noise: float = 0.15
+    dagger: int = 2
+    """DAgger rounds after behaviour cloning."""
+    warm_start_from: str | None = None
+    """Reuse the warm start file an earlier run wrote (its bc_policy.pt) instead of cloning."""
+    warm_start_seconds: float = 0.0
+    """With ``warm_start_from``: what that warm start cost; charged to the budget."""
+    learning_rate: float | None = None
+    """Critic learning rate; None: ``Args.learning_rate`` (1e-4 after a warm start)."""
+    actor_lr_scale: float | None = None
+    """Actor lr = learning rate x this; None: 0.1 after a warm start, else 1."""
+    reward_scale: float = 0.05
+    """``Args.reward_scale`` (dense returns ~100 -> ~5)."""
+    critic_warmup: int | None = None
+    """Updates with the actor frozen; None: 500 after a warm start, else 0."""
+    srcw_ranges: str | None = None
+    """``paper`` (``SRCWRanges()``) or ``fine-tune`` (``srcw.FINE_TUNE_RANGES``); None: fine-tune after a
+    warm start, else paper."""
+    target_policy: str | None = None
+    """Target policy file (None: the scripted autopilot flies the target)."""
+    eval_episodes: int = 5
+    run_dir: str = "runs/trackers"
+    resume: bool = False
+    out: str | None = None
+    """Where the policy goes; None: ``run_dir/tracker_a3c.pt``. Never the shipped file (that is ``ship``)."""
+    ship: bool = False
+    """Write the policy to the shipped ``agents/policies/tracker_a3c.pt`` (and nowhere else)."""
+
+    def __post_init__(self) -> None:
+        if not (self.budget_s > 0.0 and math.isfinite(self.budget_s)):
+            raise ValueError(f"budget must be a positive number of seconds, got {self.budget_s}")
+        if self.eval_episodes < 1 or self.workers < 1 or self.warm_start_steps < 0:
+            raise ValueError("eval_episodes and workers must be >= 1, warm_start_steps >= 0")
+        if self.ship and self.out is not None:
+            raise ValueError("give ship or out, not both")
+        if self.srcw_ranges not in (None, "paper", "fine-tune"):
+            raise ValueError(f"srcw_ranges must be paper or fine-tune, got {self.srcw_ranges!r}")
+        if not self.ship and self.policy_path().resolve() == shipped_policy().resolve():
+            raise ValueError(f"{self.policy_path()} is the shipped policy: only ship writes it")
+
+    def policy_path(self) -> Path:
+        """Where ``run`` writes the policy (see ``out`` and ``ship``)."""
+        if self.ship:
+            return shipped_policy()
+        return Path(self.out) if self.out is not None else Path(self.run_dir) / TRACKER_POLICY_NAME
+
+
+def shipped_policy() -> Path:
+    """The shipped tracker policy, ``agents/policies/tracker_a3c.pt``."""
+    from agents.policies import POLICY_DIR
+
+    return Path(POLICY_DIR) / TRACKER_POLICY_NAME
+
+
+_FLAGS = {f: "--" + f.replace("_", "-") for f in (
+    "seed", "mode", "workers", "reward_mode", "episode_s", "warm_start_steps", "warm_start_noise", "dagger",
+    "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
+    "critic_warmup", "srcw_ranges", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship")}
+
+
+def command(opts: TrackerOptions) -> str:
+    """The command line that runs ``opts``."""
+    budget = [] if opts.budget_s == TrackerOptions.budget_s else ["--minutes", repr(opts.budget_s / 60.0)]
+    return " ".join(["python -m agents.rl.recipes.trackers", *budget, *command_argv(opts, _FLAGS)])
+
+
+def parse(argv: list[str] | None) -> TrackerOptions:
+    """Options from a command line (``None``: ``sys.argv``); argparse errors exit 2."""
+    d = TrackerOptions()
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--minutes", type=float, default=30.0,
+    p.add_argument("--minutes", type=float, default=d.budget_s / 60.0,
                    help="total wall-clock budget (warm start included)")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--mode", default="a3c-icm-srcw", choices=["a3c", "a3c-icm", "a3c-icm-srcw"])
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--reward-mode", default="dense", choices=["dense", "delayed", "sparse"])
-    p.add_argument("--episode-s", type=float, default=60.0, help="training episode length")
-    p.add_argument("--warm-start-steps", type=int, default=0,
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--mode", default=d.mode, choices=list(MODES))
+    p.add_argument("--workers", type=int, default=d.workers)
+    p.add_argument("--reward-mode", default=d.reward_mode, choices=["dense", "delayed", "sparse"])
+    p.add_argument("--episode-s", type=float, default=d.episode_s, help="training episode length")
+    p.add_argument("--warm-start-steps", type=int, default=d.warm_start_steps,
                    help="guidance demonstrations (0 = from scratch)")
-    p.add_argument("--warm-start-noise", type=float, default=0.15)
-    p.add_argument("--dagger", type=int, default=2, help="DAgger rounds after behaviour cloning")
+    p.add_argument("--warm-start-noise", type=float, default=d.warm_start_noise)
+    p.add_argument("--dagger", type=int, default=d.dagger, help="DAgger rounds after behaviour cloning")
     p.add_argument("--warm-start-from", default=None, metavar="PATH",
                    help="reuse a warm start file an earlier run wrote (its bc_policy.pt) instead of cloning")
-    p.add_argument("--warm-start-seconds", type=float, default=0.0,
+    p.add_argument("--warm-start-seconds", type=float, default=d.warm_start_seconds,
                    help="with --warm-start-from: what that warm start cost; charged to --minutes")
     p.add_argument("--learning-rate", type=float, default=None,
-                   help="critic learning rate; default: Args' (1e-4 after a warm start)")
+                   help=f"critic learning rate; default: Args' ({Args.learning_rate:g}; "
+                        "1e-4 after a warm start)")
     p.add_argument("--actor-lr-scale", type=float, default=None,
                    help="actor lr = learning rate x this (default 0.1 after a warm start, else 1)")
-    p.add_argument("--reward-scale", type=float, default=0.05,
+    p.add_argument("--reward-scale", type=float, default=d.reward_scale,
                    help="Args.reward_scale (dense returns ~100 -> ~5)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
     p.add_argument("--srcw-ranges", default=None, choices=["paper", "fine-tune"],
                    help="SRCW ranges: SRCWRanges() or srcw.FINE_TUNE_RANGES (default after a warm start)")
     p.add_argument("--target-policy", default=None, help="target policy file (default: scripted autopilot)")
-    p.add_argument("--eval-episodes", type=int, default=5)
-    p.add_argument("--run-dir", default="runs/trackers")
+    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    p.add_argument("--run-dir", default=d.run_dir)
     p.add_argument("--resume", action="store_true")
-    p.add_argument("--out", default="agents/policies/tracker_a3c.pt")
-    return p.parse_args(argv)
+    p.add_argument("--out", default=None, help=f"policy file (default: RUN_DIR/{TRACKER_POLICY_NAME})")
+    p.add_argument("--ship", action="store_true",
+                   help=f"write the policy to the shipped agents/policies/{TRACKER_POLICY_NAME} instead")
+    ns = p.parse_args(argv)
+    values = {k: v for k, v in vars(ns).items() if k != "minutes"}
+    try:
+        return TrackerOptions(budget_s=ns.minutes * 60.0, **values)
+    except ValueError as exc:
+        p.error(str(exc))
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Warm start, train, evaluate, ship."""
-    cli = parse(sys.argv[1:] if argv is None else argv)
+    """``python -m agents.rl.recipes.trackers``: ``run`` with the options of the command line."""
+    return run(parse(argv))
+
+
+def run(opts: TrackerOptions) -> int:
+    """Warm start, train, evaluate, write the policy (module docstring); the exit code."""
     t_start = time.monotonic()
-    spec = SwarmSpec(n_trackers=2, reward_mode=cli.reward_mode, episode_s=cli.episode_s,
-                     target_policy=cli.target_policy)
-    run_dir = Path(cli.run_dir)
+    out = opts.policy_path()
+    spec = SwarmSpec(n_trackers=2, reward_mode=opts.reward_mode, episode_s=opts.episode_s,
+                     target_policy=opts.target_policy)
+    run_dir = Path(opts.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    base = Args(mode=cli.mode, seed=cli.seed, workers=cli.workers, run_dir=str(run_dir), resume=cli.resume,
-                total_env_steps=10**9)
-    card: dict[str, Any] = {"command": " ".join(["python", "agents/rl/recipes/trackers.py", *sys.argv[1:]]),
-                            "seed": cli.seed, "machine": f"{platform.node()}, {platform.machine()}, 2 cores "
-                                                         "shared with other engineers' jobs",
-                            "spec": vars(cli) | {"swarm": spec.__dict__}}
+    base = Args(mode=opts.mode, seed=opts.seed, workers=opts.workers, run_dir=str(run_dir),
+                resume=opts.resume, total_env_steps=10**9)
+    card: dict[str, Any] = {"command": command(opts), "seed": opts.seed,
+                            "machine": f"{platform.node()}, {platform.machine()}, {os.cpu_count()} CPUs",
+                            "spec": json_safe(asdict(opts)) | {"swarm": asdict(spec)}}
     bc_path = None
-    if cli.warm_start_from is not None and not cli.resume:
-        bc_path = reuse_warm_start(cli.warm_start_from, run_dir)
-        card["warm_start"] = {"reused": cli.warm_start_from, "seconds": cli.warm_start_seconds}
-    elif cli.warm_start_steps > 0 and not cli.resume:
+    if opts.warm_start_from is not None and not opts.resume:
+        bc_path = reuse_warm_start(opts.warm_start_from, run_dir)
+        card["warm_start"] = {"reused": opts.warm_start_from, "seconds": opts.warm_start_seconds}
+    elif opts.warm_start_steps > 0 and not opts.resume:
         bc_path = str(run_dir / "bc_policy.pt")
-        card["warm_start"] = warm_start(spec, cli, base, bc_path)
+        card["warm_start"] = warm_start(spec, opts, base, bc_path)
         card["warm_start"]["seconds"] = round(time.monotonic() - t_start, 1)
         print("warm start:", card["warm_start"], flush=True)
-    args = a3c_args(cli, base, bc_path)
-    remaining = cli.minutes * 60.0 - cli.warm_start_seconds - (time.monotonic() - t_start)
+    args = a3c_args(opts, base, bc_path)
+    remaining = opts.budget_s - opts.warm_start_seconds - (time.monotonic() - t_start)
     args = replace(args, max_seconds=max(remaining, 10.0))
     card["a3c_args"] = {k: v for k, v in args.to_dict().items()
                         if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
                                  "srcw_ranges", "freeze_obs_norm", "t_max", "gamma", "max_seconds")}
-    import functools
-
     learner = Learner(args, functools.partial(make_swarm_env, spec=spec))
     result = learner.run()
     eps = sorted(result.episodes, key=lambda e: e.env_steps)
@@ -286,16 +387,17 @@ def main(argv: list[str] | None = None) -> int:
         "final_hyperparameters": result.hyper.as_dict(), "srcw_changes": len(result.srcw_changes),
         "total_wall_s": round(time.monotonic() - t_start, 1)}
     print("training:", card["training"], flush=True)
-    save_tracker_policy(cli.out, learner.g.policy, card)
-    seeds = [EVAL_SEED_BASE + i for i in range(cli.eval_episodes)]
+    save_tracker_policy(out, learner.g.policy, card)
+    seeds = [EVAL_SEED_BASE + i for i in range(opts.eval_episodes)]
     card["evaluation"] = {"seeds": seeds, "episode_s": 120.0,
-                          "target": cli.target_policy or "scripted autopilot",
-                          "a3c_policy": evaluate(spec, load_tracker_policy(cli.out), seeds),
+                          "target": opts.target_policy or "scripted autopilot",
+                          "a3c_policy": evaluate(spec, load_tracker_policy(out), seeds),
                           "scripted_guidance": evaluate(spec, None, seeds)}
     if bc_path:
         card["evaluation"]["warm_start_only"] = evaluate(spec, load_tracker_policy(bc_path + ".actor"), seeds)
     print(json.dumps(card["evaluation"], indent=1), flush=True)
-    save_tracker_policy(cli.out, learner.g.policy, card | {"env_steps": result.env_steps})
+    save_tracker_policy(out, learner.g.policy, card | {"env_steps": result.env_steps})
+    print(f"policy written to {out}", flush=True)
     return 0
 
 
