@@ -40,7 +40,8 @@ class FlatEnv(gym.Env):  # type: ignore[type-arg]
     observation_space = gym.spaces.Box(-10.0, 10.0, (OBS,), np.float32)
     action_space = gym.spaces.Box(-1.0, 1.0, (ACT,), np.float32)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         return np.zeros(OBS, np.float32), {}
 
@@ -122,7 +123,8 @@ def test_offline_worker_and_online_tracker_compute_the_same_gradients(tmp_path: 
 
     assert off_int.loss is not None and on_int.loss is not None
     np.testing.assert_array_equal(off_int.reward, on_int.reward)
-    assert float(off_ac.loss.detach()) == float(on_ac.loss.detach()) and off_norm == on_norm > 0.5  # the clip was active
+    assert float(off_ac.loss.detach()) == float(on_ac.loss.detach())
+    assert off_norm == on_norm > 0.5  # and the clip was active
     for off, on in ((worker.local, tracker.net), (worker.local_icm, tracker.icm)):
         g_off, g_on = _grads(off), _grads(on)
         assert g_off.keys() == g_on.keys()

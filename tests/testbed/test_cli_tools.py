@@ -279,7 +279,8 @@ def test_train_options_are_mapped_onto_the_recipes(tmp_path: Path) -> None:
         30.0, str(tmp_path), 3, 2, 8, 1e-3, (60.0,), (1_000_000, 1_000_001), True, False)
     # the card's command reproduces the options through the recipe's own command line
     assert target.parse(target.command(opts).split()[3:]) == opts
-    assert target.parse(["--budget-min", "1.5", "--resume"]) == target.TargetOptions(budget_s=90.0, resume=True)
+    assert target.parse(["--budget-min", "1.5", "--resume"]) == target.TargetOptions(budget_s=90.0,
+                                                                                       resume=True)
     # testbed train trackers: the policy goes into the run folder; the shipped file only with --ship
     shipped = trackers.shipped_policy()
     assert trackers.TrackerOptions(run_dir=str(tmp_path)).policy_path() == tmp_path / "tracker_a3c.pt"
