@@ -165,11 +165,3 @@ def action_to_controls(
         throttle=throttle,
     )
     return stabiliser.command(state, cmd, dt_s)
-
-
-def controls_to_action(controls: Controls) -> np.ndarray:
-    """The surface-mode action that reproduces ``controls`` (for logging a scripted pilot's choices)."""
-    return np.array(
-        [controls.aileron, controls.elevator, controls.rudder, 2.0 * controls.throttle - 1.0],
-        dtype=np.float32,
-    )

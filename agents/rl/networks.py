@@ -141,11 +141,6 @@ class ActorCritic(nn.Module):
         """``V(obs)``, shape ``obs.shape[:-1]``."""
         return self.critic(self.obs_norm(obs)).squeeze(-1)
 
-    def distribution(self, obs: torch.Tensor) -> Normal:
-        """The policy's diagonal Gaussian over the *unclipped* action."""
-        mean = self.actor(self.obs_norm(obs))
-        return Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
-
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Sample for a rollout: ``(raw action, log-prob, value)``; clip the action before the env."""

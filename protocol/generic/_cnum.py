@@ -112,15 +112,6 @@ def f32(x: float) -> float:
         return math.copysign(math.inf, x)
 
 
-def f32_fits(x: float) -> bool:
-    """Whether ``(float) x`` is defined in C: representable after rounding (inf and NaN are)."""
-    try:
-        _F32.pack(x)
-    except OverflowError:
-        return False
-    return True
-
-
 def trunc_int(x: float, lo: int = INT32_MIN, hi: int = INT32_MAX) -> int | None:
     """C conversion of a double to an integer type: truncation; None where C leaves it undefined."""
     if math.isnan(x) or math.isinf(x):
