@@ -88,7 +88,6 @@ def _grads(module: torch.nn.Module) -> dict[str, torch.Tensor | None]:
     return {n: None if p.grad is None else p.grad.clone() for n, p in module.named_parameters()}
 
 
-@pytest.mark.process
 @pytest.mark.parametrize("warmup", [0, 3])
 def test_offline_worker_and_online_tracker_compute_the_same_gradients(tmp_path: Path, warmup: int) -> None:
     torch.manual_seed(0)
