@@ -163,13 +163,15 @@ def test_a_run_dir_other_than_the_learn_dir_is_refused(tmp_path: Path) -> None:
         GlobalModel(OnlineConfig(learn_dir=tmp_path), args)
 
 
-def _grads_message(model: GlobalModel, value: float, obs_rows: int = 0) -> wire.Message:
+def _grads_message(model: GlobalModel, value: float, obs_rows: int = 0,
+                   version: int | None = None) -> wire.Message:
     tensors = {f"policy/{n}": np.full(tuple(p.shape), value, np.float32)
                for n, p in model.policy.named_parameters()}
     assert model.icm is not None
     tensors |= {f"icm/{n}": np.zeros(tuple(p.shape), np.float32) for n, p in model.icm.named_parameters()}
     tensors["obs_batch"] = np.ones((obs_rows, OBS), np.float32)
-    meta = {"callsign": "T", "version": model.updates, "steps": 5, "stats": {}}
+    meta = {"callsign": "T", "version": model.updates if version is None else version, "steps": 5,
+            "stats": {}}
     msg = wire.decode(wire.encode(wire.Kind.GRADS, meta, tensors))
     assert model.check_grads(msg) == ""
     return msg
@@ -206,6 +208,9 @@ def test_online_critic_warmup_freezes_the_actor_on_the_learner(tmp_path: Path) -
             is_actor = name.startswith(("actor.", "log_std"))
             assert bool(delta.abs().sum() > 0) == (not is_actor or update >= 2), (update, name)
     assert model.updates == 3
+    # a gradient computed during the warm-up that arrives after it is still critic-only
+    late = _moved(model, _grads_message(model, 0.01, version=1))
+    assert all((d.abs().sum() > 0) != n.startswith(("actor.", "log_std")) for n, d in late.items())
 
 
 def test_online_reward_scale_is_sent_and_rescales_a_warm_start_critic(tmp_path: Path) -> None:

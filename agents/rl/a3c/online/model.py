@@ -287,7 +287,9 @@ class GlobalModel:
         """Apply a checked GRADS message; returns the new update count."""
         torch, hp = self.torch, self.hyper
         grads: dict[str, np.ndarray | None] = dict(wire.unprefixed("policy", msg.tensors))
-        if self.warming_up:  # the actor is frozen here, whatever a client sent for it
+        # A gradient computed during the critic warm-up (on parameters older than its end) is critic-only:
+        # the actor is frozen here, whatever a client sent for it (zeros would still move Adam's moments).
+        if int(msg.meta["version"]) < self.args.critic_warmup_updates:
             grads.update(dict.fromkeys(self.actor_names))
         self._step(self.policy_opt, self.policy_names, grads, hp.grad_clip_norm, None)
         if self.icm is not None and self.icm_opt is not None:
