@@ -139,7 +139,8 @@ class ActorCritic(nn.Module):
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """``V(obs)``, shape ``obs.shape[:-1]``."""
-        return self.critic(self.obs_norm(obs)).squeeze(-1)
+        v: torch.Tensor = self.critic(self.obs_norm(obs)).squeeze(-1)
+        return v
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -161,7 +162,8 @@ class ActorCritic(nn.Module):
     @torch.no_grad()
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic action, ``clip(mean, -1, 1)``."""
-        return self.actor(self.obs_norm(obs)).clamp(-1.0, 1.0)
+        mean: torch.Tensor = self.actor(self.obs_norm(obs)).clamp(-1.0, 1.0)
+        return mean
 
 
 class FastActor:

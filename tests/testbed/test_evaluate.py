@@ -60,7 +60,8 @@ def test_slot_stats_and_pooling() -> None:
 
 
 def _untrained_policies(tmp_path: Path) -> tuple[Path, Path]:
-    """A tracker policy (agents.rl.a3c.save_tracker_policy format) and a target policy (agents.policies format)."""
+    """A tracker policy (``agents.rl.a3c.save_tracker_policy`` format) and a target policy
+    (``agents.policies`` format)."""
     import torch
 
     from agents.envs.observations import TARGET_OBS_SIZE, tracker_observation_size
