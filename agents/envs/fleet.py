@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from agents.link.aircraft_state import AircraftState, Controls
 from agents.link.fdm_client import Addr, LockstepClient
@@ -172,17 +173,57 @@ class Fleet:
 
 
 class FleetOwner:
-    """Base of the environments: the ``Fleet`` they own until ``close()``."""
+    """Base of the environments: the ``Fleet`` they start on their first ``reset`` and own until ``close()``.
+
+    Nothing runs before the first ``reset``, and pickling drops the live fleet (processes and
+    sockets do not travel): an env can be built in one process, pickled into a subprocess vector
+    env and reset there, which starts its own servers. A closed or unpickled env starts a new fleet
+    on its next ``reset``; ``step`` before that refuses.
+    """
 
     _fleet: Fleet | None
+    _fleet_size: int
+    _fleet_link: LinkConfig
+
+    def _init_fleet(self, n: int, link: LinkConfig) -> None:
+        """Remember what to start; nothing starts here."""
+        self._fleet = None
+        self._fleet_size = n
+        self._fleet_link = link
+
+    def _start_fleet(self) -> Fleet:
+        """The running fleet, started (or attached) first if there is none."""
+        if self._fleet is None:
+            self._fleet = Fleet(self._fleet_size, self._fleet_link)
+            self._fleet_started()
+        return self._fleet
+
+    def _fleet_started(self) -> None:
+        """Hook: a new fleet is up (its servers know nothing an earlier fleet was told)."""
 
     def _require_fleet(self) -> Fleet:
         if self._fleet is None:
-            raise RuntimeError(f"{type(self).__name__} is closed")
+            raise RuntimeError(
+                f"{type(self).__name__} has no servers running (closed, unpickled or never reset): "
+                "call reset() first"
+            )
         return self._fleet
 
     def close(self) -> None:
-        """Stop the servers this env started (idempotent)."""
+        """Stop the servers this env started (idempotent); a later ``reset`` starts new ones."""
         if self._fleet is not None:
             self._fleet.close()
             self._fleet = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_fleet"] = None  # live processes and sockets stay where they are
+        state.update(self._unpicklable())
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
+    def _unpicklable(self) -> dict[str, Any]:
+        """Hook: attributes to replace when pickling (other live resources), name -> stand-in."""
+        return {}

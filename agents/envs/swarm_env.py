@@ -12,6 +12,12 @@ agent's episode ended. Every step sends all controls first, then gathers all sta
 Termination of a tracker: below ``min_agl_m``, slower than ``min_airspeed_mps``, or farther than
 ``max_slot_distance_m`` from its slot (lost); all trackers terminate if the target crashes.
 Truncation: ``episode_s`` elapsed. Finished agents leave ``agents``, as PettingZoo requires.
+
+The servers start on the first ``reset`` (``fleet.FleetOwner``), so the env pickles (SuperSuit's
+``concat_vec_envs_v1`` and subprocess vector envs pickle it). ``state()`` is the global state
+(every aircraft's, PettingZoo's ``state_space``); PettingZoo's module convention is
+``agents.envs.swarm_v0``. ``render_mode``: None, ``"rgb_array"`` (a top view of the formation
+around the target) or ``"human"`` (multiplayer traffic to a FlightGear viewer at ``viewer``).
 """
 
 from __future__ import annotations
@@ -27,8 +33,16 @@ import pymap3d
 from pettingzoo import ParallelEnv  # type: ignore[import-untyped]
 
 from agents.envs.course import Course, CourseConfig, Setpoint
-from agents.envs.fleet import Fleet, FleetOwner, LinkConfig, StartState
-from agents.envs.geometry import Slot, default_slots, heading_frame_to_ned, slot_distance_m
+from agents.envs.fleet import FleetOwner, LinkConfig, StartState
+from agents.envs.geometry import (
+    Slot,
+    default_slots,
+    heading_frame_to_ned,
+    relative_ned_m,
+    slot_distance_m,
+    slot_offset_ned_m,
+    velocity_ned_mps,
+)
 from agents.envs.observations import (
     ACTION_MODES,
     ACTION_SIZE,
@@ -39,6 +53,17 @@ from agents.envs.observations import (
     target_observation,
     tracker_observation,
     tracker_observation_size,
+)
+from agents.envs.render import (
+    RENDER_MODES,
+    SLOT_RGB,
+    TARGET_RGB,
+    TRACKER_RGB,
+    Mark,
+    MultiplayerViewer,
+    TopView,
+    aircraft_mark,
+    check_render_mode,
 )
 from agents.envs.rewards import TrackerReward, TrackerRewardConfig, measure
 from agents.envs.stabiliser import Stabiliser
@@ -122,10 +147,19 @@ class SwarmEnvConfig:
 class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: ignore[misc]
     """One target, N tracker agents; see the module docstring."""
 
-    metadata: dict[str, Any] = {"name": "swarm_v0", "render_modes": []}
+    metadata: dict[str, Any] = {"name": "swarm_v0", "render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, config: SwarmEnvConfig | None = None) -> None:
+    STATE_PER_AIRCRAFT = 10
+    """``state()`` entries per aircraft: NED offset from the target (3, m), NED velocity (3, m/s),
+    roll, pitch, heading (rad), airspeed (m/s)."""
+
+    def __init__(self, config: SwarmEnvConfig | None = None, render_mode: str | None = None,
+                 viewer: tuple[str, int] = ("127.0.0.1", 5000)) -> None:
+        """``config`` (defaults otherwise); ``render_mode`` None, ``"rgb_array"`` or ``"human"``;
+        ``viewer``: the FlightGear ``--multiplay=in`` address ``"human"`` sends to."""
         self.config = cfg = config or SwarmEnvConfig()
+        self.render_mode = check_render_mode(render_mode)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.link.dt_s)}
         self.possible_agents = [f"tracker_{i}" for i in range(cfg.n_trackers)]
         self.agents: list[str] = []
         self.slots = cfg.tracker_slots()
@@ -133,7 +167,12 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
             -OBS_LIMIT, OBS_LIMIT, (tracker_observation_size(cfg.max_trackers),), np.float32
         )
         self._act_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
-        self._fleet: Fleet | None = Fleet(cfg.n_trackers + 1, cfg.link)
+        self.state_space = gym.spaces.Box(
+            -np.inf, np.inf, ((cfg.n_trackers + 1) * self.STATE_PER_AIRCRAFT,), np.float32
+        )
+        self._init_fleet(cfg.n_trackers + 1, cfg.link)
+        self._viewer = MultiplayerViewer(viewer, cfg.link.dt_s)
+        self._top_view = TopView()
         self._autopilot = Autopilot(cfg.autopilot)
         self._target_stabiliser = Stabiliser()
         self._stabilisers = [Stabiliser() for _ in self.possible_agents]
@@ -195,7 +234,7 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         )
         starts = [StartState(cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m, heading_deg, cfg.start_speed_mps)]
         starts += [self._tracker_start(slot, heading_deg) for slot in self.slots]
-        self._states = self._require_fleet().reset(starts)
+        self._states = self._start_fleet().reset(starts)
         self._t0 = self.target_state.time_s
         self._autopilot.reset()
         self._target_stabiliser.reset()
@@ -204,6 +243,8 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
             self._guidance[i].reset()
             self._rewards[i].reset()
         self.agents = list(self.possible_agents)
+        if self.render_mode == "human":
+            self.render()
         return {a: self._observe(i) for i, a in enumerate(self.possible_agents)}, {
             a: self._info(i) for i, a in enumerate(self.possible_agents)
         }
@@ -260,7 +301,47 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
             terms[agent], truncs[agent] = bool(terminated), bool(truncated and not terminated)
             obs[agent], infos[agent] = self._observe(i), self._info(i)
         self.agents = [a for a in live if not (terms[a] or truncs[a])]
+        if self.render_mode == "human":
+            self.render()
         return obs, rewards, terms, truncs, infos
+
+    def state(self) -> np.ndarray:
+        """The global state (``state_space``): per aircraft, target first, its NED offset from the
+        target (m), NED velocity (m/s), roll, pitch, heading (rad) and airspeed (m/s)."""
+        if not self._states:
+            raise RuntimeError("call reset() first")
+        target = self.target_state
+        rows = [
+            np.concatenate([
+                relative_ned_m(target, s), velocity_ned_mps(s),
+                [s.roll_rad, s.pitch_rad, s.heading_rad, s.airspeed_mps],
+            ])
+            for s in self._states
+        ]
+        return np.concatenate(rows).astype(np.float32)
+
+    def render(self) -> np.ndarray | None:
+        """``"rgb_array"``: a north-up picture centred on the target (red), the trackers (blue) with
+        their headings and their slots (grey rings); ``"human"``: every aircraft sent to the
+        FlightGear viewer (also done by every ``reset`` and ``step``); None: nothing."""
+        if self.render_mode is None or not self._states:
+            return None
+        if self.render_mode == "human":
+            named = [("TARGET", self.target_state)]
+            named += [(f"TRK{i}", s) for i, s in enumerate(self.tracker_states)]
+            self._viewer.send(named)
+            return None
+        target = self.target_state
+        offsets = [slot_offset_ned_m(target, slot) for slot in self.slots]
+        marks = [Mark(float(n), float(e), SLOT_RGB, kind="ring") for n, e, _ in offsets]
+        marks += [aircraft_mark(target, s, TRACKER_RGB) for s in self.tracker_states]
+        marks.append(aircraft_mark(target, target, TARGET_RGB))
+        return self._top_view.draw(marks)
+
+    def close(self) -> None:
+        """Stop the servers this env started and close the viewer socket (idempotent)."""
+        super().close()
+        self._viewer.close()
 
     def _target_controls(self) -> Controls:
         cfg, dt = self.config, self.config.link.dt_s

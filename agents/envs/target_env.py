@@ -9,11 +9,17 @@ surface mode (``observations.action_to_controls``). Reward: LAG's heading-task s
 
 Termination: below ``min_agl_m`` (crashed), ``max_alt_error_m`` off the course's altitude, or
 slower than ``min_airspeed_mps`` (stalled). Truncation: ``episode_s`` elapsed.
+
+The server starts on the first ``reset`` (``fleet.FleetOwner``), so the env pickles; it is
+registered as ``gymnasium.make("testbed/Target-v0")``. ``render_mode``: None, ``"rgb_array"`` (a
+top view of the aircraft, its recent track and the course's heading) or ``"human"`` (multiplayer
+traffic to a FlightGear viewer at ``viewer``); see ``render``.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,8 +27,8 @@ import gymnasium as gym
 import numpy as np
 
 from agents.envs.course import Course, CourseConfig, Setpoint
-from agents.envs.fleet import Fleet, FleetOwner, LinkConfig, StartState
-from agents.envs.geometry import turn_bank_rad, wrap_pi
+from agents.envs.fleet import FleetOwner, LinkConfig, StartState
+from agents.envs.geometry import GeodeticPoint, position_of, turn_bank_rad, wrap_pi
 from agents.envs.observations import (
     ACTION_MODES,
     ACTION_SIZE,
@@ -32,6 +38,17 @@ from agents.envs.observations import (
     ActionScales,
     action_to_controls,
     target_observation,
+)
+from agents.envs.render import (
+    RENDER_MODES,
+    SETPOINT_RGB,
+    TARGET_RGB,
+    TRAIL_RGB,
+    Mark,
+    MultiplayerViewer,
+    TopView,
+    check_render_mode,
+    offset_ne_m,
 )
 from agents.envs.rewards import TargetRewardConfig, target_reward
 from agents.envs.stabiliser import Stabiliser
@@ -87,13 +104,24 @@ class TargetEnvConfig:
 class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
     """One aircraft, one generated course per episode; see the module docstring."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, config: TargetEnvConfig | None = None) -> None:
+    TRAIL_LEN = 600
+    """Positions kept for the picture's track (a minute at 10 Hz)."""
+
+    def __init__(self, config: TargetEnvConfig | None = None, render_mode: str | None = None,
+                 viewer: tuple[str, int] = ("127.0.0.1", 5000)) -> None:
+        """``config`` (defaults otherwise); ``render_mode`` None, ``"rgb_array"`` or ``"human"``;
+        ``viewer``: the FlightGear ``--multiplay=in`` address ``"human"`` sends to."""
         self.config = config or TargetEnvConfig()
+        self.render_mode = check_render_mode(render_mode)
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.link.dt_s)}
         self.observation_space = gym.spaces.Box(-OBS_LIMIT, OBS_LIMIT, (TARGET_OBS_SIZE,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32)
-        self._fleet: Fleet | None = Fleet(1, self.config.link)
+        self._init_fleet(1, self.config.link)
+        self._viewer = MultiplayerViewer(viewer, self.config.link.dt_s)
+        self._top_view = TopView()
+        self._trail: deque[GeodeticPoint] = deque(maxlen=self.TRAIL_LEN)
         self._stabiliser = Stabiliser()
         self._course: Course | None = None
         self._state: AircraftState | None = None
@@ -135,14 +163,22 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
         lo, hi = cfg.control_delay_frames
         # drawn after the course, and only with a range: seeds without delay fly as they always did
         delay = int(self.np_random.integers(lo, hi + 1)) if hi > 0 else 0
+        fleet = self._start_fleet()
         if delay != self._delay_frames:  # an attached server keeps what an earlier env told it
-            self._require_fleet().set_control_delay([delay])
+            fleet.set_control_delay([delay])
             self._delay_frames = delay
-        self._state = self._require_fleet().reset([start])[0]
+        self._state = fleet.reset([start])[0]
         # The reset's first reply is one step in; episode time counts from there.
         self._t0 = self._state.time_s
         self._stabiliser.reset()
+        self._trail.clear()
+        self._trail.append(position_of(self._state))
+        if self.render_mode == "human":
+            self.render()
         return target_observation(self._state, self.setpoint()), self._info()
+
+    def _fleet_started(self) -> None:
+        self._delay_frames = None  # a new fleet: tell its server the delay on this reset
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One decision (``link.frames_per_step`` physics frames): ``step_send`` then ``step_receive``."""
@@ -164,6 +200,9 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
         self._state = self._require_fleet().receive()[0]
         sp = self.setpoint()
         s = self._state
+        self._trail.append(position_of(s))
+        if self.render_mode == "human":
+            self.render()
         bank_ff = turn_bank_rad(sp.turn_rate_radps, s.groundspeed_mps)
         heading_err = wrap_pi(sp.heading_rad - s.heading_rad)
         reward = target_reward(
@@ -176,6 +215,34 @@ class TargetEnv(FleetOwner, gym.Env[np.ndarray, np.ndarray]):
         )
         truncated = not terminated and self.elapsed_s() >= cfg.episode_s - 1e-9
         return target_observation(s, sp), float(reward), bool(terminated), bool(truncated), self._info(sp)
+
+    def step_async(self, action: np.ndarray) -> None:
+        """``step_send`` under the name Gymnasium's and SB3's vector envs use for the first half."""
+        self.step_send(action)
+
+    def step_wait(self) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """``step_receive`` under the name Gymnasium's and SB3's vector envs use for the second half."""
+        return self.step_receive()
+
+    def render(self) -> np.ndarray | None:
+        """``"rgb_array"``: a north-up picture centred on the aircraft (red, with its heading), its
+        track (grey dots) and the course's heading (green line); ``"human"``: the aircraft sent to
+        the FlightGear viewer (also done by every ``reset`` and ``step``); None: nothing."""
+        if self.render_mode is None or self._state is None:
+            return None
+        if self.render_mode == "human":
+            self._viewer.send([("TARGET", self._state)])
+            return None
+        s = self._state
+        marks = [Mark(*offset_ne_m(s, p), TRAIL_RGB, kind="dot") for p in self._trail]
+        marks.append(Mark(0.0, 0.0, SETPOINT_RGB, heading_rad=self.setpoint().heading_rad, kind="dot"))
+        marks.append(Mark(0.0, 0.0, TARGET_RGB, heading_rad=s.heading_rad))
+        return self._top_view.draw(marks)
+
+    def close(self) -> None:
+        """Stop the server this env started and close the viewer socket (idempotent)."""
+        super().close()
+        self._viewer.close()
 
     def _info(self, sp: Setpoint | None = None) -> dict[str, Any]:
         s, t = self.state, self.elapsed_s()

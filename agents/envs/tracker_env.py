@@ -1,7 +1,8 @@
 """``TrackerEnv``: a Gymnasium view of one tracker of a ``SwarmEnv``; the others fly ``FormationGuidance``.
 
 Observation, action and reward are the swarm's for agent ``tracker_{learner}``. The episode ends
-when that agent's does (its termination or the swarm's truncation).
+when that agent's does (its termination or the swarm's truncation). Registered as
+``gymnasium.make("testbed/Tracker-v0")``; pickles and renders as ``SwarmEnv`` does.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from agents.envs.render import RENDER_MODES
 from agents.envs.swarm_env import SwarmEnv, SwarmEnvConfig
 
 
@@ -33,11 +35,15 @@ class TrackerEnvConfig:
 class TrackerEnv(gym.Env[np.ndarray, np.ndarray]):
     """One learning tracker in a swarm of scripted ones."""
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
 
-    def __init__(self, config: TrackerEnvConfig | None = None) -> None:
+    def __init__(self, config: TrackerEnvConfig | None = None, render_mode: str | None = None,
+                 viewer: tuple[str, int] = ("127.0.0.1", 5000)) -> None:
+        """``config`` (defaults otherwise); ``render_mode`` and ``viewer`` as ``SwarmEnv``'s."""
         self.config = config or TrackerEnvConfig()
-        self.swarm = SwarmEnv(self.config.swarm)
+        self.swarm = SwarmEnv(self.config.swarm, render_mode=render_mode, viewer=viewer)
+        self.render_mode = self.swarm.render_mode
+        self.metadata = {**self.metadata, "render_fps": self.swarm.metadata["render_fps"]}
         self.agent = self.swarm.possible_agents[self.config.learner]
         self.observation_space = self.swarm.observation_space(self.agent)
         self.action_space = self.swarm.action_space(self.agent)
@@ -57,6 +63,10 @@ class TrackerEnv(gym.Env[np.ndarray, np.ndarray]):
         obs, rewards, terms, truncs, infos = self.swarm.step({self.agent: action})
         a = self.agent
         return obs[a], rewards[a], terms[a], truncs[a], infos[a]
+
+    def render(self) -> np.ndarray | None:
+        """The swarm's ``render``: the whole formation, the learner among the trackers."""
+        return self.swarm.render()
 
     def close(self) -> None:
         """Stop the swarm's servers."""

@@ -167,9 +167,9 @@ def test_a_spinning_link_flies_the_same_episode(pool: list[tuple[Addr, Addr]]) -
     def episode(config: TargetEnvConfig) -> tuple[np.ndarray, list[str]]:
         env = TargetEnv(config)
         try:
+            obs, _ = env.reset(seed=21)
             fleet = env._fleet
             assert fleet is not None
-            obs, _ = env.reset(seed=21)
             trace = [obs] + [env.step(np.array([0.3, -0.1, 0.0, 0.5], np.float32))[0] for _ in range(8)]
             return np.asarray(trace), [" ".join(map(str, s.proc.args)) for s in fleet.servers]
         finally:
@@ -233,10 +233,11 @@ def test_target_policy_flies_the_target(pool: list[tuple[Addr, Addr]]) -> None:
 def test_env_stops_the_servers_it_started_but_not_attached_ones(pool: list[tuple[Addr, Addr]]) -> None:
     env = TargetEnv(TargetEnvConfig(episode_s=1.0))
     try:
+        assert env._fleet is None  # nothing starts before the first reset
+        env.reset(seed=0)
         fleet = env._fleet
         assert fleet is not None and len(fleet.servers) == 1
         server = fleet.servers[0]
-        env.reset(seed=0)
         assert server.poll() is None
     finally:
         env.close()
