@@ -78,7 +78,8 @@ def test_gymnasium_make_builds_both_registered_envs(pool: list[tuple[Addr, Addr]
     # the module-prefixed id works in a fresh interpreter that never imported agents.envs
     code = ("import sys, gymnasium; e = gymnasium.make('agents.envs:testbed/Target-v0'); "
             "print(type(e.unwrapped).__name__, 'agents.envs' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         timeout=120)
     assert out.stdout.split() == ["TargetEnv", "True"]
 
 
