@@ -22,6 +22,7 @@ from types import FrameType
 from fdm_server.config import Addr, ServerConfig, format_addr
 from fdm_server.core import ServerCore
 from fdm_server.management import Management
+from fdm_server.resolve import Destinations
 
 MAX_DATAGRAM = 65535
 DRAIN_LIMIT = 256  # datagrams read from one socket per wake-up, so a flood cannot starve the clock
@@ -73,6 +74,9 @@ class UdpServer:
         except StartupError:
             self._ctrl.close()
             raise
+        # state / viewer host names: resolved here, once, not by every sendto
+        self._dests = Destinations([*config.state_to, *config.native_fdm_to, *config.mp_to],
+                                   self._ctrl.family, clock())
         self._stop = False
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
@@ -181,7 +185,11 @@ class UdpServer:
 
     def _flush(self, now: float) -> None:
         for data, addr in self._core.datagrams_to_send(now):
-            self._sendto(self._ctrl, data, addr)
+            dest = self._dests.get(addr, now)
+            if dest is None:  # a host name that does not resolve (yet): dropped, as UDP would
+                self._core.counters.send_errors += 1
+                continue
+            self._sendto(self._ctrl, data, dest)
 
     def _sendto(self, sock: socket.socket, data: bytes, addr: Addr) -> None:
         try:
