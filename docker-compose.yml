@@ -18,8 +18,8 @@ services:
     image: swarm-testbed:latest
     build: {context: ., target: testbed}
     command: [python, -m, testbed.run.agent_proc, --role, target, --callsign, TGT, --ctrl, 'fdm-tgt:5500', --mgmt,
-      'fdm-tgt:5501', --state-listen, '0.0.0.0:5502', --policy, scripted, --agent-hz, '10', --course-seed, '1',
-      --course-duration-s, '600', --start, '280,3000,95']
+      'fdm-tgt:5501', --state-listen, '0.0.0.0:5502', --policy, /opt/policies/target_a2c.pt, --agent-hz, '10',
+      --course-seed, '1', --course-duration-s, '600', --start, '280,3000,95']
     restart: on-failure
     networks: [swarm]
     depends_on: [fdm-tgt]
@@ -37,8 +37,8 @@ services:
     image: swarm-testbed:latest
     build: {context: ., target: testbed}
     command: [python, -m, testbed.run.agent_proc, --role, tracker, --callsign, TRK1, --ctrl, 'fdm-trk1:5510',
-      --mgmt, 'fdm-trk1:5511', --state-listen, '0.0.0.0:5512', --policy, scripted, --agent-hz, '10', --target-listen,
-      '0.0.0.0:5513', --slot, '60,40,0']
+      --mgmt, 'fdm-trk1:5511', --state-listen, '0.0.0.0:5512', --policy, /opt/policies/tracker_a3c.pt, --agent-hz,
+      '10', --target-listen, '0.0.0.0:5513', --slot, '60,40,0']
     restart: on-failure
     networks: [swarm]
     depends_on: [fdm-trk1]
@@ -56,8 +56,8 @@ services:
     image: swarm-testbed:latest
     build: {context: ., target: testbed}
     command: [python, -m, testbed.run.agent_proc, --role, tracker, --callsign, TRK2, --ctrl, 'fdm-trk2:5520',
-      --mgmt, 'fdm-trk2:5521', --state-listen, '0.0.0.0:5522', --policy, scripted, --agent-hz, '10', --target-listen,
-      '0.0.0.0:5523', --slot, '60,-40,0']
+      --mgmt, 'fdm-trk2:5521', --state-listen, '0.0.0.0:5522', --policy, /opt/policies/tracker_a3c.pt, --agent-hz,
+      '10', --target-listen, '0.0.0.0:5523', --slot, '60,-40,0']
     restart: on-failure
     networks: [swarm]
     depends_on: [fdm-trk2]

@@ -3,25 +3,31 @@
 ``python -m testbed.run.compose [SCENARIO] > docker-compose.yml`` writes it (the committed file is the
 built-in scenario's). Each aircraft's server is service ``fdm-<cs>``, its agent ``agent-<cs>``; the
 routes are ``wiring``'s, with service names for hosts, on a private network whose subnet the
-servers are told to accept senders from. There is no recorder or stand-in pilot (those are
-``testbed up``'s); ``restart: on-failure`` restarts what dies. A FlightGear viewer (profile
-``viewer``) receives every aircraft as multiplayer traffic on the host's X display.
+servers are told to accept senders from. Agents fly what ``testbed up`` would: ``policy = "auto"``
+the shipped policy (``/opt/policies`` in the image, see the Dockerfile), ``"scripted"`` the
+scripted pilot; a policy file of one's own is not in the image and is refused. There is no
+recorder or stand-in pilot (those are ``testbed up``'s); ``restart: on-failure`` restarts what
+dies. A FlightGear viewer (profile ``viewer``) receives every aircraft as multiplayer traffic on
+the host's X display.
 """
 
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Any
 
 from testbed.run import scenario as sc
 from testbed.run import wiring
-from testbed.run.scenario import Scenario
+from testbed.run.scenario import AircraftSpec, Scenario
 
 SUBNET = "10.55.0.0/24"
 IMAGE = "swarm-testbed:latest"
 VIEWER_IMAGE = "swarm-testbed:viewer"
 VIEWER_MP_IN = 5000
 VIEWER_MP_OUT = 5001
+POLICY_DIR_IN_IMAGE = "/opt/policies"
+"""Where the image links the installed ``agents/policies`` (the Dockerfile's ``ln -s``)."""
 HEADER = """\
 # Generated from testbed/scenarios/default.toml by `python -m testbed.run.compose` -- do not edit by hand;
 # tests/testbed/test_compose.py checks it against the Compose specification and the scenario.
@@ -52,11 +58,26 @@ def document(s: Scenario) -> dict[str, Any]:
         services[service_name("fdm", a.callsign)] = _service(
             server + ["--allow", SUBNET],
             ports=[f"127.0.0.1:{p}:{p}/udp" for p in (ports.ctrl, ports.mgmt)])
-        agent = list(wiring.agent_argv(plan, a, "scripted", None, "python", _host_of))
+        agent = list(wiring.agent_argv(plan, a, policy_in_image(a), None, "python", _host_of))
         services[service_name("agent", a.callsign)] = _service(
             agent, depends_on=[service_name("fdm", a.callsign)])
     services["viewer"] = _viewer()
     return {"services": services, "networks": {"swarm": {"ipam": {"config": [{"subnet": SUBNET}]}}}}
+
+
+def policy_in_image(spec: AircraftSpec) -> str:
+    """The agent's ``--policy`` inside the image: ``scripted``, or a shipped policy's path there."""
+    import agents.policies as shipped
+    from testbed.run.up import resolve_policy
+
+    policy, _ = resolve_policy(spec)
+    if policy == "scripted":
+        return policy
+    path = Path(policy)
+    if path.parent != shipped.POLICY_DIR:
+        raise ValueError(f"{spec.callsign}: policy file {path} is not in the image; a compose file flies "
+                         'the shipped policies (policy = "auto") or the scripted pilot')
+    return f"{POLICY_DIR_IN_IMAGE}/{path.name}"
 
 
 def _service(command: list[str], **extra: Any) -> dict[str, Any]:
