@@ -21,6 +21,7 @@ from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test, parallel_api_test
 
 import agents.envs
+import agents.envs.vector
 from agents.envs import (
     LinkConfig,
     SwarmEnv,
@@ -240,3 +241,44 @@ def test_step_async_step_wait_is_step(pool: list[tuple[Addr, Addr]]) -> None:
     finally:
         env.close()
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_make_vec_gives_the_split_step_vector_env_with_next_step_autoreset(
+        pool: list[tuple[Addr, Addr]]) -> None:
+    """Two target envs stepped together fly exactly the episodes each flies alone; a finished env
+    is reset on the next step (reward 0, the new episode's first observation)."""
+    configs = [TargetEnvConfig(link=LinkConfig(attach=(pool[i],)), episode_s=1.0) for i in range(2)]
+    actions = np.random.default_rng(3).uniform(-0.4, 0.4, size=(13, 2, 4)).astype(np.float32)
+    expected = []
+    for i, cfg in enumerate(configs):
+        env = TargetEnv(cfg)
+        try:
+            trace = [env.reset(seed=70 + i)[0]]
+            trace += [env.step(actions[t, i])[0] for t in range(10)]  # 1 s: truncated at step 10
+            trace.append(env.reset()[0])  # what the autoreset step returns
+            trace += [env.step(actions[t, i])[0] for t in range(11, 13)]
+            expected.append(np.asarray(trace))
+        finally:
+            env.close()
+    vec = gymnasium.make_vec("testbed/Target-v0", num_envs=2, configs=configs)
+    try:
+        assert isinstance(vec, agents.envs.vector.TargetVectorEnv)
+        assert vec.observation_space.shape == (2, 18) and vec.action_space.shape == (2, 4)
+        obs, infos = vec.reset(seed=70)
+        trace, rewards, truncs = [obs], [], []
+        for t in range(13):
+            vec.step_async(actions[t])
+            obs, rew, term, trunc, infos = vec.step_wait()
+            trace.append(obs)
+            rewards.append(rew)
+            truncs.append(trunc)
+        assert "time_s" in infos and infos["_time_s"].all()
+        copy = pickle.loads(pickle.dumps(vec))
+        assert all(env._fleet is None for env in copy.envs)
+    finally:
+        vec.close()
+    np.testing.assert_array_equal(np.stack(trace, axis=1), np.stack(expected))
+    assert [bool(t.all()) for t in truncs] == [False] * 9 + [True] + [False] * 3
+    assert np.all(rewards[10] == 0.0) and np.all(np.asarray(rewards[:10]) > 0.0)
+    with pytest.raises(ValueError, match="configs"):
+        agents.envs.vector.TargetVectorEnv(num_envs=3, configs=configs)
