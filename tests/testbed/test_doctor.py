@@ -54,6 +54,7 @@ def test_packages_come_from_this_project() -> None:
     assert missing[0].status == "problem" and "not importable" in missing[0].detail
 
 
+@pytest.mark.process
 def test_a_foreign_agents_first_on_the_path_fails_the_doctor(tmp_path: Path) -> None:
     foreign = tmp_path / "site" / "agents"
     foreign.mkdir(parents=True)
