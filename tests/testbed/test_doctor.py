@@ -103,3 +103,11 @@ def test_jsbsim_and_flightgear_checks() -> None:
     assert missing[0].status == "note" and "apt-get install flightgear" in missing[0].fix
     text = report([Check("x", "problem", "broken", "do this"), Check("y", "ok", "fine", "unused")])
     assert text.splitlines()[1].strip() == "fix: do this" and "unused" not in text
+
+
+def test_doctor_is_a_listed_command_with_help_and_an_example() -> None:
+    runner = CliRunner()
+    top = runner.invoke(main, ["--help"])
+    assert top.exit_code == 0 and "  doctor " in top.output
+    own = runner.invoke(main, ["doctor", "--help"])
+    assert own.exit_code == 0 and "Usage: testbed doctor" in own.output and "Example" in own.output
