@@ -109,5 +109,5 @@ def test_doctor_is_a_listed_command_with_help_and_an_example() -> None:
     runner = CliRunner()
     top = runner.invoke(main, ["--help"])
     assert top.exit_code == 0 and "  doctor " in top.output
-    own = runner.invoke(main, ["doctor", "--help"])
+    own = runner.invoke(main, ["doctor", "--help"], prog_name="testbed")
     assert own.exit_code == 0 and "Usage: testbed doctor" in own.output and "Example" in own.output
