@@ -146,6 +146,16 @@ def test_swarm_pickles_with_its_episode_counters_and_restarts(pool: list[tuple[A
         copy.close()
     finally:
         env.close()
+    tracker = TrackerEnv(TrackerEnvConfig(swarm=swarm_config(pool, 2), learner=0))
+    try:
+        first, _ = tracker.reset(seed=9)
+        tracker_copy = pickle.loads(pickle.dumps(tracker))
+        assert tracker_copy.swarm._fleet is None
+        again, _ = tracker_copy.reset(seed=9)
+        tracker_copy.close()
+        np.testing.assert_array_equal(first, again)
+    finally:
+        tracker.close()
 
 
 def test_rgb_array_draws_the_formation_and_passes_check_env(pool: list[tuple[Addr, Addr]]) -> None:
