@@ -218,12 +218,7 @@ class FleetOwner:
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_fleet"] = None  # live processes and sockets stay where they are
-        state.update(self._unpicklable())
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-
-    def _unpicklable(self) -> dict[str, Any]:
-        """Hook: attributes to replace when pickling (other live resources), name -> stand-in."""
-        return {}
