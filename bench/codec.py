@@ -3,31 +3,31 @@
 
 Rows: the testbed's binary state protocol through ``protocol.generic`` (testbed-state.xml, 31 chunks
 + footer, 149 bytes), its controls protocol as the server decodes it (testbed-ctrls.xml <input>: 12
-floats clipped to their bounds and 2 doubles, 64 bytes) and FGNetFDM v24 through
-``protocol.net_fdm`` (58 fields, 108 values, 408 bytes). The floor is a bare
-``struct.Struct.pack(*flat)`` / ``unpack(data)`` of the same byte layout (footer included), fed a
-tuple that is already flat and returning one: it does none of the work the API has to do (read a
-dict / build a dict or a dataclass, check footer, counts, version, finiteness, -0.0). Ours and the
-floor are timed alternately, ``--repeats`` times ``--number`` calls each, so a noisy neighbour hits
-both alike.
+floats clipped to their bounds and 2 doubles, 64 bytes) -- the lockstep hot path, each bound once as
+a caller binds it (``Direction.encoder()`` / ``decoder()``) -- and, for scale with no goal, the same
+state protocol on the generated Python path alone (``speed="generated"``) and FGNetFDM v24 through
+``protocol.net_fdm`` (58 fields, 108 values, 408 bytes; a readable codec for a 30 Hz viewer stream).
+The floor is a bare ``struct.Struct.pack(*flat)`` / ``unpack(data)`` of the same byte layout (footer
+included), fed a tuple that is already flat and returning one: it does none of the work the API has
+to do (read a dict / build a dict or a dataclass, check footer, counts, version, finiteness, -0.0).
+Ours and the floor are timed alternately, ``--repeats`` times ``--number`` calls each, so a noisy
+neighbour hits both alike.
 
 Time is this thread's CPU time (``--clock thread``, the default): on a machine shared with other
 jobs a preemption lands in whichever timed block is running, far more often in the longer one (ours),
 so wall-clock numbers (``--clock wall``) are inflated and their ratios biased against ours.
 
 Columns: ``ours us`` and ``floor us`` are medians over the repeats; ``ratio`` is their quotient (the
-goal: ratio <= 3 and ours < 5 us). ``best`` is the ratio of the fastest repeats: on a
-machine shared by other jobs the medians swing with the load, the minima much less, so both are
-shown. Run it niced on a busy machine (``nice -n -5 python bench/codec.py``).
+goal of the lockstep rows: ratio <= 3 and ours < 5 us). ``best`` is the ratio of the fastest
+repeats: on a machine shared by other jobs the medians swing with the load, the minima much less, so
+both are shown. Run it niced on a busy machine (``nice -n -5 python bench/codec.py``).
 
     python bench/codec.py [--json] [--repeats 15] [--number 2000] [--clock thread|wall]
 
 Where the time goes (CPython 3.11): the floor creates the values in C. The generic decoder also
-stores each value into a dict (a pre-sized template copy, one store per key), so it sits near
-3.1-3.2x. The FGNetFDM decoder fills a slotted instance instead (one pointer write per field,
-~2.3x). Encoders read their input with one itemgetter call (generic: one that uses the caller's own
-key strings) or one attribute load per field (FGNetFDM); the generic encoder then checks types with
-one C-level ``sum`` and -0.0 with one regex search before ``pack``.
+stores each value into a dict (a pre-sized template copy, one store per key). The generic encoder
+reads its input with one itemgetter call (one that uses the caller's own key strings), then checks
+types with one C-level ``sum`` and -0.0 with one regex search before ``pack``.
 
 ``run()`` returns the rows as ``{name, value, unit, baseline, baseline_value, ratio}`` dicts (the
 ``testbed bench --json`` shape).
@@ -86,18 +86,12 @@ class Case:
 
 def _generic_cases() -> list[Case]:
     from protocol import generic  # another module of this package; imported lazily on purpose
-    from protocol.generic import _binary_fast
 
     path = protocol.xml_path("testbed-state")
     out = generic.load(path).output
-    saved, _binary_fast.RawCodec = _binary_fast.RawCodec, None  # the generated Python path alone
-    try:
-        pure = generic.load(path).output
-    finally:
-        _binary_fast.RawCodec = saved
+    pure = generic.load(path, speed="generated").output  # the generated Python path alone
     if out is None or pure is None:
         raise RuntimeError(f"{path} has no <output> section")
-    c_codec = isinstance(getattr(out.encode, "__self__", None), _binary_fast.RawCodec or ())
     chunks = ET.parse(path).getroot().findall("generic/output/chunk")
     nodes = [str(c.findtext("node")) for c in chunks]
     types = [str(c.findtext("type", "int")) for c in chunks]
@@ -110,10 +104,10 @@ def _generic_cases() -> list[Case]:
     floor = struct.Struct(">" + "".join(_GENERIC_CODES[t] for t in types) + "I")  # + footer magic
     if floor.size != len(data):
         raise RuntimeError(f"floor layout is {floor.size} bytes but the datagram is {len(data)}")
-    env = {"encode": out.encode, "decode": out.decode, "pack": floor.pack, "unpack": floor.unpack,
+    env = {"encode": out.encoder(), "decode": out.decoder(), "pack": floor.pack, "unpack": floor.unpack,
            "values": values, "data": data, "flat": floor.unpack(data),
-           "py_encode": pure.encode, "py_decode": pure.decode}  # fmt: skip
-    if not c_codec:
+           "py_encode": pure.encoder(), "py_decode": pure.decoder()}  # fmt: skip
+    if not generic.HAS_C_CODEC:
         UNAVAILABLE["generic C codec"] = "protocol.generic._rawcodec not built: every generic row is Python"
     # The controls the fdm_server decodes every step: 12 floats clipped to their <min>/<max>.
     ctrls_path = protocol.xml_path("testbed-ctrls")
@@ -126,7 +120,7 @@ def _generic_cases() -> list[Case]:
     ctrl_data = ctrls.encode({c.node: 0.1 * i for i, c in enumerate(ctrls.chunks)})
     if ctrl_floor.size != len(ctrl_data):
         raise RuntimeError(f"floor layout is {ctrl_floor.size} bytes but the datagram is {len(ctrl_data)}")
-    env.update(ctrl_decode=ctrls.decode, ctrl_unpack=ctrl_floor.unpack, ctrl_data=ctrl_data)
+    env.update(ctrl_decode=ctrls.decoder(), ctrl_unpack=ctrl_floor.unpack, ctrl_data=ctrl_data)
     return [
         Case("generic.testbed-state.encode", "encode(values)", "pack(*flat)", env, "struct.pack"),
         Case("generic.testbed-state.decode", "decode(data)", "unpack(data)", env, "struct.unpack"),
@@ -139,6 +133,8 @@ def _generic_cases() -> list[Case]:
 
 #: Rows of the generated Python path, which the C codec falls back to (shown for scale; no goal).
 PURE = "  pure-Python"
+#: FGNetFDM rows: its readable codec, shown for scale (no goal: it serves a 30 Hz viewer stream).
+NO_GOAL = frozenset({"net_fdm.encode", "net_fdm.decode"})
 
 
 def _net_fdm_cases() -> list[Case]:
@@ -209,7 +205,8 @@ def _table(measured: list[tuple[dict[str, Any], float]]) -> str:
     lines = [head, "-" * len(head)]
     for r, best in measured:
         ok = r["ratio"] <= GOAL_RATIO and r["value"] < GOAL_US
-        verdict = "no goal" if r["name"].startswith(PURE) else "met" if ok else "MISSED"
+        no_goal = r["name"].startswith(PURE) or r["name"] in NO_GOAL
+        verdict = "no goal" if no_goal else "met" if ok else "MISSED"
         lines.append(f"{r['name']:30} {r['value']:8.3f} {r['baseline_value']:8.3f} {r['ratio']:6.2f} "
                      f"{best:6.2f}  {verdict} (floor: {r['baseline']})")  # fmt: skip
     return "\n".join(lines)

@@ -26,7 +26,7 @@ from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from protocol._struct_table import define_function
+from protocol.codegen import define_function
 
 SEQ = "/testbed/lockstep/seq"
 EPISODE = "/testbed/lockstep/episode"

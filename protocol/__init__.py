@@ -14,14 +14,18 @@ clock or starts a process):
 * ``net_ctrls``   -- FGNetCtrls v27 (744 bytes), likewise.
 * ``multiplayer`` -- FlightGear multiplayer v1/v2 position messages: header, ECEF position,
                      angle-axis orientation, property stream.
+* ``codegen``     -- the generated-function helpers the other packages' hot paths use
+                     (``define_function``, ``layout_twin``); the implementation is ``_speedups``.
 * ``xml/``        -- the testbed's own protocol files (``testbed-ctrls*.xml``, ``testbed-state*.xml``),
                      valid FlightGear files that a user copies into ``$FG_ROOT/Protocol/`` unchanged.
 
-Speed, in layers (each checked against the one below by the tests): a readable reference path per
-codec; functions generated from the field tables (``generic._binary_fast``, ``_struct_table``);
-and two optional C modules for the hottest calls, ``generic._rawcodec`` (the state protocol's
-encode/decode) and ``_slotpack`` (FGNetFDM encode's argument vector), which hand anything unusual
-to the generated functions. ``TESTBED_PURE_PYTHON=1`` runs without the C modules.
+Speed: every codec has one readable reference path, and only the lockstep hot path (the generic
+codec of the testbed's state and controls protocols) has more, chosen explicitly with
+``generic.load(path, speed=...)``: functions generated from the chunk list and the optional C
+module ``generic._rawcodec``, each handing anything unusual to the path below it (the tests check
+them against each other). The generated-code and C-loading machinery lives in ``_speedups``;
+other packages use it through ``protocol.codegen``. ``TESTBED_PURE_PYTHON=1`` runs without the C
+module.
 
 Facts behind every byte: ``shared/reference/flightgear-protocols.md`` (FlightGear 2020.3.16).
 """

@@ -271,9 +271,7 @@ def decode(data: bytes) -> NetCtrls:
     if bad:
         raise RemoteProtocolError(f"FGNetCtrls controls not finite: {bad}")
     del values["version"]
-    msg = object.__new__(NetCtrls)
-    msg.__dict__.update(values)  # validated above; bypasses the frozen __init__
-    return msg
+    return NetCtrls(**values)
 
 
 def masked(msg: NetCtrls) -> NetCtrls:

@@ -3,7 +3,7 @@
 Layout (FlightGear 2020.3 ``src/Network/net_fdm.hxx``, JSBSim ``src/input_output/net_fdm.hxx``,
 checked with ``offsetof`` and on the wire): every field big-endian, f64 fully byte-reversed, four pad
 bytes after ``version`` (FlightGear sends zeros there). :data:`FIELDS` is the only description of the
-layout; the struct, offsets, encoder and decoder are built from it.
+layout; the struct, the offsets and the packing are derived from it.
 
 Rules this codec enforces (FlightGear's own reader in brackets):
 
@@ -33,10 +33,10 @@ Decoding arbitrary bytes raises only :class:`RemoteProtocolError`.
 
 from __future__ import annotations
 
+import math
 import struct
-from collections.abc import Callable
+from collections.abc import Iterable
 from dataclasses import dataclass
-from operator import attrgetter, itemgetter
 from typing import ClassVar
 
 from protocol._struct_table import Field, StructTable, check_dataclass_matches, pad, raise_bad_frame
@@ -136,10 +136,8 @@ class NetFDM:
     """One FGNetFDM v24 frame in FlightGear's units (see :data:`FIELDS` for the order on the wire).
 
     Arrays are tuples of fixed length (4 per engine, 4 per tank, 3 per wheel); only the first
-    ``num_*`` entries are meaningful. Counts default to FlightGear's own (4, 4, 3).
-
-    Slotted (no instance ``__dict__``): :func:`decode` fills a new frame with one pointer write per
-    field instead of one dict store, the largest part of its cost.
+    ``num_*`` entries are meaningful. Counts default to FlightGear's own (4, 4, 3). ``version`` is
+    the class's, not a field: it is always 24 on the wire.
     """
 
     version: ClassVar[int] = VERSION
@@ -208,72 +206,39 @@ class NetFDM:
 
 check_dataclass_matches(NetFDM, TABLE, constants=("version",))
 
-_I_VERSION = 0
-_I_ENGINES = TABLE.flat_index("num_engines")
-_I_TANKS = TABLE.flat_index("num_tanks")
-_I_WHEELS = TABLE.flat_index("num_wheels")
 _PLACEMENT = ("lon_rad", "lat_rad", "alt_m", "phi_rad", "theta_rad", "psi_rad")
-_placement_flat = itemgetter(*(TABLE.flat_index(n) for n in _PLACEMENT))
-_placement_attrs = attrgetter(*_PLACEMENT)
-_placement_finite = TABLE.compile_finite_check(_PLACEMENT)
-_finite_attrs = TABLE.compile_finite_attr_check(_PLACEMENT)
-_unpack = TABLE.struct.unpack
-_pack = TABLE.pack
-
-# The fast paths accept only what the checked paths below accept: counts within bounds and a finite
-# position/attitude; decode also needs version 24. Anything else goes to the checked path.
-_COUNTS_OK = f"num_engines <= {MAX_ENGINES} and num_tanks <= {MAX_TANKS} and num_wheels <= {MAX_WHEELS}"
-# (a + b + ...) * 0.0 is 0.0 only when every term is finite (or the sum overflowed: then the checked
-# path decides); fewer float operations than summing each (x - x).
-_FINITE = "(" + " + ".join(_PLACEMENT) + ") * 0.0 == 0.0"
 
 
-def _encode_checked(msg: NetFDM) -> bytes:
-    """Reference path of :func:`encode`, which falls back to it for anything it does not accept."""
-    if msg.num_engines > MAX_ENGINES or msg.num_tanks > MAX_TANKS or msg.num_wheels > MAX_WHEELS:
-        _check_counts(msg.num_engines, msg.num_tanks, msg.num_wheels, LocalProtocolError)
-    if not _finite_attrs(msg):
-        raise LocalProtocolError(f"FGNetFDM position/attitude must be finite: {_placement_attrs(msg)}")
+def encode(msg: NetFDM) -> bytes:
+    """The 408-byte datagram for ``msg`` (LocalProtocolError on counts above the bounds, a
+    non-finite position/attitude or a value out of range for its wire type)."""
+    _check_counts(msg.num_engines, msg.num_tanks, msg.num_wheels, LocalProtocolError)
+    placement = {name: getattr(msg, name) for name in _PLACEMENT}
+    if not _all_finite(placement.values()):
+        raise LocalProtocolError(f"FGNetFDM position/attitude must be finite: {placement}")
     try:
-        return _pack(msg)
+        return TABLE.pack(msg)
     except (struct.error, OverflowError) as exc:  # OverflowError: a finite double beyond float32
         raise LocalProtocolError(f"FGNetFDM field out of range for its wire type: {exc}") from exc
 
 
-def _decode_checked(data: bytes) -> NetFDM:
-    """Reference path of :func:`decode`, which falls back to it for anything it does not accept."""
+def decode(data: bytes) -> NetFDM:
+    """Decode one datagram; anything but a valid v24 frame raises RemoteProtocolError."""
     if len(data) != SIZE:
         raise_bad_frame(data, "FGNetFDM", VERSION, SIZE)
-    flat = _unpack(data)
-    if flat[_I_VERSION] != VERSION:
-        raise RemoteProtocolError(f"FGNetFDM version: expected {VERSION}, got {flat[_I_VERSION]}")
-    if flat[_I_ENGINES] > MAX_ENGINES or flat[_I_TANKS] > MAX_TANKS or flat[_I_WHEELS] > MAX_WHEELS:
-        _check_counts(flat[_I_ENGINES], flat[_I_TANKS], flat[_I_WHEELS], RemoteProtocolError)
-    if not _placement_finite(flat):
-        placement = dict(zip(_PLACEMENT, _placement_flat(flat), strict=True))
+    values = TABLE.unpack(data)
+    version = values.pop("version")
+    if version != VERSION:
+        raise RemoteProtocolError(f"FGNetFDM version: expected {VERSION}, got {version}")
+    _check_counts(values["num_engines"], values["num_tanks"], values["num_wheels"], RemoteProtocolError)
+    placement = {name: values[name] for name in _PLACEMENT}
+    if not _all_finite(placement.values()):
         raise RemoteProtocolError(f"FGNetFDM position/attitude not finite: {placement}")
-    msg: NetFDM = _build(flat)
-    return msg
+    return NetFDM(**values)
 
 
-# Decode has validated everything __post_init__ would, so it builds the instance directly.
-_build = TABLE.compile_builder(NetFDM, skip=("version",))
-
-#: ``encode(msg: NetFDM) -> bytes``: one generated function (see StructTable.compile_encoder).
-encode: Callable[[NetFDM], bytes] = TABLE.compile_encoder(
-    f"{_COUNTS_OK} and {_FINITE}", _encode_checked, constants={"version": VERSION}, cls=NetFDM
-)
-encode.__doc__ = """The 408-byte datagram for ``msg`` (LocalProtocolError on counts above the bounds, a
-    non-finite position/attitude or a value out of range for its wire type)."""
-
-#: ``decode(data: bytes) -> NetFDM``: one generated function (see StructTable.compile_decoder).
-decode: Callable[[bytes], NetFDM] = TABLE.compile_decoder(
-    NetFDM, f"version == {VERSION} and {_COUNTS_OK} and {_FINITE}", _decode_checked, skip=("version",)
-)
-decode.__doc__ = """Decode one datagram; anything but a valid v24 frame raises RemoteProtocolError."""
-for _fn in (encode, decode):
-    _fn.__module__ = __name__
-    _fn.__qualname__ = _fn.__name__
+def _all_finite(values: Iterable[float]) -> bool:
+    return all(map(math.isfinite, values))
 
 
 def _check_counts(engines: int, tanks: int, wheels: int, error: type[Exception]) -> None:

@@ -14,7 +14,7 @@ from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from protocol._struct_table import define_function, layout_twin
+from protocol.codegen import define_function, layout_twin
 
 FT_TO_M = 0.3048
 KT_TO_MPS = 1852.0 / 3600.0

@@ -1,8 +1,10 @@
 """Binary mode: FlightGear's ``gen_message_binary`` / ``parse_message_binary`` and their inverses.
 
-This is the readable per-chunk reference path (``encode_slow`` / ``decode_slow``): each function
-states FlightGear's rule for one type. ``_binary_fast`` replaces ``encode`` / ``decode`` with code
-generated over one precompiled ``struct.Struct``, checked against these by the tests.
+This is the readable per-chunk reference path (``reference_encode`` / ``reference_decode``): each
+function states FlightGear's rule for one type. A codec's ``encode`` / ``decode`` attributes are the
+functions its ``Direction`` calls: the reference path, unless the ``Direction`` was built with a
+faster ``speed`` and ``_binary_fast.accelerate`` set generated ones (checked against these by the
+tests).
 """
 
 from __future__ import annotations
@@ -107,8 +109,8 @@ class BinaryOutput:
         self.unwrap = UNWRAP.get(section.wrapper or "")
         self.has_strings = any(c.type is ChunkType.STRING for c in section.chunks)
         self.record_size: int | None = None if self.has_strings else section.chunk_bytes
-        self.encode: Callable[[Mapping[str, Value]], bytes] = self.encode_slow
-        self.decode: Callable[[bytes], dict[str, Value]] = self.decode_slow
+        self.encode: Callable[[Mapping[str, Value]], bytes] = self.reference_encode
+        self.decode: Callable[[bytes], dict[str, Value]] = self.reference_decode
         self.encode_sources: Callable[[tuple[Any, ...], tuple[Value, ...]], bytes] | None = None
         """``RawCodec.encode_sources`` where the C codec fronts this section (``_binary_fast``)."""
         self.decode_tuple: Callable[[bytes], tuple[Value, ...] | None] | None = None
@@ -145,7 +147,7 @@ class BinaryOutput:
             )
         return payload
 
-    def encode_slow(self, values: Mapping[str, Value]) -> bytes:
+    def reference_encode(self, values: Mapping[str, Value]) -> bytes:
         """Reference path of :meth:`encode`."""
         check_keys(self.section, values, self.keys)
         parts = [self.chunk_bytes(c, lookup(self.section, c, values)) for c in self.section.chunks]
@@ -177,7 +179,7 @@ class BinaryOutput:
             f"{self.section.source} output: expected {self.record_size} bytes{footer}, received {got}"
         )
 
-    def decode_slow(self, data: bytes) -> dict[str, Value]:
+    def reference_decode(self, data: bytes) -> dict[str, Value]:
         """Reference path of :meth:`decode`."""
         payload = self._unframe(bytes(data))
         if self.record_size is not None and len(payload) != self.record_size:
@@ -261,22 +263,22 @@ class BinaryInput:
         pad = self.record_size - section.chunk_bytes
         codes = "".join(self._code(c) for c in self.fields) + (f"{pad}x" if pad else "")
         self.struct = struct.Struct(self.e + codes)
-        self.encode: Callable[[Mapping[str, Value]], bytes] = self.encode_slow
-        self.decode: Callable[[bytes, Mapping[str, Value] | None], dict[str, Value]] = self.decode_slow
+        self.encode: Callable[[Mapping[str, Value]], bytes] = self.reference_encode
+        self.decode: Callable[[bytes, Mapping[str, Value] | None], dict[str, Value]] = self.reference_decode
 
     def _code(self, chunk: Chunk) -> str:
         if chunk.type is ChunkType.WORD and self.section.network_order:
             return "H"  # sg_bswap_16 returns uint16_t: a network-order word reads unsigned
         return CODE[chunk.type]
 
-    def encode_slow(self, values: Mapping[str, Value]) -> bytes:
+    def reference_encode(self, values: Mapping[str, Value]) -> bytes:
         """Reference path of :meth:`encode` (string chunks carry nothing: FlightGear skips them)."""
         check_keys(self.section, values, self.keys)
         net = self.section.network_order
         items = [in_item(c, lookup(self.section, c, values), net) for c in self.fields]
         return self.struct.pack(*items)
 
-    def decode_slow(self, data: bytes, current: Mapping[str, Value] | None = None) -> dict[str, Value]:
+    def reference_decode(self, data: bytes, current: Mapping[str, Value] | None = None) -> dict[str, Value]:
         """Reference path of :meth:`decode`: ``parse_message_binary`` then ``updateValue`` per chunk."""
         raw = self.unpack(data)
         state: dict[str, Value] = {}

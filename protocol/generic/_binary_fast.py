@@ -30,7 +30,8 @@ from collections.abc import Callable, Mapping
 from operator import itemgetter
 from typing import Any
 
-from protocol._optional_c import optional_c
+from protocol._speedups.codegen import define_function
+from protocol._speedups.native import optional_c
 from protocol.generic._binary import (
     CODE,
     BinaryInput,
@@ -55,21 +56,20 @@ RawCodec: Any = optional_c("protocol.generic._rawcodec", "RawCodec")
 def compile_function(
     name: str, params: str, body: list[str], namespace: dict[str, Any]
 ) -> Callable[..., Any]:
-    """Define ``def name(params): body`` in ``namespace`` and return the function."""
-    source = f"def {name}({params}):\n" + "".join(f"    {line}\n" for line in body)
-    code = compile(source, f"<protocol.generic {name}>", "exec")
-    exec(code, namespace)  # source holds only repr() literals and names bound in namespace
-    fn: Callable[..., Any] = namespace[name]
-    return fn
+    """``def name(params): body`` in ``namespace`` (see ``_speedups.codegen``), with the builtins the
+    bodies here use bound."""
+    namespace.update(len=len, float=float, bool=bool)
+    return define_function(name, params, body, namespace)
 
 
-def accelerate(codec: BinaryOutput | BinaryInput) -> None:
-    """Install generated ``encode``/``decode`` on a binary codec where its chunks allow."""
+def accelerate(codec: BinaryOutput | BinaryInput, native: bool = True) -> None:
+    """Set generated ``encode``/``decode`` on a binary codec where its chunks allow, and with
+    ``native`` the C codec in front of them where the section is raw and the module is loaded."""
     if isinstance(codec, BinaryOutput):
         if not codec.has_strings:
-            _Output(codec).install()
+            _Output(codec).install(native)
     else:
-        _Input(codec).install()
+        _Input(codec).install(native)
 
 
 class _Output:
@@ -77,7 +77,7 @@ class _Output:
         self.codec = codec
         self.section = codec.section
 
-    def install(self) -> None:
+    def install(self, native: bool) -> None:
         section = self.section
         codes = "".join(
             ("H" if section.network_order else "h") if c.type is ChunkType.WORD else CODE[c.type]
@@ -92,8 +92,8 @@ class _Output:
             "_pack": record.pack,
             "_pack_body": struct.Struct(self.codec.e + codes).pack,
             "_unpack": record.unpack,
-            "_slow_encode": self.codec.encode_slow,
-            "_slow_decode": self.codec.decode_slow,
+            "_slow_encode": self.codec.reference_encode,
+            "_slow_decode": self.codec.reference_decode,
             "_f32": f32,
             "_swap16": swap16,
             "_signed16": signed16,
@@ -108,7 +108,8 @@ class _Output:
             return  # a footer value outside int32: the reference path says so on every call
         self.codec.encode = self._compile_encode(ns, record.size)
         self.codec.decode = self._compile_decode(ns, record.size)
-        self._install_c(ns["_FOOT_BYTES"], record.size)
+        if native:
+            self._install_c(ns["_FOOT_BYTES"], record.size)
 
     def _install_c(self, footer: bytes, size: int) -> None:
         """Put ``_rawcodec`` in front of the generated functions where the section is raw: every
@@ -278,12 +279,12 @@ class _Input:
         self.codec = codec
         self.section = codec.section
 
-    def install(self) -> None:
+    def install(self, native: bool) -> None:
         ns: dict[str, Any] = {
             "_pack": self.codec.struct.pack,
             "_unpack": self.codec.unpack,
-            "_slow_encode": self.codec.encode_slow,
-            "_slow_decode": self.codec.decode_slow,
+            "_slow_encode": self.codec.reference_encode,
+            "_slow_decode": self.codec.reference_decode,
             "_f32": f32,
             "_ERRORS": FAST_ERRORS,
         }
@@ -309,7 +310,8 @@ class _Input:
         self.codec.encode = compile_function("encode", "v", body, ns)
         if not any(c.relative for c in self.section.chunks):
             self.codec.decode = self._compile_decode(ns)
-            self._install_c()
+            if native:
+                self._install_c()
 
     def _install_c(self) -> None:
         """Put ``_rawcodec``'s input mode in front of the generated decode where every chunk is a

@@ -6,7 +6,7 @@ import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from types import BuiltinMethodType, FunctionType
+from typing import Literal, get_args
 
 from protocol.errors import LocalProtocolError
 from protocol.generic._ascii import AsciiInput, AsciiOutput, LineReader
@@ -19,6 +19,17 @@ from protocol.generic._values import Value
 Source = tuple[Callable[[], float], float] | int
 """Where :meth:`Direction.bind_sources` reads one chunk's value: ``(getter, scale)`` or an index."""
 
+Speed = Literal["reference", "generated", "fastest"]
+"""Which path a :class:`Direction` encodes and decodes with (all give the same values and errors):
+
+* ``"reference"`` -- the readable per-chunk functions (``_binary``, ``_ascii``) alone;
+* ``"generated"`` -- for a binary section, functions generated from its chunk list
+  (``_binary_fast``), which hand anything unusual to the reference path;
+* ``"fastest"`` -- the generated functions with, where the section is raw and the optional C module
+  is loaded, the C codec (``_rawcodec.c``) in front of them (the default).
+
+An ASCII section has the reference path only, whatever is asked."""
+
 
 class Direction:
     """One section of a protocol file (``<output>`` or ``<input>``) as FlightGear 2020.3 runs it.
@@ -28,29 +39,31 @@ class Direction:
     ``input``: :meth:`decode` gives the property values FlightGear sets from a datagram it reads;
     :meth:`encode` builds a datagram that FlightGear reads back as the given values.
     Values are keyed by the chunk's ``<node>`` text exactly as the file writes it.
+
+    ``speed`` (:data:`Speed`) chooses once, at construction, which path :meth:`encode` and
+    :meth:`decode` run; :meth:`encoder` and :meth:`decoder` hand out that path's functions, and
+    :meth:`bind_sources` / :meth:`tuple_decoder` the C codec's extra entry points where it is in front.
     """
 
-    def __init__(self, section: Section) -> None:
+    def __init__(self, section: Section, speed: Speed = "fastest") -> None:
+        if speed not in get_args(Speed):
+            raise LocalProtocolError(f"speed must be one of {get_args(Speed)}, got {speed!r}")
         self.section = section
         self.name = section.direction
         self.binary = section.binary_mode
+        self.speed: Speed = speed
+        """The path chosen at construction (see :data:`Speed`)."""
         codec: BinaryOutput | BinaryInput | AsciiOutput | AsciiInput
         if self.binary:
             codec = BinaryOutput(section) if self.name == "output" else BinaryInput(section)
-            accelerate(codec)
+            if speed != "reference":
+                accelerate(codec, native=speed == "fastest")
         else:
             codec = AsciiOutput(section) if self.name == "output" else AsciiInput(section)
         self._codec = codec
-        fast = {"encode": codec.encode, "decode": codec.decode}
-        compiled = (FunctionType, BuiltinMethodType)
-        if not section.rejected and all(isinstance(f, compiled) for f in fast.values()):
-            # Generated functions (_binary_fast) or the C codec's methods are these methods' whole
-            # work: set on the instance they save one Python call per datagram; the methods stay
-            # the documented interface.
-            for method, function in fast.items():
-                if isinstance(function, FunctionType):
-                    function.__doc__ = getattr(Direction, method).__doc__
-                self.__dict__[method] = function
+        self._encode: Callable[[Mapping[str, Value]], bytes] = (
+            self._refuse if section.rejected else codec.encode
+        )
         self.record_size: int | None = codec.record_size
         """Binary: bytes of one record without footer/wrapper (output: None when it has strings;
         input: the bytes FlightGear reads, ``record_length`` included). ASCII: None."""
@@ -70,11 +83,10 @@ class Direction:
         """Why FlightGear 2020.3 refuses to open a channel with this section, or None."""
         return self.section.rejected
 
-    def _check_usable(self) -> None:
-        if self.section.rejected:
-            raise LocalProtocolError(
-                f"{self.section.source} {self.name}: FlightGear rejects this section: {self.section.rejected}"
-            )
+    def _refuse(self, values: Mapping[str, Value]) -> bytes:
+        raise LocalProtocolError(
+            f"{self.section.source} {self.name}: FlightGear rejects this section: {self.section.rejected}"
+        )
 
     def encode(self, values: Mapping[str, Value]) -> bytes:
         """One datagram for ``values`` (property path -> number, bool or str, as FlightGear's
@@ -99,9 +111,12 @@ class Direction:
         unknown or missing property, a value outside its wire type, or a configuration
         FlightGear rejects.
         """
-        if self.section.rejected:
-            self._check_usable()
-        return self._codec.encode(values)
+        return self._encode(values)
+
+    def encoder(self) -> Callable[[Mapping[str, Value]], bytes]:
+        """The function :meth:`encode` calls, on the path chosen at construction: to bind once
+        where a loop encodes every step (the same bytes and errors without this method's layer)."""
+        return self._encode
 
     def bind_sources(self, sources: Mapping[str, Source]) -> Callable[[tuple[Value, ...]], bytes] | None:
         """An output encoder that reads each chunk's value where ``sources`` says instead of from a
@@ -194,7 +209,8 @@ class Direction:
 
     def __repr__(self) -> str:
         mode = "binary" if self.binary else "ascii"
-        return f"<Direction {self.name} {mode} {len(self.chunks)} chunks from {self.section.source}>"
+        return (f"<Direction {self.name} {mode} {len(self.chunks)} chunks from {self.section.source}"
+                f" ({self.speed})>")
 
 
 @dataclass(frozen=True)
@@ -210,8 +226,9 @@ class Protocol:
     input: Direction | None
 
 
-def loads(text: str | bytes, name: str = "<string>") -> Protocol:
-    """Parse protocol XML text; ``name`` names it in error messages."""
+def loads(text: str | bytes, name: str = "<string>", *, speed: Speed = "fastest") -> Protocol:
+    """Parse protocol XML text; ``name`` names it in error messages, ``speed`` picks the path both
+    directions encode and decode with (see :data:`Speed`)."""
     root = parse_root(text, name)
     generic = root.find("generic")
     sections: dict[str, Direction | None] = {"output": None, "input": None}
@@ -219,15 +236,16 @@ def loads(text: str | bytes, name: str = "<string>") -> Protocol:
         for direction in sections:
             elem = generic.find(direction)
             if elem is not None:
-                sections[direction] = Direction(read_section(elem, direction, name))
+                sections[direction] = Direction(read_section(elem, direction, name), speed)
     return Protocol(name=name, output=sections["output"], input=sections["input"])
 
 
-def load(path: str | Path) -> Protocol:
-    """Read and parse a protocol file (for example ``protocol.xml_path("testbed-state")``)."""
+def load(path: str | Path, *, speed: Speed = "fastest") -> Protocol:
+    """Read and parse a protocol file (for example ``protocol.xml_path("testbed-state")``); ``speed``
+    as for :func:`loads`."""
     p = Path(path)
     try:
         data = p.read_bytes()
     except OSError as exc:
         raise LocalProtocolError(f"{p}: cannot read protocol file ({exc.strerror})") from exc
-    return loads(data, name=str(p))
+    return loads(data, name=str(p), speed=speed)

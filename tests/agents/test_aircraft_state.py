@@ -16,7 +16,6 @@ from hypothesis import strategies as st
 import protocol
 from agents.link.aircraft_state import EPISODE, SEQ, AircraftState, compile_state_from_values
 from protocol import generic
-from protocol.generic import _binary_fast
 from tests.protocol.test_generic_config import BINARY, chunk, make
 
 STATE = generic.load(protocol.xml_path("testbed-state")).output
@@ -102,7 +101,7 @@ def _built_both_ways(direction: generic.Direction, data: bytes) -> tuple[str, st
     build = compile_state_from_values([c.node for c in chunks],
                                       {i for i, c in enumerate(chunks) if c.type is generic.ChunkType.BOOL})
     assert build is not None
-    if _binary_fast.RawCodec is None:  # TESTBED_PURE_PYTHON: no C decoder; the builder still counts
+    if not generic.HAS_C_CODEC:  # TESTBED_PURE_PYTHON: no C decoder; the builder still counts
         assert decoder is None
         values_in_order: tuple[object, ...] | None = tuple(direction.decode(data)[c.node] for c in chunks)
     else:

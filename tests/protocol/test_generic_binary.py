@@ -148,8 +148,8 @@ def test_every_type_round_trips_output(footer: str, order: str, wrapper: str | N
     )
     data = d.encode(SAMPLE)
     assert d.decode(data) == SAMPLE
-    assert d._codec.encode_slow(SAMPLE) == data  # type: ignore[union-attr]
-    assert d._codec.decode_slow(data) == SAMPLE  # type: ignore[union-attr]
+    assert d._codec.reference_encode(SAMPLE) == data  # type: ignore[union-attr]
+    assert d._codec.reference_decode(data) == SAMPLE  # type: ignore[union-attr]
 
 
 @pytest.mark.parametrize("order", ["network", "host"])
@@ -279,8 +279,8 @@ def test_state_fast_path_equals_reference(values: dict[str, generic.Value]) -> N
     assert STATE is not None
     codec: Any = STATE._codec
     data = STATE.encode(values)
-    assert data == codec.encode_slow(values)
-    assert repr(STATE.decode(data)) == repr(codec.decode_slow(data))
+    assert data == codec.reference_encode(values)
+    assert repr(STATE.decode(data)) == repr(codec.reference_decode(data))
 
 
 @settings(max_examples=200, deadline=None)
@@ -288,7 +288,7 @@ def test_state_fast_path_equals_reference(values: dict[str, generic.Value]) -> N
 def test_ctrls_fast_decode_equals_reference(data: bytes) -> None:
     assert CTRLS is not None
     codec: Any = CTRLS._codec
-    assert repr(CTRLS.decode(data)) == repr(codec.decode_slow(data))
+    assert repr(CTRLS.decode(data)) == repr(codec.reference_decode(data))
     for key, value in CTRLS.decode(data).items():
         if not math.isnan(float(value)):
             assert CTRLS.decode(CTRLS.encode({**dict.fromkeys(CTRLS.keys, 0.0), key: value}))[key] == value
@@ -309,7 +309,7 @@ def test_all_types_input_fast_decode_equals_reference(data: bytes) -> None:
             ],
         )
         codec: Any = d._codec
-        assert repr(d.decode(data)) == repr(codec.decode_slow(data))
+        assert repr(d.decode(data)) == repr(codec.reference_decode(data))
 
 
 def test_numpy_scalars_are_property_values_too() -> None:
@@ -319,7 +319,7 @@ def test_numpy_scalars_are_property_values_too() -> None:
     values: dict[str, Any] = {k: np.float32(1.5) for k in STATE.keys}
     values["/engines/engine/running"] = np.bool_(True)
     data = STATE.encode(values)
-    assert data == STATE._codec.encode_slow(values)  # type: ignore[union-attr]
+    assert data == STATE._codec.reference_encode(values)  # type: ignore[union-attr]
     assert STATE.decode(data)["/engines/engine/running"] is True
     with pytest.raises(LocalProtocolError, match="not a number"):
         STATE.encode({k: np.zeros(2) for k in STATE.keys})
@@ -337,5 +337,5 @@ def test_const_chunks_read_their_text_through_the_type_getter() -> None:
     )
     assert d.keys == {"/a"}
     assert d.encode({"/a": 1}) == struct.pack(">ib?", 42, 1, True)
-    assert d._codec.encode_slow({"/a": 1}) == d.encode({"/a": 1})  # type: ignore[union-attr]
+    assert d._codec.reference_encode({"/a": 1}) == d.encode({"/a": 1})  # type: ignore[union-attr]
     assert d.decode(struct.pack(">ib?", 42, 1, True)) == {"/a": 1}

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
+import pickle
 import struct
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -221,3 +224,149 @@ def test_codec_bench_reports_rows_in_the_testbed_bench_shape() -> None:
         assert set(row) == {"name", "value", "unit", "baseline", "baseline_value", "ratio"}
         assert row["unit"] == "us" and row["value"] > 0 and row["baseline_value"] > 0
         assert row["ratio"] == pytest.approx(row["value"] / row["baseline_value"], rel=0.05, abs=0.01)
+
+
+# -- decoded frames are ordinary frames; random frames round-trip through the table ------------
+
+MSG = NetFDM(lon_rad=-2.1, lat_rad=0.65, alt_m=500.0, phi_rad=0.5, vcas_kt=95.0,
+             rpm=(2400.0, 0.0, 0.0, 0.0), num_engines=1, wow=(1, 1, 0))  # fmt: skip
+
+
+def test_a_decoded_frame_behaves_like_a_constructed_one() -> None:
+    got = net_fdm.decode(net_fdm.encode(MSG))
+    built = NetFDM(**{f.name: getattr(got, f.name) for f in dataclasses.fields(got)})
+    assert type(got) is NetFDM
+    assert got == built == MSG and hash(got) == hash(built) and repr(got) == repr(built)
+    assert got.version == 24 and not hasattr(got, "__dict__")  # slotted: version is the class's
+    assert pickle.loads(pickle.dumps(got)) == got and copy.copy(got) == got
+    assert isinstance(got.rpm, tuple) and got.rpm == (2400.0, 0.0, 0.0, 0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        got.alt_m = 1.0  # type: ignore[misc]
+    assert dataclasses.replace(got, alt_m=7.0).alt_m == 7.0
+    assert net_fdm.decode(net_fdm.encode(got)) == got
+
+
+def test_a_finite_placement_whose_sum_overflows_is_accepted_and_errors_are_precise() -> None:
+    data = bytearray(net_fdm.encode(MSG))
+    huge = struct.pack(">d", 1e308)
+    for n in ("lon_rad", "lat_rad"):
+        off = net_fdm.TABLE.offsets[n]
+        data[off : off + 8] = huge
+    assert net_fdm.decode(bytes(data)).lat_rad == 1e308
+    assert net_fdm.encode(net_fdm.decode(bytes(data))) == bytes(data)
+    with pytest.raises(RemoteProtocolError, match="too short"):
+        net_fdm.decode(bytes(data[:-1]))
+    data[0:4] = struct.pack(">I", 23)
+    with pytest.raises(RemoteProtocolError, match="expected 24, got 23"):
+        net_fdm.decode(bytes(data))
+    with pytest.raises(LocalProtocolError, match="must be finite"):
+        net_fdm.encode(dataclasses.replace(MSG, psi_rad=float("inf")))
+    with pytest.raises(LocalProtocolError, match="out of range"):
+        net_fdm.encode(dataclasses.replace(MSG, cur_time_s=-1))
+    assert net_fdm.decode.__doc__ and net_fdm.encode.__doc__
+
+
+def test_a_double_beyond_float32_is_our_misuse_not_a_bare_overflow() -> None:
+    with pytest.raises(LocalProtocolError, match="out of range for its wire type"):
+        net_fdm.encode(dataclasses.replace(MSG, vcas_kt=1e300))  # a float32 field on the wire
+
+
+def test_a_subclass_encodes_like_its_base() -> None:
+    @dataclasses.dataclass(frozen=True, slots=True)
+    class Sub(NetFDM):
+        pass
+
+    sub = Sub(**{f.name: getattr(MSG, f.name) for f in dataclasses.fields(MSG)})
+    assert net_fdm.encode(sub) == net_fdm.encode(MSG)
+
+
+def test_counts_nan_and_length_are_checked_on_decode() -> None:
+    data = net_fdm.encode(MSG)
+    bad = bytearray(data)
+    bad[net_fdm.TABLE.offsets["num_wheels"] + 3] = 4
+    with pytest.raises(RemoteProtocolError, match="num_wheels=4"):
+        net_fdm.decode(bytes(bad))
+    with pytest.raises(RemoteProtocolError, match="not finite"):
+        off = net_fdm.TABLE.offsets["alt_m"]
+        net_fdm.decode(data[:off] + struct.pack(">d", float("nan")) + data[off + 8 :])
+    with pytest.raises(RemoteProtocolError, match="too long"):
+        net_fdm.decode(data + b"\0")
+
+
+F32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
+F64 = st.floats(allow_nan=True, allow_infinity=True)
+FINITE = st.floats(allow_nan=False, allow_infinity=False)
+U32 = st.integers(0, 2**32 - 1)
+
+
+@st.composite
+def valid_frames(draw: st.DrawFn) -> NetFDM:
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(NetFDM):
+        row = net_fdm.TABLE.field(f.name)
+        if f.name in ("lon_rad", "lat_rad", "alt_m"):
+            one: Any = FINITE
+        elif f.name in ("phi_rad", "theta_rad", "psi_rad"):
+            one = st.floats(width=32, allow_nan=False, allow_infinity=False)
+        elif f.name == "num_engines":
+            one = st.integers(0, net_fdm.MAX_ENGINES)
+        elif f.name == "num_tanks":
+            one = st.integers(0, net_fdm.MAX_TANKS)
+        elif f.name == "num_wheels":
+            one = st.integers(0, net_fdm.MAX_WHEELS)
+        else:
+            one = {"d": F64, "f": F32, "I": U32, "i": st.integers(-(2**31), 2**31 - 1)}[row.code]
+        kwargs[f.name] = draw(st.tuples(*[one] * row.count)) if row.is_array else draw(one)
+    return NetFDM(**kwargs)
+
+
+@settings(max_examples=200, deadline=None)
+@given(valid_frames())
+def test_random_frames_round_trip_through_the_table_and_init(msg: NetFDM) -> None:
+    data = net_fdm.encode(msg)
+    assert data == net_fdm.TABLE.pack(msg)
+    got = net_fdm.decode(data)
+    values = net_fdm.TABLE.unpack(data)
+    assert values.pop("version") == 24
+    built = NetFDM(**values)  # the frozen __init__ with its checks
+    assert type(got) is NetFDM and repr(got) == repr(built)  # repr: NaN and -0.0 compare too
+    assert net_fdm.encode(got) == data
+
+
+ANY_FLOAT = st.floats(allow_nan=True, allow_infinity=True, width=32) | st.sampled_from([-0.0, 1e300, -1e300])
+
+
+@st.composite
+def any_frames(draw: st.DrawFn) -> NetFDM | None:
+    changes: dict[str, Any] = {}
+    for f in dataclasses.fields(NetFDM):
+        if f.name.startswith("num_") or draw(st.booleans()):
+            continue
+        current = getattr(MSG, f.name)
+        if isinstance(current, tuple):
+            item = st.integers(-(2**31), 2**31 - 1) if isinstance(current[0], int) else ANY_FLOAT
+            changes[f.name] = tuple(draw(item) for _ in current)
+        elif isinstance(current, int):
+            changes[f.name] = draw(st.integers(-(2**31), 2**31 - 1))
+        else:
+            changes[f.name] = draw(ANY_FLOAT)
+    for count, bound in (("num_engines", 4), ("num_tanks", 4), ("num_wheels", 3)):
+        changes[count] = draw(st.integers(0, bound + 1))
+    try:
+        return dataclasses.replace(MSG, **changes)
+    except (LocalProtocolError, ValueError):
+        return None
+
+
+@settings(max_examples=300, deadline=None)
+@given(any_frames())
+def test_random_frames_encode_or_raise_only_local_errors(msg: NetFDM | None) -> None:
+    if msg is None:
+        return  # construction refused it; nothing to encode
+    try:
+        data = net_fdm.encode(msg)
+    except LocalProtocolError:
+        return
+    got = net_fdm.decode(data)  # whatever we send, we (and FlightGear) accept
+    assert len(data) == net_fdm.SIZE and (got.num_engines, got.wow, got.alt_m) == (msg.num_engines, msg.wow,
+                                                                                    msg.alt_m)  # fmt: skip

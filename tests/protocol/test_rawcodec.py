@@ -49,8 +49,8 @@ def _both(direction: str, settings_xml: str, chunks: list[str]) -> Pair:
 
 
 def _uses_c(d: generic.Direction) -> bool:
-    return isinstance(getattr(d.encode, "__self__", None), RawCodec) and isinstance(
-        getattr(d.decode, "__self__", None), RawCodec
+    return isinstance(getattr(d.encoder(), "__self__", None), RawCodec) and isinstance(
+        getattr(d.decoder(), "__self__", None), RawCodec
     )
 
 
@@ -94,7 +94,7 @@ def _section(name: str) -> Pair:
 def test_the_module_is_built_and_the_state_protocol_runs_on_it() -> None:
     assert _uses_c(STATE)
     assert not _uses_c(PURE_STATE)
-    assert STATE.encode.__self__.size == len(STATE.encode(STATE_VALUES)) == 149  # type: ignore[attr-defined]
+    assert STATE.encoder().__self__.size == len(STATE.encode(STATE_VALUES)) == 149  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("name", sorted(SECTIONS))
@@ -139,10 +139,10 @@ def test_encode_equals_the_generated_and_reference_paths(name: str, data: st.Dat
     values = {n: data.draw(VALUE) for n in nodes}
     got = _outcome(d.encode, values)
     assert got == _outcome(pure.encode, values)
-    assert got == _outcome(d._codec.encode_slow, values)
+    assert got == _outcome(d._codec.reference_encode, values)
     if isinstance(got, bytes):
         decoded = _outcome(d.decode, got)
-        assert decoded == _outcome(pure.decode, got) == _outcome(d._codec.decode_slow, got)
+        assert decoded == _outcome(pure.decode, got) == _outcome(d._codec.reference_decode, got)
         zeros = [v for v in d.decode(got).values() if v == 0.0 and type(v) is float]
         assert all(math.copysign(1.0, v) > 0 for v in zeros)  # FlightGear's "0 + x" never sends -0.0
 
@@ -152,13 +152,13 @@ def test_encode_equals_the_generated_and_reference_paths(name: str, data: st.Dat
 @given(data=st.data())
 def test_decode_equals_the_reference_on_random_bytes(name: str, data: st.DataObject) -> None:
     d, pure = _section(name)
-    size = d.encode.__self__.size  # type: ignore[attr-defined]
+    size = d.encoder().__self__.size  # type: ignore[attr-defined]
     good = d.encode({c.node: (True if c.type.value == "bool" else 1.0) for c in d.chunks})
     body = data.draw(st.binary(min_size=size, max_size=size))
     for payload in (body[: size - (len(good) - d.record_size)] + good[d.record_size:],  # type: ignore[operator]
                     body, body[:-1], body + b"\0", b""):  # fmt: skip
         got = _outcome(d.decode, payload)
-        assert got == _outcome(pure.decode, payload) == _outcome(d._codec.decode_slow, payload)
+        assert got == _outcome(pure.decode, payload) == _outcome(d._codec.reference_decode, payload)
 
 
 def test_inputs_it_does_not_take_go_to_the_generated_path_unchanged() -> None:
@@ -196,12 +196,14 @@ def test_decode_takes_current_like_the_method_and_words_bad_calls_the_same() -> 
     assert type(plain) is dict and list(plain) == list(STATE_VALUES)
     assert STATE.decode(data, {"/a": 1.0}) == STATE.decode(data, current={"/a": 1.0}) == plain
     assert STATE.decode(data, None) == plain
-    assert STATE.decode(d=data) == PURE_STATE.decode(d=data) == plain  # the generated function's name
+    c_decode, py_decode = STATE.decoder(), PURE_STATE.decoder()  # the functions the method calls
+    assert c_decode(d=data) == py_decode(d=data) == plain  # the generated function's name
+    assert c_decode(data, {"/a": 1.0}) == py_decode(data, current={"/a": 1.0}) == plain
     for args, kwargs in (((), {}), ((data,), {"bogus": 1}), ((data, None, None), {})):
         with pytest.raises(TypeError) as c_error:
-            STATE.decode(*args, **kwargs)
+            c_decode(*args, **kwargs)
         with pytest.raises(TypeError) as py_error:
-            PURE_STATE.decode(*args, **kwargs)
+            py_decode(*args, **kwargs)
         assert str(c_error.value) == str(py_error.value)
 
 
@@ -277,7 +279,7 @@ def test_numbers_in_bool_chunks_stay_on_the_c_path() -> None:
     d, pure = _section("one-bool")
     for value in (1.0, 0.0, float("nan"), 7, 0):
         values = {"/one": value}
-        assert d.encode(values) == pure.encode(values) == d._codec.encode_slow(values)
+        assert d.encode(values) == pure.encode(values) == d._codec.reference_encode(values)
 
 
 # ------------------------------------------------------- encode_sources / Direction.bind_sources
@@ -339,7 +341,7 @@ def test_bound_sources_refuse_what_they_cannot_write() -> None:
         encoder(**{"/h/d": (bad_getter, 1.0)})((1.5, True))
     with pytest.raises(TypeError, match="neither an int nor"):
         encoder(**{"/h/d": ((lambda: 2.0), 1)})((1.5, True))  # an int scale
-    raw = d.encode.__self__  # type: ignore[attr-defined]
+    raw = d.encoder().__self__  # type: ignore[attr-defined]
     with pytest.raises(ValueError, match="2 sources for 3 chunks"):
         raw.encode_sources((0, 1), (1.0, 2.0))
     with pytest.raises(TypeError, match="two tuples"):
@@ -369,7 +371,7 @@ def test_decode_tuple_gives_decodes_values_in_chunk_order(name: str, data: st.Da
     d, _ = _section(name)
     decoder = d.tuple_decoder()
     assert decoder is not None
-    size = d.encode.__self__.size  # type: ignore[attr-defined]
+    size = d.encoder().__self__.size  # type: ignore[attr-defined]
     good = d.encode({c.node: (True if c.type.value == "bool" else 1.0) for c in d.chunks})
     body = data.draw(st.binary(min_size=size, max_size=size))
     payload = body[: d.record_size] + good[d.record_size:]  # type: ignore[misc]

@@ -75,7 +75,7 @@ def test_input_decode_equals_the_generated_and_reference_paths(name: str, data: 
     body = data.draw(st.binary(min_size=size, max_size=size))
     for payload in (body, body + data.draw(st.binary(max_size=9)), body[:-1], b""):
         got = _outcome(d.decode, payload)
-        assert got == _outcome(pure.decode, payload) == _outcome(d._codec.decode_slow, payload)
+        assert got == _outcome(pure.decode, payload) == _outcome(d._codec.reference_decode, payload)
         assert got == _outcome(d.decoder(), payload)  # the function decode ends in, bound once
         if isinstance(got, str):
             zeros = [v for v in d.decode(payload).values() if v == 0.0 and type(v) is float]
