@@ -1,18 +1,20 @@
-"""The compiled fast path of binary mode.
+"""The generated path of binary mode (``Direction`` speeds ``"generated"`` and ``"fastest"``).
 
 A datagram of the testbed's state protocol has ~31 fields; a per-field Python loop with a call per
 conversion costs several microseconds, while one ``struct.Struct`` call fed by inline expressions
 costs about one. So each binary direction without strings gets functions generated from its chunk
-list (as ``dataclasses`` and ``namedtuple`` generate theirs). Only ``repr`` of strings and names
-bound in a private namespace reach the source text, never raw file content.
+list (as ``dataclasses`` and ``namedtuple`` generate theirs) by ``_speedups.codegen``. Only
+``repr`` of strings and names bound in a private namespace reach the source text, never raw file
+content.
 
 Every generated function falls back to the reference path in ``_binary`` for anything unusual (a
 missing or extra key, a str value, an overflow, a bad size or footer, a -0.0 to send), so results
 and errors come from one place; the tests check the two paths against each other.
 
-Where the optional C module ``_rawcodec`` is built, a raw section (every chunk a property sent
-unchanged, no wrapper: the testbed's state protocol) gets a ``RawCodec`` in front of these
-functions, which it falls back to for anything it does not take itself (see ``_install_c``).
+Where the optional C module ``_rawcodec`` is loaded and the speed is ``"fastest"``, a raw section
+(every chunk a property sent unchanged, no wrapper: the testbed's state protocol) gets a
+``RawCodec`` in front of these functions, which it falls back to for anything it does not take
+itself (see ``_install_c``).
 
 Costs measured on CPython 3.11 (bench/codec.py) shaped the code: decode fills a copy of a pre-sized
 template dict with one store per chunk (a dict display over 15 items or ``dict(zip())`` is slower),
@@ -92,8 +94,8 @@ class _Output:
             "_pack": record.pack,
             "_pack_body": struct.Struct(self.codec.e + codes).pack,
             "_unpack": record.unpack,
-            "_slow_encode": self.codec.reference_encode,
-            "_slow_decode": self.codec.reference_decode,
+            "_reference_encode": self.codec.reference_encode,
+            "_reference_decode": self.codec.reference_decode,
             "_f32": f32,
             "_swap16": swap16,
             "_signed16": signed16,
@@ -166,7 +168,7 @@ class _Output:
         # Only a wrapped datagram needs more than the one pack (wrap: after the -0.0 check).
         framed = "payload" if self.codec.wrap is None else "_wrap(payload)"
         if size > MAX_MSG_SIZE or (self.codec.wrap is not None and size * 2 + 4 > MAX_MSG_SIZE):
-            framed = "_slow_encode(v)"  # the reference path names the overflow
+            framed = "_reference_encode(v)"  # the reference path names the overflow
         body = [
             f"if len(v) == {len(self.codec.required)}:",
             "    try:",
@@ -186,7 +188,7 @@ class _Output:
             body += ["    else:", "        if _negz(payload) is None:", f"            return {framed}"]
         else:
             body += ["    else:", f"        return {framed}"]
-        body.append("return _slow_encode(v)")
+        body.append("return _reference_encode(v)")
         return compile_function("encode", "v", body, ns)
 
     def _compile_decode(self, ns: dict[str, Any], size: int) -> Callable[..., dict[str, Value]]:
@@ -200,10 +202,10 @@ class _Output:
             "try:",
             f"    {', '.join(local)}, = _unpack({p})" if local else f"    _unpack({p})",
             "except _UNPACK_ERRORS:",
-            "    return _slow_decode(d)",  # says precisely what is wrong
+            "    return _reference_decode(d)",  # says precisely what is wrong
         ]
         if self.codec.has_footer:
-            body += ["if foot != _FOOT:", "    return _slow_decode(d)"]
+            body += ["if foot != _FOOT:", "    return _reference_decode(d)"]
         # A pre-sized copy filled by one store per chunk beats a dict display (over 15 items it
         # compiles to one MAP_ADD each, with resizes) and dict(zip()); a later chunk on the same
         # node overwrites an earlier one in the first one's place, as the display did. Each key is
@@ -283,8 +285,8 @@ class _Input:
         ns: dict[str, Any] = {
             "_pack": self.codec.struct.pack,
             "_unpack": self.codec.unpack,
-            "_slow_encode": self.codec.reference_encode,
-            "_slow_decode": self.codec.reference_decode,
+            "_reference_encode": self.codec.reference_encode,
+            "_reference_decode": self.codec.reference_decode,
             "_f32": f32,
             "_ERRORS": FAST_ERRORS,
         }
@@ -305,7 +307,7 @@ class _Input:
             f"        return {pack}",
             "    except _ERRORS:",
             "        pass",
-            "return _slow_encode(v)",
+            "return _reference_encode(v)",
         ]
         self.codec.encode = compile_function("encode", "v", body, ns)
         if not any(c.relative for c in self.section.chunks):

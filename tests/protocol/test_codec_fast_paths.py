@@ -30,7 +30,7 @@ DOUBLE_NODE = "/position/altitude-ft"  # a double chunk
 
 
 @functools.cache
-def slow(d: generic.Direction) -> generic.Direction:
+def reference(d: generic.Direction) -> generic.Direction:
     """The same section on the reference path."""
     return generic.Direction(d.section, speed="reference")
 
@@ -40,7 +40,7 @@ def slow(d: generic.Direction) -> generic.Direction:
 def test_state_encode_equals_reference_for_zeros_tiny_negatives_other_types(node: str, value: Any) -> None:
     values = {**STATE_VALUES, node: value}
     data = STATE.encode(values)
-    assert data == slow(STATE).encode(values)
+    assert data == reference(STATE).encode(values)
     if value in (-0.0, "-0") or (isinstance(value, float) and value > -1e-40 and node == FLOAT_NODE):
         assert STATE.decode(data)[node] == 0.0
         assert str(STATE.decode(data)[node]) == "0.0"  # +0.0, as FlightGear's "0 + x" sends it
@@ -49,7 +49,7 @@ def test_state_encode_equals_reference_for_zeros_tiny_negatives_other_types(node
 @pytest.mark.parametrize("bad", [Decimal("1.5"), None, [1.0], b"1"])
 def test_state_encode_rejects_what_the_reference_rejects(bad: Any) -> None:
     with pytest.raises(LocalProtocolError):
-        slow(STATE).encode({**STATE_VALUES, FLOAT_NODE: bad})
+        reference(STATE).encode({**STATE_VALUES, FLOAT_NODE: bad})
     with pytest.raises(LocalProtocolError):
         STATE.encode({**STATE_VALUES, FLOAT_NODE: bad})
 
@@ -57,14 +57,14 @@ def test_state_encode_rejects_what_the_reference_rejects(bad: Any) -> None:
 @pytest.mark.parametrize("value", ["true", "false", "0", 0.0, 2.5, float("nan")])
 def test_state_bool_chunk_reads_non_bools_like_the_reference(value: Any) -> None:
     values = {**STATE_VALUES, "/engines/engine/running": value}
-    assert STATE.encode(values) == slow(STATE).encode(values)
+    assert STATE.encode(values) == reference(STATE).encode(values)
 
 
 def test_state_decode_is_a_plain_dict_and_ignores_current_like_the_method() -> None:
     data = STATE.encode(STATE_VALUES)
     got = STATE.decode(data, {"/position/altitude-ft": 9.0})
     assert type(got) is dict and got == STATE_VALUES and list(got) == list(STATE_VALUES)
-    assert STATE.decoder()(data) == got and slow(STATE).decode(data) == got  # every path, same answer
+    assert STATE.decoder()(data) == got and reference(STATE).decode(data) == got  # every path, same answer
     with pytest.raises(RemoteProtocolError, match="bad magic"):
         STATE.decode(data[:-1] + b"\x00")
     with pytest.raises(RemoteProtocolError, match="expected 145 bytes"):
@@ -101,15 +101,15 @@ def test_raw_chunk_sections_equal_reference(footer: str, order: str, wrapper: st
     d = make("output", settings, RAW)
     for values in ({"/r/d": 0.1, "/r/b": True, "/r/f": -2.75}, {"/r/d": -0.0, "/r/b": 0, "/r/f": -1e-60}):
         data = d.encode(values)
-        assert data == slow(d).encode(values)
-        assert d.decode(data) == slow(d).decode(data)
+        assert data == reference(d).encode(values)
+        assert d.decode(data) == reference(d).decode(data)
 
 
 @pytest.mark.parametrize("type_", ["double", "float", "bool"])
 def test_single_chunk_sections_take_the_fast_path_correctly(type_: str) -> None:
     d = make("output", BINARY, [chunk("/one", type_)])
     value = True if type_ == "bool" else 1.5
-    assert d.encode({"/one": value}) == slow(d).encode({"/one": value})
+    assert d.encode({"/one": value}) == reference(d).encode({"/one": value})
     assert d.decode(d.encode({"/one": value})) == {"/one": value}
     with pytest.raises(LocalProtocolError):
         d.encode({"/one": None})
@@ -145,11 +145,11 @@ PURE_STATE = _fresh_state()
 def test_state_fast_path_equals_reference_on_random_values(numbers: list[Any]) -> None:
     values = {c.node: x for c, x in zip(STATE.chunks, numbers, strict=True)}
     got = _outcome(STATE.encode, values)  # the C codec where it is built
-    assert got == _outcome(slow(STATE).encode, values)  # same bytes, or both refuse
+    assert got == _outcome(reference(STATE).encode, values)  # same bytes, or both refuse
     assert got == _outcome(PURE_STATE.encode, values)  # the generated Python path
     if got is not LocalProtocolError:
         decoded = STATE.decode(got)
-        assert repr(decoded) == repr(slow(STATE).decode(got))  # repr: NaN and -0.0 compare too
+        assert repr(decoded) == repr(reference(STATE).decode(got))  # repr: NaN and -0.0 compare too
         assert repr(decoded) == repr(PURE_STATE.decode(got))
         assert not any(str(v) == "-0.0" for v in decoded.values())  # FlightGear never sends -0.0
 
@@ -158,7 +158,7 @@ def test_first_caller_key_objects_are_adopted_without_changing_any_result() -> N
     d = _fresh_state()
     theirs = {"".join(list(k)): v for k, v in STATE_VALUES.items()}  # equal strings, other objects
     assert all(a == b and a is not b for a, b in zip(theirs, STATE_VALUES, strict=True))
-    expected = slow(d).encode(STATE_VALUES)
+    expected = reference(d).encode(STATE_VALUES)
     assert d.encode(theirs) == expected
     getter = d.encoder().__globals__["_get"]
     adopted = getter.__reduce__()[1]  # itemgetter's keys, in chunk order
@@ -180,13 +180,13 @@ def test_only_exact_str_keys_are_adopted() -> None:
 
     d = _fresh_state()
     odd = {Key(k): v for k, v in STATE_VALUES.items()}
-    assert d.encode(odd) == slow(d).encode(STATE_VALUES)
+    assert d.encode(odd) == reference(d).encode(STATE_VALUES)
     adopted = d.encoder().__globals__["_get"].__reduce__()[1]
     assert all(type(k) is str for k in adopted)
     d2 = _fresh_state()
     with pytest.raises(LocalProtocolError):  # a first call that fails still leaves a working getter
         d2.encode({**STATE_VALUES, DOUBLE_NODE: None})
-    assert d2.encode(STATE_VALUES) == slow(d2).encode(STATE_VALUES)
+    assert d2.encode(STATE_VALUES) == reference(d2).encode(STATE_VALUES)
 
 
 def test_state_decode_template_keys_are_the_function_constants() -> None:
