@@ -21,7 +21,7 @@ RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
     && pip install . \
     && apt-get purge -y --auto-remove gcc libc6-dev && rm -rf /var/lib/apt/lists/* \
     && cd / && rm -rf /src \
-    && python -c "import protocol.generic._rawcodec, protocol._slotpack, torch, jsbsim" \
+    && python -c "import protocol.generic._rawcodec, torch, jsbsim" \
     && ln -s "$(python -c 'import agents.policies as p; print(p.POLICY_DIR)')" /opt/policies \
     && test -f /opt/policies/target_a2c.pt \
     && useradd --create-home --uid 1000 swarm
