@@ -1,0 +1,226 @@
+"""An A3C worker that returns its gradients instead of applying them (the transport-neutral half).
+
+``agents.rl.a3c.learner.Worker`` collects a rollout, forms the A3C(-ICM) loss, clips the gradients
+and hands them to the global optimisers. Across machines there is no shared memory, so here the
+same ``Worker`` runs against a *mirror* of the global state: the mirror's networks hold the last
+parameters the learner sent, and its "optimisers" are ``GradientSink``s that keep the clipped
+gradients ``Worker`` hands them. ``GradientWorker.compute`` runs one update of the unchanged worker
+loop (sync, collect ``t_max`` steps, the one loss, backward, clip) and returns a ``GradientPacket``
+of numpy arrays; ``apply_packet`` applies one to the global ``Shared`` state exactly as the
+embedded backend's worker would have (policy gradients, ICM gradients at the live ICM learning
+rate, then the observation normaliser's statistics).
+
+Nothing here imports Ray: the Ray backend (``agents.rl.a3c.ray_backend``) wraps ``GradientWorker``
+in an actor, and the tests compare it with the embedded worker without a cluster.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import threading
+import uuid
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from agents.rl.a3c.agents_view import AgentsView, EnvFactory
+from agents.rl.a3c.learner import Args, Worker
+from agents.rl.a3c.messages import UpdateReport, WorkerMessage
+from agents.rl.a3c.shared import Shared
+from agents.rl.icm import ICM
+from agents.rl.networks import ActorCritic, NetworkConfig
+from agents.rl.srcw import Hyperparams
+
+StateArrays = dict[str, np.ndarray]
+"""A module's ``state_dict`` as numpy arrays (what travels between learner and workers)."""
+
+
+def state_arrays(module: torch.nn.Module) -> StateArrays:
+    """``module.state_dict()`` as contiguous numpy copies (parameters and buffers)."""
+    return {k: v.detach().cpu().numpy().copy() for k, v in module.state_dict().items()}
+
+
+def load_state_arrays(module: torch.nn.Module, state: StateArrays) -> None:
+    """Copy ``state`` into ``module`` in place (strict: same keys and shapes)."""
+    with torch.no_grad():
+        module.load_state_dict({k: torch.from_numpy(np.asarray(v)) for k, v in state.items()})
+
+
+@dataclass(frozen=True)
+class Task:
+    """What the learner sends a worker for one update: fresh parameters and the live settings."""
+
+    policy: StateArrays
+    icm: StateArrays | None
+    hyper: Hyperparams
+    updates: int
+    """The global optimiser's step count (the critic warm-up reads it)."""
+    env_steps: int
+    """Global environment steps when the task was sent (episode reports count on from it)."""
+
+
+@dataclass(frozen=True)
+class GradientPacket:
+    """One update's result: clipped gradients (None: not finite, not applied) and the reports."""
+
+    worker_id: int
+    incarnation: str
+    """Unique per start of the worker: a change means the worker was restarted."""
+    node_id: str
+    pid: int
+    env_steps: int
+    """Environment steps this rollout took."""
+    policy_grads: list[np.ndarray | None] | None
+    icm_grads: list[np.ndarray | None] | None
+    icm_lr: float | None
+    obs_rows: np.ndarray | None
+    """The rollout's active observations, for the global normaliser (None when it is frozen)."""
+    messages: list[WorkerMessage] = field(default_factory=list)
+    """The ``UpdateReport`` of this update and any ``EpisodeReport``s, in order."""
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of array payload (gradients and observation rows)."""
+        arrays = [*(self.policy_grads or []), *(self.icm_grads or [])]
+        rows = self.obs_rows.nbytes if self.obs_rows is not None else 0
+        return sum(a.nbytes for a in arrays if a is not None) + rows
+
+
+class GradientSink:
+    """Stands in for a shared optimiser inside a remote worker: keeps what ``Worker`` hands ``apply``."""
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.lock = contextlib.nullcontext()
+        self.grads: list[np.ndarray | None] | None = None
+        self.lr: float | None = None
+
+    def apply(self, grads: list[torch.Tensor | None], lr: float | None = None) -> int:
+        """Record (copies of) the clipped gradients; the learner applies them."""
+        self.grads = [None if g is None else g.detach().numpy().copy() for g in grads]
+        self.lr = lr
+        return self.steps
+
+
+class _Counter:
+    """The part of ``multiprocessing.Value`` the worker loop uses (one process, no lock needed)."""
+
+    def __init__(self) -> None:
+        self.value = 0
+
+    def get_lock(self) -> contextlib.nullcontext[None]:
+        return contextlib.nullcontext()
+
+
+class _Hyper:
+    """The part of ``SharedHyperparams`` the worker loop uses."""
+
+    def __init__(self, hp: Hyperparams) -> None:
+        self.hp = hp
+
+    def read(self) -> Hyperparams:
+        return self.hp
+
+    def write(self, hp: Hyperparams) -> None:
+        self.hp = hp
+
+
+class _Messages:
+    """The worker's message queue, as a list drained after every update."""
+
+    def __init__(self) -> None:
+        self.items: list[WorkerMessage] = []
+
+    def put(self, msg: WorkerMessage) -> None:
+        self.items.append(msg)
+
+    def drain(self) -> list[WorkerMessage]:
+        out, self.items = self.items, []
+        return out
+
+
+class GradientWorker:
+    """``Worker`` (the embedded backend's loop, unchanged) over a mirror of the global state."""
+
+    def __init__(self, worker_id: int, args: Args, env_factory: EnvFactory, node_id: str = "local") -> None:
+        seed = args.seed * 1000 + worker_id
+        os.environ["OMP_NUM_THREADS"] = "1"
+        torch.set_num_threads(1)
+        torch.manual_seed(seed)  # as the embedded backend's worker_main does
+        self.id, self.args, self.node_id = worker_id, args, node_id
+        self.incarnation = uuid.uuid4().hex
+        self.view = AgentsView(env_factory(worker_id, seed))
+        cfg = NetworkConfig(self.view.obs_dim, self.view.act_dim, tuple(args.hidden), args.log_std_init)
+        icm = None if args.mode == "a3c" else ICM(self.view.obs_dim, self.view.act_dim, args.icm)
+        icm_sink = GradientSink() if icm is not None else None
+        self.mirror = Shared(ActorCritic(cfg), icm, GradientSink(), icm_sink, _Hyper(args.hyper), _Counter(),
+                             threading.Event(), threading.Event())
+        self.out = _Messages()
+        self.worker = Worker(worker_id, args, self.view, self.mirror, self.out)
+
+    @property
+    def n_agents(self) -> int:
+        """Agents in this worker's environment."""
+        return self.view.n
+
+    def compute(self, task: Task) -> GradientPacket:
+        """One update of the worker loop on ``task``'s parameters; the gradients are returned."""
+        g, w = self.mirror, self.worker
+        load_state_arrays(g.policy, task.policy)
+        if g.icm is not None and task.icm is not None:
+            load_state_arrays(g.icm, task.icm)
+        g.hyper.write(task.hyper)
+        policy_sink, icm_sink = g.policy_opt, g.icm_opt
+        policy_sink.steps, policy_sink.grads = task.updates, None
+        if icm_sink is not None:
+            icm_sink.grads, icm_sink.lr = None, None
+        g.env_steps.value = task.env_steps
+        steps_before = w.local_steps
+        w._sync()
+        roll = w._collect()
+        w._learn(roll, task.hyper)
+        rows = None
+        if not self.args.freeze_obs_norm:
+            d = self.view.obs_dim
+            rows = roll.storage.obs.reshape(-1, d)[roll.active.reshape(-1)].copy()
+        return GradientPacket(
+            self.id, self.incarnation, self.node_id, os.getpid(), w.local_steps - steps_before,
+            policy_sink.grads, icm_sink.grads if icm_sink is not None else None,
+            icm_sink.lr if icm_sink is not None else None, rows, self.out.drain())
+
+    def close(self) -> None:
+        """Close the environment (and its servers)."""
+        self.view.close()
+
+
+def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool) -> list[WorkerMessage]:
+    """Apply ``p`` to the global state as the embedded worker would; count its steps; return its
+    messages with the ``UpdateReport`` stamped with the global update number and step count."""
+    if p.policy_grads is not None:
+        g.policy_opt.apply([None if a is None else torch.from_numpy(a) for a in p.policy_grads], lr=None)
+    if g.icm_opt is not None and p.icm_grads is not None:
+        g.icm_opt.apply([None if a is None else torch.from_numpy(a) for a in p.icm_grads], lr=p.icm_lr)
+    if not freeze_obs_norm and p.obs_rows is not None:
+        with g.policy_opt.lock:
+            g.policy.obs_norm.update(torch.from_numpy(p.obs_rows))
+    with g.env_steps.get_lock():
+        g.env_steps.value += p.env_steps
+    stamped: list[WorkerMessage] = []
+    for m in p.messages:
+        if isinstance(m, UpdateReport):
+            m = dataclasses.replace(m, update=g.policy_opt.steps, env_steps=int(g.env_steps.value))
+        stamped.append(m)
+    return stamped
+
+
+def make_task(g: Shared) -> Task:
+    """The task a worker gets next: the global networks now, the live hyperparameters, counters."""
+    return Task(state_arrays(g.policy), state_arrays(g.icm) if g.icm is not None else None,
+                g.hyper.read(), g.policy_opt.steps, int(g.env_steps.value))
+
+
+__all__ = ["GradientPacket", "GradientSink", "GradientWorker", "StateArrays", "Task",
+           "apply_packet", "load_state_arrays", "make_task", "state_arrays"]

@@ -1,0 +1,277 @@
+"""A3C-ICM-SRCW on a Ray cluster: the same A3C, with Ray actors for workers (``pip install -e '.[ray]'``).
+
+Every worker is a Ray actor (``WorkerActor``) wrapping ``gradient_worker.GradientWorker``: on the
+node Ray placed it, it builds its own environment (for the trackers a ``SwarmEnv`` whose fdm_servers
+bind loopback on ephemeral ports there), then runs the embedded backend's worker loop one update at
+a time, returning clipped gradients as numpy arrays. The learner (``RayLearner``, in the driver)
+holds the global actor-critic and ICM with their optimisers, exactly as ``Learner`` does, and keeps
+one update outstanding per worker: ``ray.wait`` returns whichever finishes first, its gradients are
+applied, its reports logged and fed to SRCW, and that worker at once gets the fresh parameters for
+its next rollout. Workers never wait for each other (asynchronous, as A3C is); as in the embedded
+backend a worker's gradients were computed on parameters a few updates old.
+
+Faults. Actors are created with ``max_restarts``: one whose process dies is restarted by Ray (its
+``__init__`` builds a fresh environment) and the update it had in flight is lost. One whose
+environment raises (its servers were killed, say) is killed by the learner so that Ray restarts it
+the same way. Each restart is logged and counted per worker (``summary.json``); a worker that
+fails more than ``max_restarts`` times in a row stops the run with ``WorkerError``, as any worker
+failure does in the embedded backend. Checkpoints and ``--resume`` are the embedded learner's.
+
+Logs, SRCW and checkpoints come from ``Learner`` itself (this class only replaces its transport),
+so TensorBoard tags, the checkpoint format and the hyperparameter schedule are the same.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+try:
+    import ray
+    from ray.exceptions import RayActorError, RayError, RayTaskError
+except ImportError:  # the extra is optional; say how to get it in one line
+    raise ImportError("the Ray backend needs Ray: pip install -e '.[ray]'") from None
+
+from agents.rl.a3c.agents_view import EnvFactory
+from agents.rl.a3c.gradient_worker import GradientPacket, GradientWorker, Task, apply_packet, make_task
+from agents.rl.a3c.learner import Args, Learner
+from agents.rl.a3c.messages import EpisodeReport, UpdateReport, WorkerError, WorkerFailed, WorkerMessage
+from agents.rl.a3c.metrics import log_update
+from agents.rl.a3c.run_summary import WorkerTally, summary, write_summary
+from agents.rl.a3c.shared import TrainResult
+
+log = logging.getLogger("agents.rl.a3c.learner")
+
+
+@dataclass(frozen=True)
+class RayOptions:
+    """Where and how the workers run."""
+
+    address: str | None = None
+    """``None``: start a Ray instance on this machine for the run; ``auto``: join the cluster that
+    ``ray start`` made here; ``HOST:PORT``: join that cluster's head. Ignored if Ray is already
+    initialised in this process (the caller's connection is used)."""
+    max_restarts: int = 3
+    """Times Ray restarts a worker actor that died, and failures in a row the learner tolerates."""
+    num_cpus_per_worker: float = 1.0
+    """CPUs each worker actor reserves (its JSBSim servers run inside that reservation)."""
+    spread: bool = True
+    """Spread the workers over the nodes (Ray's ``SPREAD`` strategy) rather than packing them."""
+    ready_timeout_s: float = 300.0
+    """How long the learner waits for every worker to build its environment."""
+
+
+@dataclass(frozen=True)
+class Hello:
+    """What a worker actor says when asked where it runs."""
+
+    worker_id: int
+    node_id: str
+    pid: int
+    n_agents: int
+    incarnation: str
+
+
+class WorkerActor:
+    """The Ray actor around ``GradientWorker`` (decorated by ``ray.remote`` in ``RayLearner``)."""
+
+    def __init__(self, worker_id: int, args: Args, env_factory: EnvFactory) -> None:
+        node = ray.get_runtime_context().get_node_id()
+        self.w = GradientWorker(worker_id, args, env_factory, node_id=node)
+
+    def hello(self) -> Hello:
+        """Where this worker runs (a fresh incarnation after each restart)."""
+        w = self.w
+        return Hello(w.id, w.node_id, os.getpid(), w.n_agents, w.incarnation)
+
+    def compute(self, task: Task) -> GradientPacket:
+        """One rollout and its gradients."""
+        return self.w.compute(task)
+
+    def close(self) -> int:
+        """Close the environment and its servers; returns this worker's pid."""
+        self.w.close()
+        return os.getpid()
+
+
+class RayLearner(Learner):
+    """``Learner`` whose workers are Ray actors (see the module docstring)."""
+
+    def __init__(self, args: Args, env_factory: EnvFactory, options: RayOptions | None = None) -> None:
+        super().__init__(args, env_factory)
+        self.options = options or RayOptions()
+        self.tallies = {i: WorkerTally(i, "") for i in range(args.workers)}
+        self.failures_in_a_row = {i: 0 for i in range(args.workers)}
+        self._incarnation: dict[int, str] = {}
+        self.pids: dict[int, int] = {}
+        """Each worker's current process id (as its last packet said)."""
+        self._actors: list[Any] = []
+        self.packet_bytes = 0
+        """Bytes of the last gradient packet's arrays (for the scale benchmark)."""
+
+    # -- connecting -----------------------------------------------------------------------------------
+    def _connect(self) -> bool:
+        """Initialise Ray unless the caller did; True when this run owns the Ray instance."""
+        if ray.is_initialized():
+            return False
+        if self.options.address is None:
+            need = math.ceil(self.args.workers * self.options.num_cpus_per_worker)
+            ray.init(num_cpus=max(os.cpu_count() or 1, need), include_dashboard=False,
+                     log_to_driver=False)
+        else:
+            ray.init(address=self.options.address, log_to_driver=False)
+        return True
+
+    def _start_actors(self) -> None:
+        o = self.options
+        remote_cls = ray.remote(WorkerActor).options(
+            num_cpus=o.num_cpus_per_worker, max_restarts=o.max_restarts, max_task_retries=0,
+            scheduling_strategy="SPREAD" if o.spread else "DEFAULT")
+        self._actors = [remote_cls.remote(i, self.args, self.env_factory) for i in range(self.args.workers)]
+        hellos: list[Hello] = ray.get([a.hello.remote() for a in self._actors], timeout=o.ready_timeout_s)
+        for h in hellos:
+            self._seen(h.worker_id, h.incarnation, h.node_id, h.pid)
+            log.info("worker %d started on node %s (pid %d, %d agents)", h.worker_id, h.node_id, h.pid,
+                     h.n_agents)
+
+    def _seen(self, i: int, incarnation: str, node_id: str, pid: int) -> None:
+        """Note where worker ``i`` runs; a new incarnation after the first is a restart."""
+        t = self.tallies[i]
+        old = self._incarnation.get(i)
+        if old is not None and old != incarnation:
+            t.restarts += 1
+            log.warning("worker %d was restarted (restart %d) on node %s, pid %d", i, t.restarts, node_id, pid)
+            if self._tb is not None:
+                self._tb.text("cluster/events", f"worker {i} restarted on node {node_id} (pid {pid})")
+        self._incarnation[i] = incarnation
+        self.pids[i] = pid
+        t.node_id = node_id
+
+    # -- the run --------------------------------------------------------------------------------------
+    def run(self) -> TrainResult:
+        """Train until the step budget or the time limit; raise ``WorkerError`` if a worker failed."""
+        owns_ray = self._connect()
+        if self.args.tensorboard:
+            from agents.rl.tensorboard import TensorBoardLogger
+            self._tb = TensorBoardLogger(self.run_dir / "tb", purge_step=self._start_steps or None)
+        t0 = time.monotonic()
+        try:
+            self._start_actors()
+            self._t_go = time.monotonic()
+            self._serve(t0)
+        finally:
+            self._stop_actors()
+            self.result.wall_s = time.monotonic() - t0
+            self.result.env_steps = int(self.g.env_steps.value)
+            self.result.updates = self.g.policy_opt.steps
+            self.result.hyper = self.g.hyper.read()
+            collecting_s = time.monotonic() - self._t_go
+            done = self.result.env_steps - self._start_steps
+            self.result.env_steps_per_s = done / collecting_s if collecting_s > 0 else math.nan
+            self.checkpoint()
+            write_summary(self.run_dir, summary("ray", list(self.tallies.values()), self.result.env_steps,
+                                                self.result.updates, self.result.wall_s,
+                                                self.result.env_steps_per_s))
+            if self._tb is not None:
+                self._tb.close()
+            if owns_ray:
+                ray.shutdown()
+        if self._failures:
+            raise WorkerError(self._failures)
+        return self.result
+
+    def _done(self, t0: float) -> bool:
+        return (self.g.stop.is_set() or self.g.env_steps.value >= self.args.total_env_steps
+                or time.monotonic() - t0 > self.args.max_seconds)
+
+    def _serve(self, t0: float) -> None:
+        """Keep one update in flight per worker; apply each as it arrives; stop on budget or failure."""
+        pending: dict[Any, int] = {}
+
+        def submit(i: int) -> None:
+            pending[self._actors[i].compute.remote(make_task(self.g))] = i
+
+        for i in range(self.args.workers):
+            submit(i)
+        last_ckpt = time.monotonic()
+        stopping_since: float | None = None
+        while pending:
+            if stopping_since is None and self._done(t0):
+                stopping_since = time.monotonic()
+            if stopping_since is not None and time.monotonic() - stopping_since > self.args.stop_grace_s:
+                log.warning("workers %s did not return within %.0f s of the stop; ending the run",
+                            sorted(pending.values()), self.args.stop_grace_s)
+                return
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+            for ref in ready:
+                i = pending.pop(ref)
+                if self._receive(i, ref) and not self._done(t0):
+                    submit(i)
+            if time.monotonic() - last_ckpt > self.args.checkpoint_every_s:
+                self.checkpoint()
+                last_ckpt = time.monotonic()
+
+    def _receive(self, i: int, ref: Any) -> bool:
+        """Apply worker ``i``'s finished update; False only when the worker is given up on."""
+        try:
+            packet: GradientPacket = ray.get(ref)
+        except RayActorError as exc:  # its process died: Ray restarts it, the update in flight is lost
+            return self._failed(i, "ActorDied", exc, kill=False)
+        except RayTaskError as exc:  # its environment or loop raised: restart it with a fresh env
+            return self._failed(i, type(exc.cause).__name__ if exc.cause else "RayTaskError", exc, kill=True)
+        except RayError as exc:
+            return self._failed(i, type(exc).__name__, exc, kill=False)
+        self.failures_in_a_row[i] = 0
+        self._seen(i, packet.incarnation, packet.node_id, packet.pid)
+        self.packet_bytes = packet.nbytes
+        t = self.tallies[i]
+        t.env_steps += packet.env_steps
+        if packet.policy_grads is not None:
+            t.updates += 1
+        for msg in apply_packet(self.g, packet, self.args.freeze_obs_norm):
+            self._on_message(msg)
+        return True
+
+    def _on_message(self, msg: WorkerMessage) -> None:
+        if isinstance(msg, UpdateReport):
+            self._window.append(msg)
+            if self._tb is not None:
+                log_update(self._tb, msg, self.args.learning_rate)
+                t = self.tallies[msg.worker_id]
+                self._tb.scalars({f"workers/{msg.worker_id}/env_steps": t.env_steps,
+                                  f"workers/{msg.worker_id}/restarts": t.restarts}, msg.env_steps)
+        elif isinstance(msg, EpisodeReport):
+            self._on_episode(msg)
+
+    def _failed(self, i: int, kind: str, exc: BaseException, kill: bool) -> bool:
+        """Count a failure of worker ``i``; restart it (Ray does) or, past ``max_restarts``, stop the run."""
+        self.failures_in_a_row[i] += 1
+        log.warning("worker %d failed (%s): %s", i, kind, str(exc).splitlines()[0] if str(exc) else kind)
+        if self.failures_in_a_row[i] > self.options.max_restarts:
+            self._fail(WorkerFailed(i, kind, f"failed {self.failures_in_a_row[i]} times in a row",
+                                    "".join(traceback.format_exception(exc))))
+            return False
+        if kill:
+            ray.kill(self._actors[i], no_restart=False)
+        return True
+
+    def _stop_actors(self) -> None:
+        """Close every worker's environment, then end the actors for good."""
+        closing = [a.close.remote() for a in self._actors]
+        if closing:
+            ray.wait(closing, num_returns=len(closing), timeout=30.0)
+        for a in self._actors:
+            try:
+                ray.kill(a, no_restart=True)
+            except RayError as exc:  # already gone
+                log.debug("killing a worker actor: %s", exc)
+
+
+def train_on_ray(args: Args, env_factory: EnvFactory, options: RayOptions | None = None) -> TrainResult:
+    """``train`` with Ray actors for workers."""
+    return RayLearner(args, env_factory, options).run()
