@@ -43,10 +43,15 @@ def state_arrays(module: torch.nn.Module) -> StateArrays:
     return {k: v.detach().cpu().numpy().copy() for k, v in module.state_dict().items()}
 
 
+def as_tensor(a: np.ndarray) -> torch.Tensor:
+    """A tensor over ``a``; copied when ``a`` is read-only (Ray hands out zero-copy read-only arrays)."""
+    return torch.from_numpy(a if a.flags.writeable else a.copy())
+
+
 def load_state_arrays(module: torch.nn.Module, state: StateArrays) -> None:
     """Copy ``state`` into ``module`` in place (strict: same keys and shapes)."""
     with torch.no_grad():
-        module.load_state_dict({k: torch.from_numpy(np.asarray(v)) for k, v in state.items()})
+        module.load_state_dict({k: as_tensor(np.asarray(v)) for k, v in state.items()})
 
 
 @dataclass(frozen=True)
@@ -200,12 +205,12 @@ def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool) -> list[Wo
     """Apply ``p`` to the global state as the embedded worker would; count its steps; return its
     messages with the ``UpdateReport`` stamped with the global update number and step count."""
     if p.policy_grads is not None:
-        g.policy_opt.apply([None if a is None else torch.from_numpy(a) for a in p.policy_grads], lr=None)
+        g.policy_opt.apply([None if a is None else as_tensor(a) for a in p.policy_grads], lr=None)
     if g.icm_opt is not None and p.icm_grads is not None:
-        g.icm_opt.apply([None if a is None else torch.from_numpy(a) for a in p.icm_grads], lr=p.icm_lr)
+        g.icm_opt.apply([None if a is None else as_tensor(a) for a in p.icm_grads], lr=p.icm_lr)
     if not freeze_obs_norm and p.obs_rows is not None:
         with g.policy_opt.lock:
-            g.policy.obs_norm.update(torch.from_numpy(p.obs_rows))
+            g.policy.obs_norm.update(as_tensor(p.obs_rows))
     with g.env_steps.get_lock():
         g.env_steps.value += p.env_steps
     stamped: list[WorkerMessage] = []
@@ -222,5 +227,5 @@ def make_task(g: Shared) -> Task:
                 g.hyper.read(), g.policy_opt.steps, int(g.env_steps.value))
 
 
-__all__ = ["GradientPacket", "GradientSink", "GradientWorker", "StateArrays", "Task",
+__all__ = ["GradientPacket", "as_tensor", "GradientSink", "GradientWorker", "StateArrays", "Task",
            "apply_packet", "load_state_arrays", "make_task", "state_arrays"]

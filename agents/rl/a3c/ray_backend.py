@@ -11,7 +11,8 @@ its next rollout. Workers never wait for each other (asynchronous, as A3C is); a
 backend a worker's gradients were computed on parameters a few updates old.
 
 Faults. Actors are created with ``max_restarts``: one whose process dies is restarted by Ray (its
-``__init__`` builds a fresh environment) and the update it had in flight is lost. One whose
+``__init__`` builds a fresh environment) and Ray runs the update it had in flight again on the new
+process; the learner sees a new incarnation in the packet and counts the restart. One whose
 environment raises (its servers were killed, say) is killed by the learner so that Ray restarts it
 the same way. Each restart is logged and counted per worker (``summary.json``); a worker that
 fails more than ``max_restarts`` times in a row stops the run with ``WorkerError``, as any worker
@@ -33,7 +34,7 @@ from typing import Any
 
 try:
     import ray
-    from ray.exceptions import RayActorError, RayError, RayTaskError
+    from ray.exceptions import ActorUnavailableError, RayActorError, RayError, RayTaskError
 except ImportError:  # the extra is optional; say how to get it in one line
     raise ImportError("the Ray backend needs Ray: pip install -e '.[ray]'") from None
 
@@ -109,6 +110,7 @@ class RayLearner(Learner):
         self.failures_in_a_row = {i: 0 for i in range(args.workers)}
         self._incarnation: dict[int, str] = {}
         self.pids: dict[int, int] = {}
+        self._restarting: set[int] = set()
         """Each worker's current process id (as its last packet said)."""
         self._actors: list[Any] = []
         self.packet_bytes = 0
@@ -130,7 +132,7 @@ class RayLearner(Learner):
     def _start_actors(self) -> None:
         o = self.options
         remote_cls = ray.remote(WorkerActor).options(
-            num_cpus=o.num_cpus_per_worker, max_restarts=o.max_restarts, max_task_retries=0,
+            num_cpus=o.num_cpus_per_worker, max_restarts=o.max_restarts, max_task_retries=-1,
             scheduling_strategy="SPREAD" if o.spread else "DEFAULT")
         self._actors = [remote_cls.remote(i, self.args, self.env_factory) for i in range(self.args.workers)]
         hellos: list[Hello] = ray.get([a.hello.remote() for a in self._actors], timeout=o.ready_timeout_s)
@@ -144,10 +146,12 @@ class RayLearner(Learner):
         t = self.tallies[i]
         old = self._incarnation.get(i)
         if old is not None and old != incarnation:
-            t.restarts += 1
-            log.warning("worker %d was restarted (restart %d) on node %s, pid %d", i, t.restarts, node_id, pid)
-            if self._tb is not None:
-                self._tb.text("cluster/events", f"worker {i} restarted on node {node_id} (pid {pid})")
+            if i in self._restarting:  # counted when it failed
+                self._restarting.discard(i)
+            else:  # died between two updates, unseen
+                t.restarts += 1
+            log.warning("worker %d is back on node %s, pid %d (restart %d)", i, node_id, pid, t.restarts)
+            self._event(f"worker {i} is back on node {node_id}, pid {pid} (restart {t.restarts})")
         self._incarnation[i] = incarnation
         self.pids[i] = pid
         t.node_id = node_id
@@ -220,12 +224,15 @@ class RayLearner(Learner):
         """Apply worker ``i``'s finished update; False only when the worker is given up on."""
         try:
             packet: GradientPacket = ray.get(ref)
-        except RayActorError as exc:  # its process died: Ray restarts it, the update in flight is lost
-            return self._failed(i, "ActorDied", exc, kill=False)
+        except ActorUnavailableError:  # restarting (Ray retries the call on the new process): ask again
+            time.sleep(0.1)
+            return True
+        except RayActorError as exc:  # dead for good: Ray used up max_restarts
+            self._fail(WorkerFailed(i, "ActorDied", f"worker {i} is dead after {self.options.max_restarts} "
+                                    "restarts", "".join(traceback.format_exception(exc))))
+            return False
         except RayTaskError as exc:  # its environment or loop raised: restart it with a fresh env
-            return self._failed(i, type(exc.cause).__name__ if exc.cause else "RayTaskError", exc, kill=True)
-        except RayError as exc:
-            return self._failed(i, type(exc).__name__, exc, kill=False)
+            return self._failed(i, type(exc.cause).__name__ if exc.cause else "RayTaskError", exc)
         self.failures_in_a_row[i] = 0
         self._seen(i, packet.incarnation, packet.node_id, packet.pid)
         self.packet_bytes = packet.nbytes
@@ -248,7 +255,7 @@ class RayLearner(Learner):
         elif isinstance(msg, EpisodeReport):
             self._on_episode(msg)
 
-    def _failed(self, i: int, kind: str, exc: BaseException, kill: bool) -> bool:
+    def _failed(self, i: int, kind: str, exc: BaseException) -> bool:
         """Count a failure of worker ``i``; restart it (Ray does) or, past ``max_restarts``, stop the run."""
         self.failures_in_a_row[i] += 1
         log.warning("worker %d failed (%s): %s", i, kind, str(exc).splitlines()[0] if str(exc) else kind)
@@ -256,9 +263,16 @@ class RayLearner(Learner):
             self._fail(WorkerFailed(i, kind, f"failed {self.failures_in_a_row[i]} times in a row",
                                     "".join(traceback.format_exception(exc))))
             return False
-        if kill:
-            ray.kill(self._actors[i], no_restart=False)
+        ray.kill(self._actors[i], no_restart=False)
+        if i not in self._restarting:  # Ray is starting it again; one restart however many calls fail
+            self._restarting.add(i)
+            self.tallies[i].restarts += 1
+            self._event(f"worker {i} failed ({kind}); Ray restarts it (restart {self.tallies[i].restarts})")
         return True
+
+    def _event(self, text: str) -> None:
+        if self._tb is not None:
+            self._tb.text("cluster/events", text)
 
     def _stop_actors(self) -> None:
         """Close every worker's environment, then end the actors for good."""
