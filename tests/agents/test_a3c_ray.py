@@ -48,7 +48,7 @@ def cluster() -> Iterator[list[str]]:
         yield nodes
     finally:
         ray.shutdown()
-        c.shutdown()
+        c.shutdown()  # type: ignore[no-untyped-call]
 
 
 SWARM = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=1, episode_s=20.0))

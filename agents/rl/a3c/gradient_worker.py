@@ -22,6 +22,7 @@ import os
 import threading
 import uuid
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -161,7 +162,8 @@ class GradientWorker:
         cfg = NetworkConfig(self.view.obs_dim, self.view.act_dim, tuple(args.hidden), args.log_std_init)
         icm = None if args.mode == "a3c" else ICM(self.view.obs_dim, self.view.act_dim, args.icm)
         icm_sink = GradientSink() if icm is not None else None
-        self.mirror = Shared(ActorCritic(cfg), icm, GradientSink(), icm_sink, _Hyper(args.hyper), _Counter(),
+        hyper: Any = _Hyper(args.hyper)  # the read/write part of SharedHyperparams, in one process
+        self.mirror = Shared(ActorCritic(cfg), icm, GradientSink(), icm_sink, hyper, _Counter(),
                              threading.Event(), threading.Event())
         self.out = _Messages()
         self.worker = Worker(worker_id, args, self.view, self.mirror, self.out)
