@@ -1,6 +1,7 @@
 # One image for every service of docker-compose.yml (see that file; `python -m testbed.run.compose` writes it).
 #   target "testbed": the fdm_servers and the realtime agents, flying the shipped policies (torch, CPU build)
 #   target "viewer":  the same plus Debian's FlightGear, for the optional multiplayer viewer
+#   target "trainer": the same plus Ray, for training the trackers on a Ray cluster (profile train)
 # Debian 12 (bookworm): its flightgear package is the 2020.3 that the conformance suite checks.
 FROM python:3.11-slim-bookworm AS testbed
 ENV PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1
@@ -34,4 +35,11 @@ USER root
 RUN apt-get update && apt-get install -y --no-install-recommends flightgear \
     && rm -rf /var/lib/apt/lists/*
 ENV PATH="/usr/games:${PATH}"
+USER swarm
+
+# target "trainer": the same plus the ray extra, for the A3C trackers on a Ray cluster
+# (docker compose --profile train: a Ray head and scalable Ray worker nodes).
+FROM testbed AS trainer
+USER root
+RUN pip install "ray==2.60.0"
 USER swarm

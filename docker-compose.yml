@@ -2,6 +2,8 @@
 # tests/testbed/test_compose.py checks it against the Compose specification and the scenario.
 #   docker compose up --build                    # servers + agents of the built-in scenario
 #   docker compose --profile viewer up --build   # ... and a FlightGear window (host X display)
+#   docker compose --profile train up --build --scale ray-worker=4 ray-head ray-worker   # a Ray cluster;
+#   docker compose exec ray-head testbed train trackers --backend ray --ray-address auto --workers 4
 services:
   fdm-tgt:
     image: swarm-testbed:latest
@@ -71,6 +73,24 @@ services:
     environment: {DISPLAY: '${DISPLAY:-:0}'}
     volumes: ['/tmp/.X11-unix:/tmp/.X11-unix']
     networks: [swarm]
+  ray-head:
+    image: swarm-testbed:trainer
+    build: {context: ., target: trainer}
+    profiles: [train]
+    networks: [swarm]
+    shm_size: 1gb
+    restart: on-failure
+    command: [ray, start, --head, --port=6379, --num-cpus=0, --block]
+    volumes: ['./runs:/home/swarm/runs']
+  ray-worker:
+    image: swarm-testbed:trainer
+    build: {context: ., target: trainer}
+    profiles: [train]
+    networks: [swarm]
+    shm_size: 1gb
+    restart: on-failure
+    command: [ray, start, '--address=ray-head:6379', --num-cpus=1, --block]
+    depends_on: [ray-head]
 networks:
   swarm:
     ipam:

@@ -8,7 +8,10 @@ the shipped policy (``/opt/policies`` in the image, see the Dockerfile), ``"scri
 scripted pilot; a policy file of one's own is not in the image and is refused. There is no
 recorder or stand-in pilot (those are ``testbed up``'s); ``restart: on-failure`` restarts what
 dies. A FlightGear viewer (profile ``viewer``) receives every aircraft as multiplayer traffic on
-the host's X display.
+the host's X display. Profile ``train`` is a Ray cluster for the A3C trackers: ``ray-head`` (no
+CPUs of its own: it runs the learner) and ``ray-worker`` (one CPU, scalable: ``--scale
+ray-worker=N``); each Ray worker actor starts its own fdm_servers inside its container on
+loopback, so the trainers need no ports of the scenario's.
 """
 
 from __future__ import annotations
@@ -28,11 +31,15 @@ VIEWER_MP_IN = 5000
 VIEWER_MP_OUT = 5001
 POLICY_DIR_IN_IMAGE = "/opt/policies"
 """Where the image links the installed ``agents/policies`` (the Dockerfile's ``ln -s``)."""
+TRAIN_IMAGE = "swarm-testbed:trainer"
+RAY_PORT = 6379
 HEADER = """\
 # Generated from testbed/scenarios/default.toml by `python -m testbed.run.compose` -- do not edit by hand;
 # tests/testbed/test_compose.py checks it against the Compose specification and the scenario.
 #   docker compose up --build                    # servers + agents of the built-in scenario
 #   docker compose --profile viewer up --build   # ... and a FlightGear window (host X display)
+#   docker compose --profile train up --build --scale ray-worker=4 ray-head ray-worker   # a Ray cluster;
+#   docker compose exec ray-head testbed train trackers --backend ray --ray-address auto --workers 4
 """
 
 
@@ -62,6 +69,7 @@ def document(s: Scenario) -> dict[str, Any]:
         services[service_name("agent", a.callsign)] = _service(
             agent, depends_on=[service_name("fdm", a.callsign)])
     services["viewer"] = _viewer()
+    services.update(_ray_cluster())
     return {"services": services, "networks": {"swarm": {"ipam": {"config": [{"subnet": SUBNET}]}}}}
 
 
@@ -94,6 +102,21 @@ def _viewer() -> dict[str, Any]:
         "environment": {"DISPLAY": "${DISPLAY:-:0}"},
         "volumes": ["/tmp/.X11-unix:/tmp/.X11-unix"], "networks": ["swarm"],
     }
+
+
+def _ray_cluster() -> dict[str, Any]:
+    """Profile ``train``: a Ray head (runs the learner, no worker CPUs) and scalable Ray worker nodes."""
+    def common() -> dict[str, Any]:  # fresh dicts per service: shared ones would become YAML anchors
+        return {"image": TRAIN_IMAGE, "build": {"context": ".", "target": "trainer"}, "profiles": ["train"],
+                "networks": ["swarm"], "shm_size": "1gb", "restart": "on-failure"}
+
+    head = {**common(), "command": ["ray", "start", "--head", f"--port={RAY_PORT}", "--num-cpus=0",
+                                    "--block"],
+            "volumes": ["./runs:/home/swarm/runs"]}
+    worker = {**common(), "command": ["ray", "start", f"--address=ray-head:{RAY_PORT}", "--num-cpus=1",
+                                      "--block"],
+              "depends_on": ["ray-head"]}
+    return {"ray-head": head, "ray-worker": worker}
 
 
 def render(s: Scenario) -> str:

@@ -74,7 +74,7 @@ def test_services_ports_and_commands_match_default_toml() -> None:
     p = toml["ports"]
     aircraft = toml["aircraft"]
     names = {f"{kind}-{a['callsign'].lower()}" for a in aircraft for kind in ("fdm", "agent")}
-    assert set(services) == names | {"viewer"}
+    assert set(services) == names | {"viewer", "ray-head", "ray-worker"}
 
     def port(i: int, key: str) -> int:
         return p["base"] + i * p["stride"] + p[key]
@@ -129,6 +129,23 @@ def test_viewer_is_optional_and_runs_flightgear_multiplayer() -> None:
     assert viewer["build"] == {"context": ".", "target": "viewer"}
     assert viewer["command"][0].endswith("fgfs")
     assert "--multiplay=in,10,0.0.0.0,5000" in viewer["command"]
+
+
+def test_train_profile_is_a_ray_head_and_scalable_ray_workers() -> None:
+    services = load_compose()["services"]
+    head, worker = services["ray-head"], services["ray-worker"]
+    for svc in (head, worker):
+        assert svc["profiles"] == ["train"] and svc["build"] == {"context": ".", "target": "trainer"}
+        assert svc["command"][:2] == ["ray", "start"] and "--block" in svc["command"]
+        # scalable with --scale ray-worker=N: no fixed name, no host ports to collide on
+        assert "container_name" not in svc and "ports" not in svc
+    assert "--head" in head["command"] and "--num-cpus=0" in head["command"]
+    assert f"--address=ray-head:{compose.RAY_PORT}" in worker["command"]
+    assert worker["depends_on"] == ["ray-head"]
+    untouched = [n for n, s in services.items() if n not in ("ray-head", "ray-worker", "viewer")]
+    assert all("profiles" not in services[n] for n in untouched)  # `docker compose up` starts no trainer
+    text = (ROOT / "Dockerfile").read_text()
+    assert "FROM testbed AS trainer" in text and "ray==2.60.0" in text
 
 
 def test_dockerfile_builds_both_targets_from_the_repository() -> None:
