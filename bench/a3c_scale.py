@@ -69,6 +69,9 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
     from agents.rl.a3c.messages import UpdateReport
     from agents.rl.a3c.shared import build_shared
 
+    import torch
+
+    torch.set_num_threads(1)  # as the learner runs (``Learner.__init__``)
     with tempfile.TemporaryDirectory(prefix="a3c-scale-") as run_dir:
         args = _args(1, 1, 0, run_dir)
     g = build_shared(args, obs_dim, act_dim, args.hyper)
