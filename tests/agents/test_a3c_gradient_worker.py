@@ -1,5 +1,6 @@
 """The Ray backend's worker half without Ray: the same rollout gives the same update as the embedded
-worker, and ``summary.json`` has the shape both backends write."""
+worker, ``summary.json`` has the shape both backends write, and the backend without Ray says how to
+get it."""
 
 from __future__ import annotations
 
@@ -90,3 +91,16 @@ def test_summary_lists_every_worker_with_totals(tmp_path: Path) -> None:
     assert doc["restarts"] == 1 and doc["nodes"] == sorted({"n2", local_node_id()})
     assert doc["env_steps_per_s"] == 50.0
     assert summary("ray", [], 0, 0, float("nan"), float("nan"))["env_steps_per_s"] is None
+
+
+def test_the_ray_backend_without_ray_says_how_to_get_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # what an install without the extra looks like
+    monkeypatch.setitem(sys.modules, "ray.exceptions", None)
+    monkeypatch.delitem(sys.modules, "agents.rl.a3c.ray_backend", raising=False)
+    with pytest.raises(ImportError) as err:
+        importlib.import_module("agents.rl.a3c.ray_backend")
+    assert str(err.value) == "the Ray backend needs Ray: pip install -e '.[ray]'"
+    assert err.value.__cause__ is None and err.value.__suppress_context__

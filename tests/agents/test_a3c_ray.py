@@ -56,39 +56,60 @@ SWARM = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=1, episode_s
 
 def _args(run_dir: Path, total: int, resume: bool = False) -> Args:
     return Args(mode="a3c-icm-srcw", workers=2, t_max=10, hidden=(32,), total_env_steps=total,
-                run_dir=str(run_dir), resume=resume, checkpoint_every_s=5.0, max_seconds=90.0)
+                run_dir=str(run_dir), resume=resume, checkpoint_every_s=5.0, max_seconds=180.0)
 
 
-def test_workers_on_both_nodes_survive_a_kill_and_the_run_resumes(cluster: list[str], tmp_path: Path) -> None:
+def _children(pid: int) -> list[int]:
+    """Direct child processes of ``pid`` (Linux /proc)."""
+    found: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        text = (task / "children").read_text().split()
+        found += [int(c) for c in text]
+    return found
+
+
+def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[str], tmp_path: Path) -> None:
     from agents.rl.a3c.ray_backend import RayLearner, RayOptions
 
-    learner = RayLearner(_args(tmp_path, 600), SWARM, RayOptions(max_restarts=2))
-    killed: dict[str, int] = {}
+    learner = RayLearner(_args(tmp_path, 10**6), SWARM, RayOptions(max_restarts=2))
+    seen: dict[str, Any] = {}
 
-    def kill_worker_0_mid_run() -> None:  # once it has applied updates, SIGKILL its process
-        deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline:
-            if learner.tallies[0].updates >= 1 and 0 in learner.pids:
-                killed["pid"], killed["updates"] = learner.pids[0], learner.tallies[0].updates
-                os.kill(killed["pid"], signal.SIGKILL)
-                return
+    def faults() -> None:
+        """Once both workers applied updates: SIGKILL worker 0's process and worker 1's fdm_servers;
+        once both are back and applied updates again, stop the run."""
+        t = learner.tallies
+        deadline = time.monotonic() + 150.0
+        while time.monotonic() < deadline and not (t[0].updates >= 1 and t[1].updates >= 1):
             time.sleep(0.05)
+        seen["pids"] = dict(learner.pids)
+        seen["updates"] = {i: t[i].updates for i in (0, 1)}
+        servers = _children(seen["pids"][1])
+        seen["servers"] = servers
+        os.kill(seen["pids"][0], signal.SIGKILL)
+        for pid in servers:
+            os.kill(pid, signal.SIGKILL)
+        while time.monotonic() < deadline and not all(
+                t[i].restarts >= 1 and learner.pids[i] != seen["pids"][i]
+                and t[i].updates > seen["updates"][i] + 1 for i in (0, 1)):
+            time.sleep(0.1)
+        learner.g.stop.set()
 
-    killer = threading.Thread(target=kill_worker_0_mid_run, daemon=True)
-    killer.start()
+    thread = threading.Thread(target=faults, daemon=True)
+    thread.start()
     result = learner.run()
-    killer.join(timeout=5.0)
+    thread.join(timeout=5.0)
 
-    assert "pid" in killed, "worker 0 never applied an update"
-    assert result.env_steps >= 600 and not learner._failures
+    assert seen.get("servers"), "worker 1 had no fdm_server children to kill"
+    assert not learner._failures
     doc = json.loads((tmp_path / "summary.json").read_text())
     assert doc["backend"] == "ray"
     workers = {w["id"]: w for w in doc["workers"]}
     assert {w["node_id"] for w in workers.values()} == set(cluster)  # one worker on each node
-    assert all(w["updates"] > 0 and w["env_steps"] > 0 for w in workers.values())  # gradients from both
-    assert workers[0]["restarts"] >= 1 and doc["restarts"] >= 1
-    assert learner.pids[0] != killed["pid"]  # a new process...
-    assert workers[0]["updates"] > killed["updates"]  # ...whose gradients were applied after the kill
+    for i in (0, 1):  # both came back in a new process and their gradients were applied after it
+        assert workers[i]["restarts"] >= 1, workers[i]
+        assert learner.pids[i] != seen["pids"][i]
+        assert workers[i]["updates"] > seen["updates"][i] + 1
+    assert doc["restarts"] >= 2
     assert doc["updates"] == result.updates == sum(w["updates"] for w in workers.values())
     assert doc["env_steps"] == result.env_steps == sum(w["env_steps"] for w in workers.values())
     assert load_checkpoint(tmp_path / "checkpoint.pt").step == result.env_steps
