@@ -119,3 +119,24 @@ def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[s
     assert resumed.env_steps >= result.env_steps + 40
     assert resumed.updates > result.updates  # the optimiser's step count carried over and went on
     assert load_checkpoint(tmp_path / "checkpoint.pt").step == resumed.env_steps
+
+
+def test_a_worker_that_keeps_failing_stops_the_run_with_its_report(cluster: list[str],
+                                                                   tmp_path: Path) -> None:
+    from agents.rl.a3c.messages import WorkerError
+    from agents.rl.a3c.ray_backend import RayLearner, RayOptions
+    from tests.agents.test_a3c import point_env
+
+    args = Args(mode="a3c", workers=2, t_max=5, hidden=(8,), total_env_steps=10**6, run_dir=str(tmp_path),
+                tensorboard=False, max_seconds=120.0)
+    learner = RayLearner(args, functools.partial(point_env, crash_worker=1), RayOptions(max_restarts=1))
+    with pytest.raises(WorkerError) as err:
+        learner.run()
+    assert [f.worker_id for f in err.value.failures] == [1]
+    assert "boom at step 7" in err.value.failures[0].traceback  # the environment's own error
+    doc = json.loads((tmp_path / "summary.json").read_text())
+    workers = {w["id"]: w for w in doc["workers"]}
+    # each incarnation: steps 1-5 are one update, step 7 raises; after one restart the run stops
+    assert workers[1]["restarts"] == 1 and workers[1]["updates"] == 2
+    assert workers[0]["updates"] >= 1 and workers[0]["restarts"] == 0
+    assert load_checkpoint(tmp_path / "checkpoint.pt").step == doc["env_steps"]

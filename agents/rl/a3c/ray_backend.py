@@ -15,8 +15,9 @@ Faults. Actors are created with ``max_restarts``: one whose process dies is rest
 process; the learner sees a new incarnation in the packet and counts the restart. One whose
 environment raises (its servers were killed, say) is killed by the learner so that Ray restarts it
 the same way. Each restart is logged and counted per worker (``summary.json``); a worker that
-fails more than ``max_restarts`` times in a row stops the run with ``WorkerError``, as any worker
-failure does in the embedded backend. Checkpoints and ``--resume`` are the embedded learner's.
+fails once more after ``max_restarts`` restarts stops the run with ``WorkerError`` (its traceback
+in the report), as any worker failure does in the embedded backend. Checkpoints and ``--resume``
+are the embedded learner's.
 
 Logs, SRCW and checkpoints come from ``Learner`` itself (this class only replaces its transport),
 so TensorBoard tags, the checkpoint format and the hyperparameter schedule are the same.
@@ -58,7 +59,8 @@ class RayOptions:
     ``ray start`` made here; ``HOST:PORT``: join that cluster's head. Ignored if Ray is already
     initialised in this process (the caller's connection is used)."""
     max_restarts: int = 3
-    """Times Ray restarts a worker actor that died, and failures in a row the learner tolerates."""
+    """Times a worker is restarted (its process died, or its environment raised) before a further
+    failure stops the run."""
     num_cpus_per_worker: float = 1.0
     """CPUs each worker actor reserves (its JSBSim servers run inside that reservation)."""
     spread: bool = True
@@ -107,7 +109,6 @@ class RayLearner(Learner):
         super().__init__(args, env_factory)
         self.options = options or RayOptions()
         self.tallies = {i: WorkerTally(i, "") for i in range(args.workers)}
-        self.failures_in_a_row = {i: 0 for i in range(args.workers)}
         self._incarnation: dict[int, str] = {}
         self.pids: dict[int, int] = {}
         self._restarting: set[int] = set()
@@ -233,7 +234,6 @@ class RayLearner(Learner):
             return False
         except RayTaskError as exc:  # its environment or loop raised: restart it with a fresh env
             return self._failed(i, type(exc.cause).__name__ if exc.cause else "RayTaskError", exc)
-        self.failures_in_a_row[i] = 0
         self._seen(i, packet.incarnation, packet.node_id, packet.pid)
         self.packet_bytes = packet.nbytes
         t = self.tallies[i]
@@ -256,11 +256,10 @@ class RayLearner(Learner):
             self._on_episode(msg)
 
     def _failed(self, i: int, kind: str, exc: BaseException) -> bool:
-        """Count a failure of worker ``i``; restart it (Ray does) or, past ``max_restarts``, stop the run."""
-        self.failures_in_a_row[i] += 1
+        """Worker ``i`` raised: have Ray restart it or, once it used up ``max_restarts``, stop the run."""
         log.warning("worker %d failed (%s): %s", i, kind, str(exc).splitlines()[0] if str(exc) else kind)
-        if self.failures_in_a_row[i] > self.options.max_restarts:
-            self._fail(WorkerFailed(i, kind, f"failed {self.failures_in_a_row[i]} times in a row",
+        if self.tallies[i].restarts >= self.options.max_restarts:
+            self._fail(WorkerFailed(i, kind, f"failed again after {self.tallies[i].restarts} restarts",
                                     "".join(traceback.format_exception(exc))))
             return False
         ray.kill(self._actors[i], no_restart=False)
