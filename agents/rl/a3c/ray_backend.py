@@ -257,7 +257,8 @@ class RayLearner(Learner):
 
     def _failed(self, i: int, kind: str, exc: BaseException) -> bool:
         """Worker ``i`` raised: have Ray restart it or, once it used up ``max_restarts``, stop the run."""
-        log.warning("worker %d failed (%s): %s", i, kind, str(exc).splitlines()[0] if str(exc) else kind)
+        cause = getattr(exc, "cause", None) or exc  # a RayTaskError carries the worker's own exception
+        log.warning("worker %d failed: %s: %s", i, kind, cause)
         if self.tallies[i].restarts >= self.options.max_restarts:
             self._fail(WorkerFailed(i, kind, f"failed again after {self.tallies[i].restarts} restarts",
                                     "".join(traceback.format_exception(exc))))
