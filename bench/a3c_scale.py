@@ -12,9 +12,12 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, the backends 
   back (``apply_packet`` + ``make_task``: the learner's whole per-update work except Ray's RPC).
 * ``gradient_bytes`` / ``broadcast_bytes``: one packet's array payload, and one parameter
   broadcast pickled (what travels per update each way).
+* ``learner_applications_per_cpu_s``: the same per CPU-second of the learner's process (what a
+  learner with a core of its own would do; on a shared machine the wall-clock rate is lower).
 * ``projected_workers_per_learner``: learner applications/s divided by the updates/s one worker
   makes (``local_1w`` env steps/s / ``t_max``): how many workers one learner serves before it is
-  the bottleneck (goal: >= 64; the ratio is against 64).
+  the bottleneck (goal: >= 64; the ratio is against 64). ``..._core``: the same from the CPU-time
+  rate (the learner on its own core, each worker as fast as here).
 
     python bench/a3c_scale.py [--steps 600] [--repeats 3] [--workers 1,2,4] [--json]
 
@@ -85,13 +88,13 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
     rows = rng.normal(0, 1, (args.t_max * n_agents, obs_dim)).astype(np.float32)
     packet = GradientPacket(0, "bench", "bench", os.getpid(), args.t_max, grads(g.policy),
                             grads(g.icm), 1e-3, rows, [report])
-    n, t0 = 0, time.perf_counter()
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         apply_packet(g, packet, freeze_obs_norm=False)
         make_task(g)
         n += 1
-    rate = n / (time.perf_counter() - t0)
-    return {"applications_per_s": rate, "gradient_bytes": float(packet.nbytes),
+    rate, cpu_rate = n / (time.perf_counter() - t0), n / max(time.process_time() - c0, 1e-9)
+    return {"applications_per_s": rate, "applications_per_cpu_s": cpu_rate, "gradient_bytes": float(packet.nbytes),
             "broadcast_bytes": float(len(pickle.dumps(make_task(g), protocol=5)))}
 
 
@@ -139,11 +142,15 @@ def run(steps: int = 600, repeats: int = 3, workers: Sequence[int] = (1, 2, 4), 
                          samples[f"ray_{w}w"]))
     cap = learner_capacity(obs_dim, act_dim, n_agents, capacity_s)
     rows.append(_row("learner_applications_per_s", cap["applications_per_s"], "updates/s", None, None))
+    rows.append(_row("learner_applications_per_cpu_s", cap["applications_per_cpu_s"], "updates/cpu-s",
+                     None, None))
     rows.append(_row("gradient_bytes", cap["gradient_bytes"], "bytes", None, None))
     rows.append(_row("broadcast_bytes", cap["broadcast_bytes"], "bytes", None, None))
     per_worker_updates = med[first] / workers[0] / Args().t_max
     projected = cap["applications_per_s"] / per_worker_updates
     rows.append(_row("projected_workers_per_learner", projected, "workers", "goal", float(GOAL_WORKERS)))
+    on_own_core = cap["applications_per_cpu_s"] / per_worker_updates
+    rows.append(_row("projected_workers_per_learner_core", on_own_core, "workers", "goal", float(GOAL_WORKERS)))
     return rows
 
 
