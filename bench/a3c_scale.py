@@ -68,11 +68,11 @@ def steps_per_s(backend: str, workers: int, steps: int, seed: int,
 
 def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) -> dict[str, float]:
     """Applications/s of synthetic gradient packets, and the bytes per packet and per broadcast."""
+    import torch
+
     from agents.rl.a3c.gradient_worker import GradientPacket, apply_packet, make_task
     from agents.rl.a3c.messages import UpdateReport
     from agents.rl.a3c.shared import build_shared
-
-    import torch
 
     torch.set_num_threads(1)  # as the learner runs (``Learner.__init__``)
     with tempfile.TemporaryDirectory(prefix="a3c-scale-") as run_dir:
@@ -94,7 +94,8 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
         make_task(g)
         n += 1
     rate, cpu_rate = n / (time.perf_counter() - t0), n / max(time.process_time() - c0, 1e-9)
-    return {"applications_per_s": rate, "applications_per_cpu_s": cpu_rate, "gradient_bytes": float(packet.nbytes),
+    return {"applications_per_s": rate, "applications_per_cpu_s": cpu_rate,
+            "gradient_bytes": float(packet.nbytes),
             "broadcast_bytes": float(len(pickle.dumps(make_task(g), protocol=5)))}
 
 
@@ -150,7 +151,8 @@ def run(steps: int = 600, repeats: int = 3, workers: Sequence[int] = (1, 2, 4), 
     projected = cap["applications_per_s"] / per_worker_updates
     rows.append(_row("projected_workers_per_learner", projected, "workers", "goal", float(GOAL_WORKERS)))
     on_own_core = cap["applications_per_cpu_s"] / per_worker_updates
-    rows.append(_row("projected_workers_per_learner_core", on_own_core, "workers", "goal", float(GOAL_WORKERS)))
+    rows.append(_row("projected_workers_per_learner_core", on_own_core, "workers", "goal",
+                     float(GOAL_WORKERS)))
     return rows
 
 
