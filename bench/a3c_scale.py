@@ -48,7 +48,7 @@ GOAL_WORKERS = 64
 
 
 def _args(workers: int, steps: int, seed: int, run_dir: str) -> Any:
-    from agents.rl.a3c.learner import Args
+    from agents.rl.a3c.args import Args
 
     return Args(mode="a3c-icm", seed=seed, workers=workers, total_env_steps=steps, run_dir=run_dir,
                 tensorboard=False, checkpoint_every_s=1e9)
@@ -115,8 +115,8 @@ def run(steps: int = 600, repeats: int = 3, workers: Sequence[int] = (1, 2, 4), 
     import ray
 
     from agents.rl.a3c.agents_view import AgentsView
+    from agents.rl.a3c.args import Args
     from agents.rl.a3c.envs import SwarmSpec, make_swarm_env
-    from agents.rl.a3c.learner import Args
 
     factory = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
     view = AgentsView(factory(-1, seed))

@@ -12,11 +12,12 @@ import pytest
 import torch
 
 from agents.rl.a3c.agents_view import AgentsView
+from agents.rl.a3c.args import Args
 from agents.rl.a3c.gradient_worker import GradientWorker, apply_packet, make_task, state_arrays
-from agents.rl.a3c.learner import Args, Worker
 from agents.rl.a3c.messages import UpdateReport, WorkerMessage
 from agents.rl.a3c.run_summary import WorkerTally, local_node_id, summary, write_summary
 from agents.rl.a3c.shared import build_shared
+from agents.rl.a3c.worker import Worker
 from agents.rl.srcw import Hyperparams
 from tests.agents.test_a3c import TwoPoints
 
@@ -104,3 +105,18 @@ def test_the_ray_backend_without_ray_says_how_to_get_it(monkeypatch: pytest.Monk
         importlib.import_module("agents.rl.a3c.ray_backend")
     assert str(err.value) == "the Ray backend needs Ray: pip install -e '.[ray]'"
     assert err.value.__cause__ is None and err.value.__suppress_context__
+
+
+def test_the_embedded_backend_writes_the_same_summary(tmp_path: Path) -> None:
+    from agents.rl.a3c.learner import Learner
+    from tests.agents.test_a3c import point_env
+
+    args = Args(mode="a3c", workers=2, t_max=5, hidden=(8,), total_env_steps=100, run_dir=str(tmp_path),
+                tensorboard=False)
+    result = Learner(args, point_env).run()
+    doc = json.loads((tmp_path / "summary.json").read_text())
+    assert doc["backend"] == "local" and doc["nodes"] == [local_node_id()]
+    assert [w["id"] for w in doc["workers"]] == [0, 1]
+    assert all(w["updates"] > 0 and w["restarts"] == 0 for w in doc["workers"])
+    assert doc["updates"] == result.updates == sum(w["updates"] for w in doc["workers"])
+    assert doc["env_steps"] == result.env_steps == sum(w["env_steps"] for w in doc["workers"])

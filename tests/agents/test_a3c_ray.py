@@ -17,8 +17,8 @@ from typing import Any
 
 import pytest
 
+from agents.rl.a3c.args import Args
 from agents.rl.a3c.envs import SwarmSpec, make_swarm_env
-from agents.rl.a3c.learner import Args
 from agents.rl.checkpoints import load_checkpoint
 
 pytestmark = pytest.mark.process

@@ -1,7 +1,8 @@
 """An A3C worker that returns its gradients instead of applying them (the transport-neutral half).
 
-``agents.rl.a3c.learner.Worker`` collects a rollout, forms the A3C(-ICM) loss, clips the gradients
-and hands them to the global optimisers. Across machines there is no shared memory, so here the
+``agents.rl.a3c.worker.Worker`` collects a rollout, forms the A3C(-ICM) update with
+``agents.rl.a3c.losses`` (the one loss of every A3C learner here), clips the gradients and hands
+them to the global optimisers. Across machines there is no shared memory, so here the
 same ``Worker`` runs against a *mirror* of the global state: the mirror's networks hold the last
 parameters the learner sent, and its "optimisers" are ``GradientSink``s that keep the clipped
 gradients ``Worker`` hands them. ``GradientWorker.compute`` runs one update of the unchanged worker
@@ -28,9 +29,10 @@ import numpy as np
 import torch
 
 from agents.rl.a3c.agents_view import AgentsView, EnvFactory
-from agents.rl.a3c.learner import Args, Worker
+from agents.rl.a3c.args import Args
 from agents.rl.a3c.messages import UpdateReport, WorkerMessage
 from agents.rl.a3c.shared import Shared
+from agents.rl.a3c.worker import Worker
 from agents.rl.icm import ICM
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.srcw import Hyperparams

@@ -47,6 +47,7 @@ from agents.rl.a3c.messages import (
 )
 from agents.rl.a3c.metrics import episode_metrics, log_episode, log_srcw_change, log_update
 from agents.rl.a3c.procs import died_silently, queue_may_hold, stop_workers, worker_main
+from agents.rl.a3c.run_summary import WorkerTally, local_node_id, summary, write_summary
 from agents.rl.a3c.shared import (
     TrainResult,
     build_shared,
@@ -84,6 +85,8 @@ class Learner:
         self._t_go = math.nan  # when every worker was ready: throughput is measured from here
         self._tb: Any = None
         self._start_steps = 0
+        self.tallies = {i: WorkerTally(i, local_node_id()) for i in range(args.workers)}
+        """Per worker: where it ran and what it did (``summary.json``)."""
         if args.resume:
             self._start_steps = resume_run(self.ckpt_path, self.g, self.srcw)
         elif args.init_policy is not None:
@@ -123,6 +126,9 @@ class Learner:
             collecting_s = time.monotonic() - self._t_go  # nan if the workers never all started
             self.result.env_steps_per_s = done / collecting_s if collecting_s > 0 else math.nan
             self.checkpoint()
+            write_summary(self.run_dir, summary("local", list(self.tallies.values()), self.result.env_steps,
+                                                self.result.updates, self.result.wall_s,
+                                                self.result.env_steps_per_s))
             if self._tb is not None:
                 self._tb.close()
         if self._failures:
@@ -164,8 +170,14 @@ class Learner:
         self._failures.append(msg)
         self.g.stop.set()
 
+    def _count(self, u: UpdateReport) -> None:
+        t = self.tallies[u.worker_id]
+        t.updates += 1
+        t.env_steps += self.args.t_max  # every update is one full rollout
+
     def _handle(self, msg: WorkerMessage, finished: set[int]) -> None:
         if isinstance(msg, UpdateReport):
+            self._count(msg)
             self._window.append(msg)
             if self._tb is not None:
                 log_update(self._tb, msg, self.args.learning_rate)
@@ -207,6 +219,8 @@ class Learner:
                 self._fail(msg)
             elif isinstance(msg, EpisodeReport):
                 self.result.episodes.append(msg)
+            elif isinstance(msg, UpdateReport):
+                self._count(msg)
 
         # After the grace the stragglers are stuck: terminate them at once rather than wait again.
         stop_workers(procs, out, self.g.stop, late, timeout_s=1.0 if gave_up else 30.0)

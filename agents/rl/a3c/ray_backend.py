@@ -40,8 +40,9 @@ except ImportError:  # the extra is optional; say how to get it in one line
     raise ImportError("the Ray backend needs Ray: pip install -e '.[ray]'") from None
 
 from agents.rl.a3c.agents_view import EnvFactory
+from agents.rl.a3c.args import Args
 from agents.rl.a3c.gradient_worker import GradientPacket, GradientWorker, Task, apply_packet, make_task
-from agents.rl.a3c.learner import Args, Learner
+from agents.rl.a3c.learner import Learner
 from agents.rl.a3c.messages import EpisodeReport, UpdateReport, WorkerError, WorkerFailed, WorkerMessage
 from agents.rl.a3c.metrics import log_update
 from agents.rl.a3c.run_summary import WorkerTally, summary, write_summary
