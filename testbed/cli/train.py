@@ -177,9 +177,16 @@ def _lr_shown() -> str:
               help="Policy file to write (default: RUN_DIR/tracker_a3c.pt; never the shipped one).")
 @click.option("--ship", is_flag=True,
               help="Write the policy to agents/policies/tracker_a3c.pt (the shipped one) instead.")
+@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True,
+              help="local: worker processes on this machine; ray: Ray actors on a cluster "
+                   "(pip install -e '.[ray]').")
+@click.option("--ray-address", default=None,
+              help="With --backend ray: auto (the cluster `ray start` made here) or the head's HOST:PORT; "
+                   "default: a private Ray on this machine.")
 def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, mode: str, workers: int,
                        reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
-                       eval_episodes: int, out: Path | None, ship: bool) -> None:
+                       eval_episodes: int, out: Path | None, ship: bool, backend: str,
+                       ray_address: str | None) -> None:
     """Train the trackers' shared policy with A3C-ICM-SRCW on SwarmEnv (agents/rl/recipes/trackers.py).
 
     The budget includes the optional warm start; the evaluation of the policy against the
@@ -189,6 +196,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
     Examples:
       testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship
       testbed train trackers --budget-s 300 --mode a3c --reward-mode sparse --run-dir runs/sparse
+      testbed train trackers --backend ray --ray-address auto --workers 12   # on a Ray cluster
     """
     from agents.rl.recipes.trackers import TrackerOptions
 
@@ -196,4 +204,4 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
         budget_s=budget_s, run_dir=str(run_dir), resume=resume, seed=seed, mode=mode,  # type: ignore[arg-type]
         workers=workers, reward_mode=reward_mode, episode_s=episode_s, warm_start_steps=warm_start_steps,
         learning_rate=learning_rate, eval_episodes=eval_episodes, out=None if out is None else str(out),
-        ship=ship))
+        ship=ship, backend=backend, ray_address=ray_address))

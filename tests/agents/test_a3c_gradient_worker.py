@@ -120,3 +120,16 @@ def test_the_embedded_backend_writes_the_same_summary(tmp_path: Path) -> None:
     assert all(w["updates"] > 0 and w["restarts"] == 0 for w in doc["workers"])
     assert doc["updates"] == result.updates == sum(w["updates"] for w in doc["workers"])
     assert doc["env_steps"] == result.env_steps == sum(w["env_steps"] for w in doc["workers"])
+
+
+def test_the_trackers_recipe_picks_the_backend_and_refuses_bad_combinations() -> None:
+    from agents.rl.recipes.trackers import TrackerOptions, command, parse
+
+    opts = parse(["--backend", "ray", "--ray-address", "auto", "--workers", "6"])
+    assert (opts.backend, opts.ray_address, opts.workers) == ("ray", "auto", 6)
+    assert parse(command(opts).split()[3:]) == opts  # the card's command line runs the same thing
+    assert TrackerOptions().backend == "local"
+    with pytest.raises(ValueError, match="needs backend ray"):
+        TrackerOptions(ray_address="auto")
+    with pytest.raises(ValueError, match="local or ray"):
+        TrackerOptions(backend="dask")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import importlib.util
 import json
 import math
 import os
@@ -258,8 +259,19 @@ class TrackerOptions:
     """Where the policy goes; None: ``run_dir/tracker_a3c.pt``. Never the shipped file (that is ``ship``)."""
     ship: bool = False
     """Write the policy to the shipped ``agents/policies/tracker_a3c.pt`` (and nowhere else)."""
+    backend: str = "local"
+    """``local``: worker processes on this machine (``agents.rl.a3c.learner``); ``ray``: Ray actors on
+    a cluster (``agents.rl.a3c.ray_backend``, the ``ray`` extra)."""
+    ray_address: str | None = None
+    """With ``backend = "ray"``: ``auto`` or the head's ``HOST:PORT``; None: a private Ray here."""
 
     def __post_init__(self) -> None:
+        if self.backend not in ("local", "ray"):
+            raise ValueError(f"backend must be local or ray, got {self.backend!r}")
+        if self.ray_address is not None and self.backend != "ray":
+            raise ValueError("a Ray address needs backend ray")
+        if self.backend == "ray" and importlib.util.find_spec("ray") is None:
+            raise ValueError("backend ray needs Ray: pip install -e '.[ray]'")
         if not (self.budget_s > 0.0 and math.isfinite(self.budget_s)):
             raise ValueError(f"budget must be a positive number of seconds, got {self.budget_s}")
         if self.eval_episodes < 1 or self.workers < 1 or self.warm_start_steps < 0:
@@ -288,7 +300,8 @@ def shipped_policy() -> Path:
 _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "seed", "mode", "workers", "reward_mode", "episode_s", "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
-    "critic_warmup", "srcw_ranges", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship")}
+    "critic_warmup", "srcw_ranges", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship",
+    "backend", "ray_address")}
 
 
 def command(opts: TrackerOptions) -> str:
@@ -334,6 +347,10 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--out", default=None, help=f"policy file (default: RUN_DIR/{TRACKER_POLICY_NAME})")
     p.add_argument("--ship", action="store_true",
                    help=f"write the policy to the shipped agents/policies/{TRACKER_POLICY_NAME} instead")
+    p.add_argument("--backend", default=d.backend, choices=["local", "ray"],
+                   help="local worker processes, or Ray actors on a cluster (pip install -e '.[ray]')")
+    p.add_argument("--ray-address", default=None,
+                   help="with --backend ray: auto or HOST:PORT of the head (default: a private Ray here)")
     ns = p.parse_args(argv)
     values = {k: v for k, v in vars(ns).items() if k != "minutes"}
     try:
@@ -375,7 +392,12 @@ def run(opts: TrackerOptions) -> int:
     card["a3c_args"] = {k: v for k, v in args.to_dict().items()
                         if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
                                  "srcw_ranges", "freeze_obs_norm", "t_max", "gamma", "max_seconds")}
-    learner = Learner(args, functools.partial(make_swarm_env, spec=spec))
+    factory = functools.partial(make_swarm_env, spec=spec)
+    if opts.backend == "ray":
+        from agents.rl.a3c.ray_backend import RayLearner, RayOptions
+        learner: Learner = RayLearner(args, factory, RayOptions(address=opts.ray_address))
+    else:
+        learner = Learner(args, factory)
     result = learner.run()
     eps = sorted(result.episodes, key=lambda e: e.env_steps)
     last = eps[-10:]
