@@ -112,11 +112,9 @@ class RayLearner(Learner):
         self.tallies = {i: WorkerTally(i, "") for i in range(args.workers)}
         self._incarnation: dict[int, str] = {}
         self.pids: dict[int, int] = {}
-        self._restarting: set[int] = set()
         """Each worker's current process id (as its last packet said)."""
+        self._restarting: set[int] = set()  # failed, restart counted, new incarnation not yet seen
         self._actors: list[Any] = []
-        self.packet_bytes = 0
-        """Bytes of the last gradient packet's arrays (for the scale benchmark)."""
 
     # -- connecting -----------------------------------------------------------------------------------
     def _connect(self) -> bool:
@@ -236,7 +234,6 @@ class RayLearner(Learner):
         except RayTaskError as exc:  # its environment or loop raised: restart it with a fresh env
             return self._failed(i, type(exc.cause).__name__ if exc.cause else "RayTaskError", exc)
         self._seen(i, packet.incarnation, packet.node_id, packet.pid)
-        self.packet_bytes = packet.nbytes
         t = self.tallies[i]
         t.env_steps += packet.env_steps
         if packet.policy_grads is not None:

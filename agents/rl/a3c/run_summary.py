@@ -6,7 +6,9 @@ Both backends write the same shape into the run folder (atomically, ``agents.rl.
      "restarts": 1}, ...], "env_steps": 800, "updates": 40, "restarts": 1, "nodes": [...],
      "wall_s": 12.3, "env_steps_per_s": 71.0}
 
-``node_id`` is Ray's node id on the Ray backend and the host name on the embedded one.
+``node_id`` is Ray's node id on the Ray backend and the host name on the embedded one. The
+per-worker counts are this run's; the totals are the run's global counters, which for a resumed
+run include the steps and updates before the resume.
 """
 
 from __future__ import annotations
