@@ -110,8 +110,11 @@ def _row(name: str, value: float, unit: str, baseline: str | None, base: float |
 
 
 def run(steps: int = 600, repeats: int = 3, workers: Sequence[int] = (1, 2, 4), seed: int = 0,
-        capacity_s: float = 3.0) -> list[dict[str, Any]]:
-    """Measure every row (see the module docstring)."""
+        capacity_s: float = 3.0, quick: bool = False) -> list[dict[str, Any]]:
+    """Measure every row (see the module docstring); ``quick``: a smoke test of the wiring (200 steps,
+    one run, 1 and 2 workers), not a measurement."""
+    if quick:
+        steps, repeats, workers, capacity_s = 200, 1, (1, 2), 1.0
     import ray
 
     from agents.rl.a3c.agents_view import AgentsView
