@@ -113,7 +113,11 @@ def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[s
     assert doc["updates"] == result.updates == sum(w["updates"] for w in workers.values())
     assert doc["env_steps"] == result.env_steps == sum(w["env_steps"] for w in workers.values())
     assert load_checkpoint(tmp_path / "checkpoint.pt").step == result.env_steps
-    assert (tmp_path / "tb").is_dir()
+    from agents.rl.tensorboard import read_scalars
+
+    scalars = read_scalars(tmp_path / "tb")
+    assert "train/actor_loss" in scalars and "workers/0/restarts" in scalars  # the embedded tags, and more
+    assert max(v for _, v in scalars["workers/0/restarts"]) >= 1
 
     resumed = RayLearner(_args(tmp_path, result.env_steps + 40, resume=True), SWARM).run()
     assert resumed.env_steps >= result.env_steps + 40

@@ -140,6 +140,7 @@ class RayLearner(Learner):
             self._seen(h.worker_id, h.incarnation, h.node_id, h.pid)
             log.info("worker %d started on node %s (pid %d, %d agents)", h.worker_id, h.node_id, h.pid,
                      h.n_agents)
+            self._event(f"worker {h.worker_id} started on node {h.node_id} (pid {h.pid})")
 
     def _seen(self, i: int, incarnation: str, node_id: str, pid: int) -> None:
         """Note where worker ``i`` runs; a new incarnation after the first is a restart."""
