@@ -7,12 +7,28 @@ Three parts, one ``nn.Module``:
 * inverse model ``g(phi(s_t), phi(s_{t+1})) -> a_hat`` -- with continuous actions a *regression*
   head (tanh output, mean-squared error against the clipped action) replaces the paper's softmax;
   it is what shapes ``phi`` to keep only what the agent's actions influence;
-* forward model ``f(phi(s_t), a_t) -> phi_hat(s_{t+1})`` -- its squared error is the curiosity.
+* forward model -- its squared error is the curiosity. Two variants (``ICMConfig.reward_space``):
 
-Intrinsic reward ``r_int = 0.5 * mean((phi_hat - phi(s_{t+1}))^2)`` in feature space (default), or
-in raw state space (``reward_space="state"``: the forward model then predicts ``s_{t+1}`` itself,
-as the paper's eq. 2 is written). The agent is trained on ``r_ext + icm_beta * r_int``; icm_beta is
-not part of this module because SRCW tunes it live.
+  - ``"state"``, the paper's eqs. 1-2 exactly as written: ``s_hat_{t+1} = f_forward(s_t, a_t)``
+    (eq. 1) on the state itself, and ``r_intrinsic = ||s_hat_{t+1} - s_{t+1}||^2`` (eq. 2, the
+    squared Euclidean norm: a sum over the state's components). The encoder then feeds only the
+    inverse model.
+  - ``"feature"``, Pathak et al.'s form: ``f(phi(s_t), a_t) -> phi_hat(s_{t+1})`` and
+    ``r_int = 0.5 * mean((phi_hat - phi(s_{t+1}))^2)`` over the features -- the inverse model shapes
+    ``phi`` to keep what the agent's actions influence, so unpredictable but uncontrollable parts of
+    the state (the target's manoeuvres) earn no curiosity.
+
+  The default is the one a measurement chose (``ICMConfig.reward_space``; ``bench/icm_reward_space``).
+
+The "state" ``s`` is the observation the policy sees (after its running normaliser). The agent is
+trained on ``r_ext + icm_beta * r_int`` (eq. 4 with Table 1's ``icm_beta``); icm_beta is not part of
+this module because SRCW tunes it live.
+
+Two learning rates, as Table 1 has them (``parameter_groups``): ``icm_learning_rate`` is "the
+learning rate for the ICM's internal forward and inverse models" -- it drives the two heads;
+``curiosity_learning_rate``, "specifically for curiosity-based updates", drives the shared feature
+encoder ``phi`` whose representation decides what counts as novel. Each group has its own optimiser
+in the learners, so SRCW can move one without the other.
 
 Loss ``inverse_loss_weight * L_inv + forward_loss_weight * L_fwd`` (the reference implementation's
 ``(1-beta) L_inv + beta L_fwd`` with beta = 0.2, times its LR scale 10, gives 8 and 2; we default to
@@ -36,7 +52,7 @@ class ICMConfig:
     """Shape and loss weights of the ICM."""
 
     feature_dim: int = 64
-    """Size of phi(s). The reference uses 288 for 42x42 frames; state vectors need far fewer."""
+    """Size of phi(s) (Table 1's ``feature_dim``, 64 .. 256; the reference uses 288 for 42x42 frames)."""
     hidden_dim: int = 128
     """Hidden width of encoder, inverse and forward MLPs (reference: 256 for pixel features)."""
     inverse_loss_weight: float = 0.8
@@ -44,9 +60,13 @@ class ICMConfig:
     forward_loss_weight: float = 0.2
     """Weight of the forward (feature prediction) loss; the paper's beta = 0.2."""
     reward_space: Literal["feature", "state"] = "feature"
-    """Where the forward error that makes the intrinsic reward is measured."""
+    """Where the forward error that makes the intrinsic reward is measured: ``"state"`` is eq. 2 as
+    written, ``"feature"`` Pathak et al.'s feature space (module docstring). Default chosen by
+    measurement: on recorded swarm transitions the feature-space reward ranks novel transitions
+    above familiar ones better (``docs/paper-departures.md``, ``bench/icm_reward_space.py``)."""
     normalise_reward: bool = False
-    """Divide r_int by a running standard deviation, so icm_beta means the same through training."""
+    """Divide r_int alone by a running standard deviation. Not the paper's normalisation (that is of
+    the total reward, ``agents.rl.srcw.TotalRewardNormaliser``); off by default."""
     action_clip: float = 1.0
     """Actions are regressed after clipping to +-action_clip (what the environment applies)."""
 
@@ -86,8 +106,17 @@ class ICM(nn.Module):
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.encoder = _mlp(obs_dim, c.hidden_dim, c.feature_dim)
         self.inverse = nn.Sequential(_mlp(2 * c.feature_dim, c.hidden_dim, act_dim), nn.Tanh())
-        fwd_out = c.feature_dim if c.reward_space == "feature" else obs_dim
-        self.forward_model = _mlp(c.feature_dim + act_dim, c.hidden_dim, fwd_out)
+        if c.reward_space == "feature":
+            self.forward_model = _mlp(c.feature_dim + act_dim, c.hidden_dim, c.feature_dim)
+        else:  # eq. 1: f_forward(s_t, a_t) on the state itself
+            self.forward_model = _mlp(obs_dim + act_dim, c.hidden_dim, obs_dim)
+
+    def parameter_groups(self) -> dict[str, list[nn.Parameter]]:
+        """Trainable parameters by the Table 1 learning rate that drives them: ``icm_learning_rate`` for
+        the forward and inverse models, ``curiosity_learning_rate`` for the feature encoder."""
+        heads = [p for m in (self.forward_model, self.inverse) for p in m.parameters() if p.requires_grad]
+        encoder = [p for p in self.encoder.parameters() if p.requires_grad]
+        return {"icm_learning_rate": heads, "curiosity_learning_rate": encoder}
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """phi(s) for a batch of observations (batch, obs_dim) -> (batch, feature_dim)."""
@@ -102,9 +131,12 @@ class ICM(nn.Module):
         phi, phi_next = self.features(obs), self.features(next_obs)
         a_hat = self.inverse(torch.cat([phi, phi_next], dim=-1))
         inverse_loss = 0.5 * (a_hat - a).pow(2).mean()
-        pred = self.forward_model(torch.cat([phi, a], dim=-1))
-        target = phi_next.detach() if c.reward_space == "feature" else next_obs
-        per_sample = 0.5 * (pred - target).pow(2).mean(dim=-1)
+        if c.reward_space == "feature":
+            pred = self.forward_model(torch.cat([phi, a], dim=-1))
+            per_sample = 0.5 * (pred - phi_next.detach()).pow(2).mean(dim=-1)
+        else:  # eq. 2: r = ||s_hat_{t+1} - s_{t+1}||^2
+            pred = self.forward_model(torch.cat([obs, a], dim=-1))
+            per_sample = (pred - next_obs).pow(2).sum(dim=-1)
         forward_loss = per_sample.mean()
         loss = c.inverse_loss_weight * inverse_loss + c.forward_loss_weight * forward_loss
         return ICMOutput(loss, inverse_loss, forward_loss, per_sample.detach())
