@@ -14,7 +14,9 @@ Figures of merit, both rank based (the two rewards' scales differ by orders of m
 ``spearman`` -- the rank correlation of r_int with a model-free novelty, the distance of the
 transition (s, a, s') to its nearest neighbour in the training set, over all held-out transitions;
 ``auc_mild`` -- the probability that a mildly novel transition earns more curiosity than a familiar
-one. Prints one JSON line per (space, seed) and a summary.
+one. ``--noise-dims K`` appends K observation components of pure N(0, 1) noise (an uncontrollable,
+unpredictable sensor: the case where a state-space error rewards noise). Prints one JSON line per
+(space, seed) and a summary.
 """
 
 from __future__ import annotations
@@ -69,7 +71,7 @@ def auc(novel: np.ndarray, familiar: np.ndarray) -> float:
 
 def knn_novelty(train: torch.Tensor, x: torch.Tensor) -> np.ndarray:
     """Distance of each row of ``x`` to its nearest row of ``train``."""
-    out = [torch.cdist(chunk, train).min(dim=1).values for chunk in x.split(512)]
+    out = [torch.cdist(chunk, train).min(dim=1).values for chunk in torch.split(x, 512)]
     return torch.cat(out).numpy()
 
 
@@ -84,6 +86,7 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=3000, help="swarm steps recorded per behaviour")
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--noise-dims", type=int, default=0, help="pure-noise observation components appended")
     a = p.parse_args()
     from agents.rl.icm import ICM, ICMConfig
     from agents.rl.srcw import Hyperparams
@@ -94,6 +97,15 @@ def main() -> None:
     mild = record(a.steps // 3, "mild", 3)
     nov = record(a.steps // 3, "novel", 2)
     rec_s = time.monotonic() - t0
+    if a.noise_dims:
+        noise = np.random.default_rng(7)
+
+        def noisy(d: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+            o, ac, nx = d
+            extra = noise.normal(0.0, 1.0, (len(o) + 1, a.noise_dims)).astype(np.float32)
+            return np.hstack([o, extra[:-1]]), ac, np.hstack([nx, extra[1:]])
+
+        fam, mild, nov = noisy(fam), noisy(mild), noisy(nov)
     mean, std = fam[0].mean(0), fam[0].std(0) + 1e-6
     def norm(x: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.clip((x - mean) / std, -10, 10).astype(np.float32))
@@ -112,13 +124,13 @@ def main() -> None:
             torch.manual_seed(seed)
             tr, te = np.arange(split), np.arange(split, n_fam)  # held-out = the later flight
             icm = ICM(fam[0].shape[1], fam[1].shape[1],
-                      ICMConfig(feature_dim=hp.feature_dim, reward_space=space))  # type: ignore[arg-type]
+                      ICMConfig(feature_dim=hp.feature_dim, reward_space=space))
             g = icm.parameter_groups()
             opt = torch.optim.Adam([{"params": g["icm_learning_rate"], "lr": 1e-3},
                                     {"params": g["curiosity_learning_rate"], "lr": 1e-3}])
             o, ac, nx = norm(fam[0][tr]), torch.from_numpy(fam[1][tr]), norm(fam[2][tr])
             for _ in range(a.epochs):
-                for b in torch.randperm(len(tr)).split(128):
+                for b in torch.split(torch.randperm(len(tr)), 128):
                     out = icm(o[b], ac[b], nx[b])
                     opt.zero_grad()
                     out.loss.backward()
@@ -134,7 +146,8 @@ def main() -> None:
             results[space].append(rho)
             results_auc[space].append(score)
             print(json.dumps({"reward_space": space, "seed": seed, "spearman": round(rho, 4),
-                              "auc_mild": round(score, 4), "auc_novel": round(auc(r["novel"], r["familiar"]), 4),
+                              "auc_mild": round(score, 4),
+                              "auc_novel": round(auc(r["novel"], r["familiar"]), 4),
                               **{f"mean_{k}": float(v.mean()) for k, v in r.items()}}))
     print(json.dumps({"transitions": {"familiar": n_fam, "novel": len(nov[0])}, "record_s": round(rec_s, 1),
                       "total_s": round(time.monotonic() - t0, 1),

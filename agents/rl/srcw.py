@@ -486,13 +486,13 @@ class SRCW:
                 made += self._scale("icm_beta", STEADY_DECAY, why)
                 made += self._scale("entropy_coefficient", STEADY_DECAY, why)
             elif abs(z) < th.stall_z and ev.entropy_per_dim > th.entropy_high:
-                why = f"reward stalled (|z| = {abs(z):.2f} < {th.stall_z}), entropy {ev.entropy_per_dim:.3g} " \
-                      f"> {th.entropy_high}"
+                why = (f"reward stalled (|z| = {abs(z):.2f} < {th.stall_z}), "
+                       f"entropy {ev.entropy_per_dim:.3g} > {th.entropy_high}")
                 made += self._scale("icm_beta", th.down, why)
                 made += self._scale("entropy_coefficient", th.down, why)
             elif abs(z) < th.stall_z and ev.entropy_per_dim < th.entropy_low:
-                why = f"reward stalled (|z| = {abs(z):.2f} < {th.stall_z}), entropy {ev.entropy_per_dim:.3g} " \
-                      f"< {th.entropy_low}"
+                why = (f"reward stalled (|z| = {abs(z):.2f} < {th.stall_z}), "
+                       f"entropy {ev.entropy_per_dim:.3g} < {th.entropy_low}")
                 if ev.curiosity_ratio < th.ratio_high:
                     made += self._scale("icm_beta", th.up, why)
                 made += self._scale("entropy_coefficient", th.up, why)
@@ -511,8 +511,8 @@ class SRCW:
         new = self.ranges.clamp(name, value)
         if new == old:
             return []  # already at the bound: nothing changes, nothing to log
-        typed: float | int = int(new) if name in INTEGER_NAMES else new
-        self.current = replace(self.current, **{name: typed})
+        typed: dict[str, Any] = {name: int(new) if name in INTEGER_NAMES else new}
+        self.current = replace(self.current, **typed)
         change = Change(self.episode, name, old, new, reason)
         log.info("SRCW episode %d: %s %.4g -> %.4g (%s)", self.episode, name, old, new, reason)
         return [change]
@@ -634,7 +634,8 @@ class TotalRewardNormaliser:
         self.stats.update(torch.from_numpy(np.asarray(total, dtype=np.float64)).reshape(-1))
         if not enabled:
             return total
-        return (total / self.stats.std).astype(total.dtype, copy=False)
+        out: np.ndarray = (total / self.stats.std).astype(total.dtype, copy=False)
+        return out
 
 
 class SharedHyperparams:
@@ -646,7 +647,8 @@ class SharedHyperparams:
     """
 
     def __init__(self, initial: Hyperparams) -> None:
-        self.tensor = torch.zeros(len(NAMES), dtype=torch.float64).share_memory_()
+        self.tensor = torch.zeros(len(NAMES), dtype=torch.float64)
+        self.tensor.share_memory_()  # type: ignore[no-untyped-call]
         self.write(initial)
 
     def write(self, hp: Hyperparams) -> None:

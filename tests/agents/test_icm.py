@@ -1,4 +1,5 @@
-"""ICM: shapes, losses that fall on a learnable transition, curiosity that is higher for novelty."""
+"""ICM: eq. 1-2 exactly, the feature-space variant, the two learning-rate groups, losses that fall on
+a learnable transition, curiosity that is higher for novelty."""
 
 from __future__ import annotations
 
@@ -61,8 +62,10 @@ def test_losses_fall_on_a_learnable_transition(space: str) -> None:
     s, a, s_next = _transitions(512, torch.Generator().manual_seed(7), dyn)
     with torch.no_grad():
         out = icm(s, a, s_next)
-        target = icm.features(s_next) if space == "feature" else s_next
-        unexplained = float(2 * out.forward_loss) / float(target.var(dim=0).mean())
+        if space == "feature":  # 0.5 * mean over features
+            unexplained = float(2 * out.forward_loss) / float(icm.features(s_next).var(dim=0).mean())
+        else:  # eq. 2: sum over the state's components
+            unexplained = float(out.forward_loss) / float(s_next.var(dim=0).sum())
     assert unexplained < 0.2
     assert sum(fwd[-10:]) < sum(fwd[:10])
 
@@ -107,3 +110,53 @@ def test_icm_loss_has_no_gradient_path_into_the_actor_critic() -> None:
     out.loss.backward()
     assert all(p.grad is None for p in policy.parameters())
     assert all(p.grad is not None for p in icm.parameters() if p.requires_grad)
+
+
+def test_state_space_reward_is_eq_2_exactly() -> None:
+    """s_hat = f_forward(s_t, a_t) on the state itself (eq. 1); r = ||s_hat - s_{t+1}||^2 (eq. 2)."""
+    torch.manual_seed(2)
+    icm = ICM(OBS, ACT, ICMConfig(feature_dim=16, hidden_dim=32, reward_space="state"))
+    s, a, s_next = torch.randn(7, OBS), torch.rand(7, ACT) * 2 - 1, torch.randn(7, OBS)
+    first = icm.forward_model[0]
+    assert isinstance(first, torch.nn.Linear) and first.in_features == OBS + ACT
+    out = icm(s, a, s_next)
+    with torch.no_grad():
+        s_hat = icm.forward_model(torch.cat([s, a], dim=-1))
+        by_hand = [sum((float(s_hat[i, j]) - float(s_next[i, j])) ** 2 for j in range(OBS)) for i in range(7)]
+    assert out.intrinsic_reward.tolist() == pytest.approx(by_hand, rel=1e-5)
+    assert float(out.forward_loss.detach()) == pytest.approx(sum(by_hand) / 7, rel=1e-5)
+
+
+def test_feature_space_reward_is_half_mean_squared_feature_error() -> None:
+    torch.manual_seed(3)
+    icm = ICM(OBS, ACT, ICMConfig(feature_dim=16, hidden_dim=32, reward_space="feature"))
+    s, a, s_next = torch.randn(5, OBS), torch.rand(5, ACT) * 2 - 1, torch.randn(5, OBS)
+    out = icm(s, a, s_next)
+    with torch.no_grad():
+        phi_hat = icm.forward_model(torch.cat([icm.features(s), a], dim=-1))
+        by_hand = 0.5 * (phi_hat - icm.features(s_next)).pow(2).mean(dim=-1)
+    assert torch.allclose(out.intrinsic_reward, by_hand, rtol=1e-5)
+    w = icm.config
+    inv, fwd = float(out.inverse_loss.detach()), float(out.forward_loss.detach())
+    assert float(out.loss.detach()) == pytest.approx(w.inverse_loss_weight * inv + w.forward_loss_weight * fwd,
+                                                     rel=1e-6)
+
+
+@pytest.mark.parametrize("space", ["feature", "state"])
+def test_two_learning_rates_drive_disjoint_parameter_groups(space: str) -> None:
+    """icm_learning_rate moves the forward and inverse models only; curiosity_learning_rate the encoder."""
+    torch.manual_seed(4)
+    icm = ICM(OBS, ACT, ICMConfig(feature_dim=16, hidden_dim=32, reward_space=space))  # type: ignore[arg-type]
+    groups = icm.parameter_groups()
+    assert set(groups) == {"icm_learning_rate", "curiosity_learning_rate"}
+    ids = {name: {id(p) for p in ps} for name, ps in groups.items()}
+    assert not ids["icm_learning_rate"] & ids["curiosity_learning_rate"]
+    assert ids["icm_learning_rate"] | ids["curiosity_learning_rate"] == {id(p) for p in icm.parameters()}
+    assert ids["curiosity_learning_rate"] == {id(p) for p in icm.encoder.parameters()}
+    opt = torch.optim.SGD([{"params": groups["icm_learning_rate"], "lr": 0.0},
+                           {"params": groups["curiosity_learning_rate"], "lr": 0.1}])
+    before = {id(p): p.detach().clone() for p in icm.parameters()}
+    icm(torch.randn(32, OBS), torch.rand(32, ACT) * 2 - 1, torch.randn(32, OBS)).loss.backward()
+    opt.step()
+    moved = {id(p) for p in icm.parameters() if not torch.equal(before[id(p)], p.detach())}
+    assert moved == ids["curiosity_learning_rate"]
