@@ -138,8 +138,8 @@ def test_feature_space_reward_is_half_mean_squared_feature_error() -> None:
     assert torch.allclose(out.intrinsic_reward, by_hand, rtol=1e-5)
     w = icm.config
     inv, fwd = float(out.inverse_loss.detach()), float(out.forward_loss.detach())
-    assert float(out.loss.detach()) == pytest.approx(w.inverse_loss_weight * inv + w.forward_loss_weight * fwd,
-                                                     rel=1e-6)
+    expected = w.inverse_loss_weight * inv + w.forward_loss_weight * fwd
+    assert float(out.loss.detach()) == pytest.approx(expected, rel=1e-6)
 
 
 @pytest.mark.parametrize("space", ["feature", "state"])
