@@ -259,8 +259,10 @@ def a2c_update(model: ActorCritic, optimizer: torch.optim.Optimizer, batch: Roll
     loss.backward()
     torch.nn.utils.clip_grad_norm_(model.parameters(), args.max_grad_norm, foreach=True)
     optimizer.step()
+    # entropy_loss is SB3's (-mean of the summed entropy); the entropy panel is per action dimension,
+    # the same scale as the A3C learners log
     return {tb.ACTOR_LOSS: actor_loss.item(), tb.CRITIC_LOSS: critic_loss.item(),
-            tb.ENTROPY_LOSS: entropy_loss.item(), tb.ENTROPY: -entropy_loss.item()}
+            tb.ENTROPY_LOSS: entropy_loss.item(), tb.ENTROPY: -entropy_loss.item() / actions.shape[-1]}
 
 
 def flight_errors(info: dict[str, Any]) -> tuple[float, float] | None:
@@ -424,7 +426,9 @@ def _loop(args: Args, envs: EnvSet, model: ActorCritic, optimizer: torch.optim.O
             fps = (global_step - log_step) / max(now - last_log, 1e-9)
             heading_err, alt_err = tally.flight_error_means()
             rw, lw = tally.returns_window, tally.lengths_window
-            metrics = {**losses, tb.LEARNING_RATE: lr, tb.FPS: fps,
+            applied = float(optimizer.param_groups[0]["lr"])  # one group: actor and critic share it
+            metrics = {**losses, tb.LEARNING_RATE: applied, tb.learning_rate_tag("actor_critic"): applied,
+                       tb.FPS: fps,
                        tb.CUMULATIVE_REWARD: float(np.mean(rw)) if rw else math.nan,
                        tb.EPISODE_LENGTH_MEAN: float(np.mean(lw)) if lw else math.nan,
                        tb.HEADING_ERROR_DEG: heading_err, tb.ALTITUDE_ERROR_M: alt_err}

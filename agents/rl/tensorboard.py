@@ -1,8 +1,15 @@
-"""TensorBoard scalars under the paper's metric names, and a reader for tests and plots.
+"""TensorBoard scalars: the paper's eight training metrics under Stable-Baselines3's tags, and a reader.
 
-The tags group the way SB3's logger does (``rollout/``, ``train/``, ``time/``) so a TensorBoard
-page of this testbed sits next to an SB3 run's without renaming. The paper's eight training
-metrics are ``PAPER_METRICS``; the target's flight-quality metrics follow.
+The paper's Figs. 7-8 show actor loss, episode length mean, FPS, cumulative reward, learning rate,
+entropy loss, critic loss and entropy (``PAPER_METRICS``, in the figures' order (a)-(h)). Where SB3
+logs the same quantity, the tag is SB3's (``train/policy_loss``, ``rollout/ep_len_mean``, ...), so a
+testbed run and an SB3 run sit on one TensorBoard page; SB3 logs no entropy, so that one is
+``train/entropy``. ``PANELS`` gives each its figure letter, label and unit (``testbed plot``).
+
+Beside them: ``srcw/<Table 1 name>`` for every SRCW hyperparameter, ``train/learning_rate/<group>``
+for the rate each parameter group actually ran at, ``icm/*``, ``rollout/intrinsic_reward`` and
+``rollout/extrinsic_reward``, ``tracking/*`` (slot distance), ``target/*`` (the A2C target's flight
+error). ``LEGACY_TAGS`` maps the tags of earlier run folders onto these, so their curves still plot.
 """
 
 from __future__ import annotations
@@ -11,21 +18,64 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-ACTOR_LOSS = "train/actor_loss"
-CRITIC_LOSS = "train/critic_loss"
-ENTROPY_LOSS = "train/entropy_loss"
-ENTROPY = "train/entropy"
-LEARNING_RATE = "train/learning_rate"
-EPISODE_LENGTH_MEAN = "rollout/episode_length_mean"
-CUMULATIVE_REWARD = "rollout/cumulative_reward"
+ACTOR_LOSS = "train/policy_loss"
+"""Fig. 7(a): -mean(log pi(a|s) * advantage) (SB3: the same)."""
+EPISODE_LENGTH_MEAN = "rollout/ep_len_mean"
+"""Fig. 7(b): mean length of the episodes finished since the last log, in agent steps."""
 FPS = "time/fps"
+"""Fig. 7(c): environment steps per second of wall time (all workers together)."""
+CUMULATIVE_REWARD = "rollout/ep_rew_mean"
+"""Fig. 7(d): mean extrinsic return of the episodes finished since the last log."""
+LEARNING_RATE = "train/learning_rate"
+"""Fig. 8(e): the learning rate the actor's parameters were updated with (schedule and per-group
+scale applied); every group's own rate is under ``learning_rate_tag``."""
+ENTROPY_LOSS = "train/entropy_loss"
+"""Fig. 8(f): -mean(policy entropy), the term the entropy coefficient multiplies (SB3: the same)."""
+CRITIC_LOSS = "train/value_loss"
+"""Fig. 8(g): the critic's regression loss on the returns."""
+ENTROPY = "train/entropy"
+"""Fig. 8(h): mean policy entropy per action dimension, nats (SB3 logs no such tag)."""
 HEADING_ERROR_DEG = "target/heading_error_deg"
 ALTITUDE_ERROR_M = "target/altitude_error_m"
+EXTRINSIC_REWARD = "rollout/extrinsic_reward"
+INTRINSIC_REWARD = "rollout/intrinsic_reward"
+FORWARD_LOSS = "icm/forward_loss"
+INVERSE_LOSS = "icm/inverse_loss"
+SLOT_DISTANCE_M = "tracking/mean_slot_distance_m"
+GRAD_NORM = "train/grad_norm"
 
 PAPER_METRICS = (ACTOR_LOSS, EPISODE_LENGTH_MEAN, FPS, CUMULATIVE_REWARD, LEARNING_RATE, ENTROPY_LOSS,
                  CRITIC_LOSS, ENTROPY)
 """Actor loss, episode length mean, FPS, cumulative reward, learning rate, entropy loss, critic loss,
-entropy: the training curves the paper reports, in its order."""
+entropy: the training curves of the paper's Figs. 7(a)-(d) and 8(e)-(h), in that order."""
+
+PANELS: dict[str, tuple[str, str, str]] = {
+    ACTOR_LOSS: ("(a)", "Actor loss", "policy loss (-)"),
+    EPISODE_LENGTH_MEAN: ("(b)", "Episode length mean", "agent steps per episode"),
+    FPS: ("(c)", "FPS", "environment steps / s"),
+    CUMULATIVE_REWARD: ("(d)", "Cumulative reward", "episode return (-)"),
+    LEARNING_RATE: ("(e)", "Learning rate", "actor learning rate (-)"),
+    ENTROPY_LOSS: ("(f)", "Entropy loss", "-entropy (nats)"),
+    CRITIC_LOSS: ("(g)", "Critic loss", "value loss (return$^2$)"),
+    ENTROPY: ("(h)", "Entropy", "entropy per action dim (nats)"),
+}
+"""Figure letter, title and y-axis label with unit of each paper metric."""
+
+LEGACY_TAGS = {"train/actor_loss": ACTOR_LOSS, "train/critic_loss": CRITIC_LOSS,
+               "rollout/episode_length_mean": EPISODE_LENGTH_MEAN,
+               "rollout/cumulative_reward": CUMULATIVE_REWARD,
+               "srcw/grad_clip_norm": "srcw/gradient_clipping_norm"}
+"""Tags earlier run folders used -> the tag of the same quantity now."""
+
+
+def srcw_tag(name: str) -> str:
+    """The tag of SRCW hyperparameter ``name`` (a Table 1 name)."""
+    return f"srcw/{name}"
+
+
+def learning_rate_tag(group: str) -> str:
+    """The tag of the learning rate parameter group ``group`` ran at (``actor``, ``critic``, ...)."""
+    return f"{LEARNING_RATE}/{group}"
 
 TARGET_METRICS = (HEADING_ERROR_DEG, ALTITUDE_ERROR_M)
 """Mean absolute heading (deg) and altitude (m) error of the target against its course."""
@@ -69,10 +119,20 @@ class TensorBoardLogger:
         self.close()
 
 
-def read_scalars(log_dir: Path | str) -> dict[str, list[tuple[int, float]]]:
-    """Every scalar in the event files of ``log_dir``, as ``{tag: [(step, value), ...]}`` sorted by step."""
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+def read_scalars(log_dir: Path | str, current_names: bool = False) -> dict[str, list[tuple[int, float]]]:
+    """Every scalar in the event files of ``log_dir``, as ``{tag: [(step, value), ...]}`` sorted by step.
+
+    ``current_names``: file a ``LEGACY_TAGS`` tag under its current name (unless the current one is
+    also there)."""
+    from tensorboard.backend.event_processing.event_accumulator import (  # type: ignore[import-untyped]
+        EventAccumulator,
+    )
 
     acc = EventAccumulator(str(log_dir), size_guidance={"scalars": 0})
     acc.Reload()
-    return {tag: sorted((e.step, e.value) for e in acc.Scalars(tag)) for tag in acc.Tags()["scalars"]}
+    out = {tag: sorted((e.step, e.value) for e in acc.Scalars(tag)) for tag in acc.Tags()["scalars"]}
+    if current_names:
+        for old, new in LEGACY_TAGS.items():
+            if old in out and new not in out:
+                out[new] = out.pop(old)
+    return out

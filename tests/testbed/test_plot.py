@@ -12,7 +12,15 @@ import pytest
 from click.testing import CliRunner
 
 from testbed.cli import main
-from testbed.run.plot import PlotError, plot_run, read_tracks
+from testbed.run.plot import (
+    PlotError,
+    plot_run,
+    read_tracks,
+    slot_distance_figure,
+    training_figure,
+    trajectory_figure,
+    vertical_exaggeration,
+)
 from testbed.run.runfolder import FLIGHT_COLUMNS, FlightLog, write_json
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -94,16 +102,74 @@ def test_plot_command_writes_the_run_pngs(run_folder: Path, tmp_path: Path) -> N
         assert_real_png(path)
 
 
-def test_training_curves_from_real_tensorboard_events(tmp_path: Path) -> None:
+def _training_run(root: Path, seed: int, extra: dict[str, float] | None = None) -> Path:
     from agents.rl.tensorboard import PAPER_METRICS, TensorBoardLogger
 
-    run = tmp_path / "train"
-    with TensorBoardLogger(run / "tb") as tb:
-        for step in range(0, 2000, 100):
-            tb.scalars({tag: math.sin(step / 300 + k) + k for k, tag in enumerate(PAPER_METRICS)}, step)
+    with TensorBoardLogger(root / "tb") as tb:
+        for step in range(0, 2000 + 100 * seed, 100):
+            tb.scalars({tag: math.sin(step / 300 + k) + k + 0.1 * seed for k, tag in enumerate(PAPER_METRICS)}
+                       | (extra or {}), step)
+    return root
+
+
+def test_training_curves_from_real_tensorboard_events(tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    run = _training_run(tmp_path / "train", 0, {"target/heading_error_deg": 3.0})
     paths = plot_run(run)
     assert paths == [run / "training.png"]
     assert_real_png(paths[0])
+    fig = training_figure([run])
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == ["(a) Actor loss", "(b) Episode length mean", "(c) FPS", "(d) Cumulative reward",
+                      "(e) Learning rate", "(f) Entropy loss", "(g) Critic loss", "(h) Entropy"]
+    units = [ax.get_ylabel() for ax in fig.axes]
+    assert units[2] == "environment steps / s" and "nats" in units[7] and all(units)
+    assert all(ax.get_xlabel() == "environment steps" for ax in fig.axes)
+    assert "A2C" in fig._suptitle.get_text()  # the target's tags name the algorithm
+    plt.close(fig)
+
+
+def test_several_seeds_are_a_band_and_algorithms_overlay(tmp_path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    seeds = [_training_run(tmp_path / f"srcw{s}", s, {"srcw/icm_beta": 0.3}) for s in range(3)]
+    other = _training_run(tmp_path / "a2c", 0, {"target/heading_error_deg": 3.0})
+    fig = training_figure([*seeds, other])
+    ax = fig.axes[0]
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert labels == ["A3C-ICM-SRCW (3 seeds, mean)", "A2C"]
+    assert len(ax.collections) == 1  # one band: the three seeds'
+    band = ax.collections[0].get_paths()[0].vertices[:, 1]
+    assert band.max() > band.min()  # the seeds differ, so the band has width
+    assert "A3C-ICM-SRCW, A2C" in fig._suptitle.get_text()
+    plt.close(fig)
+    out = tmp_path / "fig"
+    result = CliRunner().invoke(main, ["plot", *map(str, seeds), "--out", str(out), "--algorithm", "ours"])
+    assert result.exit_code == 0, result.output
+    assert [Path(x) for x in result.stdout.split()] == [out / "training.png"]
+    assert_real_png(out / "training.png")
+
+
+def test_trajectory_states_its_vertical_exaggeration_and_slot_ticks_are_plain(run_folder: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    assert vertical_exaggeration(1000.0, 400.0) == 1.0
+    assert vertical_exaggeration(1000.0, 30.0) == 10.0  # 0.25 * 1000 / 30 = 8.3 -> 10
+    assert vertical_exaggeration(1000.0, 100.0) == 5.0  # 2.5 -> 5
+    tracks = read_tracks(run_folder)
+    fig, k = trajectory_figure(tracks)
+    title = fig.axes[0].get_title()
+    assert (f"vertical exaggeration x{k:g}" in title) if k != 1.0 else ("true vertical scale" in title)
+    plt.close(fig)
+    fig = slot_distance_figure(tracks)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    ticks = [t for t in ax.get_yticks() if ax.get_ylim()[0] <= t <= ax.get_ylim()[1]]
+    assert ticks and all(t in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10_000) for t in ticks)
+    labels = [lab.get_text() for lab in ax.get_yticklabels() if lab.get_text()]
+    assert labels and all(lab.replace(",", "").isdigit() for lab in labels)  # "200", "1,000": no 10^x
+    plt.close(fig)
 
 
 def test_a_folder_with_nothing_to_plot_is_one_clear_error(tmp_path: Path) -> None:
