@@ -14,7 +14,10 @@ error). ``LEGACY_TAGS`` maps the tags of earlier run folders onto these, so thei
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -79,6 +82,46 @@ def learning_rate_tag(group: str) -> str:
 
 TARGET_METRICS = (HEADING_ERROR_DEG, ALTITUDE_ERROR_M)
 """Mean absolute heading (deg) and altitude (m) error of the target against its course."""
+
+
+class EpisodeWindow:
+    """Rolling means of the last ``size`` finished episodes: ``rollout/ep_len_mean`` and
+    ``rollout/ep_rew_mean`` as SB3 computes them (its ``stats_window_size``, 100 by default)."""
+
+    def __init__(self, size: int = 100) -> None:
+        if size < 1:
+            raise ValueError(f"EpisodeWindow: size must be >= 1, got {size}")
+        self.lengths: deque[float] = deque(maxlen=size)
+        self.returns: deque[float] = deque(maxlen=size)
+
+    def add(self, length: float, episode_return: float) -> dict[str, float]:
+        """Fold in one finished episode; returns both tags' current values."""
+        self.lengths.append(float(length))
+        self.returns.append(float(episode_return))
+        return {EPISODE_LENGTH_MEAN: sum(self.lengths) / len(self.lengths),
+                CUMULATIVE_REWARD: sum(self.returns) / len(self.returns)}
+
+
+class FpsMeter:
+    """``time/fps``: environment steps per second of wall time between two readings (the first reading
+    starts the clock and gives NaN, which ``TensorBoardLogger.scalars`` skips)."""
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
+        self._last: tuple[float, int] | None = None
+
+    def __call__(self, env_steps: int) -> float:
+        """Steps per second since the previous call."""
+        now = self.clock()
+        last, self._last = self._last, (now, env_steps)
+        if last is None or now <= last[0]:
+            return math.nan
+        return (env_steps - last[1]) / (now - last[0])
+
+
+def srcw_scalars(hyper: Mapping[str, float]) -> dict[str, float]:
+    """``srcw/<Table 1 name>`` for every hyperparameter (booleans as 0/1)."""
+    return {srcw_tag(k): float(v) for k, v in hyper.items()}
 
 
 class TensorBoardLogger:
