@@ -7,14 +7,14 @@ no meaning for (``agents.rl.a3c.online.model.check_online_args``).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
 from agents.rl.a3c.policy_files import json_safe
 from agents.rl.icm import ICMConfig
-from agents.rl.srcw import Hyperparams, SRCWRanges, SRCWThresholds
+from agents.rl.srcw import PRESETS, Hyperparams, SRCWThresholds
 
-__all__ = ["MODES", "Args", "Mode"]
+__all__ = ["MODES", "Args", "Mode", "fixed_hyper", "icm_config"]
 
 Mode = Literal["a3c", "a3c-icm", "a3c-icm-srcw"]
 MODES: tuple[Mode, ...] = ("a3c", "a3c-icm", "a3c-icm-srcw")
@@ -32,7 +32,8 @@ class Args:
     workers: int = 2
     """Asynchronous worker processes (more workers than CPU cores only interleave)."""
     t_max: int = 20
-    """Rollout length per update, steps of the worker's environment (A3C and noreward-rl: 20)."""
+    """Rollout length per update, steps of the worker's environment (A3C and noreward-rl: 20). Table 1's
+    ``rollout_length``: with SRCW the tuner's draw replaces it."""
     gamma: float = 0.99
     """Discount factor."""
     gae_lambda: float = 1.0
@@ -48,14 +49,18 @@ class Args:
     log_std_init: float = -0.5
     """Initial Gaussian log-std of the policy."""
     icm: ICMConfig = field(default_factory=ICMConfig)
-    """Shape and loss weights of the curiosity module (unused in plain A3C)."""
+    """Shape and loss weights of the curiosity module (unused in plain A3C). With SRCW, its
+    ``feature_dim`` and the two loss weights are the tuner's draw (``icm_config``)."""
     hyper: Hyperparams = field(default_factory=Hyperparams)
-    """icm_beta, entropy coefficient, clip norm, ICM lr: fixed values (modes a3c, a3c-icm); with SRCW
-    the tuner's random start in ``srcw_ranges`` replaces them. Plain A3C ignores icm_beta."""
-    srcw_ranges: SRCWRanges = field(default_factory=SRCWRanges)
-    """SRCW search ranges (our reading of the paper's Table 1)."""
+    """Table 1's hyperparameters, fixed (modes a3c, a3c-icm): ``icm_beta``, ``entropy_coefficient``,
+    ``gradient_clipping_norm``, the two ICM learning rates, ``reward_normalization``; the rollout
+    length, feature size and loss weights come from ``t_max`` and ``icm`` (``fixed_hyper``). With
+    SRCW the tuner's random start replaces all ten. Plain A3C ignores icm_beta."""
+    srcw: str = "paper"
+    """The SRCW preset of mode a3c-icm-srcw (``agents.rl.srcw.PRESETS``): ``paper`` (Table 1 and the
+    paper's four rules), ``multiplicative`` or ``warm-start`` (this project's, not the paper's)."""
     srcw_thresholds: SRCWThresholds = field(default_factory=SRCWThresholds)
-    """SRCW rule thresholds."""
+    """What the pseudocode leaves open: thresholds, the lost multiplier, the optional adjustment."""
     total_env_steps: int = 20_000
     """Stop when the workers together have taken this many environment steps."""
     max_seconds: float = 1800.0
@@ -98,8 +103,27 @@ class Args:
             raise ValueError("Args: reward_scale and actor_lr_scale must be > 0, critic_warmup_updates >= 0")
         if self.mode not in MODES:
             raise ValueError(f"Args.mode must be a3c, a3c-icm or a3c-icm-srcw, got {self.mode!r}")
+        if self.srcw not in PRESETS:
+            raise ValueError(f"Args.srcw must be one of {', '.join(PRESETS)}, got {self.srcw!r}")
+        if self.srcw_thresholds.adjust == "feature_dim":
+            raise ValueError("Args.srcw_thresholds.adjust='feature_dim' is not supported by the A3C "
+                             "learners: a new feature size needs a new ICM in every worker")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON form for checkpoints and policy cards."""
         out: dict[str, Any] = json_safe(asdict(self))
         return out
+
+
+def fixed_hyper(args: Args) -> Hyperparams:
+    """The hyperparameters of a run without SRCW: ``args.hyper`` with the rollout length, feature size and
+    loss weights that ``args.t_max`` and ``args.icm`` say."""
+    return replace(args.hyper, rollout_length=args.t_max, feature_dim=args.icm.feature_dim,
+                   inverse_loss_weight=args.icm.inverse_loss_weight,
+                   forward_loss_weight=args.icm.forward_loss_weight)
+
+
+def icm_config(args: Args, hp: Hyperparams) -> ICMConfig:
+    """The ICM the run builds: ``args.icm`` with Table 1's ``feature_dim`` and loss weights from ``hp``."""
+    return replace(args.icm, feature_dim=hp.feature_dim, inverse_loss_weight=hp.inverse_loss_weight,
+                   forward_loss_weight=hp.forward_loss_weight)

@@ -34,7 +34,7 @@ import torch
 import torch.multiprocessing as mp
 
 from agents.rl.a3c.agents_view import EnvFactory
-from agents.rl.a3c.args import Args
+from agents.rl.a3c.args import Args, fixed_hyper
 from agents.rl.a3c.envs import SwarmSpec, make_swarm_env
 from agents.rl.a3c.messages import (
     EpisodeReport,
@@ -45,7 +45,7 @@ from agents.rl.a3c.messages import (
     WorkerMessage,
     WorkerStarted,
 )
-from agents.rl.a3c.metrics import episode_metrics, log_episode, log_srcw_change, log_update
+from agents.rl.a3c.metrics import A3CMetrics, episode_metrics
 from agents.rl.a3c.procs import died_silently, queue_may_hold, stop_workers, worker_main
 from agents.rl.a3c.shared import (
     TrainResult,
@@ -56,7 +56,7 @@ from agents.rl.a3c.shared import (
     scale_value_head,
     warm_start,
 )
-from agents.rl.srcw import SRCW
+from agents.rl.srcw import make_srcw
 
 __all__ = ["Learner", "train", "train_with_spec"]
 
@@ -71,9 +71,11 @@ class Learner:
         torch.manual_seed(args.seed)
         self.args, self.env_factory = args, env_factory
         obs_dim, act_dim = probe_spaces(env_factory, args.seed)
-        self.srcw = SRCW(args.srcw_ranges, args.srcw_thresholds, seed=args.seed) \
-            if args.mode == "a3c-icm-srcw" else None
-        initial = self.srcw.current if self.srcw is not None else args.hyper
+        with_srcw = args.mode == "a3c-icm-srcw"
+        self.srcw = make_srcw(args.srcw, args.seed, args.srcw_thresholds) if with_srcw else None
+        initial = self.srcw.current if self.srcw is not None else fixed_hyper(args)
+        if self.srcw is not None:
+            log.info("SRCW (%s preset) starts from %s", args.srcw, initial.as_dict())
         self.g = build_shared(args, obs_dim, act_dim, initial)
         self.run_dir = Path(args.run_dir)
         self.ckpt_path = self.run_dir / "checkpoint.pt"
@@ -83,6 +85,7 @@ class Learner:
         self._started: set[int] = set()
         self._t_go = math.nan  # when every worker was ready: throughput is measured from here
         self._tb: Any = None
+        self._metrics = A3CMetrics(None)
         self._start_steps = 0
         if args.resume:
             self._start_steps = resume_run(self.ckpt_path, self.g, self.srcw)
@@ -103,6 +106,7 @@ class Learner:
         if self.args.tensorboard:
             from agents.rl.tensorboard import TensorBoardLogger
             self._tb = TensorBoardLogger(self.run_dir / "tb", purge_step=self._start_steps or None)
+            self._metrics = A3CMetrics(self._tb)
         os.environ["OMP_NUM_THREADS"] = "1"  # inherited by the spawned interpreters before torch loads
         # each process runs a Worker inside worker_main, which reports start, failure and finish
         procs = [ctx.Process(target=worker_main, args=(i, self.args, self.env_factory, self.g, out),
@@ -167,8 +171,7 @@ class Learner:
     def _handle(self, msg: WorkerMessage, finished: set[int]) -> None:
         if isinstance(msg, UpdateReport):
             self._window.append(msg)
-            if self._tb is not None:
-                log_update(self._tb, msg, self.args.learning_rate)
+            self._metrics.update(msg)
         elif isinstance(msg, EpisodeReport):
             self._on_episode(msg)
         elif isinstance(msg, WorkerFailed):
@@ -188,16 +191,14 @@ class Learner:
         if self.srcw is not None:
             changes = self.srcw.observe(episode_metrics(self._window, e))
             if changes:
-                self.g.hyper.write(self.srcw.current)
+                self.g.hyper.write(self.srcw.current)  # the workers read it before their next update
                 hp = self.srcw.current
                 for c in changes:
                     self.result.srcw_changes.append({**asdict(c), "env_steps": e.env_steps})
-                    if self._tb is not None:
-                        log_srcw_change(self._tb, c, e.env_steps)
+                    self._metrics.change(c, e.env_steps, f"worker {e.worker_id} episode")
         self._window.clear()
         self.result.hyper_history.append((e.env_steps, hp.as_dict()))
-        if self._tb is not None:
-            log_episode(self._tb, e, hp)
+        self._metrics.episode(e, hp, self.srcw.last if self.srcw is not None else None)
 
     def _shutdown(self, procs: list[Any], out: Any, gave_up: bool) -> None:
         """Stop every worker; failures and episodes they report while closing still count."""

@@ -8,7 +8,8 @@ those rows only (a finished agent's rows are terminal no-ops). Per update:
 
 1. ``intrinsic_reward``: the ICM's forward error on every flying row, ``r_int`` (normalised if the
    ``ICMConfig`` says so), and the ICM loss to train it on;
-2. ``actor_critic_loss``: rewards ``reward_scale * (r_ext + icm_beta * r_int)``, bootstrapped n-step
+2. ``actor_critic_loss``: rewards ``reward_scale * (r_ext + icm_beta * r_int)`` (the total divided by its
+   running standard deviation first when Table 1's ``reward_normalization`` is on), bootstrapped n-step
    returns (GAE with ``gae_lambda = 1``) and ``A = R - V(s)``, the policy loss ``-mean(log pi * A)``,
    the critic loss ``0.5 * mean((R - V)^2)`` and the entropy; ``update_loss`` weighs them, dropping the
    actor's terms during the critic warm-up;
@@ -28,6 +29,7 @@ from torch import nn
 from agents.rl.icm import ICM, CuriosityReward
 from agents.rl.networks import ActorCritic, clip_action
 from agents.rl.rollout import RolloutStorage, compute_gae
+from agents.rl.srcw import TotalRewardNormaliser
 
 __all__ = ["ActorCriticLoss", "Intrinsic", "actor_critic_loss", "backward", "clip_gradients",
            "intrinsic_reward", "update_loss"]
@@ -95,14 +97,19 @@ def update_loss(policy_loss: torch.Tensor, value_loss: torch.Tensor, entropy: to
 def actor_critic_loss(net: ActorCritic, rollout: RolloutStorage, active: np.ndarray, r_int: np.ndarray,
                       last_obs: np.ndarray, *, gamma: float, gae_lambda: float, value_coef: float,
                       entropy_coef: float, icm_beta: float, reward_scale: float,
-                      critic_only: bool) -> ActorCriticLoss:
+                      critic_only: bool, normaliser: TotalRewardNormaliser | None = None,
+                      normalise: bool = False) -> ActorCriticLoss:
     """The A3C loss of a full rollout (module docstring, step 2); ``rollout`` is not modified.
 
     ``last_obs`` ``(N, obs_dim)`` is the observation after the last row (its value bootstraps the
     returns); a time-limit cut inside the rollout is bootstrapped from ``rollout.final_values``.
     """
     ext = rollout.rewards
-    rewards = (ext + np.float32(icm_beta) * r_int) * np.float32(reward_scale)
+    total = ext + np.float32(icm_beta) * r_int  # eq. 4, with Table 1's icm_beta
+    if normaliser is not None and active.any():  # Table 1's reward_normalization: the total reward
+        total = total.copy()
+        total[active] = normaliser(total[active], normalise)
+    rewards = total * np.float32(reward_scale)
     with torch.no_grad():
         last_v = net.value(torch.from_numpy(np.ascontiguousarray(last_obs, np.float32))).numpy()
     adv, ret = compute_gae(rewards, rollout.values, rollout.terminated, rollout.truncated, last_v,

@@ -34,6 +34,10 @@ class UpdateReport:
     forward_loss: float  # nan when the ICM is off
     ext_reward_mean: float  # mean extrinsic reward per agent-step of the rollout
     int_reward_mean: float  # mean intrinsic reward (before icm_beta), 0.0 when the ICM is off
+    entropy_loss: float = float("nan")  # SB3's entropy loss: -(mean entropy summed over the actions)
+    learning_rates: tuple[tuple[str, float], ...] = ()
+    """(parameter group, the learning rate it was updated with) -- 0.0 for a group left untouched
+    (the actor during the critic warm-up, any group whose gradient was not finite)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,7 +20,7 @@ from torch import nn
 
 from agents.rl import checkpoints
 from agents.rl.a3c.agents_view import AgentsView, EnvFactory
-from agents.rl.a3c.args import Args
+from agents.rl.a3c.args import Args, icm_config
 from agents.rl.a3c.messages import EpisodeReport
 from agents.rl.icm import ICM
 from agents.rl.networks import ActorCritic, NetworkConfig
@@ -38,6 +38,9 @@ class Shared:
     icm: ICM | None
     policy_opt: Any
     icm_opt: Any
+    """Shared Adam over the ICM's forward and inverse models, at Table 1's ``icm_learning_rate``."""
+    curiosity_opt: Any
+    """Shared Adam over the ICM's feature encoder, at Table 1's ``curiosity_learning_rate``."""
     hyper: SharedHyperparams
     env_steps: Any  # mp.Value('q')
     stop: Any  # mp.Event: the learner ends the run
@@ -73,15 +76,18 @@ def build_shared(args: Args, obs_dim: int, act_dim: int, initial: Hyperparams) -
     ctx = mp.get_context("spawn")
     policy = ActorCritic(NetworkConfig(obs_dim, act_dim, tuple(args.hidden), args.log_std_init))
     policy.share_memory()
-    icm = None if args.mode == "a3c" else ICM(obs_dim, act_dim, args.icm)
-    icm_opt = None
+    icm = None if args.mode == "a3c" else ICM(obs_dim, act_dim, icm_config(args, initial))
+    icm_opt = curiosity_opt = None
     if icm is not None:
         icm.share_memory()
-        icm_opt = make_shared_optimiser("adam", icm.parameters(), initial.icm_learning_rate)
+        groups = icm.parameter_groups()
+        icm_opt = make_shared_optimiser("adam", groups["icm_learning_rate"], initial.icm_learning_rate)
+        curiosity_opt = make_shared_optimiser("adam", groups["curiosity_learning_rate"],
+                                              initial.curiosity_learning_rate)
     policy_opt = make_shared_optimiser(args.optimiser, policy.parameters(), args.learning_rate,
                                        actor_lr_scales(policy, args.actor_lr_scale))
-    return Shared(policy, icm, policy_opt, icm_opt, SharedHyperparams(initial), ctx.Value("q", 0),
-                  ctx.Event(), ctx.Event())
+    return Shared(policy, icm, policy_opt, icm_opt, curiosity_opt, SharedHyperparams(initial),
+                  ctx.Value("q", 0), ctx.Event(), ctx.Event())
 
 
 def actor_lr_scales(policy: ActorCritic, actor_scale: float) -> list[float]:
@@ -119,6 +125,7 @@ def save_run(path: Path, g: Shared, srcw: SRCW | None, config: dict[str, Any]) -
                              "network": g.policy.config.to_dict()}
     if g.icm_opt is not None:
         extra["icm_opt"] = state_tensors(g.icm_opt)
+        extra["curiosity_opt"] = state_tensors(g.curiosity_opt)
     if srcw is not None:
         extra["srcw"] = srcw.state_dict()
     checkpoints.save_checkpoint(path, model=_model(g), optimizer=None,
@@ -132,9 +139,10 @@ def resume_run(path: Path, g: Shared, srcw: SRCW | None) -> int:
     load_state_tensors(g.policy_opt, ck.extra["policy_opt"])
     if g.icm_opt is not None:
         load_state_tensors(g.icm_opt, ck.extra["icm_opt"])
+        load_state_tensors(g.curiosity_opt, ck.extra["curiosity_opt"])
     if srcw is not None and "srcw" in ck.extra:
         srcw.load_state_dict(ck.extra["srcw"])
-    g.hyper.write(Hyperparams(**ck.extra["hyper"]))
+    g.hyper.write(Hyperparams.from_mapping(ck.extra["hyper"]))
     g.env_steps.value = ck.step
     log.info("resumed from %s at %d environment steps", path, ck.step)
     return ck.step

@@ -32,7 +32,7 @@ from agents.rl.a3c.shared import Shared
 from agents.rl.icm import ICM, CuriosityReward
 from agents.rl.networks import ActorCritic, FastActor
 from agents.rl.rollout import RolloutStorage
-from agents.rl.srcw import Hyperparams
+from agents.rl.srcw import Hyperparams, TotalRewardNormaliser
 
 __all__ = ["Rollout", "Worker"]
 
@@ -55,17 +55,24 @@ class Worker:
                  out: Any) -> None:
         self.id, self.args, self.view, self.g, self.out = worker_id, args, view, shared, out
         self.local = ActorCritic(shared.policy.config)
-        self.local_icm = ICM(view.obs_dim, view.act_dim, args.icm) if shared.icm is not None else None
+        # the global ICM's config: with SRCW its feature size and loss weights are the tuner's draw
+        self.local_icm = ICM(view.obs_dim, view.act_dim, shared.icm.config) \
+            if shared.icm is not None else None
         self.curiosity = CuriosityReward(args.icm)
-        self.storage = RolloutStorage(args.t_max, view.n, (view.obs_dim,), (view.act_dim,))
+        self.reward_normaliser = TotalRewardNormaliser()  # Table 1's reward_normalization (total reward)
+        first = shared.hyper.read().rollout_length
+        self.storage = RolloutStorage(first, view.n, (view.obs_dim,), (view.act_dim,))
         self.episode = 0
         self.local_steps = 0
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
         self.tally = EpisodeTally(view.n)
         self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
         self._policy_params = [p for p in self.local.parameters() if p.requires_grad]
-        self._icm_params = [p for p in self.local_icm.parameters() if p.requires_grad] \
-            if self.local_icm is not None else []
+        # the ICM's two Table 1 learning-rate groups: forward and inverse models, then the encoder
+        groups = self.local_icm.parameter_groups() if self.local_icm is not None else {}
+        self._icm_head_params = groups.get("icm_learning_rate", [])
+        self._icm_encoder_params = groups.get("curiosity_learning_rate", [])
+        self._icm_params = self._icm_head_params + self._icm_encoder_params
         self._sync_pairs = self._pairs(self.local, shared.policy)
         if self.local_icm is not None and shared.icm is not None:
             self._sync_pairs += self._pairs(self.local_icm, shared.icm)
@@ -83,7 +90,7 @@ class Worker:
         while not self.g.stop.is_set() and self.g.env_steps.value < self.args.total_env_steps:
             self._sync()
             hp = self.g.hyper.read()
-            roll = self._collect()
+            roll = self._collect(hp.rollout_length)
             self._learn(roll, hp)
 
     def _sync(self) -> None:
@@ -93,12 +100,16 @@ class Worker:
             for mine, theirs in self._sync_pairs:
                 mine.copy_(theirs)
 
-    def _collect(self) -> Rollout:
-        st, v = self.storage, self.view
+    def _collect(self, length: int) -> Rollout:
+        """``length`` steps (Table 1's rollout_length, live: SRCW's optional adjustment may change it)."""
+        v = self.view
+        if self.storage.num_steps != length:
+            self.storage = RolloutStorage(length, v.n, (v.obs_dim,), (v.act_dim,))
+        st = self.storage
         st.reset()
-        next_obs = np.zeros((self.args.t_max, v.n, v.obs_dim), np.float32)
-        active = np.zeros((self.args.t_max, v.n), bool)
-        for t in range(self.args.t_max):
+        next_obs = np.zeros((length, v.n, v.obs_dim), np.float32)
+        active = np.zeros((length, v.n), bool)
+        for t in range(length):
             action, logp, value = self.actor.act(self.obs)
             res = v.step(np.clip(action, -1.0, 1.0))
             final = None
@@ -139,10 +150,11 @@ class Worker:
         ac = actor_critic_loss(self.local, st, roll.active, intrinsic.reward, roll.last_obs, gamma=a.gamma,
                                gae_lambda=a.gae_lambda, value_coef=a.value_coef,
                                entropy_coef=hp.entropy_coefficient, icm_beta=hp.icm_beta,
-                               reward_scale=a.reward_scale, critic_only=warming)
+                               reward_scale=a.reward_scale, critic_only=warming,
+                               normaliser=self.reward_normaliser, normalise=hp.reward_normalization)
         backward(ac, intrinsic, self.local, self.local_icm)
-        grad_norm = clip_gradients(self._policy_params, hp.grad_clip_norm)
-        icm_norm = clip_gradients(self._icm_params, hp.grad_clip_norm) \
+        grad_norm = clip_gradients(self._policy_params, hp.gradient_clipping_norm)
+        icm_norm = clip_gradients(self._icm_params, hp.gradient_clipping_norm) \
             if intrinsic.loss is not None else math.nan
         return ac, intrinsic, grad_norm, icm_norm
 
@@ -150,10 +162,21 @@ class Worker:
         ac, intrinsic, grad_norm, icm_norm = self.gradients(roll, hp)
         self.tally.int_ += intrinsic.reward.sum(0)
         # a non-finite gradient is reported (SRCW reacts), never applied
-        if math.isfinite(grad_norm):
+        a = self.args
+        applied = math.isfinite(grad_norm)
+        warming = self.g.policy_opt.steps < a.critic_warmup_updates  # the actor got no gradient
+        if applied:
             self.g.policy_opt.apply([p.grad for p in self._policy_params])
-        if intrinsic.loss is not None and math.isfinite(icm_norm):
-            self.g.icm_opt.apply([p.grad for p in self._icm_params], lr=hp.icm_learning_rate)
+        icm_applied = intrinsic.loss is not None and math.isfinite(icm_norm)
+        if icm_applied:
+            self.g.icm_opt.apply([p.grad for p in self._icm_head_params], lr=hp.icm_learning_rate)
+            self.g.curiosity_opt.apply([p.grad for p in self._icm_encoder_params],
+                                       lr=hp.curiosity_learning_rate)
+        rates = [("actor", a.learning_rate * a.actor_lr_scale if applied and not warming else 0.0),
+                 ("critic", a.learning_rate if applied else 0.0)]
+        if self.local_icm is not None:
+            rates += [("icm", hp.icm_learning_rate if icm_applied else 0.0),
+                      ("curiosity", hp.curiosity_learning_rate if icm_applied else 0.0)]
         if not self.args.freeze_obs_norm:
             obs = torch.from_numpy(roll.storage.obs[roll.active])
             with self.g.policy_opt.lock:  # the normaliser's buffers are shared too; one writer at a time
@@ -161,4 +184,5 @@ class Worker:
         self.out.put(UpdateReport(
             self.id, self.g.policy_opt.steps, int(self.g.env_steps.value), float(ac.policy_loss.detach()),
             float(ac.value_loss.detach()), float(ac.entropy.detach()) / self.view.act_dim, grad_norm,
-            intrinsic.inverse_loss, intrinsic.forward_loss, ac.ext_reward_mean, ac.int_reward_mean))
+            intrinsic.inverse_loss, intrinsic.forward_loss, ac.ext_reward_mean, ac.int_reward_mean,
+            entropy_loss=-float(ac.entropy.detach()), learning_rates=tuple(rates)))

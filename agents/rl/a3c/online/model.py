@@ -27,7 +27,7 @@ ONLINE_HONOURED = {
     "learning_rate": "the learner's shared optimiser", "optimiser": "the learner's shared optimiser",
     "hidden": "fresh weights", "log_std_init": "fresh weights", "icm": "the ICM's shape (sent with PARAMS)",
     "hyper": "the fixed hyperparameters of modes a3c and a3c-icm (sent with PARAMS)",
-    "srcw_ranges": "the learner's SRCW", "srcw_thresholds": "the learner's SRCW",
+    "srcw": "the learner's SRCW preset", "srcw_thresholds": "the learner's SRCW",
     "run_dir": "must be the learner's LEARN_DIR", "reward_scale": "every tracker's rewards (sent with "
     "PARAMS); a warm-start critic is rescaled to match", "critic_warmup_updates": "trackers send critic-only "
     "gradients and the learner applies none to the actor while its update count is below it",
@@ -148,11 +148,12 @@ class GlobalModel:
     def __init__(self, cfg: OnlineConfig, args: Args) -> None:
         import torch
 
+        from agents.rl.a3c.args import fixed_hyper, icm_config
         from agents.rl.a3c.shared import actor_lr_scales
         from agents.rl.icm import ICM
         from agents.rl.networks import ActorCritic, NetworkConfig
         from agents.rl.shared_optim import make_shared_optimiser
-        from agents.rl.srcw import SRCW
+        from agents.rl.srcw import make_srcw
 
         check_online_args(args, cfg.learn_dir)
         torch.set_num_threads(1)
@@ -166,16 +167,28 @@ class GlobalModel:
             net_cfg = NetworkConfig.from_dict(start.network)
         self.policy = ActorCritic(net_cfg)
         self.policy.share_memory()
-        self.icm = None if args.mode == "a3c" else ICM(net_cfg.obs_dim, net_cfg.act_dim, args.icm)
-        self.srcw = SRCW(args.srcw_ranges, args.srcw_thresholds, seed=args.seed) \
-            if args.mode == "a3c-icm-srcw" else None
-        self.hyper = self.srcw.current if self.srcw is not None else args.hyper
+        self.srcw = make_srcw(args.srcw, args.seed, args.srcw_thresholds) if args.mode == "a3c-icm-srcw" \
+            else None
+        self.hyper = self.srcw.current if self.srcw is not None else fixed_hyper(args)
+        # with SRCW the ICM's feature size and loss weights are the tuner's draw (sent with PARAMS)
+        self.icm_cfg = icm_config(args, self.hyper)
+        self.icm = None if args.mode == "a3c" else ICM(net_cfg.obs_dim, net_cfg.act_dim, self.icm_cfg)
         self.policy_opt = make_shared_optimiser(args.optimiser, self.policy.parameters(), args.learning_rate,
                                                 actor_lr_scales(self.policy, args.actor_lr_scale))
-        self.icm_opt = None
+        self.icm_opt = self.curiosity_opt = None
+        self.icm_head_names: list[str] = []
+        self.icm_encoder_names: list[str] = []
         if self.icm is not None:
             self.icm.share_memory()
-            self.icm_opt = make_shared_optimiser("adam", self.icm.parameters(), self.hyper.icm_learning_rate)
+            groups = self.icm.parameter_groups()  # Table 1's two ICM learning rates, one optimiser each
+            ids = {id(p) for p in groups["curiosity_learning_rate"]}
+            named = list(self.icm.named_parameters())
+            self.icm_head_names = [n for n, p in named if id(p) not in ids]
+            self.icm_encoder_names = [n for n, p in named if id(p) in ids]
+            self.icm_opt = make_shared_optimiser("adam", groups["icm_learning_rate"],
+                                                 self.hyper.icm_learning_rate)
+            self.curiosity_opt = make_shared_optimiser("adam", groups["curiosity_learning_rate"],
+                                                       self.hyper.curiosity_learning_rate)
         self.start = self._load(start)
         self.action_mode = card_action_mode(start.card, cfg.action_mode)
         self.policy_names = [n for n, p in self.policy.named_parameters() if p.requires_grad]
@@ -215,9 +228,12 @@ class GlobalModel:
         load_state_tensors(self.policy_opt, ck.extra["policy_opt"])
         if self.icm_opt is not None and "icm_opt" in ck.extra:
             load_state_tensors(self.icm_opt, ck.extra["icm_opt"])
+        if self.curiosity_opt is not None and "curiosity_opt" in ck.extra:
+            load_state_tensors(self.curiosity_opt, ck.extra["curiosity_opt"])
         if self.srcw is not None and "srcw" in ck.extra:
             self.srcw.load_state_dict(ck.extra["srcw"])
-        self.hyper = self.srcw.current if self.srcw is not None else Hyperparams(**ck.extra["hyper"])
+        self.hyper = self.srcw.current if self.srcw is not None \
+            else Hyperparams.from_mapping(ck.extra["hyper"])
         self.env_steps = ck.step
         what = "restarted from its checkpoint" if start.source == "restart" else "resumed from"
         return f"{what} {ck.path} at update {self.updates}, {ck.step} environment steps"
@@ -237,8 +253,9 @@ class GlobalModel:
     def config_doc(self) -> dict[str, Any]:
         """What an agent needs to learn with this model (sent in every PARAMS)."""
         a = self.args
-        return {"network": self.policy.config.to_dict(), "mode": a.mode, "t_max": a.t_max, "gamma": a.gamma,
-                "gae_lambda": a.gae_lambda, "value_coef": a.value_coef, "icm": asdict(a.icm),
+        return {"network": self.policy.config.to_dict(), "mode": a.mode, "t_max": self.hyper.rollout_length,
+                "gamma": a.gamma, "gae_lambda": a.gae_lambda, "value_coef": a.value_coef,
+                "icm": asdict(self.icm_cfg),
                 "reward_scale": a.reward_scale, "critic_warmup_updates": a.critic_warmup_updates,
                 "reward_mode": self.cfg.reward_mode, "action_mode": self.action_mode,
                 "episode_s": self.cfg.episode_s}
@@ -291,10 +308,13 @@ class GlobalModel:
         # the actor is frozen here, whatever a client sent for it (zeros would still move Adam's moments).
         if int(msg.meta["version"]) < self.args.critic_warmup_updates:
             grads.update(dict.fromkeys(self.actor_names))
-        self._step(self.policy_opt, self.policy_names, grads, hp.grad_clip_norm, None)
+        self._step(self.policy_opt, self.policy_names, grads, hp.gradient_clipping_norm, None)
         if self.icm is not None and self.icm_opt is not None:
-            self._step(self.icm_opt, self.icm_names, wire.unprefixed("icm", msg.tensors), hp.grad_clip_norm,
+            icm_grads = wire.unprefixed("icm", msg.tensors)
+            self._step(self.icm_opt, self.icm_head_names, icm_grads, hp.gradient_clipping_norm,
                        hp.icm_learning_rate)
+            self._step(self.curiosity_opt, self.icm_encoder_names, icm_grads, hp.gradient_clipping_norm,
+                       hp.curiosity_learning_rate)
         obs = msg.tensors.get("obs_batch")
         if obs is not None and len(obs) and not self.args.freeze_obs_norm:
             self.policy.obs_norm.update(torch.from_numpy(np.array(obs)))
@@ -327,8 +347,9 @@ class GlobalModel:
         extra: dict[str, Any] = {"policy_opt": state_tensors(self.policy_opt), "hyper": self.hyper.as_dict(),
                                  "network": self.policy.config.to_dict(), "updates": self.updates,
                                  "online": json_safe(extra_status)}
-        if self.icm_opt is not None:
+        if self.icm_opt is not None and self.curiosity_opt is not None:
             extra["icm_opt"] = state_tensors(self.icm_opt)
+            extra["curiosity_opt"] = state_tensors(self.curiosity_opt)
         if self.srcw is not None:
             extra["srcw"] = self.srcw.state_dict()
         online = json_safe({**asdict(self.cfg), "learn_dir": str(self.cfg.learn_dir)})

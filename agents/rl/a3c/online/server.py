@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.rl.a3c.metrics import A3CMetrics
 from agents.rl.a3c.online import wire as wire
 from agents.rl.a3c.online.model import GlobalModel, OnlineConfig
 
@@ -80,6 +81,7 @@ class LearnerServer:
         self._window: list[dict[str, float]] = []
         self._last_ckpt_update = model.updates
         self.tb: Any = None
+        self.metrics = A3CMetrics(None)  # gets the event file when it opens
         self._want_tb = tensorboard
 
     def open_tensorboard(self) -> None:
@@ -90,6 +92,7 @@ class LearnerServer:
 
             purge = (self.model.env_steps + 1) if self.model.env_steps else None
             self.tb = TensorBoardLogger(self.cfg.learn_dir / "tb", purge_step=purge)
+            self.metrics.tb = self.tb
 
     # -- loop --------------------------------------------------------------------------------------
     def serve(self, stop: list[int], max_seconds: float | None = None) -> None:
@@ -214,26 +217,32 @@ class LearnerServer:
 
     # -- logging, SRCW -----------------------------------------------------------------------------
     def _log_update(self, stats: dict[str, Any], staleness: int) -> None:
+        from agents.rl.a3c.messages import UpdateReport
+
         s = {k: _num(stats, k) for k in UPDATE_STATS}
         self._window.append(s)
         self.open_tensorboard()
         if self.tb is None:
             return
-        hp = self.model.hyper
-        step = self.model.env_steps
-        self.tb.scalars({"train/actor_loss": s["policy_loss"], "train/critic_loss": s["value_loss"],
-                         "train/entropy": s["entropy"], "train/grad_norm": s["grad_norm"],
-                         "train/learning_rate": self.model.args.learning_rate,
-                         "icm/inverse_loss": s["inverse_loss"], "icm/forward_loss": s["forward_loss"],
-                         "rollout/extrinsic_reward": s["ext_reward_mean"],
-                         "rollout/intrinsic_reward": s["int_reward_mean"],
-                         "tracking/slot_distance_m": s["slot_distance_m"],
+        m, a, hp = self.model, self.model.args, self.model.hyper
+        step = m.env_steps
+        # the rates this update was applied with (the actor's is 0 while the critic warms up)
+        actor_lr = 0.0 if m.updates <= a.critic_warmup_updates else a.learning_rate * a.actor_lr_scale
+        rates = [("actor", actor_lr), ("critic", a.learning_rate)]
+        if m.icm is not None:
+            rates += [("icm", hp.icm_learning_rate), ("curiosity", hp.curiosity_learning_rate)]
+        report = UpdateReport(-1, m.updates, step, s["policy_loss"], s["value_loss"], s["entropy"],
+                              s["grad_norm"], s["inverse_loss"], s["forward_loss"], s["ext_reward_mean"],
+                              s["int_reward_mean"], entropy_loss=-s["entropy"] * m.policy.config.act_dim,
+                              learning_rates=tuple(rates))
+        self.metrics.update(report)
+        self.tb.scalars({"tracking/slot_distance_m": s["slot_distance_m"],
                          "learner/staleness_updates": float(staleness),
-                         "learner/updates": float(self.model.updates),
-                         "agent/gradient_compute_ms": s["compute_ms"],
-                         **{f"srcw/{k}": v for k, v in hp.as_dict().items()}}, step)
+                         "learner/updates": float(m.updates),
+                         "agent/gradient_compute_ms": s["compute_ms"]}, step)
 
     def _episode(self, callsign: str, ep: dict[str, Any]) -> None:
+        from agents.rl.a3c.messages import EpisodeReport
         from agents.rl.srcw import EpisodeMetrics
 
         self.stats.episodes += 1
@@ -251,20 +260,17 @@ class LearnerServer:
                                policy_loss=mean("policy_loss") if w else 0.0,
                                forward_loss=mean("forward_loss"), inverse_loss=mean("inverse_loss"))
             for c in self.model.srcw.observe(m):
-                log.info("SRCW (%s episode): %s %.4g -> %.4g (%s)", callsign, c.name, c.old, c.new, c.reason)
-                if self.tb is not None:
-                    self.tb.text("srcw/changes", f"step {self.model.env_steps}: {c.name} {c.old:.4g} -> "
-                                                 f"{c.new:.4g} ({c.reason})")
-            self.model.hyper = self.model.srcw.current
+                self.metrics.change(c, self.model.env_steps, f"{callsign} episode")
+            self.model.hyper = self.model.srcw.current  # reaches the trackers with the next PARAMS
         self._window = []
         log.info("episode of %s: extrinsic return %.3f, intrinsic %.4g, mean slot distance %.0f m",
                  callsign, ext, intr, _num(ep, "mean_slot_distance_m"))
-        if self.tb is not None:
-            self.tb.scalars({"rollout/cumulative_reward": ext, "rollout/intrinsic_return": intr,
-                             "rollout/episode_length_mean": _num(ep, "length"),
-                             "tracking/mean_slot_distance_m": _num(ep, "mean_slot_distance_m"),
-                             "tracking/time_within_150m_frac": _num(ep, "time_within_150m_frac")},
-                            self.model.env_steps)
+        length = _num(ep, "length")
+        report = EpisodeReport(-1, self.stats.episodes, self.model.env_steps,
+                               int(length) if math.isfinite(length) else 0, ext, intr,
+                               _num(ep, "mean_slot_distance_m"), _num(ep, "time_within_150m_frac"))
+        self.metrics.episode(report, self.model.hyper,
+                             self.model.srcw.last if self.model.srcw is not None else None)
 
     # -- checkpoints -------------------------------------------------------------------------------
     def status(self) -> dict[str, Any]:

@@ -7,7 +7,7 @@ actor-critic and flies it through the stabiliser. Every ``t_max`` decisions it c
 of that rollout exactly as an offline worker does (``agents.rl.a3c.losses``: the ICM's intrinsic
 reward, ``reward_scale * (r_ext + icm_beta * r_int)``, n-step returns and ``A = R - V(s)``, only the
 critic's terms during the critic warm-up), backpropagates it on its local copy, clips with the live
-``grad_clip_norm`` and hands the gradients to ``LearnLink``. The settings come with every ``PARAMS``
+``gradient_clipping_norm`` and hands the gradients to ``LearnLink``. The settings come with every ``PARAMS``
 (``agents.rl.a3c.online.model.GlobalModel.config_doc``).
 
 ``LearnLink`` is a thread that owns the TCP connection to the learner: it (re)connects with
@@ -239,6 +239,7 @@ class LearningTracker:
         from agents.rl.icm import ICM, CuriosityReward, ICMConfig
         from agents.rl.networks import ActorCritic, NetworkConfig
         from agents.rl.rollout import RolloutStorage
+        from agents.rl.srcw import TotalRewardNormaliser
 
         torch.set_num_threads(1)
         self.torch = torch
@@ -248,6 +249,7 @@ class LearningTracker:
         icm_cfg = ICMConfig(**cfg["icm"])
         self.icm = ICM(net_cfg.obs_dim, net_cfg.act_dim, icm_cfg) if cfg["mode"] != "a3c" else None
         self.curiosity = CuriosityReward(icm_cfg)
+        self.reward_normaliser = TotalRewardNormaliser()  # Table 1's reward_normalization (total reward)
         self.reward = TrackerReward(TrackerRewardConfig(mode=cfg["reward_mode"]))
         self.t_max = int(cfg["t_max"])
         self.storage = RolloutStorage(self.t_max, 1, (net_cfg.obs_dim,), (net_cfg.act_dim,))
@@ -330,11 +332,12 @@ class LearningTracker:
                                gae_lambda=cfg["gae_lambda"], value_coef=cfg["value_coef"],
                                entropy_coef=hp["entropy_coefficient"], icm_beta=hp["icm_beta"],
                                reward_scale=cfg["reward_scale"],
-                               critic_only=self.version < int(cfg["critic_warmup_updates"]))
+                               critic_only=self.version < int(cfg["critic_warmup_updates"]),
+                               normaliser=self.reward_normaliser, normalise=bool(hp["reward_normalization"]))
         backward(ac, intrinsic, self.net, self.icm)
-        norm = clip_gradients(self._trainable(self.net), hp["grad_clip_norm"])
+        norm = clip_gradients(self._trainable(self.net), hp["gradient_clipping_norm"])
         if intrinsic.loss is not None:
-            clip_gradients(self._trainable(self.icm), hp["grad_clip_norm"])
+            clip_gradients(self._trainable(self.icm), hp["gradient_clipping_norm"])
         return ac, intrinsic, norm
 
     def _learn(self, last_obs: np.ndarray) -> None:
