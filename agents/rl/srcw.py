@@ -177,9 +177,6 @@ pulled the log-std up faster than the policy gradient held it, and the noisier p
 ICM setting 5e-4, doubled) and curiosity a bonus on top of a dense reward (noreward-rl's 0.01
 inside). Clip norm and learning rates keep ``WIDE_RANGES``."""
 
-FINE_TUNE_RANGES = WARM_START_RANGES
-"""Former name of ``WARM_START_RANGES``, kept for the callers that still import it."""
-
 
 @dataclass(frozen=True)
 class Hyperparams:
@@ -648,7 +645,7 @@ class SharedHyperparams:
 
     def __init__(self, initial: Hyperparams) -> None:
         self.tensor = torch.zeros(len(NAMES), dtype=torch.float64)
-        self.tensor.share_memory_()  # type: ignore[no-untyped-call]
+        self.tensor.share_memory_()
         self.write(initial)
 
     def write(self, hp: Hyperparams) -> None:

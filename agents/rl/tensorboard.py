@@ -167,9 +167,7 @@ def read_scalars(log_dir: Path | str, current_names: bool = False) -> dict[str, 
 
     ``current_names``: file a ``LEGACY_TAGS`` tag under its current name (unless the current one is
     also there)."""
-    from tensorboard.backend.event_processing.event_accumulator import (  # type: ignore[import-untyped]
-        EventAccumulator,
-    )
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     acc = EventAccumulator(str(log_dir), size_guidance={"scalars": 0})
     acc.Reload()

@@ -161,6 +161,10 @@ def _lr_shown() -> str:
 @_opt("--mode", recipe="trackers", pick=lambda o: o.mode,
       type=click.Choice(["a3c", "a3c-icm", "a3c-icm-srcw"]),
       help="Plain A3C, with the ICM, or ICM tuned online by SRCW.")
+@click.option("--srcw", type=click.Choice(["paper", "multiplicative", "warm-start", "off"]), default=None,
+              help="SRCW preset (agents.rl.srcw.PRESETS): paper = Table 1 and the paper's four rules "
+                   "(default from scratch); warm-start (default after a warm start) and multiplicative "
+                   "are this project's, not the paper's; off = mode a3c-icm.")
 @_opt("--workers", recipe="trackers", pick=lambda o: o.workers, type=click.IntRange(min=1),
       help="Asynchronous workers.")
 @_opt("--reward-mode", recipe="trackers", pick=lambda o: o.reward_mode,
@@ -177,7 +181,8 @@ def _lr_shown() -> str:
               help="Policy file to write (default: RUN_DIR/tracker_a3c.pt; never the shipped one).")
 @click.option("--ship", is_flag=True,
               help="Write the policy to agents/policies/tracker_a3c.pt (the shipped one) instead.")
-def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, mode: str, workers: int,
+def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, mode: str, srcw: str | None,
+                       workers: int,
                        reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
                        eval_episodes: int, out: Path | None, ship: bool) -> None:
     """Train the trackers' shared policy with A3C-ICM-SRCW on SwarmEnv (agents/rl/recipes/trackers.py).
@@ -194,6 +199,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
 
     _run("trackers", lambda: TrackerOptions(
         budget_s=budget_s, run_dir=str(run_dir), resume=resume, seed=seed, mode=mode,  # type: ignore[arg-type]
-        workers=workers, reward_mode=reward_mode, episode_s=episode_s, warm_start_steps=warm_start_steps,
+        srcw=srcw, workers=workers, reward_mode=reward_mode, episode_s=episode_s,
+        warm_start_steps=warm_start_steps,
         learning_rate=learning_rate, eval_episodes=eval_episodes, out=None if out is None else str(out),
         ship=ship))

@@ -11,7 +11,8 @@ Within one wall-clock budget (``--minutes``, default 30, the training limit):
 2. A3C-ICM-SRCW for the rest of the budget, from the warm start (or from scratch). After a warm
    start the fine-tuning settings apply unless overridden: rewards x ``--reward-scale`` 0.05 (the
    warm-start critic rescaled to match), a critic warm-up of 500 updates with the actor frozen, the
-   actor's learning rate 0.1 x the critic's, and SRCW over ``agents.rl.srcw.FINE_TUNE_RANGES``;
+   actor's learning rate 0.1 x the critic's, and the ``warm-start`` SRCW preset (not the paper's:
+   ``agents.rl.srcw.WARM_START_RANGES``; from scratch the default is ``paper``);
 3. evaluation on unseen seeded courses (120 s episodes, 2 trackers): the learned policy, the
    behaviour-cloned start, and the scripted guidance law, on the same seeds;
 4. the policy to ``--out`` (default ``RUN_DIR/tracker_a3c.pt``; with ``--ship`` the shipped
@@ -199,17 +200,18 @@ def reuse_warm_start(path: str, run_dir: Path) -> str:
 
 
 def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
-    """The run's ``Args``: after a warm start, a slow actor, a critic warm-up and fine-tuning ranges."""
-    from agents.rl.srcw import FINE_TUNE_RANGES, SRCWRanges
-
+    """The run's ``Args``: after a warm start, a slow actor, a critic warm-up and the warm-start preset."""
     warm = bc_path is not None
     lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else base.learning_rate)
-    ranges = cli.srcw_ranges or ("fine-tune" if warm else "paper")
+    # warm-start after a warm start: measured, the paper's entropy range (0.005..0.02) makes a cloned
+    # policy noisier and it flies worse (agents.rl.srcw.WARM_START_RANGES)
+    preset = cli.srcw or ("warm-start" if warm else "paper")
+    mode = "a3c-icm" if preset == "off" and base.mode == "a3c-icm-srcw" else base.mode
     actor_scale = cli.actor_lr_scale if cli.actor_lr_scale is not None else (0.1 if warm else 1.0)
     warmup = cli.critic_warmup if cli.critic_warmup is not None else (500 if warm else 0)
     return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm,
                    reward_scale=cli.reward_scale, actor_lr_scale=actor_scale, critic_warmup_updates=warmup,
-                   srcw_ranges=FINE_TUNE_RANGES if ranges == "fine-tune" else SRCWRanges())
+                   mode=mode, srcw=base.srcw if preset == "off" else preset)
 
 
 # -- options, run, main ---------------------------------------------------------------------------------
@@ -246,9 +248,9 @@ class TrackerOptions:
     """``Args.reward_scale`` (dense returns ~100 -> ~5)."""
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
-    srcw_ranges: str | None = None
-    """``paper`` (``SRCWRanges()``) or ``fine-tune`` (``srcw.FINE_TUNE_RANGES``); None: fine-tune after a
-    warm start, else paper."""
+    srcw: str | None = None
+    """SRCW preset (``agents.rl.srcw.PRESET_CHOICES``): ``paper``, ``multiplicative``, ``warm-start`` or
+    ``off`` (mode a3c-icm); None: warm-start after a warm start, else paper."""
     target_policy: str | None = None
     """Target policy file (None: the scripted autopilot flies the target)."""
     eval_episodes: int = 5
@@ -266,8 +268,8 @@ class TrackerOptions:
             raise ValueError("eval_episodes and workers must be >= 1, warm_start_steps >= 0")
         if self.ship and self.out is not None:
             raise ValueError("give ship or out, not both")
-        if self.srcw_ranges not in (None, "paper", "fine-tune"):
-            raise ValueError(f"srcw_ranges must be paper or fine-tune, got {self.srcw_ranges!r}")
+        if self.srcw not in (None, "paper", "multiplicative", "warm-start", "off"):
+            raise ValueError(f"srcw must be paper, multiplicative, warm-start or off, got {self.srcw!r}")
         if not self.ship and self.policy_path().resolve() == shipped_policy().resolve():
             raise ValueError(f"{self.policy_path()} is the shipped policy: only ship writes it")
 
@@ -288,7 +290,7 @@ def shipped_policy() -> Path:
 _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "seed", "mode", "workers", "reward_mode", "episode_s", "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
-    "critic_warmup", "srcw_ranges", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship")}
+    "critic_warmup", "srcw", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship")}
 
 
 def command(opts: TrackerOptions) -> str:
@@ -325,8 +327,9 @@ def parse(argv: list[str] | None) -> TrackerOptions:
                    help="Args.reward_scale (dense returns ~100 -> ~5)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
-    p.add_argument("--srcw-ranges", default=None, choices=["paper", "fine-tune"],
-                   help="SRCW ranges: SRCWRanges() or srcw.FINE_TUNE_RANGES (default after a warm start)")
+    p.add_argument("--srcw", default=None, choices=["paper", "multiplicative", "warm-start", "off"],
+                   help="SRCW preset: paper (Table 1 and the paper's rules; default from scratch), "
+                        "multiplicative, warm-start (default after a warm start), off")
     p.add_argument("--target-policy", default=None, help="target policy file (default: scripted autopilot)")
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     p.add_argument("--run-dir", default=d.run_dir)
@@ -374,7 +377,7 @@ def run(opts: TrackerOptions) -> int:
     args = replace(args, max_seconds=max(remaining, 10.0))
     card["a3c_args"] = {k: v for k, v in args.to_dict().items()
                         if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
-                                 "srcw_ranges", "freeze_obs_norm", "t_max", "gamma", "max_seconds")}
+                                 "srcw", "mode", "freeze_obs_norm", "t_max", "gamma", "max_seconds")}
     learner = Learner(args, functools.partial(make_swarm_env, spec=spec))
     result = learner.run()
     eps = sorted(result.episodes, key=lambda e: e.env_steps)
