@@ -100,7 +100,7 @@ def main() -> None:
     if a.noise_dims:
         noise = np.random.default_rng(7)
 
-        def noisy(d: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+        def noisy(d: tuple[np.ndarray, np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             o, ac, nx = d
             extra = noise.normal(0.0, 1.0, (len(o) + 1, a.noise_dims)).astype(np.float32)
             return np.hstack([o, extra[:-1]]), ac, np.hstack([nx, extra[1:]])

@@ -114,8 +114,10 @@ class ICM(nn.Module):
     def parameter_groups(self) -> dict[str, list[nn.Parameter]]:
         """Trainable parameters by the Table 1 learning rate that drives them: ``icm_learning_rate`` for
         the forward and inverse models, ``curiosity_learning_rate`` for the feature encoder."""
-        heads = [p for m in (self.forward_model, self.inverse) for p in m.parameters() if p.requires_grad]
-        encoder = [p for p in self.encoder.parameters() if p.requires_grad]
+        # in ``named_parameters`` order, so a list of names filtered the same way lines up with each
+        named = [(n, p) for n, p in self.named_parameters() if p.requires_grad]
+        heads = [p for n, p in named if not n.startswith("encoder.")]
+        encoder = [p for n, p in named if n.startswith("encoder.")]
         return {"icm_learning_rate": heads, "curiosity_learning_rate": encoder}
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:

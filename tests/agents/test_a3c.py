@@ -137,8 +137,9 @@ def test_two_workers_update_the_global_networks_then_resume(tmp_path: Path) -> N
     before, before_icm = _params(learner.g.policy), _params(learner.g.icm)  # type: ignore[arg-type]
     result = learner.run()
     assert result.env_steps >= 300
-    assert result.updates == learner.g.policy_opt.steps >= 300 // 5
-    assert learner.g.icm_opt.steps == result.updates  # the ICM is trained on every update too
+    # SRCW's draw of Table 1's rollout_length (5..20) replaces t_max
+    assert result.updates == learner.g.policy_opt.steps >= 300 // result.hyper.rollout_length
+    assert learner.g.icm_opt.steps == learner.g.curiosity_opt.steps == result.updates  # ICM: every update
     assert {e.worker_id for e in result.episodes} == {0, 1}
     assert all(np.isfinite(e.mean_slot_distance_m) for e in result.episodes)
     moved = [not torch.equal(a, b) for a, b in zip(before, learner.g.policy.parameters(), strict=True)]

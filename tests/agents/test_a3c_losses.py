@@ -91,7 +91,8 @@ def _grads(module: torch.nn.Module) -> dict[str, torch.Tensor | None]:
 @pytest.mark.parametrize("warmup", [0, 3])
 def test_offline_worker_and_online_tracker_compute_the_same_gradients(tmp_path: Path, warmup: int) -> None:
     torch.manual_seed(0)
-    hyper = Hyperparams(icm_beta=0.3, entropy_coefficient=0.02, grad_clip_norm=0.5, icm_learning_rate=1e-3)
+    hyper = Hyperparams(icm_beta=0.3, entropy_coefficient=0.02, gradient_clipping_norm=0.5,
+                        icm_learning_rate=1e-3)
     model = _model(tmp_path, gamma=0.9, gae_lambda=0.95, value_coef=0.4, reward_scale=0.5, hyper=hyper,
                    critic_warmup_updates=warmup)
     model.policy.obs_norm.update(torch.randn(50, OBS) * 3 + 1)  # a non-trivial normaliser on both sides

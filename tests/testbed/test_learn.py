@@ -245,8 +245,10 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     payload = torch.load(run_dir / "learn" / "checkpoint.pt", weights_only=True)
     assert payload["extra"]["updates"] == learn["updates"] > 0
     scalars = read_scalars(run_dir / "learn" / "tb")
-    for tag in ("rollout/extrinsic_reward", "rollout/intrinsic_reward", "train/actor_loss",
-                "train/critic_loss", "icm/forward_loss", "srcw/icm_beta", "srcw/entropy_coefficient",
+    for tag in ("rollout/extrinsic_reward", "rollout/intrinsic_reward", "train/policy_loss",
+                "train/value_loss", "train/entropy_loss", "train/learning_rate", "time/fps",
+                "icm/forward_loss",
+                "srcw/icm_beta", "srcw/gradient_clipping_norm", "srcw/curiosity_learning_rate",
                 "tracking/slot_distance_m"):
         assert scalars.get(tag), tag
     # Both trackers reached the learner (how many gradients each got in depends on the machine's

@@ -1,0 +1,60 @@
+"""A short offline A3C-ICM-SRCW run: its event file holds the paper's eight Fig. 7-8 metrics (SB3's tags),
+every SRCW hyperparameter, the ICM's and the rewards' curves, the slot distance; an SRCW change reaches
+the live workers (they report the learning rate they applied) and is logged with its reason."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch.multiprocessing as mp
+from test_a3c import point_env  # type: ignore[import-not-found]  # tests/agents is on sys.path
+
+from agents.rl import tensorboard as tb
+from agents.rl.a3c.args import Args
+from agents.rl.a3c.learner import Learner
+from agents.rl.srcw import NAMES, TABLE_1, SRCWThresholds, make_srcw
+
+
+@pytest.mark.process
+def test_a_short_a3c_run_logs_every_fig_7_8_metric_and_srcw_changes_reach_the_workers(tmp_path: Path) -> None:
+    # grad_spike 0: every episode after the first window counts as "unstable", so rule 3 halves the
+    # curiosity learning rate at each episode down to Table 1's floor
+    th = SRCWThresholds(window=2, grad_spike=0.0)
+    args = Args(mode="a3c-icm-srcw", workers=2, t_max=5, total_env_steps=600, run_dir=str(tmp_path),
+                tensorboard=True, hidden=(16,), seed=3, srcw_thresholds=th)
+    start = make_srcw("paper", 3, th)
+    assert start is not None
+    result = Learner(args, point_env).run()
+    assert mp.active_children() == []
+    scalars = tb.read_scalars(tmp_path / "tb")
+
+    for tag in tb.PAPER_METRICS:
+        assert scalars.get(tag), f"{tag} not logged"
+    for name in NAMES:
+        assert scalars.get(tb.srcw_tag(name)), name
+    for tag in (tb.FORWARD_LOSS, tb.INVERSE_LOSS, tb.INTRINSIC_REWARD, tb.EXTRINSIC_REWARD,
+                tb.SLOT_DISTANCE_M, tb.GRAD_NORM, "srcw/reward_change", "srcw/curiosity_ratio"):
+        assert scalars.get(tag), tag
+    # the learning rate is the one applied to the actor; each group's own rate is logged beside it
+    assert {v for _, v in scalars[tb.LEARNING_RATE]} == {args.learning_rate * args.actor_lr_scale}
+    assert {v for _, v in scalars[tb.learning_rate_tag("critic")]} == {args.learning_rate}
+    assert all(v > 0 for _, v in scalars[tb.FPS])
+    # one action dimension: SB3's entropy loss is minus the entropy, update by update
+    assert sorted(-v for _, v in scalars[tb.ENTROPY_LOSS]) == pytest.approx(
+        sorted(v for _, v in scalars[tb.ENTROPY]), rel=1e-5)
+    # every hyperparameter logged stays inside Table 1, and starts at the paper preset's draw
+    for name in NAMES[:-1]:
+        lo, hi = getattr(TABLE_1, name)
+        assert all(lo <= v <= hi for _, v in scalars[tb.srcw_tag(name)]), name
+    assert scalars[tb.srcw_tag("rollout_length")][0][1] == start.current.rollout_length
+
+    changes = [c for c in result.srcw_changes if c["name"] == "curiosity_learning_rate"]
+    assert changes and all(c["reason"].startswith("rule 3: training unstable") for c in changes)
+    applied = {round(v, 12) for _, v in scalars[tb.learning_rate_tag("curiosity")]}
+    # the workers updated the ICM's encoder at rates SRCW set during the run, not only the start value
+    assert any(round(c["new"], 12) in applied for c in changes)
+    assert round(start.current.curiosity_learning_rate, 12) in applied
+    assert result.hyper.curiosity_learning_rate < start.current.curiosity_learning_rate
+    assert result.hyper.gradient_clipping_norm > start.current.gradient_clipping_norm or \
+        start.current.gradient_clipping_norm == 40.0
