@@ -103,20 +103,24 @@ class EpisodeWindow:
 
 
 class FpsMeter:
-    """``time/fps``: environment steps per second of wall time between two readings (the first reading
-    starts the clock and gives NaN, which ``TensorBoardLogger.scalars`` skips)."""
+    """``time/fps`` as SB3 computes it: environment steps since the first reading over the wall time since
+    then. Steps are the highest seen so far (asynchronous workers report out of order); the first
+    reading starts the clock and gives NaN, which ``TensorBoardLogger.scalars`` skips."""
 
     def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
         self.clock = clock
-        self._last: tuple[float, int] | None = None
+        self._start: tuple[float, int] | None = None
+        self._steps = 0
 
     def __call__(self, env_steps: int) -> float:
-        """Steps per second since the previous call."""
+        """Steps per second since the first call."""
         now = self.clock()
-        last, self._last = self._last, (now, env_steps)
-        if last is None or now <= last[0]:
+        self._steps = max(self._steps, env_steps)
+        if self._start is None:
+            self._start = (now, self._steps)
             return math.nan
-        return (env_steps - last[1]) / (now - last[0])
+        t0, s0 = self._start
+        return (self._steps - s0) / (now - t0) if now > t0 else math.nan
 
 
 def srcw_scalars(hyper: Mapping[str, float]) -> dict[str, float]:

@@ -37,24 +37,32 @@ def test_a_short_a3c_run_logs_every_fig_7_8_metric_and_srcw_changes_reach_the_wo
                 tb.SLOT_DISTANCE_M, tb.GRAD_NORM, "srcw/reward_change", "srcw/curiosity_ratio"):
         assert scalars.get(tag), tag
     # the learning rate is the one applied to the actor; each group's own rate is logged beside it
-    assert {v for _, v in scalars[tb.LEARNING_RATE]} == {args.learning_rate * args.actor_lr_scale}
-    assert {v for _, v in scalars[tb.learning_rate_tag("critic")]} == {args.learning_rate}
-    assert all(v > 0 for _, v in scalars[tb.FPS])
+    # (event files hold float32: compared to 1e-6)
+    assert all(v == pytest.approx(args.learning_rate * args.actor_lr_scale, rel=1e-6)
+               for _, v in scalars[tb.LEARNING_RATE])
+    critic = scalars[tb.learning_rate_tag("critic")]
+    assert all(v == pytest.approx(args.learning_rate, rel=1e-6) for _, v in critic)
+    fps = [v for _, v in scalars[tb.FPS]]
+    assert min(fps) >= 0 and fps[-1] > 0  # SB3's: steps since the first update over the time since
     # one action dimension: SB3's entropy loss is minus the entropy, update by update
     assert sorted(-v for _, v in scalars[tb.ENTROPY_LOSS]) == pytest.approx(
         sorted(v for _, v in scalars[tb.ENTROPY]), rel=1e-5)
     # every hyperparameter logged stays inside Table 1, and starts at the paper preset's draw
     for name in NAMES[:-1]:
         lo, hi = getattr(TABLE_1, name)
-        assert all(lo <= v <= hi for _, v in scalars[tb.srcw_tag(name)]), name
+        assert all(lo * (1 - 1e-6) <= v <= hi * (1 + 1e-6) for _, v in scalars[tb.srcw_tag(name)]), name
     assert scalars[tb.srcw_tag("rollout_length")][0][1] == start.current.rollout_length
 
     changes = [c for c in result.srcw_changes if c["name"] == "curiosity_learning_rate"]
     assert changes and all(c["reason"].startswith("rule 3: training unstable") for c in changes)
-    applied = {round(v, 12) for _, v in scalars[tb.learning_rate_tag("curiosity")]}
+    applied = [v for _, v in scalars[tb.learning_rate_tag("curiosity")]]
+
+    def was_applied(rate: float) -> bool:
+        return any(v == pytest.approx(rate, rel=1e-6) for v in applied)
+
     # the workers updated the ICM's encoder at rates SRCW set during the run, not only the start value
-    assert any(round(c["new"], 12) in applied for c in changes)
-    assert round(start.current.curiosity_learning_rate, 12) in applied
+    assert any(was_applied(c["new"]) for c in changes)
+    assert was_applied(start.current.curiosity_learning_rate)
     assert result.hyper.curiosity_learning_rate < start.current.curiosity_learning_rate
     assert result.hyper.gradient_clipping_norm > start.current.gradient_clipping_norm or \
         start.current.gradient_clipping_norm == 40.0

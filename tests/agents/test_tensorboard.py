@@ -33,11 +33,11 @@ def test_episode_window_is_a_rolling_mean() -> None:
 def test_fps_meter_on_a_fake_clock() -> None:
     now = [100.0]
     fps = tb.FpsMeter(clock=lambda: now[0])
-    assert math.isnan(fps(0))
+    assert math.isnan(fps(100))
     now[0] = 102.0
-    assert fps(500) == 250.0
-    now[0] = 102.0
-    assert math.isnan(fps(600))  # no time passed: no rate
+    assert fps(600) == 250.0
+    now[0] = 104.0
+    assert fps(500) == 125.0  # a late report of an earlier step: the highest step seen counts
 
 
 def test_legacy_tags_read_under_the_current_names(tmp_path: Path) -> None:
