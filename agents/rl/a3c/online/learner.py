@@ -60,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--obs-dim", type=int, default=24, help="observation size for fresh weights")
     p.add_argument("--init", default=None, help="learner checkpoint (resume) or tracker policy (warm start)")
     p.add_argument("--mode", default=Args.mode, choices=MODES)
+    p.add_argument("--srcw", default=Args.srcw, choices=("paper", "multiplicative", "warm-start"),
+                   help="SRCW preset of mode a3c-icm-srcw (agents.rl.srcw.PRESETS; paper = Table 1 and "
+                        "the paper's rules)")
     p.add_argument("--reward-mode", default="dense", choices=("dense", "delayed", "sparse"))
     p.add_argument("--t-max", type=int, default=Args.t_max)
     p.add_argument("--reward-scale", type=float, default=Args.reward_scale, help="Args.reward_scale")
@@ -78,7 +81,7 @@ def online_args(ns: argparse.Namespace) -> Args:
     line sets (the rest of ``Args`` is either a default it honours or refused by ``GlobalModel``)."""
     # A warm or resumed start keeps the observation statistics its policy was fitted to
     # (freeze_obs_norm); fresh weights learn them. Restarts get the same argv, hence the same choice.
-    return Args(mode=ns.mode, seed=ns.seed, t_max=ns.t_max, run_dir=str(ns.learn_dir),
+    return Args(mode=ns.mode, srcw=ns.srcw, seed=ns.seed, t_max=ns.t_max, run_dir=str(ns.learn_dir),
                 tensorboard=not ns.no_tensorboard, freeze_obs_norm=ns.init is not None,
                 reward_scale=ns.reward_scale, actor_lr_scale=ns.actor_lr_scale,
                 critic_warmup_updates=ns.critic_warmup_updates)
