@@ -239,7 +239,9 @@ class LearnerServer:
         self.tb.scalars({"tracking/slot_distance_m": s["slot_distance_m"],
                          "learner/staleness_updates": float(staleness),
                          "learner/updates": float(m.updates),
-                         "agent/gradient_compute_ms": s["compute_ms"]}, step)
+                         "agent/gradient_compute_ms": s["compute_ms"],
+                         # per update too: an online episode is long (30 s), a short run may finish none
+                         **{f"srcw/{k}": float(v) for k, v in hp.as_dict().items()}}, step)
 
     def _episode(self, callsign: str, ep: dict[str, Any]) -> None:
         from agents.rl.a3c.messages import EpisodeReport
