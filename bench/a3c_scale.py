@@ -80,14 +80,16 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
     g = build_shared(args, obs_dim, act_dim, args.hyper)
     rng = np.random.default_rng(0)
 
-    def grads(module: Any) -> list[np.ndarray | None]:
-        return [rng.normal(0, 1e-3, tuple(p.shape)).astype(np.float32) for p in module.parameters()
-                if p.requires_grad]
+    def grads(params: Any) -> list[np.ndarray | None]:
+        return [rng.normal(0, 1e-3, tuple(p.shape)).astype(np.float32) for p in params if p.requires_grad]
 
     report = UpdateReport(0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     rows = rng.normal(0, 1, (args.t_max * n_agents, obs_dim)).astype(np.float32)
-    packet = GradientPacket(0, "bench", "bench", os.getpid(), args.t_max, grads(g.policy),
-                            grads(g.icm), 1e-3, rows, [report])
+    assert g.icm is not None
+    groups = g.icm.parameter_groups()
+    packet = GradientPacket(0, "bench", "bench", os.getpid(), args.t_max, grads(g.policy.parameters()),
+                            grads(groups["icm_learning_rate"]), 1e-3, grads(groups["curiosity_learning_rate"]),
+                            1e-3, rows, [report])
     n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         apply_packet(g, packet, freeze_obs_norm=False)

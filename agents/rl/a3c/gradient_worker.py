@@ -8,8 +8,9 @@ parameters the learner sent, and its "optimisers" are ``GradientSink``s that kee
 gradients ``Worker`` hands them. ``GradientWorker.compute`` runs one update of the unchanged worker
 loop (sync, collect ``t_max`` steps, the one loss, backward, clip) and returns a ``GradientPacket``
 of numpy arrays; ``apply_packet`` applies one to the global ``Shared`` state exactly as the
-embedded backend's worker would have (policy gradients, ICM gradients at the live ICM learning
-rate, then the observation normaliser's statistics).
+embedded backend's worker would have (policy gradients, the ICM heads' gradients at the live
+``icm_learning_rate``, the ICM encoder's at the live ``curiosity_learning_rate``, then the
+observation normaliser's statistics).
 
 Nothing here imports Ray: the Ray backend (``agents.rl.a3c.ray_backend``) wraps ``GradientWorker``
 in an actor, and the tests compare it with the embedded worker without a cluster.
@@ -83,7 +84,11 @@ class GradientPacket:
     """Environment steps this rollout took."""
     policy_grads: list[np.ndarray | None] | None
     icm_grads: list[np.ndarray | None] | None
+    """The ICM's forward and inverse heads."""
     icm_lr: float | None
+    curiosity_grads: list[np.ndarray | None] | None
+    """The ICM's feature encoder."""
+    curiosity_lr: float | None
     obs_rows: np.ndarray | None
     """The rollout's active observations, for the global normaliser (None when it is frozen)."""
     messages: list[WorkerMessage] = field(default_factory=list)
@@ -92,7 +97,7 @@ class GradientPacket:
     @property
     def nbytes(self) -> int:
         """Bytes of array payload (gradients and observation rows)."""
-        arrays = [*(self.policy_grads or []), *(self.icm_grads or [])]
+        arrays = [*(self.policy_grads or []), *(self.icm_grads or []), *(self.curiosity_grads or [])]
         rows = self.obs_rows.nbytes if self.obs_rows is not None else 0
         return sum(a.nbytes for a in arrays if a is not None) + rows
 
@@ -164,9 +169,10 @@ class GradientWorker:
         cfg = NetworkConfig(self.view.obs_dim, self.view.act_dim, tuple(args.hidden), args.log_std_init)
         icm = None if args.mode == "a3c" else ICM(self.view.obs_dim, self.view.act_dim, args.icm)
         icm_sink = GradientSink() if icm is not None else None
+        curiosity_sink = GradientSink() if icm is not None else None
         hyper: Any = _Hyper(args.hyper)  # the read/write part of SharedHyperparams, in one process
-        self.mirror = Shared(ActorCritic(cfg), icm, GradientSink(), icm_sink, hyper, _Counter(),
-                             threading.Event(), threading.Event())
+        self.mirror = Shared(ActorCritic(cfg), icm, GradientSink(), icm_sink, curiosity_sink, hyper,
+                             _Counter(), threading.Event(), threading.Event())
         self.out = _Messages()
         self.worker = Worker(worker_id, args, self.view, self.mirror, self.out)
 
@@ -182,14 +188,15 @@ class GradientWorker:
         if g.icm is not None and task.icm is not None:
             load_state_arrays(g.icm, task.icm)
         g.hyper.write(task.hyper)
-        policy_sink, icm_sink = g.policy_opt, g.icm_opt
+        policy_sink, icm_sink, curiosity_sink = g.policy_opt, g.icm_opt, g.curiosity_opt
         policy_sink.steps, policy_sink.grads = task.updates, None
-        if icm_sink is not None:
-            icm_sink.grads, icm_sink.lr = None, None
+        for sink in (icm_sink, curiosity_sink):
+            if sink is not None:
+                sink.grads, sink.lr = None, None
         g.env_steps.value = task.env_steps
         steps_before = w.local_steps
         w._sync()
-        roll = w._collect()
+        roll = w._collect(task.hyper.rollout_length)
         w._learn(roll, task.hyper)
         rows = None
         if not self.args.freeze_obs_norm:
@@ -198,7 +205,9 @@ class GradientWorker:
         return GradientPacket(
             self.id, self.incarnation, self.node_id, os.getpid(), w.local_steps - steps_before,
             policy_sink.grads, icm_sink.grads if icm_sink is not None else None,
-            icm_sink.lr if icm_sink is not None else None, rows, self.out.drain())
+            icm_sink.lr if icm_sink is not None else None,
+            curiosity_sink.grads if curiosity_sink is not None else None,
+            curiosity_sink.lr if curiosity_sink is not None else None, rows, self.out.drain())
 
     def close(self) -> None:
         """Close the environment (and its servers)."""
@@ -212,6 +221,9 @@ def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool) -> list[Wo
         g.policy_opt.apply([None if a is None else as_tensor(a) for a in p.policy_grads], lr=None)
     if g.icm_opt is not None and p.icm_grads is not None:
         g.icm_opt.apply([None if a is None else as_tensor(a) for a in p.icm_grads], lr=p.icm_lr)
+    if g.curiosity_opt is not None and p.curiosity_grads is not None:
+        g.curiosity_opt.apply([None if a is None else as_tensor(a) for a in p.curiosity_grads],
+                              lr=p.curiosity_lr)
     if not freeze_obs_norm and p.obs_rows is not None:
         with g.policy_opt.lock:
             g.policy.obs_norm.update(as_tensor(p.obs_rows))

@@ -44,7 +44,7 @@ from agents.rl.a3c.args import Args
 from agents.rl.a3c.gradient_worker import GradientPacket, GradientWorker, Task, apply_packet, make_task
 from agents.rl.a3c.learner import Learner
 from agents.rl.a3c.messages import EpisodeReport, UpdateReport, WorkerError, WorkerFailed, WorkerMessage
-from agents.rl.a3c.metrics import log_update
+from agents.rl.a3c.metrics import A3CMetrics
 from agents.rl.a3c.run_summary import WorkerTally, summary, write_summary
 from agents.rl.a3c.shared import TrainResult
 
@@ -164,6 +164,7 @@ class RayLearner(Learner):
         if self.args.tensorboard:
             from agents.rl.tensorboard import TensorBoardLogger
             self._tb = TensorBoardLogger(self.run_dir / "tb", purge_step=self._start_steps or None)
+            self._metrics = A3CMetrics(self._tb)
         t0 = time.monotonic()
         try:
             self._start_actors()
@@ -246,8 +247,8 @@ class RayLearner(Learner):
     def _on_message(self, msg: WorkerMessage) -> None:
         if isinstance(msg, UpdateReport):
             self._window.append(msg)
+            self._metrics.update(msg)
             if self._tb is not None:
-                log_update(self._tb, msg, self.args.learning_rate)
                 t = self.tallies[msg.worker_id]
                 self._tb.scalars({f"workers/{msg.worker_id}/env_steps": t.env_steps,
                                   f"workers/{msg.worker_id}/restarts": t.restarts}, msg.env_steps)
