@@ -88,8 +88,8 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
     assert g.icm is not None
     groups = g.icm.parameter_groups()
     packet = GradientPacket(0, "bench", "bench", os.getpid(), args.t_max, grads(g.policy.parameters()),
-                            grads(groups["icm_learning_rate"]), 1e-3, grads(groups["curiosity_learning_rate"]),
-                            1e-3, rows, [report])
+                            grads(groups["icm_learning_rate"]), 1e-3,
+                            grads(groups["curiosity_learning_rate"]), 1e-3, rows, [report])
     n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         apply_packet(g, packet, freeze_obs_norm=False)

@@ -41,7 +41,8 @@ def _state(module: torch.nn.Module) -> dict[str, torch.Tensor]:
 @pytest.mark.parametrize("mode", ["a3c", "a3c-icm"])
 def test_both_backends_give_the_same_first_update_from_the_same_seed_and_rollout(mode: str) -> None:
     args = Args(mode=mode, workers=1, t_max=6, hidden=(16,), seed=5, tensorboard=False,  # type: ignore[arg-type]
-                hyper=Hyperparams(icm_beta=0.3, entropy_coefficient=0.01, grad_clip_norm=0.5,
+                hyper=Hyperparams(icm_beta=0.3, entropy_coefficient=0.01, gradient_clipping_norm=0.5,
+                                  rollout_length=6,
                                   icm_learning_rate=1e-3))
     torch.manual_seed(args.seed)
     embedded = build_shared(args, 2, 1, args.hyper)
@@ -57,7 +58,7 @@ def test_both_backends_give_the_same_first_update_from_the_same_seed_and_rollout
     queue = _Queue()
     local = Worker(0, args, AgentsView(two_points(0, seed)), embedded, queue)
     local._sync()
-    local._learn(local._collect(), embedded.hyper.read())
+    local._learn(local._collect(embedded.hyper.read().rollout_length), embedded.hyper.read())
 
     # The Ray backend's worker half, its packet pickled as a transport would, applied by the learner.
     gw = GradientWorker(0, args, two_points)

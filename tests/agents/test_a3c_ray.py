@@ -116,7 +116,7 @@ def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[s
     from agents.rl.tensorboard import read_scalars
 
     scalars = read_scalars(tmp_path / "tb")
-    assert "train/actor_loss" in scalars and "workers/0/restarts" in scalars  # the embedded tags, and more
+    assert "train/policy_loss" in scalars and "workers/0/restarts" in scalars  # the embedded tags, and more
     assert max(v for _, v in scalars["workers/0/restarts"]) >= 1
 
     resumed = RayLearner(_args(tmp_path, result.env_steps + 40, resume=True), SWARM).run()

@@ -30,11 +30,11 @@ import numpy as np
 import torch
 
 from agents.rl.a3c.agents_view import AgentsView, EnvFactory
-from agents.rl.a3c.args import Args
+from agents.rl.a3c.args import Args, icm_config
 from agents.rl.a3c.messages import UpdateReport, WorkerMessage
 from agents.rl.a3c.shared import Shared
 from agents.rl.a3c.worker import Worker
-from agents.rl.icm import ICM
+from agents.rl.icm import ICM, ICMConfig
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.srcw import Hyperparams
 
@@ -158,7 +158,10 @@ class _Messages:
 class GradientWorker:
     """``Worker`` (the embedded backend's loop, unchanged) over a mirror of the global state."""
 
-    def __init__(self, worker_id: int, args: Args, env_factory: EnvFactory, node_id: str = "local") -> None:
+    def __init__(self, worker_id: int, args: Args, env_factory: EnvFactory, node_id: str = "local",
+                 icm: ICMConfig | None = None) -> None:
+        """``icm``: the global ICM's shape (its ``feature_dim`` may be SRCW's draw); default: the one
+        ``build_shared`` makes from ``args.hyper``."""
         seed = args.seed * 1000 + worker_id
         os.environ["OMP_NUM_THREADS"] = "1"
         torch.set_num_threads(1)
@@ -167,11 +170,12 @@ class GradientWorker:
         self.incarnation = uuid.uuid4().hex
         self.view = AgentsView(env_factory(worker_id, seed))
         cfg = NetworkConfig(self.view.obs_dim, self.view.act_dim, tuple(args.hidden), args.log_std_init)
-        icm = None if args.mode == "a3c" else ICM(self.view.obs_dim, self.view.act_dim, args.icm)
-        icm_sink = GradientSink() if icm is not None else None
-        curiosity_sink = GradientSink() if icm is not None else None
+        icm_shape = icm if icm is not None else icm_config(args, args.hyper)
+        icm_net = None if args.mode == "a3c" else ICM(self.view.obs_dim, self.view.act_dim, icm_shape)
+        icm_sink = GradientSink() if icm_net is not None else None
+        curiosity_sink = GradientSink() if icm_net is not None else None
         hyper: Any = _Hyper(args.hyper)  # the read/write part of SharedHyperparams, in one process
-        self.mirror = Shared(ActorCritic(cfg), icm, GradientSink(), icm_sink, curiosity_sink, hyper,
+        self.mirror = Shared(ActorCritic(cfg), icm_net, GradientSink(), icm_sink, curiosity_sink, hyper,
                              _Counter(), threading.Event(), threading.Event())
         self.out = _Messages()
         self.worker = Worker(worker_id, args, self.view, self.mirror, self.out)

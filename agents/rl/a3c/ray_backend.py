@@ -47,6 +47,7 @@ from agents.rl.a3c.messages import EpisodeReport, UpdateReport, WorkerError, Wor
 from agents.rl.a3c.metrics import A3CMetrics
 from agents.rl.a3c.run_summary import WorkerTally, summary, write_summary
 from agents.rl.a3c.shared import TrainResult
+from agents.rl.icm import ICMConfig
 
 log = logging.getLogger("agents.rl.a3c.learner")
 
@@ -84,9 +85,9 @@ class Hello:
 class WorkerActor:
     """The Ray actor around ``GradientWorker`` (decorated by ``ray.remote`` in ``RayLearner``)."""
 
-    def __init__(self, worker_id: int, args: Args, env_factory: EnvFactory) -> None:
+    def __init__(self, worker_id: int, args: Args, env_factory: EnvFactory, icm: ICMConfig | None) -> None:
         node = ray.get_runtime_context().get_node_id()
-        self.w = GradientWorker(worker_id, args, env_factory, node_id=node)
+        self.w = GradientWorker(worker_id, args, env_factory, node_id=node, icm=icm)
 
     def hello(self) -> Hello:
         """Where this worker runs (a fresh incarnation after each restart)."""
@@ -134,7 +135,9 @@ class RayLearner(Learner):
         remote_cls = ray.remote(WorkerActor).options(
             num_cpus=o.num_cpus_per_worker, max_restarts=o.max_restarts, max_task_retries=-1,
             scheduling_strategy="SPREAD" if o.spread else "DEFAULT")
-        self._actors = [remote_cls.remote(i, self.args, self.env_factory) for i in range(self.args.workers)]
+        icm = self.g.icm.config if self.g.icm is not None else None
+        self._actors = [remote_cls.remote(i, self.args, self.env_factory, icm)
+                        for i in range(self.args.workers)]
         hellos: list[Hello] = ray.get([a.hello.remote() for a in self._actors], timeout=o.ready_timeout_s)
         for h in hellos:
             self._seen(h.worker_id, h.incarnation, h.node_id, h.pid)
