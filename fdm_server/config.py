@@ -61,6 +61,8 @@ class InitialConditions:
             raise ValueError(f"initial condition lat_deg = {self.lat_deg} is outside -90..90")
         if not -180.0 <= self.lon_deg <= 360.0:
             raise ValueError(f"initial condition lon_deg = {self.lon_deg} is outside -180..360")
+        if not -360.0 <= self.heading_deg <= 720.0:
+            raise ValueError(f"initial condition heading_deg = {self.heading_deg} is outside -360..720")
         if not -1000.0 <= self.alt_ft <= 100000.0:
             raise ValueError(f"initial condition alt_ft = {self.alt_ft} is outside -1000..100000")
         if not 0.0 <= self.speed_kt <= 2000.0:

@@ -19,9 +19,11 @@ Requests (an ``"id"`` field, any JSON value, is echoed in the reply):
 ``{"op": "shutdown"}``                                      reply, then the server exits 0
 ==========================================================  ==========================================
 
-Failures reply ``{"ok": false, "error": "..."}`` naming what was wrong. Datagrams from senders that
-are not allowed get no reply and are counted in ``mgmt_rejected["disallowed"]``. Nothing here
-raises on bad input.
+Failures reply ``{"ok": false, "error": "..."}`` naming what was wrong (counted in
+``mgmt_rejected["bad_request"]``). Datagrams from senders that are not allowed get no reply and are
+counted in ``mgmt_rejected["disallowed"]``. Nothing here raises on bad input: numbers JSON cannot
+echo (``1e400`` parses as infinity), nesting deeper than ``MAX_DEPTH`` and invalid UTF-8 are refused before any op runs, and a reply that cannot be encoded is replaced by an
+error reply without the request's ``id``.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from fdm_server.core import ServerCore
 from fdm_server.counters import Counters
 
 MAX_REQUEST_BYTES = 8192
+MAX_DEPTH = 16
+"""Deepest nesting of arrays and objects a request may have (no op needs more than 3)."""
 
 Reply = dict[str, Any]
 
@@ -78,15 +82,26 @@ class Management:
             counters.mgmt_rejected["bad_request"] += 1
         if isinstance(request, dict) and "id" in request:
             reply["id"] = request["id"]
-        return json.dumps(reply, separators=(",", ":"), allow_nan=False).encode()
+        try:
+            return json.dumps(reply, separators=(",", ":"), allow_nan=False).encode()
+        except (ValueError, TypeError, UnicodeEncodeError) as exc:  # a value the reply cannot carry
+            if reply.get("ok"):
+                counters.mgmt_rejected["bad_request"] += 1
+            fallback = _error(f"the reply cannot be encoded as JSON: {exc}")
+            return json.dumps(fallback, separators=(",", ":")).encode()
 
     @staticmethod
     def _parse(data: bytes) -> tuple[dict[str, Any] | None, Reply]:
         if len(data) > MAX_REQUEST_BYTES:
             return None, _error(f"request of {len(data)} bytes is longer than {MAX_REQUEST_BYTES}")
+        depth = _nesting(data) if data.count(b"[") + data.count(b"{") > MAX_DEPTH else 0
+        if depth > MAX_DEPTH:
+            return None, _error(f"request nests {depth} levels deep; at most {MAX_DEPTH} are allowed")
         try:
-            request = json.loads(data.decode("utf-8"), parse_constant=_no_constant)
-        except (UnicodeDecodeError, ValueError) as exc:
+            text = data.decode("utf-8")
+            request = json.loads(text, parse_constant=_no_constant, parse_float=_finite_float,
+                                 parse_int=_bounded_int)
+        except (UnicodeError, ValueError, RecursionError) as exc:
             return None, _error(f"request is not JSON: {exc}")
         if not isinstance(request, dict):
             return None, _error("request must be a JSON object")
@@ -101,6 +116,9 @@ class Management:
             return handler(request, addr, now)
         except BadRequest as exc:
             return _error(f"{op}: {exc}")
+        except (ValueError, TypeError, KeyError, OverflowError, RecursionError) as exc:
+            # A request shape no check above foresaw: an error reply, never the end of the server.
+            return _error(f"{op}: cannot serve this request: {type(exc).__name__}: {exc}")
 
     # --------------------------------------------------------------- ops
     def _ping(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
@@ -195,4 +213,39 @@ def _error(text: str) -> Reply:
 
 def _no_constant(name: str) -> Any:
     raise ValueError(f"{name} is not allowed")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if value - value != 0.0:  # 1e400 and its kin overflow to infinity, which JSON cannot echo
+        raise ValueError(f"number {text[:40]} does not fit a double")
+    return value
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > 20:  # beyond any count, seed or port; keeps int() cheap
+        raise ValueError(f"integer {text[:40]}... has more than 20 digits")
+    return int(text)
+
+
+def _nesting(data: bytes) -> int:
+    """Deepest bracket nesting outside strings (a bound on what ``json.loads`` would recurse)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for byte in data:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif byte == 0x5C:  # backslash
+                escaped = True
+            elif byte == 0x22:
+                in_string = False
+        elif byte == 0x22:
+            in_string = True
+        elif byte in (0x5B, 0x7B):
+            depth += 1
+            deepest = max(deepest, depth)
+        elif byte in (0x5D, 0x7D):
+            depth -= 1
+    return deepest
 

@@ -1,0 +1,50 @@
+"""Management datagrams that once ended the server: each gets an error reply or is counted."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+
+import pytest
+
+from fdm_server.core import ServerCore
+from fdm_server.management import Management
+
+ME = ("127.0.0.1", 45000)
+
+HOSTILE = [
+    b'{"op": "ping", "id": 1e400}',  # JSON numbers too big for a double parse as infinity
+    b'{"op": "set_ic", "ic": {"alt_ft": 1e400}}',
+    b'{"op": "seed", "seed": -1e400}',
+    b"[" * 4000 + b"]" * 4000,  # nesting deeper than the recursion limit
+    b'{"op": "ping", "id": ' + b"[" * 4000 + b"]" * 4000 + b"}",
+    b'{"op": "subscribe", "addr": ' + b"{" * 3000 + b"}",
+    b"\xff\xfe{}",
+]
+
+
+@pytest.mark.parametrize("data", HOSTILE, ids=range(len(HOSTILE)))
+def test_hostile_requests_get_an_error_reply_and_the_server_serves_on(
+    make_core: Callable[..., ServerCore], data: bytes
+) -> None:
+    core = make_core()
+    mgmt = Management(core, "c172p")
+    reply = mgmt.handle(data, ME, 100.0)
+    assert reply is not None
+    answer = json.loads(reply)
+    assert answer["ok"] is False and answer["error"], answer
+    assert core.counters.mgmt_rejected["bad_request"] == 1
+    assert json.loads(mgmt.handle(b'{"op": "ping", "id": 7}', ME, 100.0) or b"{}")["id"] == 7
+    assert core.ic.alt_ft == 3000.0 and core.seed == 0
+
+
+@pytest.mark.parametrize("key", ["lat_deg", "lon_deg", "alt_ft", "heading_deg", "speed_kt"])
+@pytest.mark.parametrize("value", [1e300, -1e300])
+def test_every_ic_field_is_range_checked(make_core: Callable[..., ServerCore], key: str, value: float) -> None:
+    core = make_core()
+    mgmt = Management(core, "c172p")
+    before = core.ic
+    answer = json.loads(mgmt.handle(json.dumps({"op": "set_ic", "ic": {key: value}}).encode(), ME, 100.0)
+                        or b"{}")
+    assert answer["ok"] is False and key in answer["error"] and "outside" in answer["error"]
+    assert core.ic == before

@@ -1,0 +1,30 @@
+"""Hardening against whole servers over real loopback UDP: hostile management datagrams, allow lists."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import pytest
+
+from agents.link.servers import start_server
+
+pytestmark = pytest.mark.process
+
+
+def ask_raw(sock: socket.socket, addr: tuple[str, int], data: bytes) -> dict[str, object]:
+    sock.sendto(data, addr)
+    reply, _ = sock.recvfrom(65535)
+    answer: dict[str, object] = json.loads(reply)
+    return answer
+
+
+def test_hostile_management_datagrams_do_not_end_the_server() -> None:
+    with start_server([]) as srv, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.settimeout(10.0)
+        for data in (b'{"op": "ping", "id": 1e400}', b"[" * 5000 + b"]" * 5000,
+                     b'{"op": "set_ic", "ic": {"heading_deg": 1e300}}'):
+            answer = ask_raw(sock, srv.mgmt_addr, data)
+            assert answer["ok"] is False and answer["error"]
+        assert ask_raw(sock, srv.mgmt_addr, b'{"op": "ping", "id": 3}')["id"] == 3
+        assert srv.poll() is None
