@@ -29,6 +29,9 @@ class ControlsWire(Protocol):
     """True when a chunk is ``relative``: only then does ``decode`` read ``current``."""
     keys: frozenset[str]
     """The paths every decoded datagram holds."""
+    bounds: Mapping[str, tuple[float, float]]
+    """Clip bounds the protocol file sets per path; ``decode`` leaves them to the core, which
+    rejects non-finite values first and counts every clamp."""
 
     def decode(self, data: bytes, current: Mapping[str, float] | None) -> dict[str, float]: ...
 

@@ -91,6 +91,7 @@ class ServerCore:
         # Bound once: the lockstep path calls these on every step.
         self._decode = ctrls.decode
         self._relative = ctrls.relative
+        self._bounds = properties.control_bounds(ctrls.bounds)
         self._lockstep_mode = config.mode == "lockstep"
         self._visual = visual
         self._outbox: list[Datagram] = []
@@ -159,12 +160,12 @@ class ServerCore:
             return None
         check = self._controls_check
         if check is None:  # compiled once, for the paths this server's controls file carries
-            check = self._controls_check = properties.compile_controls_check(list(values))
+            check = self._controls_check = properties.compile_controls_check(list(values), self._bounds)
         if not check(values):  # something non-finite or out of bounds: the full checks
             if not all(map(math.isfinite, values.values())):
                 counters.reject("nan")
                 return None
-            values, clamped = properties.clamp_controls(values)
+            values, clamped = properties.clamp_controls(values, self._bounds)
             counters.controls_clamped += clamped
         if self._lockstep_mode:
             return self._lockstep(values, (addr[0], addr[1]))

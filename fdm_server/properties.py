@@ -172,15 +172,28 @@ def jsbsim_state_sources() -> tuple[str, ...]:
     return direct + VRP_SOURCES
 
 
-def clamp_controls(values: Mapping[str, float]) -> tuple[dict[str, float], int]:
-    """Clamp every catalogued control to its bounds; return (clamped values, count clamped).
+def control_bounds(extra: Mapping[str, tuple[float, float]] | None = None) -> dict[str, tuple[float, float]]:
+    """Each catalogued control's bounds, narrowed by ``extra`` (a protocol file's min/max, which
+    FlightGear clips to); paths only ``extra`` bounds are added."""
+    bounds = dict(_BOUNDS)
+    for path, (lo, hi) in (extra or {}).items():
+        own = bounds.get(path)
+        bounds[path] = (lo, hi) if own is None else (max(lo, own[0]), min(hi, own[1]))
+    return bounds
+
+
+def clamp_controls(
+    values: Mapping[str, float], bounds: Mapping[str, tuple[float, float]] | None = None
+) -> tuple[dict[str, float], int]:
+    """Clamp every bounded control to its bounds (default: the catalogue's; see
+    :func:`control_bounds`); return (clamped values, count clamped).
 
     Unknown paths pass through unchanged (the lockstep numbers, say); NaN is the caller's job to
     reject before this point.
     """
     out = dict(values)
     clamped = 0
-    bounds = _BOUNDS
+    bounds = _BOUNDS if bounds is None else bounds
     for path, value in values.items():
         bound = bounds.get(path)
         if bound is None:
@@ -194,9 +207,11 @@ def clamp_controls(values: Mapping[str, float]) -> tuple[dict[str, float], int]:
     return out, clamped
 
 
-def compile_controls_check(paths: Collection[str]) -> Callable[[Mapping[str, float]], bool]:
-    """``values -> bool``: True when every one of ``paths`` is finite and, for a catalogued control,
-    inside its bounds -- a datagram that needs neither the NaN rejection nor :func:`clamp_controls`
+def compile_controls_check(
+    paths: Collection[str], bounds: Mapping[str, tuple[float, float]] | None = None
+) -> Callable[[Mapping[str, float]], bool]:
+    """``values -> bool``: True when every one of ``paths`` is finite and, for a bounded control
+    (``bounds``, default the catalogue's), inside its bounds -- a datagram that needs neither the NaN rejection nor :func:`clamp_controls`
     (this runs for every control datagram). False (or a missing path) means: take the full checks.
 
     One generated expression: ``lo <= x <= hi`` is false for NaN and for an infinity outside the
@@ -206,7 +221,7 @@ def compile_controls_check(paths: Collection[str]) -> Callable[[Mapping[str, flo
     namespace: dict[str, Any] = {}
     for i, path in enumerate(sorted(set(paths))):
         namespace[f"_k{i}"] = path
-        bound = _BOUNDS.get(path)
+        bound = (_BOUNDS if bounds is None else bounds).get(path)
         if bound is None:
             terms.append(f"(v[_k{i}] - v[_k{i}]) == 0.0")
         else:

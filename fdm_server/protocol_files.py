@@ -9,8 +9,12 @@ the aircraft on bad input" cannot be, so before FlightGear's decoding rules run:
   as many fields as the file has chunks, each a decimal number; fewer fields are ``short``, more are
   ``long``, anything else ``malformed``.
 
-Then FlightGear's own input rules apply (factor/offset, min/max clipping, relative), and the core
-rejects NaN or infinite values and clamps every control to the catalogue's bounds.
+Then FlightGear's own input rules apply (factor/offset, relative), except its min/max clip: FlightGear
+clips an infinity to the bound (``aileron = inf`` is full deflection) and lets NaN through. The server
+decodes with the clip left out (``GenericControls.bounds`` keeps the file's min/max), so the core
+sees what was received: it rejects NaN or infinite values and clamps every control to the file's
+bounds and the catalogue's, counting each clamp (``controls_clamped``). A finite value ends where
+FlightGear's clip would put it, on every codec path (the C input codec and the generated Python).
 
 At start-up ``load_wires`` checks that every property in the files is one the server knows
 (``properties``), so a typo in a protocol file is a start-up error, not a silently dead control.
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from pathlib import Path
 from typing import cast
 
@@ -27,6 +32,7 @@ import protocol.generic as generic
 from fdm_server import properties
 from fdm_server.collaborators import Rejected
 from protocol.errors import ProtocolError, RemoteProtocolError
+from protocol.generic._cnum import cvtt_int32, f32
 
 _NUMBER = re.compile(rb"^[ \t]*[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?[ \t]*$")
 
@@ -39,6 +45,9 @@ class GenericControls:
     """``ControlsWire`` over the ``<input>`` section of a generic-protocol file."""
 
     def __init__(self, direction: generic.Direction) -> None:
+        self.bounds, direction = _without_clip(direction)
+        """The file's min/max per property (the winning chunk's, in FlightGear's number type),
+        which the decoder leaves to the core (see the module docstring)."""
         self._binary = direction.binary
         self._size = direction.record_size
         section = direction.section
@@ -88,6 +97,35 @@ class GenericControls:
         for index, part in enumerate(parts):
             if not _NUMBER.match(part):
                 raise Rejected("malformed", f"field {index} {part[:20]!r} is not a decimal number")
+
+
+def _without_clip(direction: generic.Direction) -> tuple[dict[str, tuple[float, float]], generic.Direction]:
+    """(the clip bounds of each property, the same direction with no chunk clipping)."""
+    section = direction.section
+    bounds: dict[str, tuple[float, float]] = {}
+    chunks = []
+    for chunk in section.chunks:
+        clips = chunk.max > chunk.min and not chunk.wrap and chunk.type not in _UNCLIPPED
+        if chunk.key is not None:  # the last chunk of a node wins, as FlightGear's update does
+            bounds.pop(chunk.node, None)
+            if clips:
+                bounds[chunk.node] = _bounds_as_stored(chunk)
+        chunks.append(replace(chunk, min=0.0, max=0.0) if clips else chunk)
+    if not bounds:
+        return bounds, direction
+    return bounds, generic.Direction(replace(section, chunks=tuple(chunks)))
+
+
+_UNCLIPPED = (generic.ChunkType.BOOL, generic.ChunkType.STRING)
+
+
+def _bounds_as_stored(chunk: generic.Chunk) -> tuple[float, float]:
+    # FlightGear's updateValue<T> compares with the bounds converted to T.
+    if chunk.type is generic.ChunkType.DOUBLE:
+        return chunk.min, chunk.max
+    if chunk.type in (generic.ChunkType.FLOAT, generic.ChunkType.FIXED):
+        return f32(chunk.min), f32(chunk.max)
+    return float(cvtt_int32(chunk.min)), float(cvtt_int32(chunk.max))
 
 
 class GenericState:
