@@ -71,7 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: controls after --silence-timeout-s without a control datagram")
     add("--silence-timeout-s", type=float, default=1.0)
     add("--allow", action="append", default=[], metavar="ADDR",
-        help="allowed sender address or network (repeatable; default: any loopback sender)")
+        help="allowed controls sender address or network (repeatable; default: any loopback sender)")
+    add("--mgmt-allow", action="append", default=[], metavar="ADDR",
+        help="allowed management sender address or network, independent of --allow "
+             "(repeatable; default: any loopback sender)")
     add("--seed", type=int, default=0, help="JSBSim random seed")
     add("--spin-us", type=float, default=0.0,
         help="lockstep: busy-poll this long after each reply before blocking (0: never spin)")
@@ -96,7 +99,7 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
         frames_per_step=args.frames_per_step, state_hz=args.state_hz,
         native_fdm_to=tuple(args.native_fdm_to), mp_to=tuple(args.mp_to), callsign=args.callsign,
         model_path=args.model_path, on_silence=args.on_silence,
-        silence_timeout_s=args.silence_timeout_s, allow=tuple(args.allow), seed=args.seed,
+        silence_timeout_s=args.silence_timeout_s, allow=tuple(args.allow), mgmt_allow=tuple(args.mgmt_allow), seed=args.seed,
         jsbsim_root=args.jsbsim_root, spin_s=args.spin_us * 1e-6, **extra,  # type: ignore[arg-type]
     )
     return config

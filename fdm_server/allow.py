@@ -1,4 +1,8 @@
-"""Which sender addresses may talk to a server (``--allow``; default: any loopback address)."""
+"""Which sender addresses may talk to a server (``--allow`` for controls, ``--mgmt-allow`` for
+management; default: any loopback address).
+
+An IPv4-mapped IPv6 address (``::ffff:127.0.0.1``, what a dual-stack ``[::]`` socket reports for
+an IPv4 sender) is judged as the IPv4 address it maps."""
 
 from __future__ import annotations
 
@@ -21,7 +25,14 @@ class AllowList:
         except ValueError:
             verdict = False
         else:
-            verdict = any(ip in n for n in self._networks) if self._networks else ip.is_loopback
+            forms = [ip]
+            mapped = getattr(ip, "ipv4_mapped", None)
+            if mapped is not None:
+                forms.append(mapped)
+            if self._networks:
+                verdict = any(form in n for form in forms for n in self._networks)
+            else:
+                verdict = any(form.is_loopback for form in forms)
         if len(self._cache) > 4096:  # bounded: a spoofing flood cannot grow it forever
             self._cache.clear()
         self._cache[host] = verdict

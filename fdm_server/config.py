@@ -113,7 +113,10 @@ class ServerConfig:
     on_silence: SilencePolicy = "hold"
     silence_timeout_s: float = 1.0
     allow: tuple[str, ...] = ()
-    """Allowed sender networks ("127.0.0.1", "10.0.0.0/8"); empty: any loopback sender."""
+    """Allowed control sender networks ("127.0.0.1", "10.0.0.0/8"); empty: any loopback sender."""
+    mgmt_allow: tuple[str, ...] = ()
+    """Allowed management sender networks, independent of ``allow``; empty: any loopback sender.
+    Subscription destinations must be in it too."""
     seed: int = 0
     max_catchup_frames: int = 4
     """Realtime: at most this many overdue frames are run per call before I/O is served again."""
@@ -143,11 +146,12 @@ class ServerConfig:
             raise ValueError(f"callsign {self.callsign!r} must be 1 to 7 characters (FlightGear MP)")
         if self.mgmt is None and self.listen[1] > 65535 - 100:
             raise ValueError(f"--listen port {self.listen[1]} + 100 is no port: give --mgmt explicitly")
-        for net in self.allow:
-            try:
-                ipaddress.ip_network(net, strict=False)
-            except ValueError:
-                raise ValueError(f"--allow {net!r} is not an IP address or network") from None
+        for option, nets in (("--allow", self.allow), ("--mgmt-allow", self.mgmt_allow)):
+            for net in nets:
+                try:
+                    ipaddress.ip_network(net, strict=False)
+                except ValueError:
+                    raise ValueError(f"{option} {net!r} is not an IP address or network") from None
 
     @property
     def mgmt_addr(self) -> Addr:

@@ -20,10 +20,12 @@ Requests (an ``"id"`` field, any JSON value, is echoed in the reply):
 ==========================================================  ==========================================
 
 Failures reply ``{"ok": false, "error": "..."}`` naming what was wrong (counted in
-``mgmt_rejected["bad_request"]``). Datagrams from senders that are not allowed get no reply and are
-counted in ``mgmt_rejected["disallowed"]``. Nothing here raises on bad input: numbers JSON cannot
-echo (``1e400`` parses as infinity), nesting deeper than ``MAX_DEPTH`` and invalid UTF-8 are refused before any op runs, and a reply that cannot be encoded is replaced by an
-error reply without the request's ``id``.
+``mgmt_rejected["bad_request"]``). Datagrams from senders that ``--mgmt-allow`` does not allow
+(default: loopback only, whatever ``--allow`` says for controls) get no reply and are counted in
+``mgmt_rejected["disallowed"]``. Nothing here raises on bad input: numbers JSON cannot echo
+(``1e400`` parses as infinity), nesting deeper than ``MAX_DEPTH`` and invalid UTF-8 are refused
+before any op runs, and a reply that cannot be encoded is replaced by an error reply without the
+request's ``id``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+from fdm_server.allow import AllowList
 from fdm_server.config import Addr, format_addr, parse_addr
 from fdm_server.core import ServerCore
 from fdm_server.counters import Counters
@@ -54,6 +57,8 @@ class Management:
     def __init__(self, core: ServerCore, aircraft: str) -> None:
         self._core = core
         self._aircraft = aircraft
+        self.allowed = AllowList(core.config.mgmt_allow)
+        """The management allow list (``--mgmt-allow``), independent of the controls' ``--allow``."""
         self._ops: dict[str, Callable[[dict[str, Any], Addr, float], Reply]] = {
             "ping": self._ping,
             "set_ic": self._set_ic,
@@ -72,7 +77,7 @@ class Management:
         """Reply bytes for one request datagram (None: drop without reply)."""
         counters = self._core.counters
         counters.mgmt_in += 1
-        if not self._core.allowed(addr[0]):
+        if not self.allowed(addr[0]):
             counters.mgmt_rejected["disallowed"] += 1
             return None
         request, reply = self._parse(data)
@@ -186,7 +191,7 @@ class Management:
             raise BadRequest(str(exc)) from None
         if target[1] == 0:
             raise BadRequest(f'"addr" {text!r}: port 0 cannot receive')
-        if not self._core.allowed(target[0]):
+        if not self.allowed(target[0]):
             raise BadRequest(f'"addr" {text!r} is not an allowed address')
         return target
 

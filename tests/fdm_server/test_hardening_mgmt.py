@@ -48,3 +48,26 @@ def test_every_ic_field_is_range_checked(make_core: Callable[..., ServerCore], k
                         or b"{}")
     assert answer["ok"] is False and key in answer["error"] and "outside" in answer["error"]
     assert core.ic == before
+
+
+def test_management_has_its_own_allow_list(make_core: Callable[..., ServerCore]) -> None:
+    core = make_core(allow=("192.0.2.0/24",))  # remote controls allowed: management stays loopback
+    mgmt = Management(core, "c172p")
+    assert mgmt.handle(b'{"op": "shutdown"}', ("192.0.2.9", 1), 0.0) is None
+    assert not core.shutdown_requested and core.counters.mgmt_rejected["disallowed"] == 1
+    assert json.loads(mgmt.handle(b'{"op": "ping"}', ME, 0.0) or b"{}")["ok"] is True
+    remote = Management(make_core(mgmt_allow=("198.51.100.0/24",)), "c172p")
+    assert json.loads(remote.handle(b'{"op": "ping"}', ("198.51.100.3", 9), 0.0) or b"{}")["ok"] is True
+    assert remote.handle(b'{"op": "ping"}', ("192.0.2.9", 1), 0.0) is None
+
+
+@pytest.mark.parametrize("host", ["::ffff:127.0.0.1", "::ffff:127.8.9.10", "127.0.0.1", "::1"])
+def test_ipv4_mapped_loopback_is_loopback(make_core: Callable[..., ServerCore], host: str) -> None:
+    core = make_core()
+    assert core.allowed(host) and Management(core, "c172p").allowed(host)
+
+
+def test_ipv4_mapped_addresses_are_judged_by_the_address_they_map(make_core: Callable[..., ServerCore]) -> None:
+    core = make_core(allow=("192.0.2.0/24",))
+    assert core.allowed("::ffff:192.0.2.5") and not core.allowed("::ffff:198.51.100.1")
+    assert not make_core().allowed("::ffff:192.0.2.5")

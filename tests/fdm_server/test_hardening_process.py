@@ -7,6 +7,7 @@ import socket
 
 import pytest
 
+from agents.link.fdm_client import LockstepClient
 from agents.link.servers import start_server
 
 pytestmark = pytest.mark.process
@@ -28,3 +29,16 @@ def test_hostile_management_datagrams_do_not_end_the_server() -> None:
             assert answer["ok"] is False and answer["error"]
         assert ask_raw(sock, srv.mgmt_addr, b'{"op": "ping", "id": 3}')["id"] == 3
         assert srv.poll() is None
+
+
+def test_dual_stack_listen_accepts_ipv4_loopback_clients() -> None:
+    with start_server(["--listen", "[::]:0"]) as srv, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.settimeout(10.0)
+        mgmt = ("127.0.0.1", srv.mgmt_addr[1])
+        assert ask_raw(sock, mgmt, b'{"op": "ping"}')["ok"] is True
+        client = LockstepClient(("127.0.0.1", srv.ctrl_addr[1]), mgmt, timeout_s=2.0)
+        with client:
+            state = client.reset()
+            assert state.seq == 1 and client.resends == 0
+        counters = ask_raw(sock, mgmt, b'{"op": "counters"}')
+        assert counters["rejected"] == {**counters["rejected"], "disallowed": 0}  # type: ignore[dict-item]
