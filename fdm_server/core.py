@@ -54,6 +54,8 @@ from protocol.errors import ProtocolError
 
 _SEQ, _EPISODE = properties.SEQ, properties.EPISODE
 MAX_SUBSCRIBERS = 64
+MAX_SUBSCRIPTIONS_PER_SENDER = 4
+"""Subscriptions one management sender (host, port) may hold, so no one sender takes every slot."""
 _PRIMARY = (
     "/controls/flight/aileron",
     "/controls/flight/elevator",
@@ -96,6 +98,7 @@ class ServerCore:
         self._visual = visual
         self._outbox: list[Datagram] = []
         self._subscribers: list[Addr] = []
+        self._subscribed_by: dict[Addr, Addr] = {}  # subscriber -> the management sender that added it
         self._controls: dict[str, float] = {}
         self._control_keys: frozenset[str] = frozenset()
         self._controls_check: Callable[[Mapping[str, float]], bool] | None = None
@@ -323,20 +326,29 @@ class ServerCore:
             self.paused = False
             self._anchor, self._done = now, 0
 
-    def subscribe(self, addr: Addr) -> bool:
-        """Add a state destination; False when the subscriber list is full."""
+    def subscribe(self, addr: Addr, sender: Addr | None = None) -> str | None:
+        """Add a state destination on behalf of management sender ``sender`` (default: ``addr``);
+        None when done (or already subscribed), else why not (the list is full, or the sender
+        holds ``MAX_SUBSCRIPTIONS_PER_SENDER`` already)."""
         if addr in self._subscribers:
-            return True
+            return None
         if len(self._subscribers) >= MAX_SUBSCRIBERS:
-            return False
+            return f"the subscriber list is full ({MAX_SUBSCRIBERS})"
+        sender = addr if sender is None else sender
+        held = sum(1 for by in self._subscribed_by.values() if by == sender)
+        if held >= MAX_SUBSCRIPTIONS_PER_SENDER:
+            return (f"this sender holds {held} subscriptions already, the most one sender may hold "
+                    f"(unsubscribe one first)")
         self._subscribers.append(addr)
-        return True
+        self._subscribed_by[addr] = sender
+        return None
 
     def unsubscribe(self, addr: Addr) -> bool:
         """Remove a state destination; False when it was not subscribed."""
         if addr not in self._subscribers:
             return False
         self._subscribers.remove(addr)
+        self._subscribed_by.pop(addr, None)
         return True
 
     @property

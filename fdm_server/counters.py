@@ -94,6 +94,8 @@ class Counters:
     """Outgoing datagrams the operating system refused (no listener is not an error on UDP)."""
     mgmt_in: int = 0
     mgmt_rejected: Counter[str] = field(default_factory=Counter)
+    mgmt_deferred: int = 0
+    """Wake-ups after which management waited (its per-wake-up bound was reached)."""
     frames_skipped: int = 0
     """Realtime: frames dropped because the backlog exceeded ``max_lag_s`` (the clock re-anchored)."""
     stalls: int = 0
@@ -124,6 +126,7 @@ class Counters:
             "visual_errors": self.visual_errors,
             "mgmt_in": self.mgmt_in,
             "mgmt_rejected": dict(self.mgmt_rejected),
+            "mgmt_deferred": self.mgmt_deferred,
             "frames_skipped": self.frames_skipped,
             "stalls": self.stalls,
             "state_ticks_skipped": self.state_ticks_skipped,

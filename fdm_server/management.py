@@ -15,7 +15,8 @@ Requests (an ``"id"`` field, any JSON value, is echoed in the reply):
 ``{"op": "pause"}`` / ``{"op": "resume"}``                  stop / restart physics
 ``{"op": "counters"}`` (``"reset": true`` zeroes them)      every counter (``Counters.to_dict``)
 ``{"op": "subscribe", "addr": "host:port"}``                add a state destination (default: the
-                                                            sender); ``"unsubscribe"`` removes it
+                                                            sender; at most 4 per sender, 64 in
+                                                            all); ``"unsubscribe"`` removes it
 ``{"op": "shutdown"}``                                      reply, then the server exits 0
 ==========================================================  ==========================================
 
@@ -197,8 +198,9 @@ class Management:
 
     def _subscribe(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
         target = self._target(request, addr)
-        if not self._core.subscribe(target):
-            raise BadRequest("subscriber list is full")
+        refused = self._core.subscribe(target, addr)
+        if refused is not None:
+            raise BadRequest(refused)
         return {"ok": True, "addr": format_addr(target), "subscribers": len(self._core.subscribers)}
 
     def _unsubscribe(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:

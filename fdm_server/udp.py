@@ -5,6 +5,13 @@ socket and a wake-up socket that SIGINT/SIGTERM write to (``signal.set_wakeup_fd
 ends the loop cleanly even while it waits. Every datagram queued by a socket is read before the core
 is asked for output (FlightGear drains its socket inputs the same way); state, FGNetFDM and
 multiplayer datagrams leave from the controls socket, management replies from the management socket.
+
+Management work is bounded so that it cannot starve the simulation: each wake-up serves at most
+``MGMT_PER_WAKE`` requests and stops once they took ``MGMT_BUDGET_S``; the management socket is then
+not read again for as long as that work took (management gets at most about half the wall time,
+whatever arrives: a burst of ``reset`` requests, ~20 ms each, is served one every ~40 ms while the
+physics frames and the state stream go on between them). Requests that wait stay queued in the
+kernel's socket buffer and are served in order; the client's resend covers what the kernel drops.
 """
 
 from __future__ import annotations
@@ -26,6 +33,10 @@ from fdm_server.resolve import Destinations
 
 MAX_DATAGRAM = 65535
 DRAIN_LIMIT = 256  # datagrams read from one socket per wake-up, so a flood cannot starve the clock
+MGMT_PER_WAKE = 16
+"""Management requests served per wake-up at most."""
+MGMT_BUDGET_S = 0.001
+"""Management work per wake-up: once a wake-up's requests took this long, the rest wait."""
 
 Clock = Callable[[], float]
 
@@ -78,6 +89,7 @@ class UdpServer:
         self._dests = Destinations([*config.state_to, *config.native_fdm_to, *config.mp_to],
                                    self._ctrl.family, clock())
         self._stop = False
+        self._mgmt_muted_until: float | None = None  # management is not read before this time
         self._wake_r, self._wake_w = socket.socketpair()
         self._wake_r.setblocking(False)
         self._wake_w.setblocking(False)
@@ -119,12 +131,21 @@ class UdpServer:
         drain_ctrl = self._answer_ctrl if self._config.mode == "lockstep" else self._drain_ctrl
         try:
             while not self._stop and not core.shutdown_requested:
-                events = ready or poller.poll(self._poll_timeout(core.next_deadline()))
+                deadline = core.next_deadline()
+                muted = self._mgmt_muted_until
+                if muted is not None:
+                    if clock() >= muted:
+                        poller.modify(mgmt_fd, select.EPOLLIN)
+                        self._mgmt_muted_until = muted = None
+                    else:
+                        deadline = muted if deadline is None else min(deadline, muted)
+                events = ready or poller.poll(self._poll_timeout(deadline))
                 for fd, _ in events:
                     if fd == ctrl_fd:
                         drain_ctrl()
                     elif fd == mgmt_fd:
-                        self._drain_mgmt()
+                        if self._mgmt_muted_until is None and self._drain_mgmt():
+                            poller.modify(mgmt_fd, 0)  # not watched until the mute ends
                     else:
                         self._drain_wake()
                 self._flush(clock())
@@ -164,17 +185,28 @@ class UdpServer:
         if reply is not None:
             self._sendto(self._ctrl, reply, addr)
 
-    def _drain_mgmt(self) -> None:
-        for _ in range(DRAIN_LIMIT):
+    def _drain_mgmt(self) -> bool:
+        """Serve queued requests within the per-wake-up bounds; True when the socket is muted."""
+        clock = self._clock
+        start = clock()
+        for _ in range(MGMT_PER_WAKE):
             try:
                 data, addr = self._mgmt_sock.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
-                return
+                return False
             except OSError:
                 continue
-            reply = self._mgmt.handle(data, addr, self._clock())
+            reply = self._mgmt.handle(data, addr, clock())
             if reply is not None:
                 self._sendto(self._mgmt_sock, reply, addr)
+            spent = clock() - start
+            if spent >= MGMT_BUDGET_S:
+                break
+        else:
+            spent = clock() - start
+        self._mgmt_muted_until = clock() + spent
+        self._core.counters.mgmt_deferred += 1
+        return True
 
     def _drain_wake(self) -> None:
         try:

@@ -182,13 +182,20 @@ def test_bad_input_is_counted_and_harmless(server: ServerProcess, client: Lockst
 
 
 def test_disallowed_sender_is_dropped() -> None:
-    with start_server(["--allow", "192.0.2.0/24"]) as srv:
+    # --allow is for controls only; management has its own list (--mgmt-allow, loopback by default).
+    with start_server(["--allow", "192.0.2.0/24", "--mgmt-allow", "198.51.100.0/24"]) as srv:
         sock = raw_socket()
         sock.sendto(ctrl_bytes(1, 1), srv.ctrl_addr)
         assert_no_reply(sock)
         sock.sendto(b'{"op": "ping"}', srv.mgmt_addr)
         assert_no_reply(sock)
     assert srv.poll() == 0  # it kept serving and stopped cleanly on SIGTERM
+    with start_server(["--allow", "192.0.2.0/24"]) as srv:
+        sock = raw_socket()
+        sock.sendto(ctrl_bytes(1, 1), srv.ctrl_addr)
+        assert_no_reply(sock)
+        sock.sendto(b'{"op": "ping"}', srv.mgmt_addr)
+        assert json.loads(sock.recvfrom(4096)[0])["ok"] is True
 
 
 def test_management_errors_are_replies(client: LockstepClient) -> None:
