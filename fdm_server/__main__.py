@@ -70,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     add("--on-silence", choices=("hold", "neutral"), default="hold",
         help="realtime: controls after --silence-timeout-s without a control datagram")
     add("--silence-timeout-s", type=float, default=1.0)
+    add("--owner-timeout-s", type=float, default=5.0,
+        help="after this long without a datagram from the aircraft's owner, another sender may take it over")
     add("--allow", action="append", default=[], metavar="ADDR",
         help="allowed controls sender address or network (repeatable; default: any loopback sender)")
     add("--mgmt-allow", action="append", default=[], metavar="ADDR",
@@ -99,7 +101,7 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
         frames_per_step=args.frames_per_step, state_hz=args.state_hz,
         native_fdm_to=tuple(args.native_fdm_to), mp_to=tuple(args.mp_to), callsign=args.callsign,
         model_path=args.model_path, on_silence=args.on_silence,
-        silence_timeout_s=args.silence_timeout_s, allow=tuple(args.allow), mgmt_allow=tuple(args.mgmt_allow), seed=args.seed,
+        silence_timeout_s=args.silence_timeout_s, owner_timeout_s=args.owner_timeout_s, allow=tuple(args.allow), mgmt_allow=tuple(args.mgmt_allow), seed=args.seed,
         jsbsim_root=args.jsbsim_root, spin_s=args.spin_us * 1e-6, **extra,  # type: ignore[arg-type]
     )
     return config

@@ -37,3 +37,15 @@ class AllowList:
             self._cache.clear()
         self._cache[host] = verdict
         return verdict
+
+
+def canonical_host(host: str) -> str:
+    """``host`` as the server compares senders: an IPv4-mapped IPv6 address as the IPv4 address it
+    maps, anything else unchanged."""
+    if not host.startswith("::ffff:") and not host.startswith("::FFFF:"):
+        return host
+    try:
+        mapped = ipaddress.IPv6Address(host.split("%", 1)[0]).ipv4_mapped
+    except ValueError:
+        return host
+    return host if mapped is None else str(mapped)

@@ -112,6 +112,9 @@ class ServerConfig:
     model_path: str = "Aircraft/c172p/Models/c172p.xml"
     on_silence: SilencePolicy = "hold"
     silence_timeout_s: float = 1.0
+    owner_timeout_s: float = 5.0
+    """After this long without an accepted datagram from the aircraft's owner, another controls
+    sender may take it over (see ``core``: ownership)."""
     allow: tuple[str, ...] = ()
     """Allowed control sender networks ("127.0.0.1", "10.0.0.0/8"); empty: any loopback sender."""
     mgmt_allow: tuple[str, ...] = ()
@@ -134,7 +137,7 @@ class ServerConfig:
             raise ValueError(f"mode {self.mode!r} is not lockstep or realtime")
         if self.on_silence not in ("hold", "neutral"):
             raise ValueError(f"on_silence {self.on_silence!r} is not hold or neutral")
-        for name in ("physics_hz", "state_hz", "silence_timeout_s", "max_lag_s"):
+        for name in ("physics_hz", "state_hz", "silence_timeout_s", "max_lag_s", "owner_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} = {value} must be a positive number")

@@ -35,6 +35,19 @@ burst. After ``silence_timeout_s`` without controls the aircraft holds the last 
 centred, throttle, mixture, flaps and trims as the last reset set them), counted in
 ``silence_events``.
 
+**Ownership** (both modes): the aircraft belongs to one controls sender (host, port), its owner.
+The first accepted datagram makes its sender the owner; in lockstep, only a datagram that starts a
+new episode can do so. Datagrams from anyone else are dropped (``rejected["not_owner"]``) and
+change nothing. A new client takes over a server whose owner has gone in one of two ways: at once,
+with the management op ``reset`` or ``claim`` naming its controls address (``"owner":
+"host:port"``) or releasing the aircraft to whoever starts the next episode (``"owner": "next"``;
+``LockstepClient.reset`` does this, which works through relays and NAT too), or by sending after
+the owner has been silent for ``owner_timeout_s`` (a lockstep takeover starts a new episode, so it always begins from a
+reset). IPv4-mapped IPv6 senders are the IPv4 address they map.
+
+Sequence and episode numbers must be whole numbers in 0..2^53-1 (``rejected["bad_number"]``): a
+larger double cannot be counted past (2^53 + 1 rounds back to 2^53).
+
 Bad input never raises: each rejected datagram is counted by reason (``counters.REJECT_REASONS``)
 and changes nothing else.
 """
@@ -45,7 +58,7 @@ import math
 from collections.abc import Callable, Mapping
 
 from fdm_server import properties
-from fdm_server.allow import AllowList
+from fdm_server.allow import AllowList, canonical_host
 from fdm_server.collaborators import ControlsWire, Datagram, Rejected, SimLike, StateWire, VisualWire
 from fdm_server.config import Addr, InitialConditions, ServerConfig
 from fdm_server.counters import Counters
@@ -103,6 +116,10 @@ class ServerCore:
         self._control_keys: frozenset[str] = frozenset()
         self._controls_check: Callable[[Mapping[str, float]], bool] | None = None
         self._echo = {_SEQ: 0.0, _EPISODE: 0.0}
+        self.owner: Addr | None = None
+        """The controls sender the aircraft belongs to (None: the next accepted sender)."""
+        self._owner_seen = now  # when the owner last sent an accepted datagram
+        self._last_owner: Addr | None = None  # the owner before a release (for counting takeovers)
         # Where the C codec is built and the state file carries both echoed numbers, the lockstep
         # reply is written straight from JSBSim's property nodes, no dict in between (the same
         # bytes: tests/fdm_server/test_core.py). Bound again whenever the sim's reader changed
@@ -156,6 +173,13 @@ class ServerCore:
         if not self.allowed(addr[0]):
             counters.reject("disallowed")
             return None
+        sender = (addr[0], addr[1])
+        owner = self.owner
+        if sender != owner:
+            sender = (canonical_host(addr[0]), addr[1])
+            if owner is not None and sender != owner and now - self._owner_seen < self.config.owner_timeout_s:
+                counters.reject("not_owner")  # before decoding: a stranger's bytes are not even read
+                return None
         try:
             values = self._decode(data, {**self._controls, **self._echo} if self._relative else None)
         except Rejected as exc:
@@ -168,16 +192,27 @@ class ServerCore:
             if not all(map(math.isfinite, values.values())):
                 counters.reject("nan")
                 return None
+            if not properties.lockstep_numbers_valid(values):
+                counters.reject("bad_number")
+                return None
             values, clamped = properties.clamp_controls(values, self._bounds)
             counters.controls_clamped += clamped
         if self._lockstep_mode:
-            return self._lockstep(values, (addr[0], addr[1]))
+            return self._lockstep(values, sender, now)
+        if sender != owner:
+            self._take_over(sender)
+        self._owner_seen = now
         self._pending = values
         self._last_control_at = now
         self._silent = False
         return None
 
-    def _lockstep(self, values: dict[str, float], addr: Addr) -> bytes | None:
+    def _take_over(self, sender: Addr) -> None:
+        if self._last_owner is not None and sender != self._last_owner:
+            self.counters.takeovers += 1
+        self.owner = self._last_owner = sender
+
+    def _lockstep(self, values: dict[str, float], addr: Addr, now: float) -> bytes | None:
         if self.paused:
             self.counters.reject("paused")
             return None
@@ -186,6 +221,12 @@ class ServerCore:
         if episode == self._retired:  # a late datagram of the episode that just ended
             self.counters.reject("old")
             return None
+        if addr != self.owner:  # allowed by _receive: no owner yet, or the owner has gone
+            if episode == self._episode:  # another client's episode is not continued, only replaced
+                self.counters.reject("not_owner")
+                return None
+            self._take_over(addr)
+        self._owner_seen = now
         if episode != self._episode:  # also the very first datagram (self._episode is None)
             if not self._pristine:
                 self._reset_sim()
@@ -316,6 +357,17 @@ class ServerCore:
         self._pending = None
         return report
 
+    def claim(self, owner: Addr | None, now: float) -> None:
+        """Hand the aircraft to controls sender ``owner`` (management ``claim``, ``reset``); None:
+        to whoever sends the next accepted datagram (in lockstep: the next that starts an episode)."""
+        if owner is None:
+            self.owner = None
+            return
+        owner = (canonical_host(owner[0]), owner[1])
+        if owner != self.owner:
+            self._take_over(owner)
+        self._owner_seen = now
+
     def pause(self) -> None:
         """Stop physics (realtime: state keeps streaming; lockstep: controls are dropped)."""
         self.paused = True
@@ -370,6 +422,7 @@ class ServerCore:
             halted=self._halted,
             episode=self._echo[_EPISODE],
             seq=self._echo[_SEQ],
+            owner=None if self.owner is None else f"{self.owner[0]}:{self.owner[1]}",
             subscribers=[f"{h}:{p}" for h, p in self._subscribers],
             ic=self.ic.to_dict(),
             seed=self.seed,

@@ -8,13 +8,15 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
-REJECT_REASONS = ("disallowed", "short", "long", "malformed", "nan", "old", "paused")
+REJECT_REASONS = ("disallowed", "short", "long", "malformed", "nan", "bad_number", "not_owner", "old", "paused")
 """Why a control datagram was dropped:
 
 * ``disallowed`` -- the sender's address is not in ``--allow`` (default: loopback only);
 * ``short`` / ``long`` -- a binary datagram shorter / longer than the protocol's record;
 * ``malformed`` -- the codec refused it (bad ASCII field, wrong field count, ...);
 * ``nan`` -- a value is NaN or infinite;
+* ``bad_number`` -- a sequence or episode number that is not a whole number in 0..2^53-1;
+* ``not_owner`` -- the aircraft belongs to another controls sender (see ``core``: ownership);
 * ``old`` -- lockstep: a sequence number below the last applied one in the same episode;
 * ``paused`` -- lockstep: the server is paused (management ``pause``), nothing is applied.
 """
@@ -86,6 +88,8 @@ class Counters:
     steps: int = 0
     duplicates: int = 0
     resets: int = 0
+    takeovers: int = 0
+    """Times the aircraft passed from one controls sender to another (see ``core``: ownership)."""
     controls_clamped: int = 0
     sim_errors: int = 0
     send_errors: int = 0
@@ -94,6 +98,8 @@ class Counters:
     """Outgoing datagrams the operating system refused (no listener is not an error on UDP)."""
     mgmt_in: int = 0
     mgmt_rejected: Counter[str] = field(default_factory=Counter)
+    mgmt_duplicates: int = 0
+    """Management requests answered from memory (a repeated sender and id), not applied again."""
     mgmt_deferred: int = 0
     """Wake-ups after which management waited (its per-wake-up bound was reached)."""
     frames_skipped: int = 0
@@ -120,6 +126,7 @@ class Counters:
             "steps": self.steps,
             "duplicates": self.duplicates,
             "resets": self.resets,
+            "takeovers": self.takeovers,
             "controls_clamped": self.controls_clamped,
             "sim_errors": self.sim_errors,
             "send_errors": self.send_errors,
@@ -127,6 +134,7 @@ class Counters:
             "mgmt_in": self.mgmt_in,
             "mgmt_rejected": dict(self.mgmt_rejected),
             "mgmt_deferred": self.mgmt_deferred,
+            "mgmt_duplicates": self.mgmt_duplicates,
             "frames_skipped": self.frames_skipped,
             "stalls": self.stalls,
             "state_ticks_skipped": self.state_ticks_skipped,

@@ -6,9 +6,14 @@ Requests (an ``"id"`` field, any JSON value, is echoed in the reply):
 ``{"op": "ping"}``                                          ``{"ok": true, "mode", "aircraft", "pid"}``
 ``{"op": "set_ic", "ic": {lat_deg, lon_deg, alt_ft,``       initial conditions for the next reset
 ``heading_deg, speed_kt, trim}}`` (any subset)              (lockstep: the next new episode number)
-``{"op": "reset"}``                                         reset now; reply has ``trimmed``,
+``{"op": "reset", "owner": "host:port"}``                   reset now; reply has ``trimmed``,
                                                             ``trim_error`` and ``controls`` (the
-                                                            FlightGear controls the trim found)
+                                                            FlightGear controls the trim found);
+                                                            with ``owner``, the aircraft then belongs
+                                                            to that controls sender (``"next"``: to
+                                                            whoever starts the next episode)
+``{"op": "claim", "owner": "host:port"}``                   the aircraft belongs to that controls
+                                                            sender (or ``"next"``) from now on
 ``{"op": "seed", "seed": N}``                               JSBSim random seed for the next reset
 ``{"op": "set_control_delay", "frames": K}``                lockstep: fly the first K frames of every
                                                             step on the previous controls (0 = off)
@@ -19,6 +24,12 @@ Requests (an ``"id"`` field, any JSON value, is echoed in the reply):
                                                             all); ``"unsubscribe"`` removes it
 ``{"op": "shutdown"}``                                      reply, then the server exits 0
 ==========================================================  ==========================================
+
+Requests that change something (every op but ``ping`` and ``counters``) are applied once per
+sender and ``id``: a repeat (the client's resend after a lost reply, or a late duplicate) is
+answered with the first reply and not applied again (``mgmt_duplicates``), so a late duplicate of a
+``reset`` cannot rewind an episode that has started since. Give every request a fresh ``id``
+(``LockstepClient`` counts them); requests without one are applied every time.
 
 Failures reply ``{"ok": false, "error": "..."}`` naming what was wrong (counted in
 ``mgmt_rejected["bad_request"]``). Datagrams from senders that ``--mgmt-allow`` does not allow
@@ -33,8 +44,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections import OrderedDict
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Literal
 
 from fdm_server.allow import AllowList
 from fdm_server.config import Addr, format_addr, parse_addr
@@ -44,6 +56,10 @@ from fdm_server.counters import Counters
 MAX_REQUEST_BYTES = 8192
 MAX_DEPTH = 16
 """Deepest nesting of arrays and objects a request may have (no op needs more than 3)."""
+
+REPLAY_MEMORY = 256
+"""Replies to changing requests remembered (by sender and id) to answer their repeats."""
+_READ_ONLY = frozenset({"ping", "counters"})
 
 Reply = dict[str, Any]
 
@@ -60,10 +76,12 @@ class Management:
         self._aircraft = aircraft
         self.allowed = AllowList(core.config.mgmt_allow)
         """The management allow list (``--mgmt-allow``), independent of the controls' ``--allow``."""
+        self._replies: OrderedDict[tuple[Addr, str], bytes] = OrderedDict()
         self._ops: dict[str, Callable[[dict[str, Any], Addr, float], Reply]] = {
             "ping": self._ping,
             "set_ic": self._set_ic,
             "reset": self._reset,
+            "claim": self._claim,
             "seed": self._seed,
             "set_control_delay": self._set_control_delay,
             "pause": self._pause,
@@ -81,20 +99,32 @@ class Management:
         if not self.allowed(addr[0]):
             counters.mgmt_rejected["disallowed"] += 1
             return None
+        sender = (addr[0], addr[1])
         request, reply = self._parse(data)
+        key = _replay_key(request, sender)
+        if key is not None:
+            earlier = self._replies.get(key)
+            if earlier is not None:
+                counters.mgmt_duplicates += 1
+                return earlier
         if request is not None:
-            reply = self._dispatch(request, (addr[0], addr[1]), now)
+            reply = self._dispatch(request, sender, now)
         if not reply.get("ok"):
             counters.mgmt_rejected["bad_request"] += 1
         if isinstance(request, dict) and "id" in request:
             reply["id"] = request["id"]
         try:
-            return json.dumps(reply, separators=(",", ":"), allow_nan=False).encode()
+            out = json.dumps(reply, separators=(",", ":"), allow_nan=False).encode()
         except (ValueError, TypeError, UnicodeEncodeError) as exc:  # a value the reply cannot carry
             if reply.get("ok"):
                 counters.mgmt_rejected["bad_request"] += 1
             fallback = _error(f"the reply cannot be encoded as JSON: {exc}")
             return json.dumps(fallback, separators=(",", ":")).encode()
+        if key is not None and reply.get("ok"):
+            self._replies[key] = out
+            if len(self._replies) > REPLAY_MEMORY:
+                self._replies.popitem(last=False)
+        return out
 
     @staticmethod
     def _parse(data: bytes) -> tuple[dict[str, Any] | None, Reply]:
@@ -147,8 +177,35 @@ class Management:
         return {"ok": True, "ic": ic.to_dict()}
 
     def _reset(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        owner = self._owner(request, required=False)
         report = self._core.reset(now)
-        return {"ok": True, **report.to_dict(), "ic": self._core.ic.to_dict(), "episode": self._core.episode}
+        if owner != "unchanged":
+            self._core.claim(owner, now)
+        return {"ok": True, **report.to_dict(), "ic": self._core.ic.to_dict(), "episode": self._core.episode,
+                "owner": _owner_text(self._core.owner)}
+
+    def _claim(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
+        owner = self._owner(request, required=True)
+        self._core.claim(None if owner == "unchanged" else owner, now)
+        return {"ok": True, "owner": _owner_text(self._core.owner), "episode": self._core.episode}
+
+    def _owner(self, request: dict[str, Any], *, required: bool) -> Addr | None | Literal["unchanged"]:
+        """The ``owner`` field: a controls sender, None for ``"next"`` (whoever starts the next
+        episode), or "unchanged" when the field is absent and not required."""
+        text = request.get("owner")
+        if text is None and not required:
+            return "unchanged"
+        if text == "next":
+            return None
+        if not isinstance(text, str):
+            raise BadRequest(f'"owner" = {text!r} must be the controls sender as "host:port", or "next"')
+        try:
+            owner = parse_addr(text)
+        except ValueError as exc:
+            raise BadRequest(str(exc)) from None
+        if owner[1] == 0 or not self._core.allowed(owner[0]):
+            raise BadRequest(f'"owner" {text!r} is not a controls sender --allow admits')
+        return owner
 
     def _seed(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
         seed = request.get("seed")
@@ -212,6 +269,16 @@ class Management:
     def _shutdown(self, request: dict[str, Any], addr: Addr, now: float) -> Reply:
         self._core.shutdown_requested = True
         return {"ok": True, "shutdown": True}
+
+
+def _replay_key(request: dict[str, Any] | None, sender: Addr) -> tuple[Addr, str] | None:
+    if request is None or "id" not in request or request.get("op") in _READ_ONLY:
+        return None
+    return sender, json.dumps(request["id"], sort_keys=True)
+
+
+def _owner_text(owner: Addr | None) -> str | None:
+    return None if owner is None else format_addr(owner)
 
 
 def _error(text: str) -> Reply:

@@ -31,6 +31,9 @@ from protocol.codegen import define_function
 SEQ = "/testbed/lockstep/seq"
 EPISODE = "/testbed/lockstep/episode"
 LOCKSTEP_PATHS = (SEQ, EPISODE)
+MAX_LOCKSTEP_NUMBER = 2.0**53 - 1.0
+"""Largest sequence or episode number: every whole number up to here, and the next one, is exact in
+a double (2^53 + 1 is not, so 2^53 would be a number a client cannot count past)."""
 
 FPS_TO_KT = 3600.0 / 6076.115485564304  # 1 kt = 6076.1155 ft/h
 
@@ -207,12 +210,24 @@ def clamp_controls(
     return out, clamped
 
 
+def lockstep_numbers_valid(values: Mapping[str, float]) -> bool:
+    """True when the sequence and episode numbers ``values`` holds (if any) are whole numbers in
+    0..``MAX_LOCKSTEP_NUMBER``."""
+    for path in LOCKSTEP_PATHS:
+        x = values.get(path)
+        if x is not None and not (0.0 <= x <= MAX_LOCKSTEP_NUMBER and x % 1.0 == 0.0):
+            return False
+    return True
+
+
 def compile_controls_check(
     paths: Collection[str], bounds: Mapping[str, tuple[float, float]] | None = None
 ) -> Callable[[Mapping[str, float]], bool]:
-    """``values -> bool``: True when every one of ``paths`` is finite and, for a bounded control
-    (``bounds``, default the catalogue's), inside its bounds -- a datagram that needs neither the NaN rejection nor :func:`clamp_controls`
-    (this runs for every control datagram). False (or a missing path) means: take the full checks.
+    """``values -> bool``: True when every one of ``paths`` is finite, for a bounded control
+    (``bounds``, default the catalogue's) inside its bounds, and for a lockstep number valid
+    (:func:`lockstep_numbers_valid`) -- a datagram that needs none of the rejections nor
+    :func:`clamp_controls` (this runs for every control datagram). False (or a missing path)
+    means: take the full checks.
 
     One generated expression: ``lo <= x <= hi`` is false for NaN and for an infinity outside the
     bounds, and ``x - x == 0.0`` is false for NaN and for either infinity.
@@ -222,7 +237,10 @@ def compile_controls_check(
     for i, path in enumerate(sorted(set(paths))):
         namespace[f"_k{i}"] = path
         bound = (_BOUNDS if bounds is None else bounds).get(path)
-        if bound is None:
+        if path in LOCKSTEP_PATHS:  # a whole number in 0..2^53-1 (lockstep_numbers_valid)
+            namespace["_max"] = MAX_LOCKSTEP_NUMBER
+            terms.append(f"0.0 <= v[_k{i}] <= _max and v[_k{i}] % 1.0 == 0.0")
+        elif bound is None:
             terms.append(f"(v[_k{i}] - v[_k{i}]) == 0.0")
         else:
             namespace[f"_lo{i}"], namespace[f"_hi{i}"] = bound

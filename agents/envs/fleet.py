@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from agents.link.aircraft_state import AircraftState, Controls
-from agents.link.fdm_client import Addr, LockstepClient
+from agents.link.fdm_client import DEFAULT_RETRIES, Addr, LockstepClient
 from agents.link.servers import ServerProcess, start_server
 
 FT_PER_M = 1.0 / 0.3048
@@ -37,9 +37,9 @@ class LinkConfig:
     frames_per_step: int = 12
     """Physics frames per decision (120 Hz / 12 = 10 Hz decisions)."""
     timeout_s: float = 0.5
-    """Reply timeout before a resend."""
-    retries: int = 5
-    """Resends before ``FdmTimeout``."""
+    """Ceiling of the client's adaptive resend timeout (its value before a round trip is measured)."""
+    retries: int = DEFAULT_RETRIES
+    """Resends before ``FdmTimeout`` (the client's default survives 20 % loss each way)."""
     keep_trim: bool = True
     """Keep the trim each reset found (elevator, aileron, rudder trim) under every command, so a
     neutral surface action is trimmed flight."""

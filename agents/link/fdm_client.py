@@ -17,11 +17,21 @@ the replies (the servers step in parallel). A reply is matched by its echoed (ep
 timeout resends the *same* datagram (same seq, so the server re-sends its last state instead of
 stepping twice) up to ``retries`` times, then ``FdmTimeout`` is raised.
 
+The wait before a resend adapts to the measured round trip as TCP's retransmission timer does
+(RFC 6298): a smoothed round trip ``srtt`` and its variation ``rttvar`` from every reply to a datagram
+sent once (Karn's rule: a reply to a resent datagram is ambiguous and not measured), a timeout of
+``srtt + 4 * rttvar`` kept within ``min_timeout_s`` .. ``timeout_s``, doubled for each resend of the
+same datagram (up to ``timeout_s``). Before the first measurement it is ``timeout_s``. The default
+budget, ``DEFAULT_RETRIES`` resends, survives a link that drops 20 % of the datagrams each way: a
+try then fails with probability 1 - 0.8^2 = 0.36, all 21 tries of a step with 0.36^21 < 1e-9.
+
 ``reset(ic)`` sets the initial conditions on the management channel (when given), asks the server
-to reset now (the reply carries the trim result), then starts a new episode with the trimmed
-controls: the returned state is one step (``frames_per_step`` frames) into the episode.
-The episode number is chosen above the server's current one, so a client that restarts never
-collides with the previous client's numbers.
+to reset now and hand the aircraft to whoever starts the next episode (``"owner": "next"``; the
+reply carries the trim result), then starts a new episode with the trimmed controls: the returned
+state is one step (``frames_per_step`` frames) into the episode, and this client owns the aircraft
+(datagrams from other senders are dropped by the server). The episode number is chosen above the
+server's current one, so a client that restarts never collides with the previous client's numbers;
+it stays below 2^53 (the server's limit), starting again from 1 at the top.
 
 Realtime (``RealtimeClient``): ``subscribe()`` binds a local UDP port and asks the server to stream
 state to it; ``latest()`` drains what has arrived without blocking (newest wins); ``wait_state``
@@ -48,6 +58,14 @@ from protocol.errors import RemoteProtocolError
 
 Addr = tuple[str, int]
 MGMT_TIMEOUT_FLOOR_S = 1.0
+DEFAULT_RETRIES = 20
+"""Resends per step before ``FdmTimeout`` (survives 20 % loss each way; see the module docstring)."""
+MIN_TIMEOUT_S = 0.01
+"""Floor of the adaptive resend timeout: a busy machine's scheduling jitter, not the wire, sets it."""
+MGMT_RETRIES = 8
+"""Resends of one management request at most (each waits ``mgmt_timeout_s``; see ``_mgmt_timeout``)."""
+MAX_EPISODE = 2**53 - 1
+"""The largest episode number the server takes (every whole number up to here is exact in a double)."""
 
 
 class FdmError(RuntimeError):
@@ -152,12 +170,46 @@ def _load(path: str | Path | None, default: str) -> generic.Protocol:
     return generic.load(path if path is not None else protocol.xml_path(default))
 
 
+class ResendTimer:
+    """TCP's retransmission timer (RFC 6298) for request/reply over UDP: ``timeout_s`` after
+    ``attempt`` resends of one request; ``sample`` feeds a measured round trip."""
+
+    ALPHA = 1 / 8
+    BETA = 1 / 4
+
+    def __init__(self, initial_s: float, floor_s: float, ceiling_s: float) -> None:
+        if not 0.0 < floor_s <= ceiling_s:
+            raise ValueError(f"resend timeout floor {floor_s} s must be positive and at most the ceiling "
+                             f"{ceiling_s} s")
+        self.floor_s, self.ceiling_s = floor_s, ceiling_s
+        self.srtt_s: float | None = None
+        self.rttvar_s = 0.0
+        self.rto_s = min(max(initial_s, floor_s), ceiling_s)
+
+    def sample(self, rtt_s: float) -> None:
+        """One round trip of a request sent once."""
+        if self.srtt_s is None:
+            self.srtt_s, self.rttvar_s = rtt_s, rtt_s / 2
+        else:
+            self.rttvar_s += self.BETA * (abs(self.srtt_s - rtt_s) - self.rttvar_s)
+            self.srtt_s += self.ALPHA * (rtt_s - self.srtt_s)
+        self.rto_s = min(max(self.srtt_s + 4.0 * self.rttvar_s, self.floor_s), self.ceiling_s)
+
+    def timeout_s(self, attempt: int) -> float:
+        """How long to wait for the reply to try ``attempt`` (0: the first send)."""
+        return min(self.rto_s * (2.0 ** min(attempt, 30)), self.ceiling_s)
+
+
 class LockstepClient:
-    """Drive one lockstep fdm_server (see the module docstring)."""
+    """Drive one lockstep fdm_server (see the module docstring).
+
+    ``timeout_s`` is the resend timeout's ceiling (and its value before the first measured round
+    trip), ``min_timeout_s`` its floor; ``retries`` resends per step before ``FdmTimeout``."""
 
     def __init__(self, ctrl_addr: Addr, mgmt_addr: Addr, *, ctrls_protocol: str | Path | None = None,
-                 state_protocol: str | Path | None = None, timeout_s: float = 0.5, retries: int = 5,
-                 mgmt_timeout_s: float | None = None, spin_s: float = 0.0) -> None:
+                 state_protocol: str | Path | None = None, timeout_s: float = 0.5,
+                 retries: int = DEFAULT_RETRIES, mgmt_timeout_s: float | None = None, spin_s: float = 0.0,
+                 min_timeout_s: float = MIN_TIMEOUT_S) -> None:
         ctrls = _load(ctrls_protocol, "testbed-ctrls").input
         state = _load(state_protocol, "testbed-state").output
         if ctrls is None or state is None:
@@ -166,17 +218,20 @@ class LockstepClient:
         self._reply_fast_path = _reply_fast_path(state)
         self.ctrl_addr, self.mgmt_addr = ctrl_addr, mgmt_addr
         self.timeout_s, self.retries = timeout_s, retries
+        self.timer = ResendTimer(timeout_s, min(min_timeout_s, timeout_s), timeout_s)
+        """The adaptive resend timeout (``timer.srtt_s``: the smoothed round trip measured so far)."""
         self.spin_s = spin_s
         """Busy-poll this long for each reply before blocking (pairs with the server's --spin-us)."""
-        self._sock = _udp_socket(ctrl_addr, timeout_s=timeout_s)
+        self._sock = _udp_socket(ctrl_addr, timeout_s=min(min_timeout_s, timeout_s))
         self._sock.connect(ctrl_addr)  # the kernel drops datagrams from anyone but the server
         poller = select.poll()
         poller.register(self._sock, select.POLLIN)
         self._spin_poll = poller.poll
-        self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s), retries)
+        self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s), min(retries, MGMT_RETRIES))
         self.episode = 0
         self.seq = 0
         self._pending: bytes | None = None
+        self._sent_at = 0.0
         self.trim_controls = Controls()
         """The controls the last reset's trim found (FlightGear conventions)."""
         self.last_reset: dict[str, Any] = {}
@@ -189,14 +244,27 @@ class LockstepClient:
         """One management request; returns the reply; FdmError when it says ok false."""
         return self._mgmt.request(op, fields)
 
+    @property
+    def local_addr(self) -> Addr:
+        """This client's controls socket (host, port), as a loopback or connected server sees it."""
+        host, port = self._sock.getsockname()[:2]
+        return host, port
+
+    def claim(self) -> dict[str, Any]:
+        """Take the aircraft for this client's controls socket at once (management ``claim``), to
+        carry on its current episode; ``reset`` takes it for a new episode without this."""
+        return self.mgmt("claim", owner=_format(self.local_addr))
+
     def reset(self, ic: Mapping[str, Any] | None = None) -> AircraftState:
         """Start a new episode (at ``ic`` when given, else the server's current initial conditions)."""
         if ic is not None:
             self.mgmt("set_ic", ic=dict(ic))
-        self.last_reset = self.mgmt("reset")
+        self.last_reset = self.mgmt("reset", owner="next")
         self.trim_controls = Controls.from_wire(self.last_reset["controls"])
         server_episode = int(self.last_reset.get("episode", 0))
         self.episode = max(self.episode, server_episode) + 1
+        if self.episode > MAX_EPISODE:  # the top of the exact doubles: count again from the bottom
+            self.episode = 1 if server_episode != 1 else 2
         self.seq = 0
         return self.step(self.trim_controls)
 
@@ -204,6 +272,7 @@ class LockstepClient:
         """Send the next step's controls (seq + 1); collect the reply with ``receive``."""
         self.seq += 1
         self._pending = self._ctrls.encode(controls.to_wire(self.seq, self.episode))
+        self._sent_at = time.monotonic()
         self._transmit()
 
     def _transmit(self) -> None:
@@ -217,17 +286,23 @@ class LockstepClient:
         """The reply to the last ``send``; resends on timeout; FdmTimeout after ``retries``."""
         if self._pending is None:
             raise RuntimeError("receive() without a pending send()")
+        timer = self.timer
+        waited = 0.0
         for attempt in range(self.retries + 1):
             if attempt:
                 self.resends += 1
                 self._transmit()
-            state = self._wait_reply(time.monotonic() + self.timeout_s)
+            wait = timer.timeout_s(attempt)
+            waited += wait
+            state = self._wait_reply(time.monotonic() + wait)
             if state is not None:
+                if attempt == 0:  # Karn: only a datagram sent once gives an unambiguous round trip
+                    timer.sample(time.monotonic() - self._sent_at)
                 self._pending = None
                 return state
         host, port = self.ctrl_addr
         raise FdmTimeout(f"no state from fdm_server {host}:{port} for episode {self.episode} seq {self.seq} "
-                         f"after {self.retries + 1} tries of {self.timeout_s} s")
+                         f"after {self.retries + 1} tries ({waited:.2f} s in all)")
 
     def _recv_spinning(self, size: int) -> bytes:
         # poll(0) until readable: a quarter of a failed non-blocking recv's cost (no exception),

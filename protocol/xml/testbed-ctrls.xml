@@ -11,8 +11,16 @@
   Lockstep scheme (the testbed's fdm_server; FlightGear itself ignores it):
     /testbed/lockstep/seq      step sequence number, a whole number carried as a double
                                (exact to 2^53; the int type would pass through float32 and lose
-                               precision above 2^24).
-    /testbed/lockstep/episode  episode number, also a whole-number double.
+                               precision above 2^24). The server takes 0 to 2^53 - 1 only; any
+                               other value (a fraction, a negative, 2^53 or more, which cannot be
+                               counted past) is dropped, counted as "bad_number".
+    /testbed/lockstep/episode  episode number, a whole-number double with the same range.
+  Ownership (both modes): the aircraft belongs to one sender (host and port). The first accepted
+  datagram makes its sender the owner; in lockstep only a datagram that starts a new episode can.
+  Datagrams from any other sender are dropped, counted as "not_owner". A new client takes over
+  with the management request reset or claim ("owner": "host:port", or "next" for whoever starts
+  the next episode), or by sending once the owner has been silent for the server's
+  owner timeout (5 s by default; in lockstep such a takeover starts a new episode).
   In lockstep mode the server compares each control datagram's (episode, seq) with the last one
   it applied:
     * a new episode number (any value different from the current one and from the episode

@@ -104,6 +104,7 @@ def test_lockstep_determinism_same_bytes() -> None:
 
 def test_retransmit_duplicate_and_old(server: ServerProcess, client: LockstepClient) -> None:
     client.reset()
+    client.mgmt("claim", owner="next")  # the raw socket's new episode below takes the aircraft
     sock = raw_socket()
     episode = client.episode + 1
     first = [None, None]
@@ -172,10 +173,15 @@ def test_bad_input_is_counted_and_harmless(server: ServerProcess, client: Lockst
     state = client.step(Controls())
     before = client.mgmt("counters")
     sock = raw_socket()
+    sock.sendto(payload, server.ctrl_addr)  # a stranger's datagram is not even decoded
+    assert_no_reply(sock)
+    client.mgmt("claim", owner=f"127.0.0.1:{sock.getsockname()[1]}")  # the owner's bad input now
     sock.sendto(payload, server.ctrl_addr)
     assert_no_reply(sock)
+    client.claim()
     after = client.mgmt("counters")
     assert after["rejected"][reason] == before["rejected"][reason] + 1
+    assert after["rejected"]["not_owner"] == before["rejected"]["not_owner"] + 1
     assert after["frames"] == before["frames"]
     client.seq -= 1  # resend the last step: the aircraft has not moved
     assert client.step(Controls()) == state
@@ -313,11 +319,13 @@ def test_ascii_protocol_files_and_their_bad_input() -> None:
             state = c.reset()
             assert state.engine_running and state.seq == 1
             sock = raw_socket()
+            c.mgmt("claim", owner=f"127.0.0.1:{sock.getsockname()[1]}")  # the owner's bad input
             junk_lines = (b"1,2,3\n", b"0,0,0,0,0,0,0,0.8,1,0,0,0,2,1,99\n",
                           b"0,0,0,0,0,0,0,0.8,1,0,0,0,zz,1\n", b"0,0,0,0,0,0,0,0.8,1,0,0,0,2,nan\n")
             for junk in junk_lines:
                 sock.sendto(junk, srv.ctrl_addr)
                 assert_no_reply(sock)
+            c.claim()
             rejected = c.mgmt("counters")["rejected"]
             assert (rejected["short"], rejected["long"], rejected["malformed"]) == (1, 1, 2)
             assert c.step(Controls()).time_s == pytest.approx(0.2)
