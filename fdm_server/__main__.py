@@ -101,7 +101,8 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
         frames_per_step=args.frames_per_step, state_hz=args.state_hz,
         native_fdm_to=tuple(args.native_fdm_to), mp_to=tuple(args.mp_to), callsign=args.callsign,
         model_path=args.model_path, on_silence=args.on_silence,
-        silence_timeout_s=args.silence_timeout_s, owner_timeout_s=args.owner_timeout_s, allow=tuple(args.allow), mgmt_allow=tuple(args.mgmt_allow), seed=args.seed,
+        silence_timeout_s=args.silence_timeout_s, owner_timeout_s=args.owner_timeout_s,
+        allow=tuple(args.allow), mgmt_allow=tuple(args.mgmt_allow), seed=args.seed,
         jsbsim_root=args.jsbsim_root, spin_s=args.spin_us * 1e-6, **extra,  # type: ignore[arg-type]
     )
     return config

@@ -37,13 +37,14 @@ centred, throttle, mixture, flaps and trims as the last reset set them), counted
 
 **Ownership** (both modes): the aircraft belongs to one controls sender (host, port), its owner.
 The first accepted datagram makes its sender the owner; in lockstep, only a datagram that starts a
-new episode can do so. Datagrams from anyone else are dropped (``rejected["not_owner"]``) and
-change nothing. A new client takes over a server whose owner has gone in one of two ways: at once,
-with the management op ``reset`` or ``claim`` naming its controls address (``"owner":
-"host:port"``) or releasing the aircraft to whoever starts the next episode (``"owner": "next"``;
-``LockstepClient.reset`` does this, which works through relays and NAT too), or by sending after
-the owner has been silent for ``owner_timeout_s`` (a lockstep takeover starts a new episode, so it always begins from a
-reset). IPv4-mapped IPv6 senders are the IPv4 address they map.
+new episode can do so. Datagrams from anyone else are dropped (``rejected["not_owner"]``) before
+they are decoded, and change nothing. A new client takes over a server whose owner has gone in one
+of two ways: at once, with the management op ``reset`` or ``claim`` naming its controls address
+(``"owner": "host:port"``) or releasing the aircraft to whoever starts the next episode (``"owner":
+"next"``; ``LockstepClient.reset`` does this, which works through relays and NAT too), or by
+sending after the owner has been silent for ``owner_timeout_s`` (a lockstep takeover must start a
+new episode, so it always begins from a reset). IPv4-mapped IPv6 senders are the IPv4 address
+they map.
 
 Sequence and episode numbers must be whole numbers in 0..2^53-1 (``rejected["bad_number"]``): a
 larger double cannot be counted past (2^53 + 1 rounds back to 2^53).

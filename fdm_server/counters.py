@@ -8,7 +8,9 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
-REJECT_REASONS = ("disallowed", "short", "long", "malformed", "nan", "bad_number", "not_owner", "old", "paused")
+REJECT_REASONS = (
+    "disallowed", "short", "long", "malformed", "nan", "bad_number", "not_owner", "old", "paused",
+)
 """Why a control datagram was dropped:
 
 * ``disallowed`` -- the sender's address is not in ``--allow`` (default: loopback only);

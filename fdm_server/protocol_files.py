@@ -45,7 +45,8 @@ class GenericControls:
     """``ControlsWire`` over the ``<input>`` section of a generic-protocol file."""
 
     def __init__(self, direction: generic.Direction) -> None:
-        self.bounds, direction = _without_clip(direction)
+        bounds, direction = _without_clip(direction)
+        self.bounds: Mapping[str, tuple[float, float]] = bounds
         """The file's min/max per property (the winning chunk's, in FlightGear's number type),
         which the decoder leaves to the core (see the module docstring)."""
         self._binary = direction.binary

@@ -227,7 +227,8 @@ class LockstepClient:
         poller = select.poll()
         poller.register(self._sock, select.POLLIN)
         self._spin_poll = poller.poll
-        self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s), min(retries, MGMT_RETRIES))
+        self._mgmt = _Management(mgmt_addr, _mgmt_timeout(timeout_s, mgmt_timeout_s),
+                                 min(retries, MGMT_RETRIES))
         self.episode = 0
         self.seq = 0
         self._pending: bytes | None = None

@@ -279,7 +279,8 @@ def test_realtime_catch_up_is_capped_and_lateness_counted(make_core: Core) -> No
     core.datagrams_to_send(0.0)
     core.datagrams_to_send(0.1)  # 12 frames due after a 100 ms stall
     assert core.counters.frames == 4
-    assert core.next_deadline() <= 0.1  # overdue: call again at once
+    deadline = core.next_deadline()
+    assert deadline is not None and deadline <= 0.1  # overdue: call again at once
     core.datagrams_to_send(0.1)
     core.datagrams_to_send(0.1)
     assert core.counters.frames == 12 and core.counters.frames_skipped == 0
@@ -361,4 +362,4 @@ def test_the_compiled_controls_check_agrees_with_the_full_checks() -> None:
         assert not check({**base, "/testbed/lockstep/seq": seq})
     assert not check({k: v for k, v in base.items() if k != aileron})  # a path missing
     assert not check({**base, "/x": 1.0})  # an extra one
-    assert not check({**base, aileron: "0.5"})  # not a number
+    assert not check({**base, aileron: "0.5"})  # type: ignore[dict-item]  # not a number

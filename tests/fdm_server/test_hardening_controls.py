@@ -103,7 +103,8 @@ def test_out_of_range_controls_are_clamped_and_counted(
 
 @pytest.mark.process
 @pytest.mark.parametrize("pure_python", [False, True], ids=["c-codec", "pure-python"])
-def test_whole_server_rejects_inf_on_every_codec_path(monkeypatch: pytest.MonkeyPatch, pure_python: bool) -> None:
+def test_whole_server_rejects_inf_on_every_codec_path(monkeypatch: pytest.MonkeyPatch,
+                                                      pure_python: bool) -> None:
     if pure_python:
         monkeypatch.setenv("TESTBED_PURE_PYTHON", "1")
     else:

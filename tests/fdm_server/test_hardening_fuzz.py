@@ -53,18 +53,20 @@ _datagrams = st.one_of(
 _json = st.recursive(
     st.one_of(st.none(), st.booleans(), st.integers(-(2**70), 2**70), st.floats(allow_nan=False),
               st.text(max_size=20)),
-    lambda inner: st.one_of(st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=8), inner, max_size=4)),
+    lambda inner: st.one_of(st.lists(inner, max_size=4),
+                            st.dictionaries(st.text(max_size=8), inner, max_size=4)),
     max_leaves=12,
 )
 _ops = st.sampled_from(["ping", "set_ic", "reset", "claim", "seed", "set_control_delay", "pause", "resume",
                         "counters", "subscribe", "unsubscribe", "shutdown", "nonsense"])
 _fields = st.sampled_from(["ic", "seed", "frames", "addr", "owner", "id", "reset", "lat_deg"])
 _requests = st.one_of(
-    st.builds(lambda op, extra: json.dumps({"op": op, **extra}).encode(), _ops, st.dictionaries(_fields, _json,
-                                                                                              max_size=3)),
+    st.builds(lambda op, extra: json.dumps({"op": op, **extra}).encode(), _ops,
+              st.dictionaries(_fields, _json, max_size=3)),
     st.binary(max_size=200),
     _json.map(lambda v: json.dumps(v).encode()),
-    st.sampled_from([b'{"op": "ping", "id": 1e400}', b"[" * 50 + b"]" * 50, b'{"op": "set_ic", "ic": {"alt_ft": -1e999}}']),
+    st.sampled_from([b'{"op": "ping", "id": 1e400}', b"[" * 50 + b"]" * 50,
+                     b'{"op": "set_ic", "ic": {"alt_ft": -1e999}}']),
 )
 
 
@@ -76,7 +78,8 @@ def _snapshot(core: ServerCore, sim: Sim) -> tuple[Any, ...]:
 
 
 @pytest.fixture
-def owned(make_core: Callable[..., ServerCore], encode_ctrl: Callable[..., bytes]) -> Callable[[str], ServerCore]:
+def owned(make_core: Callable[..., ServerCore],
+          encode_ctrl: Callable[..., bytes]) -> Callable[[str], ServerCore]:
     """One core per test, owned by OWNER (hypothesis runs every example against it: a reset per
     example would cost more than the examples)."""
     cores: dict[str, ServerCore] = {}
@@ -151,4 +154,4 @@ def test_management_requests_always_get_a_json_reply(
         answer = json.loads(reply)
         assert isinstance(answer, dict) and isinstance(answer["ok"], bool)
         assert answer["ok"] or isinstance(answer["error"], str)
-    assert all(math.isfinite(v) for v in core.ic.to_dict().values() if not isinstance(v, bool))
+    assert all(math.isfinite(v) for v in core.ic.to_dict().values() if isinstance(v, float))

@@ -53,21 +53,21 @@ class LossyRelay:
                 try:
                     if sock is self._front:
                         data, self._client = self._front.recvfrom(65535)
-                        self._pass(0, self._rng_up, lambda d: self._back.send(d), data)
+                        if self._keep(0, self._rng_up):
+                            self._back.send(data)
                     else:
                         data = self._back.recv(65535)
-                        client = self._client
-                        if client is not None:
-                            self._pass(1, self._rng_down, lambda d: self._front.sendto(d, client), data)
+                        if self._client is not None and self._keep(1, self._rng_down):
+                            self._front.sendto(data, self._client)
                 except OSError:  # ICMP echoes of an earlier send: nothing to forward
                     continue
 
-    def _pass(self, way: int, rng: random.Random, send: object, data: bytes) -> None:
+    def _keep(self, way: int, rng: random.Random) -> bool:
         if rng.random() < self._loss:
             self.dropped[way] += 1
-            return
+            return False
         self.forwarded[way] += 1
-        send(data)  # type: ignore[operator]
+        return True
 
     def close(self) -> None:
         self._stop.set()

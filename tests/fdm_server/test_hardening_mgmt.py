@@ -40,7 +40,8 @@ def test_hostile_requests_get_an_error_reply_and_the_server_serves_on(
 
 @pytest.mark.parametrize("key", ["lat_deg", "lon_deg", "alt_ft", "heading_deg", "speed_kt"])
 @pytest.mark.parametrize("value", [1e300, -1e300])
-def test_every_ic_field_is_range_checked(make_core: Callable[..., ServerCore], key: str, value: float) -> None:
+def test_every_ic_field_is_range_checked(make_core: Callable[..., ServerCore], key: str,
+                                         value: float) -> None:
     core = make_core()
     mgmt = Management(core, "c172p")
     before = core.ic
@@ -67,7 +68,9 @@ def test_ipv4_mapped_loopback_is_loopback(make_core: Callable[..., ServerCore], 
     assert core.allowed(host) and Management(core, "c172p").allowed(host)
 
 
-def test_ipv4_mapped_addresses_are_judged_by_the_address_they_map(make_core: Callable[..., ServerCore]) -> None:
+def test_ipv4_mapped_addresses_are_judged_by_the_address_they_map(
+    make_core: Callable[..., ServerCore],
+) -> None:
     core = make_core(allow=("192.0.2.0/24",))
     assert core.allowed("::ffff:192.0.2.5") and not core.allowed("::ffff:198.51.100.1")
     assert not make_core().allowed("::ffff:192.0.2.5")

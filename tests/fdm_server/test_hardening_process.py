@@ -35,7 +35,8 @@ def test_hostile_management_datagrams_do_not_end_the_server() -> None:
 
 
 def test_dual_stack_listen_accepts_ipv4_loopback_clients() -> None:
-    with start_server(["--listen", "[::]:0"]) as srv, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+    with start_server(["--listen", "[::]:0"]) as srv, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.settimeout(10.0)
         mgmt = ("127.0.0.1", srv.mgmt_addr[1])
         assert ask_raw(sock, mgmt, b'{"op": "ping"}')["ok"] is True
@@ -49,7 +50,8 @@ def test_dual_stack_listen_accepts_ipv4_loopback_clients() -> None:
 
 def test_a_burst_of_resets_does_not_stop_the_state_stream() -> None:
     """Management replies and state datagrams reach one socket: state must interleave the replies."""
-    with start_server(["--mode", "realtime"]) as srv, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+    with start_server(["--mode", "realtime"]) as srv, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("127.0.0.1", 0))
         sock.settimeout(10.0)
         assert ask_raw(sock, srv.mgmt_addr, b'{"op": "subscribe"}')["ok"] is True  # state to this socket

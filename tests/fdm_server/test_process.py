@@ -107,7 +107,7 @@ def test_retransmit_duplicate_and_old(server: ServerProcess, client: LockstepCli
     client.mgmt("claim", owner="next")  # the raw socket's new episode below takes the aircraft
     sock = raw_socket()
     episode = client.episode + 1
-    first = [None, None]
+    first: list[bytes | None] = [None, None]
     for seq in (1, 2):
         sock.sendto(ctrl_bytes(seq, episode), server.ctrl_addr)
         first[seq - 1] = sock.recvfrom(4096)[0]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from agents.link.aircraft_state import Controls
@@ -9,12 +11,12 @@ from agents.link.fdm_client import LockstepClient
 from agents.link.servers import start_server
 
 
-def _fly(spin_us: float, steps: int = 60) -> tuple[list[tuple[float, ...]], dict[str, object]]:
+def _fly(spin_us: float, steps: int = 60) -> tuple[list[tuple[float, ...]], dict[str, Any]]:
     with start_server(["--frames-per-step", "12", "--spin-us", str(spin_us), "--seed", "3"]) as server:
         client = LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=1.0, spin_s=spin_us * 1e-6)
         try:
             client.reset({"heading_deg": 45.0})
-            trace = []
+            trace: list[tuple[float, ...]] = []
             for k in range(steps):
                 s = client.step(Controls(aileron=0.2 if k % 20 < 10 else -0.2, throttle=0.7))
                 trace.append((s.time_s, s.lat_deg, s.lon_deg, s.alt_m, s.roll_rad, s.heading_rad))
