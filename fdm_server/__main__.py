@@ -70,8 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     add("--on-silence", choices=("hold", "neutral"), default="hold",
         help="realtime: controls after --silence-timeout-s without a control datagram")
     add("--silence-timeout-s", type=float, default=1.0)
-    add("--owner-timeout-s", type=float, default=5.0,
-        help="after this long without a datagram from the aircraft's owner, another sender may take it over")
+    add("--owner-timeout-s", type=float, default=None,
+        help="after this long without a datagram from the aircraft's owner, another sender may take it "
+             "over (default: 5 in lockstep, --silence-timeout-s in realtime)")
     add("--allow", action="append", default=[], metavar="ADDR",
         help="allowed controls sender address or network (repeatable; default: any loopback sender)")
     add("--mgmt-allow", action="append", default=[], metavar="ADDR",

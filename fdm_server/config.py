@@ -12,6 +12,8 @@ from typing import Literal
 Addr = tuple[str, int]
 Mode = Literal["lockstep", "realtime"]
 SilencePolicy = Literal["hold", "neutral"]
+LOCKSTEP_OWNER_TIMEOUT_S = 5.0
+"""Lockstep's default ``owner_timeout_s``."""
 
 
 def parse_addr(text: str) -> Addr:
@@ -112,9 +114,11 @@ class ServerConfig:
     model_path: str = "Aircraft/c172p/Models/c172p.xml"
     on_silence: SilencePolicy = "hold"
     silence_timeout_s: float = 1.0
-    owner_timeout_s: float = 5.0
+    owner_timeout_s: float | None = None
     """After this long without an accepted datagram from the aircraft's owner, another controls
-    sender may take it over (see ``core``: ownership)."""
+    sender may take it over (see ``core``: ownership). None: 5 s in lockstep (a client may think
+    between steps), ``silence_timeout_s`` in realtime (an owner that stopped streaming is gone
+    when the server declares silence, so a stand-in pilot or a restarted agent takes over then)."""
     allow: tuple[str, ...] = ()
     """Allowed control sender networks ("127.0.0.1", "10.0.0.0/8"); empty: any loopback sender."""
     mgmt_allow: tuple[str, ...] = ()
@@ -137,7 +141,7 @@ class ServerConfig:
             raise ValueError(f"mode {self.mode!r} is not lockstep or realtime")
         if self.on_silence not in ("hold", "neutral"):
             raise ValueError(f"on_silence {self.on_silence!r} is not hold or neutral")
-        for name in ("physics_hz", "state_hz", "silence_timeout_s", "max_lag_s", "owner_timeout_s"):
+        for name in ("physics_hz", "state_hz", "silence_timeout_s", "max_lag_s", "owner_timeout"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} = {value} must be a positive number")
@@ -155,6 +159,13 @@ class ServerConfig:
                     ipaddress.ip_network(net, strict=False)
                 except ValueError:
                     raise ValueError(f"{option} {net!r} is not an IP address or network") from None
+
+    @property
+    def owner_timeout(self) -> float:
+        """``owner_timeout_s`` with the mode's default filled in."""
+        if self.owner_timeout_s is not None:
+            return self.owner_timeout_s
+        return LOCKSTEP_OWNER_TIMEOUT_S if self.mode == "lockstep" else self.silence_timeout_s
 
     @property
     def mgmt_addr(self) -> Addr:

@@ -42,9 +42,9 @@ they are decoded, and change nothing. A new client takes over a server whose own
 of two ways: at once, with the management op ``reset`` or ``claim`` naming its controls address
 (``"owner": "host:port"``) or releasing the aircraft to whoever starts the next episode (``"owner":
 "next"``; ``LockstepClient.reset`` does this, which works through relays and NAT too), or by
-sending after the owner has been silent for ``owner_timeout_s`` (a lockstep takeover must start a
-new episode, so it always begins from a reset). IPv4-mapped IPv6 senders are the IPv4 address
-they map.
+sending after the owner has been silent for ``config.owner_timeout`` (5 s in lockstep, the
+silence timeout in realtime, unless set). A lockstep takeover must start a new episode, so it
+always begins from a reset. IPv4-mapped IPv6 senders are the IPv4 address they map.
 
 Sequence and episode numbers must be whole numbers in 0..2^53-1 (``rejected["bad_number"]``): a
 larger double cannot be counted past (2^53 + 1 rounds back to 2^53).
@@ -121,6 +121,7 @@ class ServerCore:
         """The controls sender the aircraft belongs to (None: the next accepted sender)."""
         self._owner_seen = now  # when the owner last sent an accepted datagram
         self._last_owner: Addr | None = None  # the owner before a release (for counting takeovers)
+        self._owner_timeout = config.owner_timeout
         # Where the C codec is built and the state file carries both echoed numbers, the lockstep
         # reply is written straight from JSBSim's property nodes, no dict in between (the same
         # bytes: tests/fdm_server/test_core.py). Bound again whenever the sim's reader changed
@@ -178,7 +179,7 @@ class ServerCore:
         owner = self.owner
         if sender != owner:
             sender = (canonical_host(addr[0]), addr[1])
-            if owner is not None and sender != owner and now - self._owner_seen < self.config.owner_timeout_s:
+            if owner is not None and sender != owner and now - self._owner_seen < self._owner_timeout:
                 counters.reject("not_owner")  # before decoding: a stranger's bytes are not even read
                 return None
         try:

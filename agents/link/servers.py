@@ -63,6 +63,10 @@ def config_to_args(config: ServerConfig) -> list[str]:
             args += [flag, format_addr(addr)]
     for net in config.allow:
         args += ["--allow", net]
+    for net in config.mgmt_allow:
+        args += ["--mgmt-allow", net]
+    if config.owner_timeout_s is not None:
+        args += ["--owner-timeout-s", repr(config.owner_timeout_s)]
     if config.jsbsim_root is not None:
         args += ["--jsbsim-root", str(config.jsbsim_root)]
     return args

@@ -63,7 +63,7 @@ def document(s: Scenario) -> dict[str, Any]:
         ports = plan.of(a.callsign)
         server = list(wiring.server_argv(plan, a, a.initial, s.course.seed, "python", _host_of))
         services[service_name("fdm", a.callsign)] = _service(
-            server + ["--allow", SUBNET],
+            server + ["--allow", SUBNET, "--mgmt-allow", SUBNET],
             ports=[f"127.0.0.1:{p}:{p}/udp" for p in (ports.ctrl, ports.mgmt)])
         agent = list(wiring.agent_argv(plan, a, policy_in_image(a), None, "python", _host_of))
         services[service_name("agent", a.callsign)] = _service(
