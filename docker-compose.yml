@@ -12,7 +12,7 @@ services:
       '3000.0', --heading-deg, '280.00', --speed-kt, '95.0', --trim, --listen, '0.0.0.0:5500', --mgmt, '0.0.0.0:5501',
       --mode, realtime, --physics-hz, '120', --frames-per-step, '12', --state-hz, '30', --callsign, TGT, --on-silence,
       hold, --seed, '1', --state-to, 'agent-tgt:5502', --state-to, 'agent-trk1:5513', --state-to, 'agent-trk2:5523',
-      --mp-to, 'viewer:5000', --allow, 10.55.0.0/24]
+      --mp-to, 'viewer:5000', --allow, 10.55.0.0/24, --mgmt-allow, 10.55.0.0/24]
     restart: on-failure
     networks: [swarm]
     ports: ['127.0.0.1:5500:5500/udp', '127.0.0.1:5501:5501/udp']
@@ -31,7 +31,8 @@ services:
     command: [python, -m, fdm_server, --aircraft, c172p, --lat-deg, '37.6194580', --lon-deg, '-122.3724550', --alt-ft,
       '3000.0', --heading-deg, '280.00', --speed-kt, '95.0', --trim, --listen, '0.0.0.0:5510', --mgmt, '0.0.0.0:5511',
       --mode, realtime, --physics-hz, '120', --frames-per-step, '12', --state-hz, '30', --callsign, TRK1, --on-silence,
-      hold, --seed, '1', --state-to, 'agent-trk1:5512', --mp-to, 'viewer:5000', --allow, 10.55.0.0/24]
+      hold, --seed, '1', --state-to, 'agent-trk1:5512', --mp-to, 'viewer:5000', --allow, 10.55.0.0/24, --mgmt-allow,
+      10.55.0.0/24]
     restart: on-failure
     networks: [swarm]
     ports: ['127.0.0.1:5510:5510/udp', '127.0.0.1:5511:5511/udp']
@@ -50,7 +51,8 @@ services:
     command: [python, -m, fdm_server, --aircraft, c172p, --lat-deg, '37.6176860', --lon-deg, '-122.3728490', --alt-ft,
       '3000.0', --heading-deg, '280.00', --speed-kt, '95.0', --trim, --listen, '0.0.0.0:5520', --mgmt, '0.0.0.0:5521',
       --mode, realtime, --physics-hz, '120', --frames-per-step, '12', --state-hz, '30', --callsign, TRK2, --on-silence,
-      hold, --seed, '1', --state-to, 'agent-trk2:5522', --mp-to, 'viewer:5000', --allow, 10.55.0.0/24]
+      hold, --seed, '1', --state-to, 'agent-trk2:5522', --mp-to, 'viewer:5000', --allow, 10.55.0.0/24, --mgmt-allow,
+      10.55.0.0/24]
     restart: on-failure
     networks: [swarm]
     ports: ['127.0.0.1:5520:5520/udp', '127.0.0.1:5521:5521/udp']
