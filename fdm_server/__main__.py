@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     add("--silence-timeout-s", type=float, default=1.0)
     add("--owner-timeout-s", type=float, default=None,
         help="after this long without a datagram from the aircraft's owner, another sender may take it "
-             "over (default: 5 in lockstep, --silence-timeout-s in realtime)")
+             "over (default: 5 in lockstep; 0.25, or --silence-timeout-s if shorter, in realtime)")
     add("--allow", action="append", default=[], metavar="ADDR",
         help="allowed controls sender address or network (repeatable; default: any loopback sender)")
     add("--mgmt-allow", action="append", default=[], metavar="ADDR",

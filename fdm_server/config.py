@@ -14,6 +14,8 @@ Mode = Literal["lockstep", "realtime"]
 SilencePolicy = Literal["hold", "neutral"]
 LOCKSTEP_OWNER_TIMEOUT_S = 5.0
 """Lockstep's default ``owner_timeout_s``."""
+REALTIME_OWNER_TIMEOUT_S = 0.25
+"""Realtime's default ``owner_timeout_s`` (at most ``silence_timeout_s``)."""
 
 
 def parse_addr(text: str) -> Addr:
@@ -117,8 +119,9 @@ class ServerConfig:
     owner_timeout_s: float | None = None
     """After this long without an accepted datagram from the aircraft's owner, another controls
     sender may take it over (see ``core``: ownership). None: 5 s in lockstep (a client may think
-    between steps), ``silence_timeout_s`` in realtime (an owner that stopped streaming is gone
-    when the server declares silence, so a stand-in pilot or a restarted agent takes over then)."""
+    between steps); in realtime 0.25 s, or ``silence_timeout_s`` if shorter (a realtime owner
+    streams: a stand-in pilot or a restarted agent takes over a quarter of a second after the
+    previous pilot stopped, and a stray sender still cannot cut into a live stream)."""
     allow: tuple[str, ...] = ()
     """Allowed control sender networks ("127.0.0.1", "10.0.0.0/8"); empty: any loopback sender."""
     mgmt_allow: tuple[str, ...] = ()
@@ -165,7 +168,9 @@ class ServerConfig:
         """``owner_timeout_s`` with the mode's default filled in."""
         if self.owner_timeout_s is not None:
             return self.owner_timeout_s
-        return LOCKSTEP_OWNER_TIMEOUT_S if self.mode == "lockstep" else self.silence_timeout_s
+        if self.mode == "lockstep":
+            return LOCKSTEP_OWNER_TIMEOUT_S
+        return min(REALTIME_OWNER_TIMEOUT_S, self.silence_timeout_s)
 
     @property
     def mgmt_addr(self) -> Addr:

@@ -42,8 +42,8 @@ they are decoded, and change nothing. A new client takes over a server whose own
 of two ways: at once, with the management op ``reset`` or ``claim`` naming its controls address
 (``"owner": "host:port"``) or releasing the aircraft to whoever starts the next episode (``"owner":
 "next"``; ``LockstepClient.reset`` does this, which works through relays and NAT too), or by
-sending after the owner has been silent for ``config.owner_timeout`` (5 s in lockstep, the
-silence timeout in realtime, unless set). A lockstep takeover must start a new episode, so it
+sending after the owner has been silent for ``config.owner_timeout`` (5 s in lockstep, 0.25 s in
+realtime, unless set). A lockstep takeover must start a new episode, so it
 always begins from a reset. IPv4-mapped IPv6 senders are the IPv4 address they map.
 
 Sequence and episode numbers must be whole numbers in 0..2^53-1 (``rejected["bad_number"]``): a
