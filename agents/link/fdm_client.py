@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import random
 import select
 import socket
 import struct
@@ -106,7 +107,9 @@ class _Management:
         self._sock = _udp_socket(mgmt_addr, timeout_s=None)
         self._sock.connect(mgmt_addr)
         self.local_addr: Addr = self._sock.getsockname()[:2]
-        self._ids = itertools.count(1)
+        # Ids start at a random point: the server answers a repeated (sender, id) from memory, and a
+        # later client may get the same ephemeral port; its requests must not look like repeats.
+        self._ids = itertools.count(random.getrandbits(40) + 1)
 
     def request(self, op: str, fields: Mapping[str, Any]) -> dict[str, Any]:
         request_id = next(self._ids)
