@@ -114,7 +114,7 @@ def _without_clip(direction: generic.Direction) -> tuple[dict[str, tuple[float, 
         chunks.append(replace(chunk, min=0.0, max=0.0) if clips else chunk)
     if not bounds:
         return bounds, direction
-    return bounds, generic.Direction(replace(section, chunks=tuple(chunks)))
+    return bounds, generic.Direction(replace(section, chunks=tuple(chunks)), direction.speed)
 
 
 _UNCLIPPED = (generic.ChunkType.BOOL, generic.ChunkType.STRING)
