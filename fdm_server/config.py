@@ -12,6 +12,10 @@ from typing import Literal
 Addr = tuple[str, int]
 Mode = Literal["lockstep", "realtime"]
 SilencePolicy = Literal["hold", "neutral"]
+LOCKSTEP_OWNER_TIMEOUT_S = 5.0
+"""Lockstep's default ``owner_timeout_s``."""
+REALTIME_OWNER_TIMEOUT_S = 0.25
+"""Realtime's default ``owner_timeout_s`` (at most ``silence_timeout_s``)."""
 
 
 def parse_addr(text: str) -> Addr:
@@ -61,6 +65,8 @@ class InitialConditions:
             raise ValueError(f"initial condition lat_deg = {self.lat_deg} is outside -90..90")
         if not -180.0 <= self.lon_deg <= 360.0:
             raise ValueError(f"initial condition lon_deg = {self.lon_deg} is outside -180..360")
+        if not -360.0 <= self.heading_deg <= 720.0:
+            raise ValueError(f"initial condition heading_deg = {self.heading_deg} is outside -360..720")
         if not -1000.0 <= self.alt_ft <= 100000.0:
             raise ValueError(f"initial condition alt_ft = {self.alt_ft} is outside -1000..100000")
         if not 0.0 <= self.speed_kt <= 2000.0:
@@ -110,8 +116,17 @@ class ServerConfig:
     model_path: str = "Aircraft/c172p/Models/c172p.xml"
     on_silence: SilencePolicy = "hold"
     silence_timeout_s: float = 1.0
+    owner_timeout_s: float | None = None
+    """After this long without an accepted datagram from the aircraft's owner, another controls
+    sender may take it over (see ``core``: ownership). None: 5 s in lockstep (a client may think
+    between steps); in realtime 0.25 s, or ``silence_timeout_s`` if shorter (a realtime owner
+    streams: a stand-in pilot or a restarted agent takes over a quarter of a second after the
+    previous pilot stopped, and a stray sender still cannot cut into a live stream)."""
     allow: tuple[str, ...] = ()
-    """Allowed sender networks ("127.0.0.1", "10.0.0.0/8"); empty: any loopback sender."""
+    """Allowed control sender networks ("127.0.0.1", "10.0.0.0/8"); empty: any loopback sender."""
+    mgmt_allow: tuple[str, ...] = ()
+    """Allowed management sender networks, independent of ``allow``; empty: any loopback sender.
+    Subscription destinations must be in it too."""
     seed: int = 0
     max_catchup_frames: int = 4
     """Realtime: at most this many overdue frames are run per call before I/O is served again."""
@@ -129,7 +144,7 @@ class ServerConfig:
             raise ValueError(f"mode {self.mode!r} is not lockstep or realtime")
         if self.on_silence not in ("hold", "neutral"):
             raise ValueError(f"on_silence {self.on_silence!r} is not hold or neutral")
-        for name in ("physics_hz", "state_hz", "silence_timeout_s", "max_lag_s"):
+        for name in ("physics_hz", "state_hz", "silence_timeout_s", "max_lag_s", "owner_timeout"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} = {value} must be a positive number")
@@ -141,11 +156,21 @@ class ServerConfig:
             raise ValueError(f"callsign {self.callsign!r} must be 1 to 7 characters (FlightGear MP)")
         if self.mgmt is None and self.listen[1] > 65535 - 100:
             raise ValueError(f"--listen port {self.listen[1]} + 100 is no port: give --mgmt explicitly")
-        for net in self.allow:
-            try:
-                ipaddress.ip_network(net, strict=False)
-            except ValueError:
-                raise ValueError(f"--allow {net!r} is not an IP address or network") from None
+        for option, nets in (("--allow", self.allow), ("--mgmt-allow", self.mgmt_allow)):
+            for net in nets:
+                try:
+                    ipaddress.ip_network(net, strict=False)
+                except ValueError:
+                    raise ValueError(f"{option} {net!r} is not an IP address or network") from None
+
+    @property
+    def owner_timeout(self) -> float:
+        """``owner_timeout_s`` with the mode's default filled in."""
+        if self.owner_timeout_s is not None:
+            return self.owner_timeout_s
+        if self.mode == "lockstep":
+            return LOCKSTEP_OWNER_TIMEOUT_S
+        return min(REALTIME_OWNER_TIMEOUT_S, self.silence_timeout_s)
 
     @property
     def mgmt_addr(self) -> Addr:

@@ -31,6 +31,9 @@ from protocol.codegen import define_function
 SEQ = "/testbed/lockstep/seq"
 EPISODE = "/testbed/lockstep/episode"
 LOCKSTEP_PATHS = (SEQ, EPISODE)
+MAX_LOCKSTEP_NUMBER = 2.0**53 - 1.0
+"""Largest sequence or episode number: every whole number up to here, and the next one, is exact in
+a double (2^53 + 1 is not, so 2^53 would be a number a client cannot count past)."""
 
 FPS_TO_KT = 3600.0 / 6076.115485564304  # 1 kt = 6076.1155 ft/h
 
@@ -172,15 +175,28 @@ def jsbsim_state_sources() -> tuple[str, ...]:
     return direct + VRP_SOURCES
 
 
-def clamp_controls(values: Mapping[str, float]) -> tuple[dict[str, float], int]:
-    """Clamp every catalogued control to its bounds; return (clamped values, count clamped).
+def control_bounds(extra: Mapping[str, tuple[float, float]] | None = None) -> dict[str, tuple[float, float]]:
+    """Each catalogued control's bounds, narrowed by ``extra`` (a protocol file's min/max, which
+    FlightGear clips to); paths only ``extra`` bounds are added."""
+    bounds = dict(_BOUNDS)
+    for path, (lo, hi) in (extra or {}).items():
+        own = bounds.get(path)
+        bounds[path] = (lo, hi) if own is None else (max(lo, own[0]), min(hi, own[1]))
+    return bounds
+
+
+def clamp_controls(
+    values: Mapping[str, float], bounds: Mapping[str, tuple[float, float]] | None = None
+) -> tuple[dict[str, float], int]:
+    """Clamp every bounded control to its bounds (default: the catalogue's; see
+    :func:`control_bounds`); return (clamped values, count clamped).
 
     Unknown paths pass through unchanged (the lockstep numbers, say); NaN is the caller's job to
     reject before this point.
     """
     out = dict(values)
     clamped = 0
-    bounds = _BOUNDS
+    bounds = _BOUNDS if bounds is None else bounds
     for path, value in values.items():
         bound = bounds.get(path)
         if bound is None:
@@ -194,10 +210,24 @@ def clamp_controls(values: Mapping[str, float]) -> tuple[dict[str, float], int]:
     return out, clamped
 
 
-def compile_controls_check(paths: Collection[str]) -> Callable[[Mapping[str, float]], bool]:
-    """``values -> bool``: True when every one of ``paths`` is finite and, for a catalogued control,
-    inside its bounds -- a datagram that needs neither the NaN rejection nor :func:`clamp_controls`
-    (this runs for every control datagram). False (or a missing path) means: take the full checks.
+def lockstep_numbers_valid(values: Mapping[str, float]) -> bool:
+    """True when the sequence and episode numbers ``values`` holds (if any) are whole numbers in
+    0..``MAX_LOCKSTEP_NUMBER``."""
+    for path in LOCKSTEP_PATHS:
+        x = values.get(path)
+        if x is not None and not (0.0 <= x <= MAX_LOCKSTEP_NUMBER and x % 1.0 == 0.0):
+            return False
+    return True
+
+
+def compile_controls_check(
+    paths: Collection[str], bounds: Mapping[str, tuple[float, float]] | None = None
+) -> Callable[[Mapping[str, float]], bool]:
+    """``values -> bool``: True when every one of ``paths`` is finite, for a bounded control
+    (``bounds``, default the catalogue's) inside its bounds, and for a lockstep number valid
+    (:func:`lockstep_numbers_valid`) -- a datagram that needs none of the rejections nor
+    :func:`clamp_controls` (this runs for every control datagram). False (or a missing path)
+    means: take the full checks.
 
     One generated expression: ``lo <= x <= hi`` is false for NaN and for an infinity outside the
     bounds, and ``x - x == 0.0`` is false for NaN and for either infinity.
@@ -206,8 +236,11 @@ def compile_controls_check(paths: Collection[str]) -> Callable[[Mapping[str, flo
     namespace: dict[str, Any] = {}
     for i, path in enumerate(sorted(set(paths))):
         namespace[f"_k{i}"] = path
-        bound = _BOUNDS.get(path)
-        if bound is None:
+        bound = (_BOUNDS if bounds is None else bounds).get(path)
+        if path in LOCKSTEP_PATHS:  # a whole number in 0..2^53-1 (lockstep_numbers_valid)
+            namespace["_max"] = MAX_LOCKSTEP_NUMBER
+            terms.append(f"0.0 <= v[_k{i}] <= _max and v[_k{i}] % 1.0 == 0.0")
+        elif bound is None:
             terms.append(f"(v[_k{i}] - v[_k{i}]) == 0.0")
         else:
             namespace[f"_lo{i}"], namespace[f"_hi{i}"] = bound
