@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from agents.rl import tensorboard as tb
-from agents.rl.checkpoints import restore, save_checkpoint
+from agents.rl.checkpoints import require_checkpoint, restore, save_checkpoint
 from agents.rl.networks import ActorCritic, FastActor, NetworkConfig
 from agents.rl.rollout import RolloutBatch, RolloutStorage
 
@@ -288,6 +288,8 @@ def train(args: Args, env_fns: Sequence[EnvFactory], *, env_config: dict[str, An
     torch.manual_seed(args.seed)
     run_dir = Path(args.run_dir)
     ckpt_path = run_dir / "checkpoint.pt"
+    if args.resume:
+        require_checkpoint(ckpt_path)  # resuming nothing is an error, found before a server starts
     # the servers start in this thread
     envs = EnvSet([fn() for fn in env_fns], threads=args.env_threads, split=args.env_split)
     try:
@@ -296,7 +298,7 @@ def train(args: Args, env_fns: Sequence[EnvFactory], *, env_config: dict[str, An
         optimizer = make_optimizer(args, model)
         config = config_dict(args, net, env_config)
         global_step = update = 0
-        if args.resume and ckpt_path.exists():
+        if args.resume:
             ckpt = restore(ckpt_path, model, optimizer)
             global_step, update = ckpt.step, int(ckpt.extra["update"])
             torch.set_rng_state(ckpt.extra["torch_rng"])
@@ -401,44 +403,56 @@ def _loop(args: Args, envs: EnvSet, model: ActorCritic, optimizer: torch.optim.O
         save_checkpoint(ckpt_path, model=model, optimizer=optimizer, step=global_step, config=config,
                         extra=extra)
 
-    while global_step < args.total_timesteps and time.perf_counter() - start < args.budget_s:
-        # Linear LR decay over whichever budget (steps or seconds) runs out first.
-        progress = max(global_step / args.total_timesteps, (time.perf_counter() - start) / args.budget_s)
-        lr = args.learning_rate * (1.0 - progress) if args.anneal_lr else args.learning_rate
-        for group in optimizer.param_groups:
-            group["lr"] = lr
+    # SIGINT/SIGTERM (agents.rl.run_guard): stop after the current update, checkpoint, raise Stopped.
+    # Ctrl-C also reaches the envs' servers (same process group): the failing step then ends the loop.
+    from agents.rl.run_guard import Stopped, stop_requested
 
-        # ---- collect num_steps steps from every env ----
-        obs = collect(args, envs, actor, storage, obs, tally)
-        global_step += args.num_steps * args.num_envs
+    try:
+        while global_step < args.total_timesteps and time.perf_counter() - start < args.budget_s \
+            and not stop_requested():
+            # Linear LR decay over whichever budget (steps or seconds) runs out first.
+            progress = max(global_step / args.total_timesteps, (time.perf_counter() - start) / args.budget_s)
+            lr = args.learning_rate * (1.0 - progress) if args.anneal_lr else args.learning_rate
+            for group in optimizer.param_groups:
+                group["lr"] = lr
 
-        # ---- learn from it ----
-        last_values = actor.value(obs)
-        batch = storage.batch(last_values, gamma=args.gamma, gae_lambda=args.gae_lambda)
-        model.obs_norm.update(torch.from_numpy(batch.obs))
-        losses = a2c_update(model, optimizer, batch, args)
-        update += 1
+            # ---- collect num_steps steps from every env ----
+            obs = collect(args, envs, actor, storage, obs, tally)
+            global_step += args.num_steps * args.num_envs
 
-        now = time.perf_counter()
-        if update % args.log_every == 0:
-            fps = (global_step - log_step) / max(now - last_log, 1e-9)
-            heading_err, alt_err = tally.flight_error_means()
-            rw, lw = tally.returns_window, tally.lengths_window
-            metrics = {**losses, tb.LEARNING_RATE: lr, tb.FPS: fps,
-                       tb.CUMULATIVE_REWARD: float(np.mean(rw)) if rw else math.nan,
-                       tb.EPISODE_LENGTH_MEAN: float(np.mean(lw)) if lw else math.nan,
-                       tb.HEADING_ERROR_DEG: heading_err, tb.ALTITUDE_ERROR_M: alt_err}
-            writer.scalars(metrics, global_step)
-            log(f"update {update:6d} step {global_step:8d} fps {fps:6.0f} "
-                f"return {metrics[tb.CUMULATIVE_REWARD]:9.2f} len {metrics[tb.EPISODE_LENGTH_MEAN]:6.1f} "
-                f"hdg {metrics[tb.HEADING_ERROR_DEG]:5.1f} deg alt {metrics[tb.ALTITUDE_ERROR_M]:6.1f} m "
-                f"critic {losses[tb.CRITIC_LOSS]:.3g} lr {lr:.2e}")
-            last_log, log_step = now, global_step
-        if now - last_ckpt >= args.checkpoint_every_s:
-            save()
-            last_ckpt = now
+            # ---- learn from it ----
+            last_values = actor.value(obs)
+            batch = storage.batch(last_values, gamma=args.gamma, gae_lambda=args.gae_lambda)
+            model.obs_norm.update(torch.from_numpy(batch.obs))
+            losses = a2c_update(model, optimizer, batch, args)
+            update += 1
 
+            now = time.perf_counter()
+            if update % args.log_every == 0:
+                fps = (global_step - log_step) / max(now - last_log, 1e-9)
+                heading_err, alt_err = tally.flight_error_means()
+                rw, lw = tally.returns_window, tally.lengths_window
+                metrics = {**losses, tb.LEARNING_RATE: lr, tb.FPS: fps,
+                           tb.CUMULATIVE_REWARD: float(np.mean(rw)) if rw else math.nan,
+                           tb.EPISODE_LENGTH_MEAN: float(np.mean(lw)) if lw else math.nan,
+                           tb.HEADING_ERROR_DEG: heading_err, tb.ALTITUDE_ERROR_M: alt_err}
+                writer.scalars(metrics, global_step)
+                log(f"update {update:6d} step {global_step:8d} fps {fps:6.0f} "
+                    f"return {metrics[tb.CUMULATIVE_REWARD]:9.2f} len {metrics[tb.EPISODE_LENGTH_MEAN]:6.1f} "
+                    f"hdg {metrics[tb.HEADING_ERROR_DEG]:5.1f} deg alt {metrics[tb.ALTITUDE_ERROR_M]:6.1f} m "
+                    f"critic {losses[tb.CRITIC_LOSS]:.3g} lr {lr:.2e}")
+                last_log, log_step = now, global_step
+            if now - last_ckpt >= args.checkpoint_every_s:
+                save()
+                last_ckpt = now
+
+    except Exception:
+        if not stop_requested():
+            raise
     save()
+    if stop_requested():
+        log(f"stopped by a signal at step {global_step}: checkpoint {ckpt_path}")
+        raise Stopped(global_step, str(ckpt_path))
     elapsed = time.perf_counter() - start
     log(f"done: {global_step - start_step} steps in {elapsed:.1f} s "
         f"({(global_step - start_step) / max(elapsed, 1e-9):.0f} steps/s), checkpoint {ckpt_path}")

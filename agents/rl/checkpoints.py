@@ -8,11 +8,19 @@ people and tools that should not need torch to see what a run was.
 
 Only tensors and primitive containers are saved (state dicts, ints, floats, strings, lists, dicts),
 which is what ``weights_only=True`` loading accepts: loading a checkpoint never runs pickled code.
+
+Every file carries a SHA-256 ``digest`` of its content (tensor bytes, shapes, dtypes, every key and
+primitive, in order): torch's archive format checks no checksum, so a flipped bit in a weight would
+otherwise load silently. Loading checks it (files written before it existed have none and load as
+they are), and every way a file can be bad (missing, empty, text, truncated, damaged, another
+format) is one ``CheckpointError`` line naming the file. ``require_checkpoint`` is the ``--resume``
+check: no checkpoint to resume from is an error, not a fresh start.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import tempfile
@@ -42,6 +50,47 @@ class Checkpoint:
     model_state: dict[str, Any]
     optimizer_state: dict[str, Any] | None
     extra: dict[str, Any]
+
+
+def _walk(value: Any, h: Any) -> None:
+    """Feed a canonical rendering of ``value`` (tensors and primitive containers) to hash ``h``."""
+    if isinstance(value, torch.Tensor):
+        t = value.detach().cpu().contiguous().reshape(-1)
+        h.update(f"T{t.dtype}{tuple(value.shape)}".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes())
+    elif isinstance(value, Mapping):
+        h.update(f"D{len(value)}".encode())
+        for key, item in value.items():
+            _walk(key, h)
+            _walk(item, h)
+    elif isinstance(value, list | tuple):
+        h.update(f"L{len(value)}".encode())
+        for item in value:
+            _walk(item, h)
+    else:
+        h.update(f"P{type(value).__name__}:{value!r};".encode())
+
+
+def digest(payload: Mapping[str, Any]) -> str:
+    """SHA-256 (hex) of a checkpoint payload, its ``digest`` entry left out."""
+    h = hashlib.sha256()
+    _walk({k: v for k, v in payload.items() if k != "digest"}, h)
+    return h.hexdigest()
+
+
+def one_line(text: str, limit: int = 200) -> str:
+    """The first non-blank line of ``text``, at most ``limit`` characters."""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    first = lines[0] if lines else ""
+    return first if len(first) <= limit else first[: limit - 3] + "..."
+
+
+def require_checkpoint(path: Path | str, flag: str = "--resume") -> Path:
+    """``path`` if a checkpoint file is there; else ``CheckpointError`` (a resume with nothing to resume)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{flag}: no checkpoint at {path} (start without {flag} to train from step 0)")
+    return path
 
 
 def config_path(path: Path) -> Path:
@@ -121,6 +170,7 @@ def save_checkpoint(path: Path | str, *, model: nn.Module, optimizer: torch.opti
         "optimizer": None if optimizer is None else optimizer.state_dict(),
         "extra": dict(extra or {}),
     }
+    payload["digest"] = digest(payload)
     atomic_write(path, lambda f: torch.save(payload, f))
     atomic_write_json(config_path(path), {"format": FORMAT, "checkpoint": path.name, "step": int(step),
                                           "saved_unix_s": round(time.time(), 3), "config": config_json})
@@ -132,11 +182,28 @@ def load_tagged(path: Path, fmt: str, error: type[Exception], what: str) -> dict
     if not path.is_file():
         raise error(f"no {what} at {path}")
     try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
+    if not head:
+        raise error(f"{path} is empty, not a {what}")
+    if head != b"PK\x03\x04":  # torch.save's zip archive
+        raise error(f"{path} is not a {what} (not a torch archive: it starts with {head!r})")
+    try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several unrelated types for a damaged file
-        raise error(f"{path} is not a readable {what}: {exc}") from exc
+        raise error(f"{path} is truncated or damaged, not a readable {what}: "
+                    f"{type(exc).__name__}: {one_line(str(exc))}") from None
     if not isinstance(payload, dict) or payload.get("format") != fmt:
         raise error(f"{path} is not a {fmt} file")
+    if "digest" in payload:
+        try:
+            intact = payload["digest"] == digest(payload)
+        except Exception:  # noqa: BLE001 - a damaged entry of a type torch accepted but we never write
+            intact = False
+        if not intact:
+            raise error(f"{path} is damaged: its content does not match its SHA-256 digest")
     return payload
 
 
@@ -144,17 +211,28 @@ def load_checkpoint(path: Path | str) -> Checkpoint:
     """Read a checkpoint with ``torch.load(weights_only=True)``; raises ``CheckpointError`` if it is bad."""
     path = Path(path)
     payload = load_tagged(path, FORMAT, CheckpointError, "checkpoint")
-    return Checkpoint(path=path, step=int(payload["step"]), config=dict(payload["config"]),
-                      model_state=payload["model"], optimizer_state=payload["optimizer"],
-                      extra=dict(payload["extra"]))
+    try:
+        return Checkpoint(path=path, step=int(payload["step"]), config=dict(payload["config"]),
+                          model_state=payload["model"], optimizer_state=payload["optimizer"],
+                          extra=dict(payload["extra"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path} lacks a part of a checkpoint: {type(exc).__name__}: "
+                              f"{one_line(str(exc))}") from None
 
 
 def restore(path: Path | str, model: nn.Module, optimizer: torch.optim.Optimizer | None) -> Checkpoint:
     """Load ``path`` into ``model`` (strictly) and ``optimizer``, and return the checkpoint."""
     ckpt = load_checkpoint(path)
-    model.load_state_dict(ckpt.model_state)
+    try:
+        model.load_state_dict(ckpt.model_state)
+    except (RuntimeError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"{ckpt.path} does not fit this model: {one_line(str(exc))}") from None
     if optimizer is not None:
         if ckpt.optimizer_state is None:
             raise CheckpointError(f"{ckpt.path} holds no optimiser state to resume from")
-        optimizer.load_state_dict(ckpt.optimizer_state)
+        try:
+            optimizer.load_state_dict(ckpt.optimizer_state)
+        except (ValueError, KeyError, TypeError) as exc:
+            raise CheckpointError(f"{ckpt.path}: its optimiser state does not fit: "
+                                  f"{one_line(str(exc))}") from None
     return ckpt

@@ -29,7 +29,7 @@ from typing import NoReturn
 
 from agents.envs.geometry import Slot
 from agents.link.aircraft_state import AircraftState
-from agents.link.process_lifetime import die_with_parent, stop_flag
+from agents.link.process_lifetime import die_with_parent_unless_set, stop_flag
 from agents.pilots.live import Pilot, PolicyTarget, PolicyTracker, ScriptedTarget, ScriptedTracker
 from testbed.run.codecs import controls_encoder, parse_addr, state_decoder
 
@@ -97,6 +97,16 @@ def _fail(message: str) -> NoReturn:
 
 
 def _bind(text: str) -> socket.socket:
+    """Bind ``HOST:PORT``, or take over ``fd:N``, a socket the parent bound and passed down."""
+    if text.startswith("fd:"):
+        try:
+            sock = socket.socket(fileno=int(text[3:]))
+        except (ValueError, OSError) as exc:
+            _fail(f"{text}: not an inherited socket: {exc}")
+        if sock.type != socket.SOCK_DGRAM:
+            _fail(f"{text}: not a UDP socket")
+        sock.setblocking(False)
+        return sock
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         sock.bind(parse_addr(text))
@@ -113,10 +123,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--callsign", required=True)
     p.add_argument("--ctrl", required=True, help="HOST:PORT of the server's control input")
     p.add_argument("--mgmt", required=True, help="HOST:PORT of the server's management channel")
-    p.add_argument("--state-listen", required=True, help="HOST:PORT where this aircraft's state arrives")
-    p.add_argument("--target-listen", help="HOST:PORT where the target's state arrives (trackers)")
+    p.add_argument("--state-listen", required=True,
+                   help="HOST:PORT where this aircraft's state arrives, or fd:N, an inherited bound socket")
+    p.add_argument("--target-listen", help="HOST:PORT (or fd:N) where the target's state arrives (trackers)")
     p.add_argument("--slot", help="AFT_M,RIGHT_M,UP_M (trackers)")
-    p.add_argument("--peers-listen", help="HOST:PORT where other trackers' state arrives")
+    p.add_argument("--peers-listen", help="HOST:PORT (or fd:N) where other trackers' state arrives")
     p.add_argument("--peer-ports", default="", help="other trackers' server ctrl ports, in order")
     p.add_argument("--policy", default="scripted", help="scripted, or a policy file")
     p.add_argument("--learn", default=None, metavar="HOST:PORT",
@@ -208,12 +219,14 @@ def _links(args: argparse.Namespace) -> _Links:
 def run(argv: Sequence[str] | None = None) -> int:
     """Fly until SIGTERM/SIGINT; returns the exit code."""
     args = _parser().parse_args(argv)
-    die_with_parent()  # the supervisor asks for this too; it also covers agents started by hand
+    # The supervisor's SIGKILL stays (it reaches a stopped or slow agent too); started by hand: SIGTERM.
+    die_with_parent_unless_set()
     pilot = _pilot(args)
     links = _links(args)
     stop = stop_flag()
+    host, port = links.own.sock.getsockname()[:2]
     print("READY " + json.dumps({"callsign": args.callsign, "role": args.role, "policy": args.policy,
-                                 "state": args.state_listen, "ctrl": args.ctrl}), flush=True)
+                                 "state": f"{host}:{port}", "ctrl": args.ctrl}), flush=True)
     sent = _fly(pilot, links, 1.0 / args.agent_hz, stop)
     print(f"agent_proc: {args.callsign} stopping after {sent} control datagrams", flush=True)
     summary = getattr(pilot, "summary", None)

@@ -67,6 +67,7 @@ class Recorder:
         """Bind one socket per aircraft (``OSError`` if a port is taken); ``decode(bytes) -> dict``."""
         self._decode = decode
         self._t0 = t0
+        self._released_at = -math.inf
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._tracks: dict[str, _Track] = {}
@@ -83,6 +84,17 @@ class Recorder:
         except OSError:
             self.close()
             raise
+
+    def ports(self) -> dict[str, int]:
+        """The port each aircraft's state arrives on (the kernel's pick where the address had port 0)."""
+        return {cs: int(t.sock.getsockname()[1]) for cs, t in self._tracks.items()}
+
+    def release(self, now: float) -> None:
+        """From ``now`` on the flight counts: slot distances before it are not kept (start-up, paused)."""
+        with self._lock:
+            self._released_at = now
+            for track in self._tracks.values():
+                track.distances.clear()
 
     def start(self) -> None:
         """Start receiving."""
@@ -133,7 +145,7 @@ class Recorder:
             while track.arrivals and track.arrivals[0] < now - RATE_WINDOW_S:
                 track.arrivals.popleft()
             track.distance_m = self._slot_distance(track, now)
-            if track.distance_m is not None:
+            if track.distance_m is not None and now >= self._released_at:
                 track.distances.append(track.distance_m)
             if track.first_position is None:
                 track.first_position = (state.lat_deg, state.lon_deg)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import re
+import socket
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
@@ -21,6 +22,9 @@ ROLES = ("target", "tracker")
 SERVERS = ("fdm", "flightgear")
 CALLSIGN_RE = re.compile(r"^[A-Za-z0-9_-]{1,7}$")  # FlightGear MP: callsign[8], NUL-terminated
 EARTH_RADIUS_M = 6_371_000.0
+MAX_AIRCRAFT = 65
+"""Most aircraft in one scenario (a target and 64 trackers, as ``testbed up --trackers`` allows):
+each one is two processes and six UDP ports on one machine, checked before anything is parsed further."""
 
 
 class ScenarioError(ValueError):
@@ -173,7 +177,9 @@ def loads(text: str, source: str = "<scenario>") -> Scenario:
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: invalid TOML: {exc}") from None
+        raise ScenarioError(f"{source}: invalid TOML: {' '.join(str(exc).split())}") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ScenarioError(f"{source}: invalid TOML: arrays or tables nested too deeply") from None
     return _Parser(source).scenario(doc)
 
 
@@ -181,6 +187,9 @@ def with_trackers(scenario: Scenario, count: int) -> Scenario:
     """The same scenario with ``count`` trackers in V slots behind the target."""
     if count < 0:
         raise ScenarioError(f"{scenario.source}: --trackers: must be >= 0, got {count}")
+    if count + 1 > MAX_AIRCRAFT:
+        raise ScenarioError(f"{scenario.source}: --trackers: {count} trackers and the target exceed "
+                            f"the limit of {MAX_AIRCRAFT} aircraft")
     template = scenario.trackers[0] if scenario.trackers else None
     target = scenario.target
     trackers = tuple(_v_tracker(target, template, k) for k in range(1, count + 1))
@@ -239,6 +248,8 @@ class _Parser:
         raw = doc.get("aircraft")
         if not isinstance(raw, list) or not raw:
             raise self.fail("aircraft", "need at least one [[aircraft]] table")
+        if len(raw) > MAX_AIRCRAFT:
+            raise self.fail("aircraft", f"{len(raw)} aircraft exceed the limit of {MAX_AIRCRAFT}")
         aircraft = tuple(self.aircraft(item, f"aircraft[{i}]") for i, item in enumerate(raw))
         self.check_swarm(aircraft)
         return Scenario(
@@ -321,7 +332,7 @@ class _Parser:
         self.known(table, "ports", {"host", "base", "stride", "ctrl", "mgmt", "agent", "target", "recorder",
                                     "peers"})
         ports = Ports(
-            host=self.string(table, "host", "ports", "127.0.0.1"),
+            host=self.local_host(self.string(table, "host", "ports", "127.0.0.1")),
             base=self.integer(table, "base", "ports", 0, 0, 65535),
             stride=self.integer(table, "stride", "ports", 10, 1, 1000),
             ctrl=self.integer(table, "ctrl", "ports", 0, 0, 999),
@@ -339,6 +350,23 @@ class _Parser:
         if 0 < ports.base < 1024:
             raise self.fail("ports.base", f"{ports.base} is a privileged port; use >= 1024 or 0 (automatic)")
         return ports
+
+    def local_host(self, host: str) -> str:
+        """``host`` if it names an IPv4 address of this machine (every process of a run binds it)."""
+        try:
+            infos = socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_DGRAM)
+        except (socket.gaierror, UnicodeError) as exc:
+            problem = exc.strerror if isinstance(exc, socket.gaierror) and exc.strerror else str(exc)
+            raise self.fail("ports.host", f"{host!r} does not resolve to an IPv4 address: {problem}") \
+                from None
+        address = str(infos[0][4][0])
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind((address, 0))
+            except OSError as exc:
+                raise self.fail("ports.host", f"{host!r} ({address}) is not an address of this machine: "
+                                f"{exc.strerror or exc}") from None
+        return host
 
     def course(self, table: Mapping[str, Any]) -> CourseSpec:
         self.known(table, "course", {"seed", "duration_s"})

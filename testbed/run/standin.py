@@ -48,6 +48,12 @@ class StandIn:
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._run, name="stand-in", daemon=True)
 
+    def restart_course(self, t0_epoch: float) -> None:
+        """The target's course time counts from ``t0_epoch`` (the run's agents were started with it)."""
+        target = self.pilots[self.target]
+        assert isinstance(target, ScriptedTarget)
+        target.t0_epoch = t0_epoch
+
     def start(self) -> None:
         """Start the thread."""
         self._thread.start()

@@ -31,6 +31,10 @@ class StartError(RuntimeError):
     """A child exited or stayed silent before it was ready; the message says why in one line."""
 
 
+class Interrupted(StartError):
+    """The supervisor's owner asked to stop (a signal) while a child was starting."""
+
+
 @dataclass(frozen=True)
 class ProcessSpec:
     """How to run one child."""
@@ -44,6 +48,8 @@ class ProcessSpec:
     restart: bool = True
     env: tuple[tuple[str, str], ...] = ()
     """Extra environment variables."""
+    pass_fds: tuple[int, ...] = ()
+    """File descriptors the child inherits (sockets the supervisor's owner bound and keeps)."""
 
 
 @dataclass(frozen=True)
@@ -105,9 +111,15 @@ class Child:
 class Supervisor:
     """Starts children, restarts the ones that die, stops them all."""
 
-    def __init__(self, backoff: Backoff = Backoff(), on_event: Callable[[Event], None] | None = None) -> None:
+    def __init__(self, backoff: Backoff = Backoff(), on_event: Callable[[Event], None] | None = None,
+                 on_ready: Callable[[Child], None] | None = None,
+                 interrupted: Callable[[], bool] | None = None) -> None:
+        """``on_ready(child)`` runs on a child's reader thread the moment its ready line arrives (before
+        ``start`` returns); ``interrupted()`` true makes a start in progress raise ``Interrupted``."""
         self.backoff = backoff
         self.on_event = on_event
+        self.on_ready = on_ready
+        self.interrupted = interrupted
         self.children: dict[str, Child] = {}
         self.events: list[Event] = []
         self._lock = threading.Lock()
@@ -157,6 +169,7 @@ class Supervisor:
             proc = subprocess.Popen(
                 spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                 env=env, process_group=0, preexec_fn=die_with_parent_killed, close_fds=True,
+                pass_fds=spec.pass_fds,
             )
         except OSError as exc:
             log.close()
@@ -172,6 +185,10 @@ class Supervisor:
     def _wait_ready(self, child: Child, proc: subprocess.Popen[bytes], ready: threading.Event) -> None:
         deadline = time.monotonic() + child.spec.ready_timeout_s
         while not ready.wait(0.05):
+            if self.interrupted is not None and self.interrupted():
+                self._kill_group(proc)
+                child.state = "stopped"
+                raise Interrupted(f"{child.spec.name}: stopped while starting")
             if proc.poll() is not None:
                 ready.wait(0.5)  # let the reader drain the last lines
                 if ready.is_set():
@@ -198,6 +215,8 @@ class Supervisor:
                 child.tail.append(line)
                 if prefix is not None and not ready.is_set() and line.startswith(prefix):
                     child.ready_line = line
+                    if self.on_ready is not None:
+                        self.on_ready(child)
                     ready.set()
 
     @staticmethod
@@ -309,6 +328,10 @@ class Supervisor:
         self._signal_group(proc, signal.SIGKILL)
         with contextlib.suppress(subprocess.TimeoutExpired):
             proc.wait(5.0)
+
+    def note(self, name: str, kind: str, detail: str) -> None:
+        """Record an event the owner of the run observed (a stall, the release), beside the children's."""
+        self._emit(name, kind, detail)
 
     def _emit(self, name: str, kind: str, detail: str) -> None:
         event = Event(time.time(), name, kind, detail)

@@ -1,11 +1,15 @@
 """``testbed up``: fly a scenario in realtime -- servers, agents, recorder, stand-in pilot, status view.
 
-Order of events: load and check the scenario, resolve and check every port, make the run folder,
-bind the recorder, start one fdm_server per aircraft (each waits for its ``READY`` line), start the
-agents, then supervise until ``--duration`` elapses or SIGINT/SIGTERM arrives; stop everything
-(process groups, SIGTERM then SIGKILL) and write ``summary.json``. A server that dies is restarted
-from its aircraft's last known position; an agent that dies is restarted while the stand-in pilot
-flies its aircraft.
+Order of events: load and check the scenario, resolve and check every port, bind the agents'
+receiving sockets, make the run folder, bind the recorder, start one fdm_server per aircraft (each
+waits for its ``READY`` line, reports the ports it bound and is paused at its initial conditions at
+once), start the agents, then release every server together and supervise until ``--duration`` of
+flight elapses or SIGINT/SIGTERM arrives; stop everything (process groups, SIGTERM then SIGKILL) and
+write ``summary.json``, whose figures count from the release. A server that dies is restarted from
+its aircraft's last known position; an agent that dies is restarted while the stand-in pilot flies
+its aircraft. A process that stalls (a server's state stream silent, an agent held stopped) for
+``stalls.STALL_S`` is logged and counted; the stand-in flies the aircraft of a stalled agent.
+SIGINT/SIGTERM are honoured from the start: a stop during start-up ends the run cleanly.
 
 ``--learn`` adds one process, ``agents.rl.a3c.online.learner`` (started with the servers, before the agents):
 the global A3C-ICM-SRCW learner. Every tracker agent then flies a local copy of its policy and
@@ -28,12 +32,15 @@ from typing import Any
 
 from testbed.run import runfolder, scenario, wiring
 from testbed.run.scenario import AircraftSpec, InitialConditions, Scenario
+from testbed.run.stalls import STALL_S, StallWatch, process_stopped
 from testbed.run.status import AircraftRow, StatusView
-from testbed.run.supervisor import Event, ProcessSpec, StartError, Supervisor
+from testbed.run.supervisor import Child, Event, Interrupted, ProcessSpec, StartError, Supervisor
 
 SERVER_SILENT_S = 3.0  # a server whose state stops for this long is unhealthy
 FG_SILENT_S = 15.0  # the same for a FlightGear server: a loaded machine stalls its frames for seconds
 HANDOVER_S = 0.5  # the stand-in keeps flying this long after an agent (re)starts
+FG_STALL_S = 5.0  # FlightGear's own frame stalls of a few seconds are not worth an event each
+MGMT_TIMEOUT_S = 1.0  # one management request (pause, resume) waits this long per try
 
 
 class UpError(RuntimeError):
@@ -146,7 +153,8 @@ def resolve_policy(spec: AircraftSpec) -> tuple[str, str]:
 class Run:
     """One ``testbed up`` run: owns the supervisor, the recorder and the stand-in pilot."""
 
-    def __init__(self, opts: UpOptions, s: Scenario, view: StatusView) -> None:
+    def __init__(self, opts: UpOptions, s: Scenario, view: StatusView, stop: list[int] | None = None) -> None:
+        """``stop``: becomes truthy on SIGINT/SIGTERM (``up`` installs the handlers before anything)."""
         self.opts, self.scenario, self.view = opts, s, view
         self.policies = {a.callsign: resolve_policy(a) for a in s.aircraft}
         self.learn_init = learn_init(opts, s, self.policies) if opts.learn else None
@@ -158,14 +166,27 @@ class Run:
         try:
             self.plan = wiring.plan(s, opts.viewer, peer_routes=learned_trackers, learner=opts.learn)
             wiring.check_free(self.plan)
+            self.plan, self.listeners = wiring.bind_listeners(self.plan)
+        except wiring.PortError as exc:
+            raise UpError(str(exc)) from None
+        try:
             self.folder = runfolder.create(opts.run_dir)
-        except (wiring.PortError, FileExistsError) as exc:
+        except FileExistsError as exc:
+            self.listeners.close()
             raise UpError(str(exc)) from None
         self.t0_epoch, self.t0 = time.time(), time.monotonic()
-        self.supervisor = Supervisor(on_event=self._on_event)
+        self.course_epoch = self.t0_epoch
+        """The target's course time 0 (UNIX time): set again as the agents start."""
+        self.stopped_at: float | None = None
+        self._stop: list[int] = stop if stop is not None else []
+        self.supervisor = Supervisor(on_event=self._on_event, on_ready=self._on_ready,
+                                     interrupted=lambda: bool(self._stop))
+        self.stalls = StallWatch(self.supervisor.note)
         self._events = open(self.folder.events_path, "a", encoding="utf-8")  # noqa: SIM115
         self.stop_reason = ""
-        self._stop: list[int] = []
+        self.released_at: float | None = None
+        self.ctrl: dict[str, tuple[str, int]] = {cs: (self.plan.host, p.ctrl) for cs, p in self.plan.ports}
+        self._mgmt = _Mgmt()
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -179,32 +200,72 @@ class Run:
         from testbed.run.recorder import Recorder
         from testbed.run.standin import StandIn
 
-        self._write_scenario()
         addrs = {cs: (self.plan.host, p.recorder) for cs, p in self.plan.ports}
         try:
             self.recorder = Recorder(self.scenario.aircraft, addrs, self.folder, state_decoder(), self.t0)
         except OSError as exc:
+            self.listeners.close()
+            self._mgmt.close()
+            self._events.close()
             raise UpError(f"recorder: cannot bind its state ports: {exc.strerror}") from None
+        for cs, port in self.recorder.ports().items():
+            self.plan = wiring.with_ports(self.plan, cs, recorder=port)
+        self._write_scenario()
         self.recorder.start()
-        ctrl = {cs: (self.plan.host, p.ctrl) for cs, p in self.plan.ports}
-        self.standin = StandIn(self.scenario, self.recorder, ctrl, self.t0_epoch, self._agent_down)
+        self.standin = StandIn(self.scenario, self.recorder, self.ctrl, self.t0_epoch, self._agent_down)
         code = 0
         try:
             for message in (m for _, m in self.policies.values()):
                 self.view.announce(message)
             self._start_all()
+            self._write_scenario()  # now with the ports the servers reported
             self.standin.start()
+            self._release()
             code = self._supervise()
+        except Interrupted:
+            self.stop_reason = f"signal {signal.Signals(self._stop[0]).name}"
         except StartError as exc:
             self.stop_reason = "error"
             raise UpError(str(exc)) from None
         finally:
+            self.stopped_at = time.monotonic()
             self.standin.close()
             self.supervisor.stop_all()
             self.recorder.close()
+            self.listeners.close()
+            self._mgmt.close()
             self._write_summary()
             self._events.close()
         return code
+
+    def _on_ready(self, child: Child) -> None:
+        """A server's READY line (its reader thread): note the ports it bound; hold it until the release."""
+        callsign = child.spec.name.removeprefix("fdm-")
+        if child.spec.name != wiring.server_name(callsign):
+            return
+        if self.scenario_aircraft(callsign).server != "fdm":
+            return
+        try:
+            self.plan = wiring.with_server_ports(self.plan, callsign, child.ready_line)
+        except wiring.PortError as exc:
+            self.supervisor.note(child.spec.name, "unready", str(exc))
+            return
+        ports = self.plan.of(callsign)
+        self.ctrl[callsign] = (self.plan.host, ports.ctrl)
+        if self.released_at is None and not self._mgmt.request((self.plan.host, ports.mgmt), "pause"):
+            self.supervisor.note(child.spec.name, "unpaused", "no reply to the pause request")
+
+    def _release(self) -> None:
+        """Every agent is up: resume every paused server, as close together as a loop of datagrams."""
+        fdm = [a.callsign for a in self.scenario.aircraft if a.server == "fdm"]
+        missing = self._mgmt.request_all([(self.plan.host, self.plan.of(cs).mgmt) for cs in fdm], "resume")
+        now = time.monotonic()
+        self.released_at = now
+        self.recorder.release(now)
+        detail = f"{len(fdm) - len(missing)} servers at {now - self.t0:.2f} s into the run"
+        if missing:
+            detail += f"; no reply from {len(missing)}"
+        self.supervisor.note("run", "released", detail)
 
     def _start_all(self) -> None:
         """Every server (in parallel, each until READY), then every agent (and the learner).
@@ -218,7 +279,7 @@ class Run:
         # so the formation is as the scenario lays it out when the agents take over.
         fg_first = [a for a in self.scenario.aircraft if a.server == "flightgear"]
         for group in (fg_first, [a for a in self.scenario.aircraft if a not in fg_first]):
-            if group:
+            if group and not self._stop:
                 self.supervisor.start_many([
                     (self._server_spec(a, a.initial), self._server_health(a.callsign),
                      functools.partial(self._respawn_server, a)) for a in group])
@@ -226,11 +287,18 @@ class Run:
         agents: list[tuple[ProcessSpec, Any, Any]] = []
         if self.opts.learn:
             agents.append((self._learner_spec(), None, None))
+        # The course clock starts as the agents do (the servers are held at their ICs until then).
+        self.course_epoch = time.time()
+        self.standin.restart_course(self.course_epoch)
         for a in self.scenario.aircraft:
             name = wiring.agent_name(a.callsign)
-            argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.t0_epoch)
+            fds = self.listeners.fds(a.callsign)
+            argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.course_epoch, fds=fds)
             agents.append((ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
-                                       ready_timeout_s=60.0, env=threads), None, None))
+                                       ready_timeout_s=60.0, env=threads, pass_fds=tuple(fds.values())),
+                           None, None))
+        if self._stop:
+            raise Interrupted("stopped while starting")
         self.supervisor.start_many(agents)
         if self.opts.learn:
             self._announce_learner()
@@ -301,18 +369,45 @@ class Run:
         return next(a for a in self.scenario.aircraft if a.callsign == callsign)
 
     def _agent_down(self, callsign: str) -> bool:
-        child = self.supervisor.children.get(wiring.agent_name(callsign))
+        name = wiring.agent_name(callsign)
+        child = self.supervisor.children.get(name)
         if child is None:
             return False
-        return child.state != "running" or time.monotonic() - child.started_at < HANDOVER_S
+        return child.state != "running" or time.monotonic() - child.started_at < HANDOVER_S or \
+            self.stalls.stalled(name)
+
+    def _watch_stalls(self, now: float) -> None:
+        """Feed the stall watch: servers by their state stream, agents by whether they are held stopped."""
+        seen = self.recorder.snapshot()
+        for a in self.scenario.aircraft:
+            for name, silent in ((wiring.server_name(a.callsign), seen[a.callsign].age_s),
+                                 (wiring.agent_name(a.callsign), None)):
+                child = self.supervisor.children.get(name)
+                if child is None or child.state != "running" or child.pid is None:
+                    self.stalls.forget(name)
+                    self._stopped_since.pop(name, None)
+                    continue
+                if silent is None:  # an agent: silent while the kernel holds it stopped
+                    if process_stopped(child.pid):
+                        silent = now - self._stopped_since.setdefault(name, now - 0.1)
+                    else:
+                        silent = 0.0
+                        self._stopped_since.pop(name, None)
+                silent = min(silent, now - child.started_at)  # a (re)started server: from its start
+                stall_s = FG_STALL_S if a.server == "flightgear" else STALL_S
+                self.stalls.observe(name, silent, now, stall_s)
 
     def _supervise(self) -> int:
+        self._stopped_since: dict[str, float] = {}
+        start = self.released_at if self.released_at is not None else self.t0
         while not self._stop:
-            elapsed = time.monotonic() - self.t0
+            now = time.monotonic()
+            elapsed = now - start
             if self.opts.duration_s is not None and elapsed >= self.opts.duration_s:
                 self.stop_reason = "duration"
                 return 0
             self.supervisor.tick()
+            self._watch_stalls(time.monotonic())
             if self.supervisor.failed():
                 self.stop_reason = "failed: " + ", ".join(self.supervisor.failed())
                 self.view.announce(f"giving up: {self.stop_reason}")
@@ -328,7 +423,7 @@ class Run:
         line = f"{e.time_s - self.t0_epoch:8.2f}s {e.name} {e.kind} {e.detail}"
         self._events.write(line + "\n")
         self._events.flush()
-        if e.kind in ("exited", "restarting", "unhealthy", "failed"):
+        if e.kind in ("exited", "restarting", "unhealthy", "failed", "stalled", "unpaused"):
             self.view.announce(line)
 
     def rows(self) -> list[AircraftRow]:
@@ -368,11 +463,15 @@ class Run:
             "scenario": self.scenario.name,
             "run_dir": str(self.folder.root),
             "duration_s": round(time.monotonic() - self.t0, 3),
+            "released_s": None if self.released_at is None else round(self.released_at - self.t0, 3),
+            "flown_s": None if self.released_at is None or self.stopped_at is None
+            else round(self.stopped_at - self.released_at, 3),
             "stop_reason": self.stop_reason,
             "aircraft": aircraft,
             "trackers": [runfolder.tracker_stats(a.callsign, rec.distances(a.callsign))
                          for a in self.scenario.trackers],
             "restarts": self.supervisor.restarts(),
+            "stalls": {name: self.stalls.counts.get(name, 0) for name in self.supervisor.children},
         }
         if self.opts.learn:
             summary["learn"] = self._learn_summary()
@@ -419,13 +518,59 @@ def _signals_to(flag: list[int]) -> Iterator[None]:
             signal.signal(sig, h)
 
 
+class _Mgmt:
+    """A management client for pause and resume (one UDP socket, JSON requests, replies awaited)."""
+
+    def __init__(self) -> None:
+        import socket
+
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind(("127.0.0.1", 0))
+        self._lock = __import__("threading").Lock()
+
+    def request(self, addr: tuple[str, int], op: str, tries: int = 3) -> bool:
+        """Send ``{"op": op}`` until ``{"ok": true}`` comes back (``tries`` times at most)."""
+        return not self.request_all([addr], op, tries)
+
+    def request_all(self, addrs: list[tuple[str, int]], op: str, tries: int = 3) -> list[tuple[str, int]]:
+        """The same to many servers at once (sent back to back); the addresses that never replied."""
+        data = json.dumps({"op": op}).encode()
+        waiting = set(addrs)
+        with self._lock:
+            for _ in range(tries):
+                if not waiting:
+                    break
+                for addr in waiting:
+                    self._sock.sendto(data, addr)
+                deadline = time.monotonic() + MGMT_TIMEOUT_S
+                while waiting and time.monotonic() < deadline:
+                    self._sock.settimeout(max(0.01, deadline - time.monotonic()))
+                    try:
+                        reply, sender = self._sock.recvfrom(65536)
+                    except (TimeoutError, OSError):
+                        continue
+                    try:
+                        ok = json.loads(reply).get("ok") is True
+                    except (ValueError, AttributeError):
+                        ok = False
+                    if ok:
+                        waiting.discard((sender[0], sender[1]))
+        return [a for a in addrs if a in waiting]
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._sock.close()
+
+
 def up(opts: UpOptions) -> int:
     """Run ``testbed up``; returns the exit code (``UpError`` for problems before flying)."""
-    s = prepare(opts)
-    view = StatusView("quiet" if opts.quiet else "auto")
-    run = Run(opts, s, view)
-    with view:
-        code = run.fly()
+    stop: list[int] = []
+    with _signals_to(stop):
+        s = prepare(opts)
+        view = StatusView("quiet" if opts.quiet else "auto")
+        run = Run(opts, s, view, stop)
+        with view:
+            code = run.fly()
     summary = json.loads(run.folder.summary_path.read_text())
     if opts.quiet:
         view.final(json.dumps({"summary": str(run.folder.summary_path), "exit": code}))

@@ -5,6 +5,12 @@ and streams its state (``--state-to``) to its agent (``agent``), to the recorder
 for the target, to every tracker agent's ``target`` port. Fixed ``--state-to`` routes, not
 subscriptions, so a restarted server streams to the same places without anyone re-subscribing.
 
+Automatic ports (``ports.base = 0``) are never picked by binding, closing and handing the number to
+a child (another program may take it in between): the recorder and the agents' receiving sockets are
+bound by ``testbed up`` itself (``bind_listeners``) and kept for the whole run, agents inherit them
+(``fd:N``); an fdm_server binds port 0 and reports the ports it got on its ``READY`` line
+(``with_server_ports``), and its restarts ask for those same ports again. Until then a port is 0.
+
 With ``--learn`` one more process, ``agents.rl.a3c.online.learner``, listens on a TCP port (``Plan.learner``:
 ``base + n_aircraft * stride`` with fixed ports, a free one otherwise) and every tracker agent
 connects to it (``--learn HOST:PORT``).
@@ -14,8 +20,8 @@ from __future__ import annotations
 
 import socket
 import sys
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
 
 from testbed.run.scenario import AircraftSpec, InitialConditions, Scenario
 
@@ -54,7 +60,15 @@ class Plan:
 
     def of(self, callsign: str) -> AircraftPorts:
         """Ports of one aircraft."""
-        return dict(self.ports)[callsign]
+        return self._by_callsign()[callsign]
+
+    def _by_callsign(self) -> dict[str, AircraftPorts]:
+        # Built once: argv building asks for every aircraft's ports from every aircraft's command line.
+        cached: dict[str, AircraftPorts] | None = self.__dict__.get("_index")
+        if cached is None:
+            cached = dict(self.ports)
+            object.__setattr__(self, "_index", cached)
+        return cached
 
     def addr(self, port: int) -> str:
         """``HOST:PORT`` on the run's host."""
@@ -81,16 +95,24 @@ def _free_tcp_port(host: str) -> int:
 
 def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = False,
          learner: bool = False) -> Plan:
-    """Resolve the ports (``ports.base = 0``: free ports picked now) of every aircraft (and the learner's)."""
+    """Resolve the ports of every aircraft (and the learner's).
+
+    ``ports.base = 0``: every port is 0, to be bound (``bind_listeners``) or reported
+    (``with_server_ports``), except a FlightGear server's, which cannot report its ports: free ones
+    are picked for it now.
+    """
     p = scenario.ports
     fixed = p.base != 0
-    free = iter([] if fixed else _free_udp_ports(p.host, 6 * len(scenario.aircraft)))
+    fg = [a for a in scenario.aircraft if a.server == "flightgear"]
+    free = iter([] if fixed else _free_udp_ports(p.host, 2 * len(fg)))
     out = []
     for i, a in enumerate(scenario.aircraft):
-        def pick(offset: int, i: int = i) -> int:
-            return p.port(i, offset) if fixed else next(free)
-        ctrl, mgmt, agent, rec, tgt, peers = (pick(o) for o in (p.ctrl, p.mgmt, p.agent, p.recorder, p.target,
-                                                                 p.peers))
+        def pick(offset: int, i: int = i, server_side: bool = False, a: AircraftSpec = a) -> int:
+            if fixed:
+                return p.port(i, offset)
+            return next(free) if server_side and a.server == "flightgear" else 0
+        ctrl, mgmt = pick(p.ctrl, server_side=True), pick(p.mgmt, server_side=True)
+        agent, rec, tgt, peers = (pick(o) for o in (p.agent, p.recorder, p.target, p.peers))
         tracker = a.role == "tracker"
         out.append((a.callsign, AircraftPorts(ctrl, mgmt, agent, rec, tgt if tracker else None,
                                               peers if tracker and peer_routes else None)))
@@ -105,12 +127,82 @@ def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = Fals
     return resolved
 
 
+LISTENER_ROLES = ("agent", "target", "peers")
+"""The ports an agent receives on; ``bind_listeners`` binds them for it."""
+
+
+@dataclass
+class Listeners:
+    """The agents' receiving sockets, bound by ``testbed up`` and inherited by every (re)start."""
+
+    sockets: dict[tuple[str, str], socket.socket]
+    """By (callsign, role), role one of ``LISTENER_ROLES``."""
+
+    def fds(self, callsign: str) -> dict[str, int]:
+        """Role -> file descriptor of one aircraft's agent sockets."""
+        return {role: s.fileno() for (cs, role), s in self.sockets.items() if cs == callsign}
+
+    def close(self) -> None:
+        """Close every socket."""
+        for s in self.sockets.values():
+            s.close()
+
+
+def bind_listeners(plan: Plan) -> tuple[Plan, Listeners]:
+    """Bind every agent's receiving sockets (port 0: the kernel picks); the plan with their ports.
+
+    ``PortError`` names the first fixed port that is taken (nothing stays bound then).
+    """
+    sockets: dict[tuple[str, str], socket.socket] = {}
+    out = []
+    try:
+        for callsign, ports in plan.ports:
+            bound: dict[str, int] = {}
+            for role in LISTENER_ROLES:
+                port = getattr(ports, role)
+                if port is None:
+                    continue
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sockets[(callsign, role)] = s
+                try:
+                    s.bind((plan.host, port))
+                except OSError as exc:
+                    raise PortError(f"UDP port {port} ({callsign} {role}) on {plan.host} is not free: "
+                                    f"{exc.strerror}") from None
+                bound[role] = int(s.getsockname()[1])
+            out.append((callsign, replace(ports, **bound)))
+    except PortError:
+        Listeners(sockets).close()
+        raise
+    return replace(plan, ports=tuple(out)), Listeners(sockets)
+
+
+def with_ports(plan: Plan, callsign: str, **ports: int) -> Plan:
+    """The plan with some ports of one aircraft replaced (as bound or reported)."""
+    out = tuple((cs, replace(p, **ports) if cs == callsign else p) for cs, p in plan.ports)
+    return replace(plan, ports=out)
+
+
+def with_server_ports(plan: Plan, callsign: str, ready_line: str) -> Plan:
+    """The plan with the ctrl and mgmt ports an fdm_server reported on its ``READY {json}`` line."""
+    import json
+
+    from testbed.run.codecs import parse_addr
+
+    try:
+        info = json.loads(ready_line.split(" ", 1)[1])
+        ctrl, mgmt = parse_addr(str(info["ctrl"]))[1], parse_addr(str(info["mgmt"]))[1]
+    except (IndexError, ValueError, KeyError, TypeError) as exc:
+        raise PortError(f"{callsign}: cannot read the server's ports from {ready_line!r}: {exc}") from None
+    return with_ports(plan, callsign, ctrl=ctrl, mgmt=mgmt)
+
+
 def check_free(plan: Plan) -> None:
-    """Raise ``PortError`` naming the first port of the plan that is already bound."""
+    """Raise ``PortError`` naming the first fixed port of the plan that is already bound (0: none)."""
     for callsign, ports in plan.ports:
         for role in ("ctrl", "mgmt", "agent", "recorder", "target", "peers"):
             port = getattr(ports, role)
-            if port is None:
+            if not port:
                 continue
             with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
                 try:
@@ -118,7 +210,7 @@ def check_free(plan: Plan) -> None:
                 except OSError as exc:
                     raise PortError(f"UDP port {port} ({callsign} {role}) on {plan.host} is not free: "
                                     f"{exc.strerror}") from None
-    if plan.learner is not None:
+    if plan.learner:
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
             try:
                 s.bind((plan.host, plan.learner))
@@ -205,18 +297,26 @@ def learner_argv(plan: Plan, learn_dir: str, init: str | None,
 
 
 def agent_argv(plan: Plan, spec: AircraftSpec, policy: str, t0_epoch: float | None,
-               python: str = sys.executable, host_of: HostOf | None = None) -> tuple[str, ...]:
+               python: str = sys.executable, host_of: HostOf | None = None,
+               fds: Mapping[str, int] | None = None) -> tuple[str, ...]:
     """``python -m testbed.run.agent_proc ...`` for one aircraft (``policy``: scripted, a file, or ``learn``).
 
     ``policy = "learn"``: a tracker that learns online with the run's learner (``plan.learner``).
-    ``t0_epoch`` None: the agent takes its own start as the course's time 0.
+    ``t0_epoch`` None: the agent takes its own start as the course's time 0. ``fds``: role -> an
+    inherited socket (``Listeners.fds``) the agent receives on instead of binding ``HOST:PORT``.
     """
     s, ports, host = plan.scenario, plan.of(spec.callsign), host_of or local_hosts(plan)
     server, bind = host("server", spec.callsign), host("bind", spec.callsign)
+    fds = fds or {}
+
+    def listen(role: str, port: int | None) -> str:
+        return f"fd:{fds[role]}" if role in fds else f"{bind}:{port}"
+
     argv = [
         python, "-m", "testbed.run.agent_proc", "--role", spec.role, "--callsign", spec.callsign,
         "--ctrl", f"{server}:{ports.ctrl}", "--mgmt", f"{server}:{ports.mgmt}",
-        "--state-listen", f"{bind}:{ports.agent}", "--policy", "scripted" if policy == "learn" else policy,
+        "--state-listen", listen("agent", ports.agent),
+        "--policy", "scripted" if policy == "learn" else policy,
         "--agent-hz", str(s.rates.agent_hz),
     ]
     if policy == "learn" and spec.role == "tracker":
@@ -226,12 +326,12 @@ def agent_argv(plan: Plan, spec: AircraftSpec, policy: str, t0_epoch: float | No
         argv += ["--t0-epoch", f"{t0_epoch:.3f}"]
     if spec.role == "tracker":
         assert spec.slot is not None and ports.target is not None
-        argv += ["--target-listen", f"{bind}:{ports.target}",
+        argv += ["--target-listen", listen("target", ports.target),
                  "--slot", f"{spec.slot.aft_m:g},{spec.slot.right_m:g},{spec.slot.up_m:g}"]
         if ports.peers is not None:
             # Neighbours are told apart by the source port of their state: their server's ctrl port.
             others = [plan.of(t.callsign).ctrl for t in s.trackers if t.callsign != spec.callsign]
-            argv += ["--peers-listen", f"{bind}:{ports.peers}",
+            argv += ["--peers-listen", listen("peers", ports.peers),
                      "--peer-ports", ",".join(str(p) for p in others)]
     else:
         ic = spec.initial

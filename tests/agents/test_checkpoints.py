@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -131,3 +132,149 @@ def test_sigkill_mid_write_never_leaves_a_torn_checkpoint(tmp_path: Path) -> Non
     # A later save clears temp files a killed writer left behind.
     save_checkpoint(path, model=torch.nn.Linear(1, 1), optimizer=None, step=0, config={})
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+# -- damaged files, resuming nothing, stopping mid-training ---------------------------------------
+
+
+def _saved(tmp_path: Path) -> tuple[Path, ActorCritic]:
+    model, opt = trained_pair()
+    path = save_checkpoint(tmp_path / "c.pt", model=model, optimizer=opt, step=42, config={"a": 1})
+    return path, model
+
+
+def _damaged(path: Path, kind: str) -> bytes:
+    data = path.read_bytes()
+    if kind == "empty":
+        return b""
+    if kind == "text":
+        return b"this is not a checkpoint\n"
+    if kind == "truncated":
+        return data[: len(data) // 2]
+    # bit-flipped: one bit of a weight's stored bytes (torch's archive checks no checksum there)
+    weights = load_checkpoint(path).model_state
+    raw = max(weights.values(), key=lambda t: t.numel()).contiguous().numpy().tobytes()
+    at = data.find(raw)
+    assert at > 0
+    flipped = bytearray(data)
+    flipped[at + len(raw) // 2] ^= 0x04
+    return bytes(flipped)
+
+
+@pytest.mark.parametrize("kind", ["empty", "text", "truncated", "bit-flipped"])
+def test_a_damaged_checkpoint_is_one_line_naming_the_file(tmp_path: Path, kind: str) -> None:
+    path, _ = _saved(tmp_path)
+    bad = tmp_path / f"{kind}.pt"
+    bad.write_bytes(_damaged(path, kind))
+    with pytest.raises(CheckpointError) as info:
+        load_checkpoint(bad)
+    message = str(info.value)
+    assert str(bad) in message and "\n" not in message and len(message) < 400
+
+
+def test_every_single_bit_flip_is_refused_or_harmless(tmp_path: Path) -> None:
+    path, model = _saved(tmp_path)
+    data = path.read_bytes()
+    bad = tmp_path / "flip.pt"
+    for i in range(0, len(data), max(1, len(data) // 300)):
+        flipped = bytearray(data)
+        flipped[i] ^= 0x01
+        bad.write_bytes(bytes(flipped))
+        try:
+            ck = load_checkpoint(bad)
+        except CheckpointError:
+            continue
+        # Loaded: then it is exactly what was saved (the flip hit a byte the content does not depend on).
+        assert ck.step == 42 and ck.config == {"a": 1}
+        assert all(torch.equal(ck.model_state[k], v) for k, v in model.state_dict().items()), i
+
+
+def test_files_without_a_digest_still_load(tmp_path: Path) -> None:
+    model, _ = trained_pair()
+    payload = {"format": checkpoints.FORMAT, "step": 1, "config": {}, "model": model.state_dict(),
+               "optimizer": None, "extra": {}}
+    torch.save(payload, tmp_path / "old.pt")
+    assert load_checkpoint(tmp_path / "old.pt").step == 1
+
+
+def test_resume_needs_a_checkpoint_and_says_so_before_any_env_starts(tmp_path: Path) -> None:
+    from agents.rl.a2c import Args, train
+
+    built: list[int] = []
+
+    def factory() -> object:
+        built.append(1)
+        raise AssertionError("no environment may start")
+
+    with pytest.raises(CheckpointError, match=r"--resume: no checkpoint at .*checkpoint\.pt"):
+        train(Args(num_envs=1, run_dir=str(tmp_path), resume=True), [factory])  # type: ignore[list-item]
+    assert built == []
+
+
+def test_json_line_is_strict_json() -> None:
+    from agents.rl.run_guard import json_line
+
+    line = json_line({"a": math.inf, "b": [math.nan, -math.inf, 1.5], "c": "x"})
+    assert "\n" not in line
+    assert json.loads(line, parse_constant=lambda c: pytest.fail(f"non-standard constant {c}")) == \
+        {"a": None, "b": [None, None, 1.5], "c": "x"}
+
+
+TRAINER = textwrap.dedent("""
+    import sys
+    from dataclasses import replace
+    sys.path.insert(0, {tests!r})
+    from test_a2c import FAST, Reach
+    from agents.rl.a2c import train
+    from agents.rl.run_guard import guarded
+
+    @guarded("trainer")
+    def main(argv=None):
+        resume = argv == ["--resume"]
+        args = replace(FAST, run_dir={run_dir!r}, total_timesteps=10**9, resume=resume)
+        train(args, [Reach] * 4, log=lambda line: print(line, flush=True))
+        return 0
+
+    sys.exit(main(sys.argv[1:]))
+""")
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stop_signal_writes_a_final_checkpoint_and_a_json_last_line(tmp_path: Path, sig: int) -> None:
+    script = tmp_path / "trainer.py"
+    script.write_text(TRAINER.format(tests=str(Path(__file__).parent), run_dir=str(tmp_path / "run")))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    ckpt = tmp_path / "run" / "checkpoint.pt"
+    try:
+        # The run checkpoints only at its end (checkpoint_every_s is huge): stop it once it is training.
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "run" / "tb").exists():
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        time.sleep(1.0)
+        assert not ckpt.exists()
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + sig, err
+    last = json.loads(out.strip().splitlines()[-1])
+    assert last["stopped"] == signal.Signals(sig).name and last["checkpoint"] == str(ckpt)
+    assert load_checkpoint(ckpt).step == last["step"] > 0
+    assert "Traceback" not in err
+
+
+@pytest.mark.process
+def test_resume_without_a_checkpoint_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    script = tmp_path / "trainer.py"
+    script.write_text(TRAINER.format(tests=str(Path(__file__).parent), run_dir=str(tmp_path / "run")))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
+    done = subprocess.run([sys.executable, str(script), "--resume"], capture_output=True, text=True,
+                          env=env, timeout=120)
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        f"trainer: error: --resume: no checkpoint at {tmp_path / 'run' / 'checkpoint.pt'} "
+        "(start without --resume to train from step 0)"]

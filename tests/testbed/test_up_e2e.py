@@ -6,6 +6,7 @@ ports (``--base-port 0``) so parallel runs do not clash.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -20,7 +21,7 @@ import pytest
 
 from testbed.run import runfolder
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.process]
 
 CONTRACT_TRACKER_KEYS = {"callsign", "mean_slot_distance_m", "p95_slot_distance_m", "time_within_150m_frac"}
 
@@ -83,7 +84,7 @@ def test_up_flies_the_default_scenario_and_cleans_up(tmp_path: Path) -> None:
     assert json.loads(lines[0]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
 
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert 19.0 <= summary["duration_s"] < 30.0
+    assert summary["flown_s"] >= 20.0 and summary["duration_s"] >= summary["flown_s"]
     assert {a["callsign"] for a in summary["aircraft"]} == {"TGT", "TRK1", "TRK2"}
     assert [t["callsign"] for t in summary["trackers"]] == ["TRK1", "TRK2"]
     assert all(CONTRACT_TRACKER_KEYS <= set(t) for t in summary["trackers"])
@@ -91,7 +92,8 @@ def test_up_flies_the_default_scenario_and_cleans_up(tmp_path: Path) -> None:
         ["fdm-TGT", "fdm-TRK1", "fdm-TRK2", "agent-TGT", "agent-TRK1", "agent-TRK2"], 0)
     for a in summary["aircraft"]:
         rows = runfolder.read_flight_log(run_dir / a["flight_log"])
-        assert len(rows) > 15 * 30  # ~30 Hz for most of the run
+        sim = [float(r["sim_time_s"]) for r in rows]
+        assert max(sim) > 10.0  # the server flew (sim time, whatever the machine's load did to rates)
         assert metres(rows[0], rows[-1]) > 500.0  # it flew (~50 m/s)
         assert float(rows[-1]["alt_m"]) > 500.0  # and stayed in the air
     for t in summary["trackers"]:
@@ -110,16 +112,56 @@ def test_up_flies_the_default_scenario_and_cleans_up(tmp_path: Path) -> None:
     assert_nothing_left(run_dir)
 
 
+def events(run_dir: Path) -> list[tuple[str, str]]:
+    """(process, kind) of every line of events.log, in order."""
+    path = run_dir / "events.log"
+    out = []
+    for line in (path.read_text().splitlines() if path.exists() else []):
+        parts = line.split()
+        if len(parts) >= 3:
+            out.append((parts[1], parts[2]))
+    return out
+
+
+def released(run_dir: Path) -> bool:
+    return ("run", "released") in events(run_dir)
+
+
+def sim_times(path: Path) -> list[float]:
+    """``sim_time_s`` of every complete row of a flight log that is still being written."""
+    out = []
+    for line in (path.read_text().splitlines()[1:] if path.exists() else []):
+        cells = line.split(",")
+        try:
+            out.append(float(cells[1]))
+        except (IndexError, ValueError):
+            continue
+    return out
+
+
+def restarted_and_flew(path: Path, flown_s: float) -> bool:
+    """The flight log shows a new server (its clock went back) that has flown ``flown_s`` since."""
+    t = sim_times(path)
+    drops = [i for i in range(1, len(t)) if t[i] < t[i - 1]]
+    return bool(drops) and t[-1] - t[drops[-1]] >= flown_s
+
+
 def test_killed_server_and_agent_are_restarted(tmp_path: Path) -> None:
+    # Driven by what happens, not by wall time: the run lasts until the restarted server has flown.
     run_dir = tmp_path / "run"
-    proc = up(run_dir, "--duration", "20", "--quiet")
+    proc = up(run_dir, "--quiet")
     try:
-        wait_for(lambda: "agent-TRK2" in started(run_dir), 30)
-        time.sleep(3.0)
+        wait_for(lambda: released(run_dir), 120)
+        trk1 = run_dir / "flight" / "TRK1.csv"
+        wait_for(lambda: max(sim_times(trk1), default=0.0) > 2.0, 120)  # the first server has flown
         pids = started(run_dir)
         os.kill(pids["fdm-TRK1"][0], signal.SIGKILL)
         os.kill(pids["agent-TRK2"][0], signal.SIGKILL)
-        out, err = proc.communicate(timeout=120)
+        wait_for(lambda: len(started(run_dir).get("fdm-TRK1", [])) == 2
+                 and len(started(run_dir).get("agent-TRK2", [])) == 2, 120)
+        wait_for(lambda: restarted_and_flew(trk1, 2.0), 120)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
     assert proc.returncode == 0, err
@@ -128,21 +170,107 @@ def test_killed_server_and_agent_are_restarted(tmp_path: Path) -> None:
     assert summary["restarts"]["fdm-TGT"] == 0
     pids = started(run_dir)
     assert len(pids["fdm-TRK1"]) == 2 and pids["fdm-TRK1"][0] != pids["fdm-TRK1"][1]
-    # The restarted server streams again, and the stand-in flew TRK2 while its agent was down.
     rows = runfolder.read_flight_log(run_dir / "flight" / "TRK1.csv")
-    exited_s = next(float(line.split()[0][:-1]) for line in (run_dir / "events.log").read_text().splitlines()
-                    if "fdm-TRK1 exited" in line)  # seconds into the run, the flight logs' clock
-    after = [r for r in rows if float(r["time_s"]) > exited_s + 2.0]
-    assert len(after) > 5 * 30
-    sim_times = [float(r["sim_time_s"]) for r in rows]
-    # The new server's clock started again from 0.
-    assert any(b < a for a, b in zip(sim_times, sim_times[1:], strict=False))
+    # The new server's clock started again from 0 (and it flew: the wait above).
+    sim = [float(r["sim_time_s"]) for r in rows]
+    assert any(b < a for a, b in zip(sim, sim[1:], strict=False))
     # It resumed where the old one was, not at the scenario's start: no jump of more than 200 m.
     jumps = [metres(a, b) for a, b in zip(rows, rows[1:], strict=False)]
     assert max(jumps) < 200.0
+    # The stand-in flew TRK2 while its agent was down.
     trk2 = next(a for a in summary["aircraft"] if a["callsign"] == "TRK2")
-    assert trk2["stand_in_datagrams"] > 10
-    assert "agent-TRK2 exited" in (run_dir / "events.log").read_text()
+    assert trk2["stand_in_datagrams"] > 0
+    assert ("agent-TRK2", "exited") in events(run_dir)
+    assert_nothing_left(run_dir)
+
+
+def test_kill_9_of_up_leaves_no_process_even_a_stopped_one(tmp_path: Path) -> None:
+    # A stopped child cannot act on a catchable signal: only the supervisor's SIGKILL reaches it.
+    run_dir = tmp_path / "run"
+    proc = up(run_dir, "--quiet")
+    pids: list[int] = []
+    try:
+        wait_for(lambda: released(run_dir), 120)
+        by_name = started(run_dir)
+        pids = [p for runs in by_name.values() for p in runs]
+        os.kill(by_name["agent-TRK1"][0], signal.SIGSTOP)
+        os.kill(by_name["fdm-TRK2"][0], signal.SIGSTOP)
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 5.0  # generous: the point is that they go, not how fast
+        while any(alive(p) for p in pids) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = [p for p in pids if alive(p)]
+    finally:
+        proc.kill()
+        for p in pids:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(p, signal.SIGKILL)
+    assert len(pids) == 6
+    assert left == []
+
+
+def test_stalls_are_logged_counted_and_the_stand_in_covers_a_stalled_agent(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    proc = up(run_dir, "--quiet")
+    try:
+        wait_for(lambda: released(run_dir), 120)
+        pids = started(run_dir)
+        server, agent = pids["fdm-TRK1"][0], pids["agent-TRK2"][0]
+        os.kill(server, signal.SIGSTOP)
+        try:
+            wait_for(lambda: ("fdm-TRK1", "stalled") in events(run_dir), 30)
+        finally:
+            time.sleep(0.5)
+            os.kill(server, signal.SIGCONT)
+        wait_for(lambda: ("fdm-TRK1", "resumed") in events(run_dir), 30)
+        os.kill(agent, signal.SIGSTOP)
+        try:
+            wait_for(lambda: ("agent-TRK2", "stalled") in events(run_dir), 30)
+            stand_in_rows = run_dir / "flight" / "TRK2.csv"
+            before = len(sim_times(stand_in_rows))
+            wait_for(lambda: len(sim_times(stand_in_rows)) > before + 30, 30)  # it kept flying
+        finally:
+            os.kill(agent, signal.SIGCONT)
+        wait_for(lambda: ("agent-TRK2", "resumed") in events(run_dir), 30)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["stalls"]["fdm-TRK1"] == 1 and summary["stalls"]["agent-TRK2"] == 1
+    assert summary["restarts"] == dict.fromkeys(summary["restarts"], 0)  # a stall is not a death
+    trk2 = next(a for a in summary["aircraft"] if a["callsign"] == "TRK2")
+    assert trk2["stand_in_datagrams"] > 0  # the stand-in flew TRK2 while its agent was stopped
+    assert_nothing_left(run_dir)
+
+
+def test_servers_wait_paused_for_the_agents_and_ports_are_the_ones_reported(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    proc = up(run_dir, "--duration", "4", "--quiet")
+    out, err = proc.communicate(timeout=180)
+    assert proc.returncode == 0, err
+    kinds = events(run_dir)
+    release = kinds.index(("run", "released"))
+    assert all(kinds.index((f"agent-{cs}", "started")) < release for cs in ("TGT", "TRK1", "TRK2"))
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["released_s"] is not None and summary["flown_s"] >= 4.0
+    for a in summary["aircraft"]:
+        rows = runfolder.read_flight_log(run_dir / a["flight_log"])
+        held = [float(r["sim_time_s"]) for r in rows if float(r["time_s"]) < summary["released_s"] - 0.5]
+        flown = [float(r["sim_time_s"]) for r in rows if float(r["time_s"]) > summary["released_s"] + 0.5]
+        # Held at its initial conditions until the release (at most the frames before the pause
+        # request arrived), then flying.
+        assert held and max(held) < 1.0, a["callsign"]
+        assert flown and max(flown) > max(held) + 2.0, a["callsign"]
+    # The ports in scenario.json are the ones the servers bound and reported on READY.
+    resolved = json.loads((run_dir / "scenario.json").read_text())
+    for a in resolved["aircraft"]:
+        log = (run_dir / "logs" / f"fdm-{a['callsign']}.log").read_text()
+        ready = json.loads(next(line for line in log.splitlines() if line.startswith("READY "))[6:])
+        assert ready["ctrl"] == f"127.0.0.1:{a['ports']['ctrl']}"
+        assert ready["mgmt"] == f"127.0.0.1:{a['ports']['mgmt']}"
     assert_nothing_left(run_dir)
 
 

@@ -57,6 +57,7 @@ from agents.rl.a3c.shared import (
     scale_value_head,
     warm_start,
 )
+from agents.rl.run_guard import Stopped, stop_requested
 from agents.rl.srcw import SRCW
 
 __all__ = ["Learner", "train", "train_with_spec"]
@@ -131,8 +132,10 @@ class Learner:
                                                 self.result.env_steps_per_s))
             if self._tb is not None:
                 self._tb.close()
-        if self._failures:
+        if self._failures and not stop_requested():
             raise WorkerError(self._failures)
+        if stop_requested():
+            raise Stopped(self.result.env_steps, str(self.ckpt_path))
         return self.result
 
     def _watch(self, procs: list[Any], out: Any, t0: float) -> bool:
@@ -142,6 +145,8 @@ class Learner:
         last_ckpt = time.monotonic()
         stopping_since: float | None = None
         while len(finished) < len(procs):
+            if stop_requested():  # SIGINT/SIGTERM (agents.rl.run_guard): the clean stop, final checkpoint
+                self.g.stop.set()
             if self.g.stop.is_set():
                 stopping_since = stopping_since or time.monotonic()
                 if time.monotonic() - stopping_since > self.args.stop_grace_s:

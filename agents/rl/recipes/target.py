@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import json
 import math
 import os
 import platform
@@ -54,6 +53,7 @@ from agents.policies import TARGET_POLICY_PATH, load_target_policy, save_policy
 from agents.rl.a2c import Args as A2CArgs
 from agents.rl.a2c import config_dict, train
 from agents.rl.recipes import command_argv
+from agents.rl.run_guard import guarded, json_line
 
 HEADING_BAND_DEG = 5.0
 ALT_BAND_M = 15.0
@@ -351,6 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     return run(parse(argv))
 
 
+@guarded("testbed train target")
 def run(opts: TargetOptions) -> int:
     """Train (or, with ``eval_only``, only evaluate), evaluate against the autopilot, write the policy
     and its card to ``run_dir`` (and the shipped files with ``ship``); the exit code."""
@@ -391,7 +392,7 @@ def run(opts: TargetOptions) -> int:
     if opts.ship:
         save_policy(TARGET_POLICY_PATH, result.model, card=card)
         print(f"shipped {TARGET_POLICY_PATH} ({TARGET_POLICY_PATH.stat().st_size} bytes)")
-    print(json.dumps(results))
+    print(json_line(results))  # the last line: strict JSON (a NaN metric is null)
     return 0
 
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import functools
 import importlib.util
-import json
 import math
 import os
 import platform
@@ -51,8 +50,10 @@ from agents.rl.a3c import (
     save_tracker_policy,
     save_warm_start,
 )
+from agents.rl.checkpoints import require_checkpoint
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.recipes import command_argv
+from agents.rl.run_guard import guarded, json_line
 
 EVAL_SEED_BASE = 900_000  # far from every training seed (worker seeds are seed * 1000 + id)
 
@@ -364,8 +365,11 @@ def main(argv: list[str] | None = None) -> int:
     return run(parse(argv))
 
 
+@guarded("testbed train trackers")
 def run(opts: TrackerOptions) -> int:
     """Warm start, train, evaluate, write the policy (module docstring); the exit code."""
+    if opts.resume:
+        require_checkpoint(Path(opts.run_dir) / "checkpoint.pt")
     t_start = time.monotonic()
     out = opts.policy_path()
     spec = SwarmSpec(n_trackers=2, reward_mode=opts.reward_mode, episode_s=opts.episode_s,
@@ -417,9 +421,9 @@ def run(opts: TrackerOptions) -> int:
                           "scripted_guidance": evaluate(spec, None, seeds)}
     if bc_path:
         card["evaluation"]["warm_start_only"] = evaluate(spec, load_tracker_policy(bc_path + ".actor"), seeds)
-    print(json.dumps(card["evaluation"], indent=1), flush=True)
     save_tracker_policy(out, learner.g.policy, card | {"env_steps": result.env_steps})
     print(f"policy written to {out}", flush=True)
+    print(json_line(card["evaluation"]), flush=True)  # the last line: strict JSON, one line
     return 0
 
 
