@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 
 from agents.rl import tensorboard as tb
-from agents.rl.checkpoints import require_checkpoint, restore, save_checkpoint
+from agents.rl.checkpoints import load_checkpoint, require_checkpoint, restore, save_checkpoint
 from agents.rl.networks import ActorCritic, FastActor, NetworkConfig
 from agents.rl.rollout import RolloutBatch, RolloutStorage
 
@@ -289,7 +289,7 @@ def train(args: Args, env_fns: Sequence[EnvFactory], *, env_config: dict[str, An
     run_dir = Path(args.run_dir)
     ckpt_path = run_dir / "checkpoint.pt"
     if args.resume:
-        require_checkpoint(ckpt_path)  # resuming nothing is an error, found before a server starts
+        load_checkpoint(require_checkpoint(ckpt_path))  # nothing or junk to resume: said before servers start
     # the servers start in this thread
     envs = EnvSet([fn() for fn in env_fns], threads=args.env_threads, split=args.env_split)
     try:

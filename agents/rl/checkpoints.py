@@ -187,14 +187,14 @@ def load_tagged(path: Path, fmt: str, error: type[Exception], what: str) -> dict
     except OSError as exc:
         raise error(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
     if not head:
-        raise error(f"{path} is empty, not a {what}")
+        raise error(f"{path} is not a readable {what}: the file is empty")
     if head != b"PK\x03\x04":  # torch.save's zip archive
-        raise error(f"{path} is not a {what} (not a torch archive: it starts with {head!r})")
+        raise error(f"{path} is not a readable {what}: not a torch archive (it starts with {head!r})")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several unrelated types for a damaged file
-        raise error(f"{path} is truncated or damaged, not a readable {what}: "
-                    f"{type(exc).__name__}: {one_line(str(exc))}") from None
+        raise error(f"{path} is not a readable {what}: truncated or damaged "
+                    f"({type(exc).__name__}: {one_line(str(exc))})") from None
     if not isinstance(payload, dict) or payload.get("format") != fmt:
         raise error(f"{path} is not a {fmt} file")
     if "digest" in payload:
@@ -203,7 +203,8 @@ def load_tagged(path: Path, fmt: str, error: type[Exception], what: str) -> dict
         except Exception:  # noqa: BLE001 - a damaged entry of a type torch accepted but we never write
             intact = False
         if not intact:
-            raise error(f"{path} is damaged: its content does not match its SHA-256 digest")
+            raise error(f"{path} is not a readable {what}: damaged (its content does not match its "
+                        "SHA-256 digest)")
     return payload
 
 

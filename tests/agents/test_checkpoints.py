@@ -268,13 +268,23 @@ def test_a_stop_signal_writes_a_final_checkpoint_and_a_json_last_line(tmp_path: 
 
 
 @pytest.mark.process
-def test_resume_without_a_checkpoint_is_one_line_and_exit_2(tmp_path: Path) -> None:
+@pytest.mark.parametrize("kind", ["missing", "empty", "text", "truncated", "bit-flipped"])
+def test_resume_from_nothing_or_junk_is_one_line_and_exit_2(tmp_path: Path, kind: str) -> None:
     script = tmp_path / "trainer.py"
     script.write_text(TRAINER.format(tests=str(Path(__file__).parent), run_dir=str(tmp_path / "run")))
+    ckpt = tmp_path / "run" / "checkpoint.pt"
+    if kind != "missing":
+        good, _ = _saved(tmp_path)
+        ckpt.parent.mkdir()
+        ckpt.write_bytes(_damaged(good, kind))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
     done = subprocess.run([sys.executable, str(script), "--resume"], capture_output=True, text=True,
                           env=env, timeout=120)
     assert done.returncode == 2
-    assert done.stderr.strip().splitlines() == [
-        f"trainer: error: --resume: no checkpoint at {tmp_path / 'run' / 'checkpoint.pt'} "
-        "(start without --resume to train from step 0)"]
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("trainer: error: "), done.stderr
+    if kind == "missing":
+        assert lines[0] == (f"trainer: error: --resume: no checkpoint at {ckpt} "
+                            "(start without --resume to train from step 0)")
+    else:
+        assert f"{ckpt} is not a readable checkpoint: " in lines[0]

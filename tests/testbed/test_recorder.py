@@ -102,14 +102,45 @@ def test_port_plan_fixed_and_automatic() -> None:
     fixed = wiring.plan(s)
     assert fixed.of("TGT").ctrl == 5500 and fixed.of("TRK1").mgmt == 5511 and fixed.of("TRK2").target == 5523
     assert fixed.of("TGT").target is None
+    # Automatic ports are never picked by binding and closing (another program may take them in
+    # between): they stay 0 until bound by testbed up itself or reported by the server that bound them.
     auto = wiring.plan(scenario.loads(_with_base(0)))
-    ports = [p for _, ap in auto.ports for p in (ap.ctrl, ap.mgmt, ap.agent, ap.recorder, ap.target) if p]
-    assert len(set(ports)) == len(ports) and all(p > 1024 for p in ports)
-    blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    blocker.bind(("127.0.0.1", auto.of("TRK1").mgmt))
+    assert {p for _, ap in auto.ports for p in (ap.ctrl, ap.mgmt, ap.agent, ap.recorder, ap.target)} <= {0, None}
+    bound, listeners = wiring.bind_listeners(auto)
     try:
-        with pytest.raises(wiring.PortError, match=rf"UDP port {auto.of('TRK1').mgmt} \(TRK1 mgmt\)"):
-            wiring.check_free(auto)
+        ports = [p for _, ap in bound.ports for p in (ap.agent, ap.target) if p]
+        assert len(ports) == 5 and len(set(ports)) == 5 and all(p > 1024 for p in ports)
+        # Held for the whole run: binding them again fails.
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with pytest.raises(OSError):
+            probe.bind(("127.0.0.1", bound.of("TRK1").target or 0))
+        probe.close()
+        fds = listeners.fds("TRK1")
+        assert set(fds) == {"agent", "target"} and all(fd > 2 for fd in fds.values())
+    finally:
+        listeners.close()
+    ready = 'READY {"ctrl":"127.0.0.1:40001","mgmt":"127.0.0.1:40002","pid":1}'
+    reported = wiring.with_server_ports(auto, "TRK2", ready)
+    assert (reported.of("TRK2").ctrl, reported.of("TRK2").mgmt) == (40001, 40002)
+    assert reported.of("TRK1") == auto.of("TRK1")
+    with pytest.raises(wiring.PortError, match="TRK2: cannot read the server's ports"):
+        wiring.with_server_ports(auto, "TRK2", "READY {}")
+
+
+def test_a_taken_fixed_port_is_named() -> None:
+    fixed = wiring.plan(scenario.loads(_with_base(47000)))
+    blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    blocker.bind(("127.0.0.1", fixed.of("TRK1").mgmt))
+    try:
+        with pytest.raises(wiring.PortError, match=rf"UDP port {fixed.of('TRK1').mgmt} \(TRK1 mgmt\)"):
+            wiring.check_free(fixed)
+    finally:
+        blocker.close()
+    blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    blocker.bind(("127.0.0.1", fixed.of("TRK2").target or 0))
+    try:
+        with pytest.raises(wiring.PortError, match=rf"UDP port {fixed.of('TRK2').target} \(TRK2 target\)"):
+            wiring.bind_listeners(fixed)
     finally:
         blocker.close()
 
