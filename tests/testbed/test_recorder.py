@@ -105,7 +105,8 @@ def test_port_plan_fixed_and_automatic() -> None:
     # Automatic ports are never picked by binding and closing (another program may take them in
     # between): they stay 0 until bound by testbed up itself or reported by the server that bound them.
     auto = wiring.plan(scenario.loads(_with_base(0)))
-    assert {p for _, ap in auto.ports for p in (ap.ctrl, ap.mgmt, ap.agent, ap.recorder, ap.target)} <= {0, None}
+    unbound = {p for _, ap in auto.ports for p in (ap.ctrl, ap.mgmt, ap.agent, ap.recorder, ap.target)}
+    assert unbound <= {0, None}
     bound, listeners = wiring.bind_listeners(auto)
     try:
         ports = [p for _, ap in bound.ports for p in (ap.agent, ap.target) if p]
