@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -167,13 +168,15 @@ def _chunk(section: Section, chunk: Chunk) -> list[LintFinding]:
     if chunk.type_text not in _KNOWN_TYPES:
         out.append(
             _finding(
-                "warning",
+                "error",
                 "unknown-type",
-                f"type {chunk.type_text!r} is unknown: FlightGear uses int",
+                f"type {chunk.type_text!r} is unknown: FlightGear uses int, so the bytes mean something else",
                 section,
                 chunk,
             )
         )
+    if section.direction == "input":
+        out += _limits(section, chunk)
     if section.binary_mode:
         out += _binary_chunk(section, chunk)
     elif section.direction == "output":
@@ -195,6 +198,17 @@ def _chunk(section: Section, chunk: Chunk) -> list[LintFinding]:
             _finding("info", "input-only", "min/max/wrap/relative apply to input only", section, chunk)
         )
     return out
+
+
+def _limits(section: Section, chunk: Chunk) -> list[LintFinding]:
+    """Input min/max: FlightGear clamps only when ``max > min``, so a NaN or inverted pair clamps nothing."""
+    if not (math.isfinite(chunk.min) and math.isfinite(chunk.max)):
+        problem = f"min {chunk.min!r} / max {chunk.max!r} must be finite: nothing is clamped"
+        return [_finding("error", "limit-not-finite", problem, section, chunk)]
+    if chunk.min > chunk.max:
+        return [_finding("error", "min-above-max",
+                         f"min {chunk.min:g} is above max {chunk.max:g}: nothing is clamped", section, chunk)]
+    return []
 
 
 def _binary_chunk(section: Section, chunk: Chunk) -> list[LintFinding]:

@@ -79,6 +79,7 @@ def prepare(opts: UpOptions) -> Scenario:
         s = replace(s, ports=replace(s.ports, base=opts.base_port))
     if opts.server is not None:
         s = replace(s, aircraft=tuple(replace(a, server=opts.server) for a in s.aircraft))
+    check_protocols(PROTOCOL_FILES)
     if any(a.server == "flightgear" for a in s.aircraft):
         _check_flightgear()
     if opts.learn_from is not None and not opts.learn:
@@ -90,6 +91,32 @@ def prepare(opts: UpOptions) -> Scenario:
     if opts.viewer is not None:
         _check_viewer(opts.viewer)
     return s
+
+
+PROTOCOL_FILES = (("testbed-ctrls", "in"), ("testbed-state", "out"))
+"""The generic-protocol files every server and agent of a run speaks (``protocol/xml``), and their
+direction as a server uses them."""
+
+
+def check_protocols(files: tuple[tuple[str, str], ...], root: Path | None = None) -> None:
+    """``UpError`` naming the file and its first lint error if a protocol file cannot work.
+
+    ``files``: (name, direction) pairs, names in ``protocol/xml`` (or ``root``). A server started on
+    such a file would run and never fly right (a record no datagram can carry, an unknown chunk type,
+    min above max, a NaN limit): refused before anything starts.
+    """
+    from protocol import generic, xml_path
+    from protocol.errors import LocalProtocolError
+
+    for name, direction in files:
+        path = xml_path(name) if root is None else root / f"{name}.xml"
+        try:
+            errors = [f for f in generic.lint(generic.load(path), direction) if f.severity == "error"]
+        except (LocalProtocolError, OSError, ValueError) as exc:
+            raise UpError(f"{path}: {' '.join(str(exc).split())}") from None
+        if errors:
+            more = f" (and {len(errors) - 1} more: `testbed protocol lint {path}`)" if errors[1:] else ""
+            raise UpError(f"{path}: {errors[0]}{more}")
 
 
 def _check_flightgear() -> None:

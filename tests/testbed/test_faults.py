@@ -234,3 +234,44 @@ def test_an_interrupted_start_kills_the_child_and_raises(tmp_path: Path) -> None
         sup.start(ProcessSpec("c", (PY, "-c", code), tmp_path / "c.log", ready_prefix="READY"))
     child = sup.children["c"]
     assert child.proc is not None and child.proc.poll() is not None and child.state == "stopped"
+
+
+# -- protocol files --------------------------------------------------------------------------------
+
+
+def _bad_ctrls(kind: str) -> str:
+    from protocol import xml_path
+
+    src = xml_path("testbed-ctrls").read_text()
+    if kind == "min-above-max":
+        return src.replace("<min>-1</min>", "<min>2</min>", 1)
+    if kind == "limit-not-finite":
+        return src.replace("<min>-1</min>", "<min>nan</min>", 1)
+    if kind == "unknown-type":
+        return src.replace("<type>float</type>", "<type>quaternion</type>", 1)
+    # too-long: a record larger than any UDP datagram (65507 bytes)
+    first = src[src.index("<chunk>"):src.index("</chunk>") + len("</chunk>")]
+    extra = "".join(first.replace("aileron", f"x{i}").replace("<type>float</type>", "<type>double</type>")
+                    for i in range(8200))
+    return src.replace(first, first + extra, 1)
+
+
+@pytest.mark.parametrize("kind", ["min-above-max", "limit-not-finite", "unknown-type", "too-long"])
+def test_a_protocol_file_that_cannot_work_is_a_lint_error_and_refused_in_one_line(
+        tmp_path: Path, kind: str) -> None:
+    from protocol import generic, xml_path
+    from testbed.run.up import PROTOCOL_FILES, UpError, check_protocols
+
+    path = tmp_path / "testbed-ctrls.xml"
+    path.write_text(_bad_ctrls(kind))
+    findings = generic.lint(generic.load(path), "in")
+    assert [f.code for f in findings if f.severity == "error"] == [kind]
+    result = CliRunner().invoke(main, ["protocol", "lint", str(path)])
+    assert result.exit_code != 0 and f"[{kind}]" in result.output
+    (tmp_path / "testbed-state.xml").write_text(xml_path("testbed-state").read_text())
+    with pytest.raises(UpError) as info:
+        check_protocols(PROTOCOL_FILES, root=tmp_path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: error: input chunk ") or message.startswith(f"{path}: error: input: ")
+    assert f"[{kind}]" in message and "\n" not in message
+    check_protocols(PROTOCOL_FILES)  # the shipped files pass
