@@ -56,7 +56,7 @@ def test_recorder_logs_every_aircraft_and_measures_slot_distance(tmp_path: Path)
         seen = rec.snapshot()
         assert seen[tgt.callsign].packets == 20 and seen[trk.callsign].packets == 20
         assert seen[trk.callsign].bad_packets == 1
-        assert 10 < seen[tgt.callsign].rate_hz < 40
+        assert seen[tgt.callsign].rate_hz > 0.0  # a live stream (its value depends on the machine's pace)
         d = rec.distances(trk.callsign)
         assert len(d) == 20
         assert max(d[:10]) < 2.0  # in the slot (ellipsoid vs sphere: well under 2 m)
@@ -95,6 +95,17 @@ def test_tracker_stats_and_percentile() -> None:
     assert far["initial_slot_distance_m"] == 100.0 and far["final_slot_distance_m"] == 149.0
     assert runfolder.tracker_stats("K", [])["mean_slot_distance_m"] is None
     assert runfolder.percentile([3.0, 1.0, 2.0], 50) == 2.0
+
+
+def test_rate_is_arrivals_over_their_span_and_zero_once_the_stream_stops() -> None:
+    from collections import deque
+
+    from testbed.run.recorder import RATE_WINDOW_S, _rate_hz
+
+    arrivals = deque(100.0 + k / 30.0 for k in range(31))  # 31 datagrams 1/30 s apart
+    assert _rate_hz(arrivals, arrivals[-1]) == pytest.approx(30.0)
+    assert _rate_hz(arrivals, arrivals[-1] + RATE_WINDOW_S + 0.1) == 0.0
+    assert _rate_hz(deque([1.0]), 1.0) == 0.0
 
 
 def test_port_plan_fixed_and_automatic() -> None:
