@@ -30,7 +30,7 @@ def one_line_error(result: object) -> str:
     stderr = result.stderr  # type: ignore[attr-defined]
     lines = [line for line in stderr.splitlines() if line.strip()]
     assert len(lines) == 1, stderr
-    return lines[0]
+    return str(lines[0])
 
 
 def up_with(tmp_path: Path, toml: str) -> tuple[int, str]:
