@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -79,7 +80,7 @@ class StatusView:
             mode = "live" if self.out.isatty() else "plain"
         self.mode = mode
         self.plain_every_s = plain_every_s
-        self._last_plain = time.monotonic()
+        self._last_plain = -math.inf  # the first status line is printed at once
         self._console = Console(file=self.out, highlight=False)
         self._live: Live | None = None
 

@@ -293,6 +293,8 @@ class Run:
         if missing:
             detail += f"; no reply from {len(missing)}"
         self.supervisor.note("run", "released", detail)
+        self.view.announce(f"every agent is up: released the aircraft {now - self.t0:.1f} s after start"
+                           + (f" (no reply from {len(missing)} servers)" if missing else ""))
 
     def _start_all(self) -> None:
         """Every server (in parallel, each until READY), then every agent (and the learner).
@@ -307,6 +309,9 @@ class Run:
         fg_first = [a for a in self.scenario.aircraft if a.server == "flightgear"]
         for group in (fg_first, [a for a in self.scenario.aircraft if a not in fg_first]):
             if group and not self._stop:
+                kind = "FlightGear" if group is fg_first else "fdm_server"
+                self.view.announce(f"starting {len(group)} {kind} process{'es' if len(group) > 1 else ''}: "
+                                   + ", ".join(a.callsign for a in group))
                 self.supervisor.start_many([
                     (self._server_spec(a, a.initial), self._server_health(a.callsign),
                      functools.partial(self._respawn_server, a)) for a in group])
@@ -326,6 +331,9 @@ class Run:
                            None, None))
         if self._stop:
             raise Interrupted("stopped while starting")
+        plural = "es" if len(agents) > 1 else ""
+        self.view.announce(f"servers ready; starting {len(agents)} agent process{plural}"
+                           + (" (the learner among them)" if self.opts.learn else ""))
         self.supervisor.start_many(agents)
         if self.opts.learn:
             self._announce_learner()
@@ -595,6 +603,11 @@ def up(opts: UpOptions) -> int:
     with _signals_to(stop):
         s = prepare(opts)
         view = StatusView("quiet" if opts.quiet else "auto")
+        view.announce(f"testbed up: {s.name}: {len(s.aircraft)} aircraft "
+                      f"({', '.join(a.callsign for a in s.aircraft)}), one server and one agent each"
+                      + (", and the online learner" if opts.learn else "")
+                      + (f"; {opts.duration_s:g} s of flight" if opts.duration_s is not None
+                         else "; Ctrl-C stops"))
         run = Run(opts, s, view, stop)
         with view:
             code = run.fly()
