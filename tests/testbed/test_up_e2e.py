@@ -331,3 +331,16 @@ def _low_port_socket() -> socket.socket:
         sock.settimeout(0.5)
         return sock
     raise OSError("no free port below 32768")
+
+
+def test_up_says_what_it_starts_before_flying_and_shows_a_status_line_at_the_release(tmp_path: Path) -> None:
+    proc = up(tmp_path / "run", "--duration", "1")
+    out, err = proc.communicate(timeout=240)
+    assert proc.returncode == 0, err
+    lines = out.splitlines()
+    order = ["testbed up: default: 3 aircraft (TGT, TRK1, TRK2)",
+             "starting 3 fdm_server processes: TGT, TRK1, TRK2", "servers ready; starting 3 agent processes", "every agent is up: released the aircraft", "[t="]
+    found = [next(i for i, line in enumerate(lines) if line.startswith(prefix)) for prefix in order]
+    assert found == sorted(found), lines
+    assert found[0] == 0  # the first thing it prints, before any process is started
+    assert lines[-1].startswith("run folder: ")
