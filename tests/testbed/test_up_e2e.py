@@ -333,7 +333,7 @@ def _low_port_socket() -> socket.socket:
     raise OSError("no free port below 32768")
 
 
-def test_up_says_what_it_starts_before_flying_and_shows_a_status_line_at_the_release(tmp_path: Path) -> None:
+def test_up_says_what_it_starts_then_shows_a_status_line_at_the_release(tmp_path: Path) -> None:
     proc = up(tmp_path / "run", "--duration", "1")
     out, err = proc.communicate(timeout=240)
     assert proc.returncode == 0, err
