@@ -339,7 +339,8 @@ def test_up_says_what_it_starts_then_shows_a_status_line_at_the_release(tmp_path
     assert proc.returncode == 0, err
     lines = out.splitlines()
     order = ["testbed up: default: 3 aircraft (TGT, TRK1, TRK2)",
-             "starting 3 fdm_server processes: TGT, TRK1, TRK2", "servers ready; starting 3 agent processes", "every agent is up: released the aircraft", "[t="]
+             "starting 3 fdm_server processes: TGT, TRK1, TRK2", "servers ready; starting 3 agent processes",
+             "every agent is up: released the aircraft", "[t="]
     found = [next(i for i, line in enumerate(lines) if line.startswith(prefix)) for prefix in order]
     assert found == sorted(found), lines
     assert found[0] == 0  # the first thing it prints, before any process is started
