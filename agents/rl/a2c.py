@@ -48,8 +48,8 @@ class Args:
     seed: int = 1
     """Seeds torch and the environments (env ``i`` of a rollout gets ``seed + 1000 * i``)."""
     num_envs: int = 4
-    """Environments (fdm_server processes) stepped together. 4 keeps both of this machine's 2 cores
-    busy while the learner works, and decorrelates the batch 4-fold."""
+    """Environments (fdm_server processes) stepped together. 4 keeps two cores busy while the learner
+    works, and decorrelates the batch 4-fold."""
     num_steps: int = 5
     """Rollout length n per env (batch = num_envs * num_steps). SB3's 5 over A3C's 20: on TargetEnv,
     with env steps the scarce resource, more (smaller) updates per step learnt faster -- 5-minute

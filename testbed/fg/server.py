@@ -35,13 +35,12 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
   FDM update (measured: a datagram's echoed seq shows in the next state, its surface deflection
   one frame later), so a control waits for the next frame, moves the FDM in that frame and shows
   in the state sent the frame after: about 1.5 frames plus the wait for the next state.
-  With scenery drawn under Xvfb at a 30 fps throttle (the old settings) fgfs made only 18-28 fps
-  on the shared 2-core machine, at 130 % CPU, and a control took 59-63 ms (median; 101 ms under
-  load) to show in the state, against 17 ms on fdm_server (realtime, 30 Hz state). The A2C target
-  policy shipped before 2026-12-12 19:30, trained lockstep without latency, reacts to roll rate
-  so strongly that ~20 ms of added delay (measured on fdm_server with delayed controls) turns it
-  into an aileron limit cycle (full deflection flipping every 0.1 s decision), and 100-150 ms
-  bleed its airspeed to 31-41 m/s; the policy shipped since is trained with 0-50 ms of latency.
+  With scenery drawn under Xvfb at a 30 fps throttle fgfs makes only 18-28 fps on two shared
+  cores, at 130 % CPU, and a control takes 59-63 ms (median) to show in the state, against 17 ms
+  on fdm_server (realtime, 30 Hz state). A target policy trained lockstep without latency reacts
+  to roll rate so strongly that ~20 ms of added delay turns it into an aileron limit cycle (full
+  deflection flipping every 0.1 s decision), and 100-150 ms bleed its airspeed to 31-41 m/s; the
+  shipped policy is trained with 0-50 ms of latency.
   Drawing nothing at 120 fps: 26-31 ms (median), 67 % CPU, the aileron at full deflection in
   7-19 % of decisions instead of 39-43 % (fdm_server: 3 %). FlightGear's frame hitches on a loaded
   machine (0.2-0.4 s) remain; nothing here makes FlightGear lockstep.

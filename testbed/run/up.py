@@ -315,7 +315,7 @@ class Run:
                 self.supervisor.start_many([
                     (self._server_spec(a, a.initial), self._server_health(a.callsign),
                      functools.partial(self._respawn_server, a)) for a in group])
-        threads = (("OMP_NUM_THREADS", "1"),)  # torch in every agent: one thread each (2 cores, many procs)
+        threads = (("OMP_NUM_THREADS", "1"),)  # torch in every agent: one thread each (many processes)
         agents: list[tuple[ProcessSpec, Any, Any]] = []
         if self.opts.learn:
             agents.append((self._learner_spec(), None, None))

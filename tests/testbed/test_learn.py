@@ -228,7 +228,7 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     from agents.rl.tensorboard import read_scalars
     from testbed.run import scenario
 
-    # Short rollouts (0.5 s at 10 Hz): start-up on a loaded 2-core machine eats much of the 20 s.
+    # Short rollouts (0.5 s at 10 Hz): many updates within the 20 s of flight.
     toml = tmp_path / "learn.toml"
     toml.write_text(scenario.default_path().read_text() + "\n[learn]\nt_max = 5\ncheckpoint_every = 5\n")
     run_dir = tmp_path / "run"

@@ -100,7 +100,7 @@ def test_up_flies_the_default_scenario_and_cleans_up(tmp_path: Path) -> None:
         rows = runfolder.read_flight_log(run_dir / "flight" / f"{t['callsign']}.csv")
         d = [float(r["slot_distance_m"]) for r in rows if r["slot_distance_m"]]
         first, last = sum(d[:30]) / 30, sum(d[-30:]) / 30
-        # Ended nearer the slot than it started (issue 6). The margin is modest on purpose: the shipped
+        # Ended nearer the slot than it started. The margin is modest on purpose: the shipped
         # A3C trackers close ~30-110 m in these 20 s depending on machine load and the course.
         assert last < first - 10.0, (t["callsign"], first, last)
         assert 0.0 <= t["time_within_150m_frac"] <= 1.0

@@ -33,7 +33,7 @@ from testbed.run.recorder import Recorder
 from tests.testbed.test_up_e2e import _low_port_socket, alive, metres, started
 
 DURATION_S = 400  # a ceiling: --duration counts FlightGear's start (20-90 s here, 2 min more when cold)
-FLY_S = 60.0  # the test stops the run (SIGTERM) this long after FlightGear is READY (issue 7: 60 s of flight)
+FLY_S = 60.0  # the test stops the run (SIGTERM) this long after FlightGear is READY: 60 s of flight
 
 SCENARIO = """
 name = "fg-target"
@@ -140,7 +140,7 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     assert float(rows[0]["sim_time_s"]) > 0.0  # FlightGear's frozen pre-flight states are not logged
     assert metres(rows[0], rows[-1]) > 600.0  # FlightGear's aircraft went somewhere (the course turns)
     path_m = sum(metres(a, b) for a, b in zip(rows, rows[1:], strict=False))
-    assert path_m > 2000.0, path_m  # ~50 m/s for 60 s of flight (issue 7's swap-in: 60 s)
+    assert path_m > 2000.0, path_m  # ~50 m/s for 60 s of flight
     sim = [float(r["sim_time_s"]) for r in rows]
     assert sim[-1] > sim[0] + 50.0, (sim[0], sim[-1])
     for r in rows:

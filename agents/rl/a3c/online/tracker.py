@@ -167,7 +167,7 @@ class LearnLink:
 def _preload() -> None:
     """Import torch and the learning modules in the link thread, before it first connects.
 
-    On a busy 2-core machine that takes seconds to tens of seconds. Here the agent is READY and
+    On a busy machine with few cores that takes seconds to tens of seconds. Here the agent is READY and
     flying the scripted guidance at once, and the decision loop only loses the odd tick while the
     thread holds the GIL; importing first and flying after would leave the aircraft on held
     controls for the whole import (and after every restart of the agent)."""
