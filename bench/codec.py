@@ -106,7 +106,7 @@ def _generic_cases() -> list[Case]:
         raise RuntimeError(f"floor layout is {floor.size} bytes but the datagram is {len(data)}")
     env = {"encode": out.encoder(), "decode": out.decoder(), "pack": floor.pack, "unpack": floor.unpack,
            "values": values, "data": data, "flat": floor.unpack(data),
-           "py_encode": pure.encoder(), "py_decode": pure.decoder()}  # fmt: skip
+           "py_encode": pure.encoder(), "py_decode": pure.decoder()}
     if not generic.HAS_C_CODEC:
         UNAVAILABLE["generic C codec"] = "protocol.generic._rawcodec not built: every generic row is Python"
     # The controls the fdm_server decodes every step: 12 floats clipped to their <min>/<max>.
@@ -139,11 +139,11 @@ NO_GOAL = frozenset({"net_fdm.encode", "net_fdm.decode"})
 
 def _net_fdm_cases() -> list[Case]:
     msg = net_fdm.NetFDM(lon_rad=-2.1, lat_rad=0.65, alt_m=500.0, phi_rad=0.05, vcas_kt=95.0,
-                         rpm=(2400.0, 0.0, 0.0, 0.0), num_engines=1, wow=(1, 1, 0))  # fmt: skip
+                         rpm=(2400.0, 0.0, 0.0, 0.0), num_engines=1, wow=(1, 1, 0))
     data = net_fdm.encode(msg)
     floor = net_fdm.TABLE.struct  # the same 408-byte layout, fed an already flat tuple
     env = {"encode": net_fdm.encode, "decode": net_fdm.decode, "pack": floor.pack, "unpack": floor.unpack,
-           "msg": msg, "data": data, "flat": floor.unpack(data)}  # fmt: skip
+           "msg": msg, "data": data, "flat": floor.unpack(data)}
     return [
         Case("net_fdm.encode", "encode(msg)", "pack(*flat)", env, "struct.pack"),
         Case("net_fdm.decode", "decode(data)", "unpack(data)", env, "struct.unpack"),
@@ -208,7 +208,7 @@ def _table(measured: list[tuple[dict[str, Any], float]]) -> str:
         no_goal = r["name"].startswith(PURE) or r["name"] in NO_GOAL
         verdict = "no goal" if no_goal else "met" if ok else "MISSED"
         lines.append(f"{r['name']:30} {r['value']:8.3f} {r['baseline_value']:8.3f} {r['ratio']:6.2f} "
-                     f"{best:6.2f}  {verdict} (floor: {r['baseline']})")  # fmt: skip
+                     f"{best:6.2f}  {verdict} (floor: {r['baseline']})")
     return "\n".join(lines)
 
 
@@ -218,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=15, help="runs per case (the median is reported)")
     parser.add_argument("--number", type=int, default=2000, help="calls per run")
     parser.add_argument("--clock", choices=sorted(CLOCKS), default="thread",
-                        help="thread: CPU time of this thread (default); wall: elapsed time")  # fmt: skip
+                        help="thread: CPU time of this thread (default); wall: elapsed time")
     args = parser.parse_args(argv)
     measured = [_measure(case, args.repeats, args.number, args.clock) for case in _cases()]
     print(json.dumps([r for r, _ in measured], indent=2) if args.json else _table(measured))

@@ -139,9 +139,9 @@ def _define_state_builder(name: str, param: str, read: Callable[[str, float], st
     if len(exprs) != len(names):
         raise TypeError("AircraftState's fields and the wire table disagree")
     body = ["obj = _new(_twin)", *(f"obj.{n} = {e}" for n, e in zip(names, exprs, strict=True)),
-            "obj.__class__ = _cls", "return obj"]  # fmt: skip
+            "obj.__class__ = _cls", "return obj"]
     namespace: dict[str, Any] = {"float": float, "bool": bool, "int": int, "_new": object.__new__,
-                                 "_twin": _STATE_TWIN, "_cls": AircraftState}  # fmt: skip
+                                 "_twin": _STATE_TWIN, "_cls": AircraftState}
     built: Callable[[Any], AircraftState] = define_function(name, param, body, namespace)
     return built
 

@@ -124,7 +124,7 @@ class _Output:
             return
         kinds = "".join("?" if c.type is ChunkType.BOOL else CODE[c.type] for c in chunks).encode()
         codec = RawCodec(tuple(c.node for c in chunks), kinds, self.section.network_order, footer,
-                         self.codec.encode, self.codec.decode)  # fmt: skip
+                         self.codec.encode, self.codec.decode)
         self.codec.encode, self.codec.decode = codec.encode, codec.decode
         self.codec.encode_sources, self.codec.decode_tuple = codec.encode_sources, codec.decode_tuple
 
@@ -322,7 +322,7 @@ class _Input:
         stays behind it for anything it does not take (a short datagram, a bytearray)."""
         chunks = self.section.chunks
         raw = all(c.const is None and c.node != "" and not c.relative and _is_raw(c)
-                  and not (c.wrap and c.max > c.min) for c in chunks)  # fmt: skip
+                  and not (c.wrap and c.max > c.min) for c in chunks)
         if RawCodec is None or not raw or len(chunks) != len(self.codec.fields):
             return
         kinds = "".join("?" if c.type is ChunkType.BOOL else CODE[c.type] for c in chunks).encode()
@@ -333,7 +333,7 @@ class _Input:
         )  # the bounds _update_lines compares with
         codec = RawCodec(tuple(c.node for c in chunks), kinds, self.section.network_order, b"",
                          self.codec.encode, self.codec.decode, clip=clip,
-                         min_size=self.codec.record_size)  # fmt: skip
+                         min_size=self.codec.record_size)
         self.codec.decode = codec.decode
 
     def _compile_decode(self, ns: dict[str, Any]) -> Callable[[bytes, Mapping[str, Value] | None], Any]:

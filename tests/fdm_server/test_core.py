@@ -355,7 +355,7 @@ def test_the_compiled_controls_check_agrees_with_the_full_checks() -> None:
     aileron = "/controls/flight/aileron"
     lo, hi = properties._BOUNDS[aileron]
     for value, ok in ((lo, True), (hi, True), (hi + 1e-9, False), (lo - 1.0, False), (math.nan, False),
-                      (math.inf, False), (-math.inf, False)):  # fmt: skip
+                      (math.inf, False), (-math.inf, False)):
         assert check({**base, aileron: value}) is ok
         assert ok == (properties.clamp_controls({**base, aileron: value})[1] == 0 and math.isfinite(value))
     for seq in (math.nan, math.inf):

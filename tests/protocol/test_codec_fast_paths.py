@@ -119,7 +119,7 @@ def test_single_chunk_sections_take_the_fast_path_correctly(type_: str) -> None:
 
 SPECIAL = [-0.0, 0.0, -1e-50, 1e-50, -1e-300, -5e-324, float("nan"), -float("nan"), float("inf"),
            -float("inf"), 3.5e38, -3.5e38, 1.7e308, 2**53 + 1, -(2**63), 2**1100, 7, 0, True,
-           False]  # fmt: skip
+           False]
 NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(SPECIAL), st.integers())
 
 

@@ -107,7 +107,7 @@ def test_live_jsbsim_output_matches_its_own_properties() -> None:
             "ic/psi-true-deg": 300.0},
         controls={"fcs/throttle-cmd-norm": 0.6, "fcs/aileron-cmd-norm": -0.3, "fcs/rudder-cmd-norm": -0.2},
         seconds=1.0,
-    )  # fmt: skip
+    )
     frames = peer.capture(case)
     assert len(frames) == pytest.approx(peer.RATE_HZ * case.seconds, abs=2)  # one datagram per output tick
     for data, props in frames:

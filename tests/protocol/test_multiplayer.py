@@ -27,7 +27,7 @@ RUN_HEADER = bytes.fromhex("46474653 00010001 00000007 00000191 00000064 0000000
 def simple(**kw: object) -> bytes:
     args: dict[str, object] = dict(callsign="SWARM1", model_path="Aircraft/c172p/Models/c172p.xml",
                                    time_s=51452.3, lat_deg=37.5, lon_deg=-122.3, alt_m=304.8,
-                                   roll_deg=-10.0, pitch_deg=5.0, heading_deg=90.0)  # fmt: skip
+                                   roll_deg=-10.0, pitch_deg=5.0, heading_deg=90.0)
     args.update(kw)
     return mp.position_message(**args)  # type: ignore[arg-type]
 
@@ -106,7 +106,7 @@ def test_flightgear_packet_decodes_and_reencodes_byte_for_byte() -> None:
     assert alt == pytest.approx(float(props["/position/altitude-ft"]) * 0.3048, abs=1e-3)
     roll, pitch, heading = msg.euler_deg()
     assert (roll, pitch, heading) == (pytest.approx(0.0, abs=1e-4), pytest.approx(0.424, abs=1e-3),
-                                      pytest.approx(123.5, abs=1e-4))  # fmt: skip
+                                      pytest.approx(123.5, abs=1e-4))
     assert msg.protocol_version == 2 and msg.unparsed == b"" and dict(msg.properties)[10] == 2
     assert len(raw) % 4 != 0  # FG's own packet: an unpadded v2 string leaves it unaligned
     assert mp.encode(msg) == raw
@@ -118,7 +118,7 @@ def test_our_orientation_agrees_with_flightgear_to_float32_rounding() -> None:
     fdm = net_fdm.decode((VECTORS / "native-fdm.bin").read_bytes())  # the same frame's attitude
     ours = mp.orientation_from_euler(math.degrees(fdm.lat_rad), math.degrees(fdm.lon_rad),
                                      math.degrees(fdm.phi_rad), math.degrees(fdm.theta_rad),
-                                     math.degrees(fdm.psi_rad))  # fmt: skip
+                                     math.degrees(fdm.psi_rad))
     theirs = mp.decode(FG_MP.read_bytes()).orientation_rad
     assert ours == pytest.approx(theirs, abs=3e-7)
     ecef = mp.geodetic_to_ecef(math.degrees(fdm.lat_rad), math.degrees(fdm.lon_rad), fdm.alt_m)
@@ -199,7 +199,7 @@ def test_reference_v2_property_example_decodes() -> None:
         struct.pack(">I", (10500 << 16) | (-7 & 0xFFFF)),  # generic short[0]
         struct.pack(">I", (10100 << 16) | 3) + b"abc",  # v2 string, unpadded
         struct.pack(">II", 11000, 0b101),  # bool array word, now unaligned
-    ])  # fmt: skip
+    ])
     msg = mp.decode(with_props(words))
     values = dict(msg.properties)
     assert values[103] == pytest.approx(0.49998, abs=1e-5) and values[10200] == 1.25
@@ -237,7 +237,7 @@ def test_v1_and_v2_encodings_round_trip_through_our_decoder() -> None:
              "sim/multiplay/generic/int[1]": 123456, "sim/multiplay/generic/short[2]": -300,
              "sim/multiplay/generic/string[0]": "héllo", "sim/multiplay/chat": "",
              "sim/multiplay/generic/bool[91]": True, "gear/launchbar/state": "Launching",
-             "engines/engine[0]/rpm": 2400.0}  # fmt: skip
+             "engines/engine[0]/rpm": 2400.0}
     for version in (1, 2):
         values = mp.decode(simple(properties=props, protocol_version=version)).property_values()
         assert values["surface-positions/rudder-pos-norm"] == pytest.approx(0.5, abs=1e-4)
@@ -265,7 +265,7 @@ def test_v2_send_order_short_float_saturation_and_empty_string() -> None:
      ({10500: 40000}, r"whole number in \[-32767, 32767\]"), ({10200: math.nan}, "finite number"),
      ({10100: 5}, "needs a string"), ({10100: "x" * 768}, "max 767"),
      ({108: "Flying"}, "launchbar/state must be one of")],
-)  # fmt: skip
+)
 def test_bad_properties_are_local_errors(props: dict[int | str, object], match: str) -> None:
     with pytest.raises(LocalProtocolError, match=match):
         simple(properties=props)

@@ -26,7 +26,7 @@ OFFSETS = {
     "brake_parking_norm": 528, "gear_handle": 536, "master_avionics": 540, "comm_1_mhz": 544,
     "nav_2_mhz": 568, "wind_speed_kt": 576, "press_inhg": 608, "hground_m": 616, "magvar_deg": 624,
     "icing": 632, "speedup": 636, "freeze": 640, "reserved": 644,
-}  # fmt: skip
+}
 
 
 def sample() -> NetCtrls:
@@ -34,7 +34,7 @@ def sample() -> NetCtrls:
         aileron_norm=0.25, elevator_norm=-0.125, rudder_norm=0.0625, flaps_norm=0.5, num_engines=1,
         magnetos=(3, 0, 0, 0), throttle_norm=(0.75, 0.0, 0.0, 0.0), mixture_norm=(0.875, 1.0, 1.0, 1.0),
         brake_left_norm=0.25, comm_1_mhz=118.5, nav_1_mhz=110.3, wind_speed_kt=12.0, freeze=0x3,
-    )  # fmt: skip
+    )
 
 
 def test_layout_is_744_bytes_with_reference_offsets_and_hidden_padding() -> None:
@@ -82,7 +82,7 @@ def test_flightgear_datagram_matches_its_properties_after_masking() -> None:
 
 def test_masked_resets_exactly_the_unfilled_fields() -> None:
     garbage = dataclasses.replace(sample(), reverse=(1, 1, 1, 1), xfer_pump=(7,) * 5, cross_feed=9,
-                                  comm_1_mhz=1e300, reserved=(0x4E61,) * 25)  # fmt: skip
+                                  comm_1_mhz=1e300, reserved=(0x4E61,) * 25)
     assert net_ctrls.masked(garbage) == net_ctrls.masked(sample())
     assert net_ctrls.masked(garbage).aileron_norm == 0.25
     assert net_ctrls.masked(dataclasses.replace(sample(), aileron_norm=0.3)) != net_ctrls.masked(sample())

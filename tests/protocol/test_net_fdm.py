@@ -30,7 +30,7 @@ OFFSETS = {
     "fuel_quantity_gal": 288, "num_wheels": 304, "wow": 308, "gear_pos_norm": 320, "gear_steer_norm": 332,
     "gear_compression_norm": 344, "cur_time_s": 356, "warp_s": 360, "visibility_m": 364,
     "elevator_norm": 368, "spoilers_norm": 404,
-}  # fmt: skip
+}
 
 
 def f32(x: float) -> float:
@@ -43,7 +43,7 @@ def sample() -> NetFDM:
         num_engines=2, eng_state=(2, 1, 0, 0), rpm=(2400.0, 1200.0, 0.0, 0.0), num_tanks=3,
         fuel_quantity_gal=(10.5, 20.25, 1.0, 0.0), num_wheels=3, wow=(1, 1, 0),
         cur_time_s=1234567890, warp_s=-3600, visibility_m=25000.0, rudder_norm=-0.5,
-    )  # fmt: skip
+    )
 
 
 def test_layout_is_408_bytes_with_reference_offsets() -> None:
@@ -85,13 +85,13 @@ finite32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
     lon=st.floats(-math.pi, math.pi), alt=st.floats(-1e4, 1e5), psi=finite32, vcas=finite32,
     rpm=st.tuples(finite32, finite32, finite32, finite32), engines=st.integers(0, 4),
     wheels=st.integers(0, 3), cur_time=st.integers(0, 2**32 - 1), warp=st.integers(-(2**31), 2**31 - 1),
-)  # fmt: skip
+)
 def test_round_trip_property(
     lon: float, alt: float, psi: float, vcas: float, rpm: tuple[float, float, float, float],
     engines: int, wheels: int, cur_time: int, warp: int,
-) -> None:  # fmt: skip
+) -> None:
     msg = NetFDM(lon_rad=lon, alt_m=alt, psi_rad=psi, vcas_kt=vcas, rpm=rpm, num_engines=engines,
-                 num_wheels=wheels, cur_time_s=cur_time, warp_s=warp)  # fmt: skip
+                 num_wheels=wheels, cur_time_s=cur_time, warp_s=warp)
     assert net_fdm.decode(net_fdm.encode(msg)) == msg
 
 
@@ -229,7 +229,7 @@ def test_codec_bench_reports_rows_in_the_testbed_bench_shape() -> None:
 # -- decoded frames are ordinary frames; random frames round-trip through the table ------------
 
 MSG = NetFDM(lon_rad=-2.1, lat_rad=0.65, alt_m=500.0, phi_rad=0.5, vcas_kt=95.0,
-             rpm=(2400.0, 0.0, 0.0, 0.0), num_engines=1, wow=(1, 1, 0))  # fmt: skip
+             rpm=(2400.0, 0.0, 0.0, 0.0), num_engines=1, wow=(1, 1, 0))
 
 
 def test_a_decoded_frame_behaves_like_a_constructed_one() -> None:
@@ -369,4 +369,4 @@ def test_random_frames_encode_or_raise_only_local_errors(msg: NetFDM | None) -> 
         return
     got = net_fdm.decode(data)  # whatever we send, we (and FlightGear) accept
     assert len(data) == net_fdm.SIZE and (got.num_engines, got.wow, got.alt_m) == (msg.num_engines, msg.wow,
-                                                                                    msg.alt_m)  # fmt: skip
+                                                                                    msg.alt_m)

@@ -47,7 +47,7 @@ def test_pack_and_unpack_with_padding_and_a_little_endian_field() -> None:
     assert data[:4] == struct.pack(">I", 7) and data[8:16] == struct.pack(">d", 1.5)
     values = TABLE.unpack(data)
     assert values == {"version": 7, "speed_mps": 1.5, "gear_norm": (1.0, 0.5, 0.0), "freq_mhz": 118.5,
-                      "name_raw": b"ab\0\0"}  # fmt: skip
+                      "name_raw": b"ab\0\0"}
     del values["version"]
     assert Msg(**values) == Msg(1.5, (1.0, 0.5, 0.0), 118.5, b"ab\0\0")
     assert TABLE.flatten(Msg(gear_norm=(1.0, 2.0, 3.0))) == [7, 0.0, 1.0, 2.0, 3.0, 0.0, b""]

@@ -81,7 +81,7 @@ SECTIONS = {
                     [chunk("/h/f", "float"), chunk("/h/d", "double"), chunk("/h/b", "bool")]),
     "one-float": (BINARY, [chunk("/one", "float")]),
     "one-bool": (BINARY, [chunk("/one", "bool")]),
-}  # fmt: skip
+}
 
 
 def _section(name: str) -> Pair:
@@ -124,9 +124,9 @@ def test_wrapped_sections_and_input_sections_keep_the_generated_path() -> None:
 SPECIAL = [-0.0, 0.0, -1e-50, 1e-50, -1e-300, -5e-324, float("nan"), -float("nan"), float("inf"),
            -float("inf"), 3.4028235e38, 3.5e38, -3.5e38, 1.7e308, 2**53 + 1, -(2**63), 2**1100, 7, 0,
            True, False, np.float64(-0.0), np.float32(1.5), "2.5", "-0", "true", None,
-           Decimal("1.5")]  # fmt: skip
+           Decimal("1.5")]
 VALUE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(SPECIAL), st.integers(),
-                  st.booleans())  # fmt: skip
+                  st.booleans())
 
 
 @pytest.mark.parametrize("name", sorted(SECTIONS))
@@ -156,7 +156,7 @@ def test_decode_equals_the_reference_on_random_bytes(name: str, data: st.DataObj
     good = d.encode({c.node: (True if c.type.value == "bool" else 1.0) for c in d.chunks})
     body = data.draw(st.binary(min_size=size, max_size=size))
     for payload in (body[: size - (len(good) - d.record_size)] + good[d.record_size:],  # type: ignore[operator]
-                    body, body[:-1], body + b"\0", b""):  # fmt: skip
+                    body, body[:-1], body + b"\0", b""):
         got = _outcome(d.decode, payload)
         assert got == _outcome(pure.decode, payload) == _outcome(d._codec.reference_decode, payload)
 
@@ -230,7 +230,7 @@ def test_float_chunks_round_like_the_fpu() -> None:
     d, pure = _section("one-float")
     for x, wire in ((0.1, struct.pack(">f", 0.1)), (3.5e38, struct.pack(">f", math.inf)),
                     (-3.5e38, struct.pack(">f", -math.inf)), (-1e-60, b"\0\0\0\0"),
-                    (3.4028235e38, struct.pack(">f", 3.4028235e38)), (-0.0, b"\0\0\0\0")):  # fmt: skip
+                    (3.4028235e38, struct.pack(">f", 3.4028235e38)), (-0.0, b"\0\0\0\0")):
         assert d.encode({"/one": x}) == pure.encode({"/one": x}) == wire
 
 
@@ -274,7 +274,7 @@ def test_numbers_in_bool_chunks_stay_on_the_c_path() -> None:
 
     codec = RawCodec(("/b",), b"?", True, b"", boom, boom)
     for value, byte in ((True, 1), (False, 0), (1.0, 1), (0.0, 0), (-0.0, 0), (float("nan"), 1),
-                        (-2.5, 1), (5, 1), (0, 0), (2**100, 1)):  # fmt: skip
+                        (-2.5, 1), (5, 1), (0, 0), (2**100, 1)):
         assert codec.encode({"/b": value}) == bytes([byte])
     d, pure = _section("one-bool")
     for value in (1.0, 0.0, float("nan"), 7, 0):

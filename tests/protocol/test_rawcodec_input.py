@@ -30,7 +30,7 @@ INPUT_SECTIONS = {
                              chunk("/i/f", "float", min=0.1, max=0.7), chunk("/i/d", "double"),
                              chunk("/i/g", "float", min=1, max=1)]),  # max == min: no clip
     "one-double": (BINARY, [chunk("/one", "double", min=-1e300, max=1e300)]),
-}  # fmt: skip
+}
 
 
 def _input(name: str) -> Pair:
