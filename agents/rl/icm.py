@@ -63,7 +63,7 @@ class ICMConfig:
     """Where the forward error that makes the intrinsic reward is measured: ``"state"`` is eq. 2 as
     written, ``"feature"`` Pathak et al.'s feature space (module docstring). Default chosen by
     measurement: on recorded swarm transitions the feature-space reward ranks novel transitions
-    above familiar ones better (``docs/paper-departures.md``, ``bench/icm_reward_space.py``)."""
+    above familiar ones better (README "Where we depart from the paper", ``bench/icm_reward_space.py``)."""
     normalise_reward: bool = False
     """Divide r_int alone by a running standard deviation. Not the paper's normalisation (that is of
     the total reward, ``agents.rl.srcw.TotalRewardNormaliser``); off by default."""

@@ -54,7 +54,7 @@ weights and ``feature_dim`` are drawn once and held (no rule of the paper moves 
 The ``multiplicative`` preset keeps this project's own earlier rules (scale by x0.8 / x1.25, decay
 ``icm_beta`` while improving, a curiosity-dominance rule the paper does not have) over
 ``WIDE_RANGES``; ``warm-start`` is the same rules over ``WARM_START_RANGES``, for fine-tuning a
-behaviour-cloned policy. Neither is the paper's (``docs/paper-departures.md``).
+behaviour-cloned policy. Neither is the paper's (README, "Where we depart from the paper").
 
 Every change is a ``Change`` with its reason, kept in ``SRCW.changes`` and logged on the
 ``agents.rl.srcw`` logger.
