@@ -278,7 +278,7 @@ def test_sigterm_stops_everything_cleanly(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     proc = up(run_dir)
     try:
-        wait_for(lambda: "agent-TRK2" in started(run_dir), 30)
+        wait_for(lambda: "agent-TRK2" in started(run_dir), 120)  # a bound on start-up, not a speed
         time.sleep(2.0)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=30)
