@@ -4,8 +4,9 @@ Contract other tools rely on:
 
 * When bound and ready the server prints exactly one line on stdout,
   ``READY {"ctrl": "host:port", "mgmt": "host:port", "pid": N, "mode": ..., "aircraft": ...}``
-  (the actual addresses, ephemeral ports resolved), and flushes it. Nothing else is ever written to
-  stdout: JSBSim's own console output is sent to /dev/null.
+  (plus ``"native_ctrls": "host:port"`` with ``--native-ctrls-listen``; the actual addresses,
+  ephemeral ports resolved), and flushes it. Nothing else is ever written to stdout: JSBSim's own
+  console output is sent to /dev/null.
 * A start-up error (unknown aircraft, bad protocol file, taken port, bad option) prints one line
   ``fdm_server: error: ...`` on stderr and exits with code 2.
 * SIGINT / SIGTERM (or the management ``shutdown`` op) stop it cleanly with exit code 0.
@@ -65,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="realtime: FGNetFDM to a FlightGear --native-fdm port (repeatable)")
     add("--mp-to", type=parse_addr, action="append", default=[], metavar="HOST:PORT",
         help="realtime: multiplayer position messages to a FlightGear --multiplay=in port (repeatable)")
+    add("--native-ctrls-listen", type=parse_addr, default=None, metavar="HOST:PORT",
+        help="realtime: FGNetCtrls controls in, from a FlightGear --native-ctrls=socket,out port "
+             "(one more controls sender to the ownership rule; port 0 = ephemeral)")
     add("--callsign", default="SWARM1", help="multiplayer callsign (at most 7 characters)")
     add("--model-path", default="Aircraft/c172p/Models/c172p.xml", help="multiplayer model path")
     add("--on-silence", choices=("hold", "neutral"), default="hold",
@@ -100,7 +104,8 @@ def config_from_args(args: argparse.Namespace) -> ServerConfig:
         aircraft=args.aircraft, ic=ic, listen=args.listen, mgmt=args.mgmt,
         state_to=tuple(args.state_to), mode=args.mode, physics_hz=args.physics_hz,
         frames_per_step=args.frames_per_step, state_hz=args.state_hz,
-        native_fdm_to=tuple(args.native_fdm_to), mp_to=tuple(args.mp_to), callsign=args.callsign,
+        native_fdm_to=tuple(args.native_fdm_to), mp_to=tuple(args.mp_to),
+        native_ctrls_listen=args.native_ctrls_listen, callsign=args.callsign,
         model_path=args.model_path, on_silence=args.on_silence,
         silence_timeout_s=args.silence_timeout_s, owner_timeout_s=args.owner_timeout_s,
         allow=tuple(args.allow), mgmt_allow=tuple(args.mgmt_allow), seed=args.seed,

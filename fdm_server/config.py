@@ -112,6 +112,9 @@ class ServerConfig:
     state_hz: float = 30.0
     native_fdm_to: tuple[Addr, ...] = ()
     mp_to: tuple[Addr, ...] = ()
+    native_ctrls_listen: Addr | None = None
+    """Realtime: a second controls input speaking FGNetCtrls v27 (FlightGear's ``--native-ctrls``);
+    None: none. Its sender is one more controls sender to the ownership rule (port 0: ephemeral)."""
     callsign: str = "SWARM1"
     model_path: str = "Aircraft/c172p/Models/c172p.xml"
     on_silence: SilencePolicy = "hold"
@@ -156,6 +159,12 @@ class ServerConfig:
             raise ValueError(f"callsign {self.callsign!r} must be 1 to 7 characters (FlightGear MP)")
         if self.mgmt is None and self.listen[1] > 65535 - 100:
             raise ValueError(f"--listen port {self.listen[1]} + 100 is no port: give --mgmt explicitly")
+        self._check_inputs()
+
+    def _check_inputs(self) -> None:
+        if self.native_ctrls_listen is not None and self.mode != "realtime":
+            raise ValueError("--native-ctrls-listen needs --mode realtime: FlightGear streams its "
+                             "controls in real time and has no lockstep step to answer")
         for option, nets in (("--allow", self.allow), ("--mgmt-allow", self.mgmt_allow)):
             for net in nets:
                 try:

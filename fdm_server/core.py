@@ -58,7 +58,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 
-from fdm_server import properties
+from fdm_server import native_ctrls, properties
 from fdm_server.allow import AllowList, canonical_host
 from fdm_server.collaborators import ControlsWire, Datagram, Rejected, SimLike, StateWire, VisualWire
 from fdm_server.config import Addr, InitialConditions, ServerConfig
@@ -208,6 +208,38 @@ class ServerCore:
         self._last_control_at = now
         self._silent = False
         return None
+
+    def receive_native_ctrls(self, data: bytes, addr: Addr, now: float) -> None:
+        """Realtime: take one FGNetCtrls datagram (``--native-ctrls-listen``) from ``addr``.
+
+        The same rules as a generic control datagram (allow list, ownership, non-finite rejected,
+        out of range clamped, each counted): its sender is just another controls sender, so
+        whichever input holds the aircraft keeps it until it goes silent for ``owner_timeout`` or
+        management hands it on. Never raises for bad input."""
+        counters = self.counters
+        counters.datagrams_in += 1
+        counters.native_ctrls_in += 1
+        if not self.allowed(addr[0]):
+            counters.reject("disallowed")
+            return
+        sender = (canonical_host(addr[0]), addr[1])
+        owner = self.owner
+        if owner is not None and sender != owner and now - self._owner_seen < self._owner_timeout:
+            counters.reject("not_owner")
+            return
+        try:
+            values = native_ctrls.decode(data)
+        except Rejected as exc:
+            counters.reject(exc.reason)
+            return
+        values, clamped = properties.clamp_controls(values, self._bounds)
+        counters.controls_clamped += clamped
+        if sender != owner:
+            self._take_over(sender)
+        self._owner_seen = now
+        self._pending = values
+        self._last_control_at = now
+        self._silent = False
 
     def _take_over(self, sender: Addr) -> None:
         if self._last_owner is not None and sender != self._last_owner:

@@ -111,6 +111,8 @@ class Counters:
     state_ticks_skipped: int = 0
     """Realtime: state ticks not sent because the loop was late (one datagram, never a burst)."""
     silence_events: int = 0
+    native_ctrls_in: int = 0
+    """FGNetCtrls datagrams received on ``--native-ctrls-listen`` (also in ``datagrams_in``)."""
     lateness: LatenessStats = field(default_factory=LatenessStats)
 
     def reject(self, reason: str) -> None:
@@ -141,5 +143,6 @@ class Counters:
             "stalls": self.stalls,
             "state_ticks_skipped": self.state_ticks_skipped,
             "silence_events": self.silence_events,
+            "native_ctrls_in": self.native_ctrls_in,
             "lateness": self.lateness.to_dict(frame_s),
         }

@@ -1,10 +1,11 @@
 """The thin socket adapter: owns the UDP sockets and the wall clock, feeds ``core`` and ``management``.
 
-One thread, one ``epoll`` loop over three file descriptors: the controls socket, the management
-socket and a wake-up socket that SIGINT/SIGTERM write to (``signal.set_wakeup_fd``), so a signal
-ends the loop cleanly even while it waits. Every datagram queued by a socket is read before the core
-is asked for output (FlightGear drains its socket inputs the same way); state, FGNetFDM and
-multiplayer datagrams leave from the controls socket, management replies from the management socket.
+One thread, one ``epoll`` loop over three file descriptors (four with ``--native-ctrls-listen``,
+FlightGear's FGNetCtrls in): the controls socket, the management socket and a wake-up socket that
+SIGINT/SIGTERM write to (``signal.set_wakeup_fd``), so a signal ends the loop cleanly even while it
+waits. Every datagram queued by a socket is read before the core is asked for output (FlightGear
+drains its socket inputs the same way); state, FGNetFDM and multiplayer datagrams leave from the
+controls socket, management replies from the management socket.
 
 Management work is bounded so that it cannot starve the simulation: each wake-up serves at most
 ``MGMT_PER_WAKE`` requests and stops once they took ``MGMT_BUDGET_S``; the management socket is then
@@ -51,6 +52,8 @@ class Bound:
 
     ctrl: Addr
     mgmt: Addr
+    native_ctrls: Addr | None = None
+    """``--native-ctrls-listen`` (None: not listening)."""
 
 
 def bind_udp(addr: Addr, what: str) -> socket.socket:
@@ -85,6 +88,14 @@ class UdpServer:
         except StartupError:
             self._ctrl.close()
             raise
+        self._native: socket.socket | None = None
+        if config.native_ctrls_listen is not None:
+            try:
+                self._native = bind_udp(config.native_ctrls_listen, "--native-ctrls-listen")
+            except StartupError:
+                self._ctrl.close()
+                self._mgmt_sock.close()
+                raise
         # state / viewer host names: resolved here, once, not by every sendto
         self._dests = Destinations([*config.state_to, *config.native_fdm_to, *config.mp_to],
                                    self._ctrl.family, clock())
@@ -97,7 +108,8 @@ class UdpServer:
     @property
     def bound(self) -> Bound:
         """The addresses actually bound."""
-        return Bound(self._ctrl.getsockname()[:2], self._mgmt_sock.getsockname()[:2])
+        native = None if self._native is None else self._native.getsockname()[:2]
+        return Bound(self._ctrl.getsockname()[:2], self._mgmt_sock.getsockname()[:2], native)
 
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self._stop = True
@@ -125,6 +137,9 @@ class UdpServer:
         ctrl_fd, mgmt_fd, wake_fd = self._ctrl.fileno(), self._mgmt_sock.fileno(), self._wake_r.fileno()
         for fd in (ctrl_fd, mgmt_fd, wake_fd):
             poller.register(fd, select.EPOLLIN)
+        native_fd = -1 if self._native is None else self._native.fileno()
+        if native_fd >= 0:
+            poller.register(native_fd, select.EPOLLIN)
         core, clock = self._core, self._clock
         spin_s = self._config.spin_s if self._config.mode == "lockstep" else 0.0
         ready: list[tuple[int, int]] = []  # what the last spin found readable (lockstep --spin-us)
@@ -143,6 +158,8 @@ class UdpServer:
                 for fd, _ in events:
                     if fd == ctrl_fd:
                         drain_ctrl()
+                    elif fd == native_fd:
+                        self._drain_native()
                     elif fd == mgmt_fd:
                         if self._mgmt_muted_until is None and self._drain_mgmt():
                             poller.modify(mgmt_fd, 0)  # not watched until the mute ends
@@ -171,6 +188,18 @@ class UdpServer:
             except OSError:  # e.g. ECONNREFUSED echoed from an earlier send; nothing to read
                 continue
             core.receive_datagram(data, addr, clock())
+
+    def _drain_native(self) -> None:
+        assert self._native is not None
+        recv, core, clock = self._native.recvfrom, self._core, self._clock
+        for _ in range(DRAIN_LIMIT):
+            try:
+                data, addr = recv(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            core.receive_native_ctrls(data, addr, clock())
 
     def _answer_ctrl(self) -> None:
         # Lockstep reads one datagram per wake-up and answers at once: the client waits for exactly
@@ -233,17 +262,21 @@ class UdpServer:
         """Close every socket."""
         for sock in (self._ctrl, self._mgmt_sock, self._wake_r, self._wake_w):
             sock.close()
+        if self._native is not None:
+            self._native.close()
 
 
 def ready_line(bound: Bound, config: ServerConfig) -> str:
     """The one READY line (without newline) the server prints when it serves."""
-    info = {
+    info: dict[str, object] = {
         "ctrl": format_addr(bound.ctrl),
         "mgmt": format_addr(bound.mgmt),
         "pid": os.getpid(),
         "mode": config.mode,
         "aircraft": config.aircraft,
     }
+    if bound.native_ctrls is not None:
+        info["native_ctrls"] = format_addr(bound.native_ctrls)
     return "READY " + json.dumps(info, separators=(",", ":"))
 
 
