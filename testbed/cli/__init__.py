@@ -34,10 +34,15 @@ def main() -> None:
                    "or warm-start from a tracker policy file.")
 @click.option("--base-port", type=click.IntRange(min=0, max=65535), default=None,
               help="Override the scenario's ports.base (0: automatic free ports).")
+@click.option("--cockpit", metavar="CALLSIGN", default=None,
+              help="Fly this aircraft yourself from FlightGear's cockpit: no agent for it; prints the fgfs "
+                   "command (overrides the scenario's `cockpit` key).")
+@click.option("--cockpit-start", is_flag=True,
+              help="With a cockpit aircraft: also start that FlightGear (headless, under Xvfb).")
 @click.option("--quiet", "-q", is_flag=True, help="Print nothing but a final JSON line naming summary.json.")
 def up_cmd(scenario_path: Path | None, trackers: int | None, duration_s: float | None, run_dir: Path | None,
            viewer: str | None, server: str | None, learn: bool, learn_from: Path | None,
-           base_port: int | None, quiet: bool) -> None:
+           base_port: int | None, cockpit: str | None, cockpit_start: bool, quiet: bool) -> None:
     """Fly a scenario in realtime: one fdm_server per aircraft, the target and tracker agents.
 
     Shows a live table (position, speed, distance to slot, packet rates, restarts) and writes a run
@@ -50,12 +55,13 @@ def up_cmd(scenario_path: Path | None, trackers: int | None, duration_s: float |
       testbed up --viewer 127.0.0.1:5000 --quiet  # watch in FlightGear; print only the summary path
       testbed up --learn --duration 600           # trackers learn online; see RUN/learn/
       testbed up --learn --learn-from runs/X/learn/checkpoint.pt   # continue that learning
+      testbed up --cockpit TRK1                   # fly TRK1 yourself: prints the fgfs command
     """
     from testbed.run.up import UpError, UpOptions, up
 
     opts = UpOptions(scenario_path=scenario_path, trackers=trackers, duration_s=duration_s, run_dir=run_dir,
                      viewer=viewer, server=server, learn=learn, quiet=quiet, base_port=base_port,
-                     learn_from=learn_from)
+                     learn_from=learn_from, cockpit=cockpit, cockpit_start=cockpit_start)
     try:
         code = up(opts)
     except UpError as exc:

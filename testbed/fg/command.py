@@ -1,4 +1,5 @@
-"""The exact fgfs command line for a FlightGear that watches the swarm as multiplayer traffic.
+"""The exact fgfs command lines for a FlightGear that watches the swarm as multiplayer traffic
+(``viewer_command``) or flies one aircraft of it from the cockpit (``cockpit_command``).
 
 FlightGear's multiplayer manager only runs when a transmit host is set, so even a pure viewer
 needs both ``--multiplay=out,...`` (where it sends its own position; nobody has to listen) and
@@ -66,6 +67,70 @@ def viewer_command(
         ("lon", lon_deg),
         ("altitude", altitude_ft),
         ("heading", heading_deg),
+    ):
+        if value is not None:
+            argv.append(f"--{name}={value}")
+    if headless:
+        argv = ["dbus-run-session", "--", "xvfb-run", "-a", "-s", "-screen 0 640x480x24", *argv]
+    return argv
+
+
+def cockpit_command(
+    fdm_port: int,
+    ctrls_port: int,
+    mp_in_port: int,
+    mp_out_port: int,
+    *,
+    host: str = "127.0.0.1",
+    callsign: str = "PILOT",
+    aircraft: str = "c172p",
+    lat_deg: float | None = None,
+    lon_deg: float | None = None,
+    altitude_ft: float | None = None,
+    heading_deg: float | None = None,
+    speed_kt: float | None = None,
+    state_hz: int = 30,
+    ctrls_hz: int = 30,
+    mp_rate_hz: int = 10,
+    fgfs: str = DEFAULT_FGFS,
+    headless: bool = False,
+) -> list[str]:
+    """fgfs argv for a FlightGear whose cockpit flies one testbed aircraft.
+
+    FlightGear's own flight model is off (``--fdm=external``): its aircraft is placed by the
+    server's FGNetFDM arriving on ``host:fdm_port`` (``--native-fdm=socket,in``), and the pilot's
+    controls go out as FGNetCtrls to the server's ``--native-ctrls-listen`` on ``host:ctrls_port``
+    (``--native-ctrls=socket,out``). The rest of the swarm arrives as multiplayer traffic on
+    ``mp_in_port`` (both multiplayer ports must be below 32768). ``callsign`` is FlightGear's own
+    multiplayer callsign; give the aircraft's, so the cockpit and the swarm agree on its name.
+    """
+    _check_port("mp_in_port", mp_in_port)
+    _check_port("mp_out_port", mp_out_port)
+    for name, port in (("fdm_port", fdm_port), ("ctrls_port", ctrls_port)):
+        if not 1 <= port <= 65535:
+            raise ValueError(f"{name}={port}: not a port")
+    if not callsign or len(callsign.encode()) > MAX_CALLSIGN:
+        raise ValueError(f"callsign {callsign!r}: FlightGear sends at most {MAX_CALLSIGN} bytes")
+    argv = [
+        fgfs,
+        "--fdm=external",
+        f"--aircraft={aircraft}",
+        f"--callsign={callsign}",
+        f"--native-fdm=socket,in,{state_hz},{host},{fdm_port},udp",
+        f"--native-ctrls=socket,out,{ctrls_hz},{host},{ctrls_port},udp",
+        f"--multiplay=out,{mp_rate_hz},{host},{mp_out_port}",
+        f"--multiplay=in,{mp_rate_hz},{host},{mp_in_port}",
+        "--in-air",
+        "--disable-ai-traffic",
+        "--disable-real-weather-fetch",
+        "--timeofday=noon",
+    ]
+    for name, value in (
+        ("lat", lat_deg),
+        ("lon", lon_deg),
+        ("altitude", altitude_ft),
+        ("heading", heading_deg),
+        ("vc", speed_kt),
     ):
         if value is not None:
             argv.append(f"--{name}={value}")

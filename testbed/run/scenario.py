@@ -143,6 +143,9 @@ class Scenario:
     course: CourseSpec
     source: str
     learn: LearnSpec = LearnSpec()
+    cockpit: str | None = None
+    """Callsign of the aircraft a person flies from FlightGear's cockpit (no agent is started for
+    it; ``testbed up --cockpit``), or None."""
 
     @property
     def target(self) -> AircraftSpec:
@@ -181,6 +184,29 @@ def loads(text: str, source: str = "<scenario>") -> Scenario:
     except RecursionError:  # tomllib parses nested arrays and inline tables recursively
         raise ScenarioError(f"{source}: invalid TOML: arrays or tables nested too deeply") from None
     return _Parser(source).scenario(doc)
+
+
+def cockpit_callsign(aircraft: tuple[AircraftSpec, ...], callsign: str) -> str:
+    """The callsign (as the scenario spells it) of the aircraft ``callsign`` names for the cockpit;
+    ValueError when no fdm-served aircraft has it (a FlightGear server has no FGNetCtrls input)."""
+    for a in aircraft:
+        if a.callsign.upper() == callsign.upper():
+            if a.server != "fdm":
+                raise ValueError(f"{a.callsign} has server = {a.server!r}; only an fdm_server aircraft "
+                                 "can be flown from the cockpit")
+            return a.callsign
+    names = ", ".join(a.callsign for a in aircraft)
+    raise ValueError(f"no aircraft {callsign!r} in the scenario (it has {names})")
+
+
+def with_cockpit(scenario: Scenario, callsign: str | None) -> Scenario:
+    """The scenario with ``callsign`` flown from the cockpit (None: as the file says)."""
+    if callsign is None:
+        return scenario
+    try:
+        return replace(scenario, cockpit=cockpit_callsign(scenario.aircraft, callsign))
+    except ValueError as exc:
+        raise ScenarioError(f"{scenario.source}: --cockpit: {exc}") from None
 
 
 def with_trackers(scenario: Scenario, count: int) -> Scenario:
@@ -243,7 +269,7 @@ class _Parser:
         return ScenarioError(f"{self.source}: {key}: {problem}")
 
     def scenario(self, doc: Mapping[str, Any]) -> Scenario:
-        self.known(doc, "", {"name", "aircraft", "rates", "ports", "course", "learn"})
+        self.known(doc, "", {"name", "aircraft", "rates", "ports", "course", "learn", "cockpit"})
         name = self.string(doc, "name", "", "scenario")
         raw = doc.get("aircraft")
         if not isinstance(raw, list) or not raw:
@@ -252,7 +278,15 @@ class _Parser:
             raise self.fail("aircraft", f"{len(raw)} aircraft exceed the limit of {MAX_AIRCRAFT}")
         aircraft = tuple(self.aircraft(item, f"aircraft[{i}]") for i, item in enumerate(raw))
         self.check_swarm(aircraft)
+        cockpit = None
+        if "cockpit" in doc:
+            cockpit = self.string(doc, "cockpit", "", None)
+            try:
+                cockpit = cockpit_callsign(aircraft, cockpit)
+            except ValueError as exc:
+                raise self.fail("cockpit", str(exc)) from None
         return Scenario(
+            cockpit=cockpit,
             name=name,
             aircraft=aircraft,
             rates=self.rates(self.table(doc, "rates", "")),

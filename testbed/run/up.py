@@ -41,6 +41,8 @@ FG_SILENT_S = 15.0  # the same for a FlightGear server: a loaded machine stalls 
 HANDOVER_S = 0.5  # the stand-in keeps flying this long after an agent (re)starts
 FG_STALL_S = 5.0  # FlightGear's own frame stalls of a few seconds are not worth an event each
 MGMT_TIMEOUT_S = 1.0  # one management request (pause, resume) waits this long per try
+COCKPIT_NAME = "fgfs-cockpit"
+"""Process name of the cockpit FlightGear (``--cockpit-start``)."""
 
 
 class UpError(RuntimeError):
@@ -63,6 +65,10 @@ class UpOptions:
     """Overrides ``ports.base`` of the scenario (0: automatic free ports)."""
     learn_from: Path | None = None
     """``--learn``: start the learner from this checkpoint (resume) or tracker policy (warm start)."""
+    cockpit: str | None = None
+    """Fly this aircraft from FlightGear's cockpit (overrides the scenario's ``cockpit``)."""
+    cockpit_start: bool = False
+    """Also start the cockpit FlightGear (headless, under Xvfb) instead of only printing its command."""
 
 
 def prepare(opts: UpOptions) -> Scenario:
@@ -79,8 +85,9 @@ def prepare(opts: UpOptions) -> Scenario:
         s = replace(s, ports=replace(s.ports, base=opts.base_port))
     if opts.server is not None:
         s = replace(s, aircraft=tuple(replace(a, server=opts.server) for a in s.aircraft))
+    s = _with_cockpit(opts, s)
     check_protocols(PROTOCOL_FILES)
-    if any(a.server == "flightgear" for a in s.aircraft):
+    if opts.cockpit_start or any(a.server == "flightgear" for a in s.aircraft):
         _check_flightgear()
     if opts.learn_from is not None and not opts.learn:
         raise UpError("--learn-from: only with --learn")
@@ -90,6 +97,19 @@ def prepare(opts: UpOptions) -> Scenario:
         raise UpError(f"--learn-from {opts.learn_from}: no such file")
     if opts.viewer is not None:
         _check_viewer(opts.viewer)
+    return s
+
+
+def _with_cockpit(opts: UpOptions, s: Scenario) -> Scenario:
+    """``--cockpit`` applied; the file's ``cockpit`` checked again after ``--trackers`` / ``--server``."""
+    try:
+        s = scenario.with_cockpit(s, opts.cockpit)
+        if s.cockpit is not None:
+            s = scenario.with_cockpit(s, s.cockpit)
+    except scenario.ScenarioError as exc:
+        raise UpError(str(exc)) from None
+    if opts.cockpit_start and s.cockpit is None:
+        raise UpError("--cockpit-start: no cockpit aircraft (give --cockpit CALLSIGN)")
     return s
 
 
@@ -190,6 +210,9 @@ class Run:
                    "parameters"
             self.policies.update({a.callsign: ("learn", f"{a.callsign}: {said}") for a in s.trackers})
         learned_trackers = any(self.policies[a.callsign][0] != "scripted" for a in s.trackers)
+        if s.cockpit is not None:
+            said = f"{s.cockpit}: flown by a person from FlightGear's cockpit"
+            self.policies[s.cockpit] = ("cockpit", said)
         try:
             self.plan = wiring.plan(s, opts.viewer, peer_routes=learned_trackers, learner=opts.learn)
             wiring.check_free(self.plan)
@@ -323,6 +346,8 @@ class Run:
         self.course_epoch = time.time()
         self.standin.restart_course(self.course_epoch)
         for a in self.scenario.aircraft:
+            if a.callsign == self.scenario.cockpit:
+                continue  # a person flies it, from FlightGear's cockpit
             name = wiring.agent_name(a.callsign)
             fds = self.listeners.fds(a.callsign)
             argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.course_epoch, fds=fds)
@@ -337,6 +362,26 @@ class Run:
         self.supervisor.start_many(agents)
         if self.opts.learn:
             self._announce_learner()
+        if self.plan.cockpit is not None:
+            self._cockpit()
+
+    def _cockpit(self) -> None:
+        """Print the cockpit FlightGear's command line, or start it (``--cockpit-start``)."""
+        import shlex
+
+        cockpit = self.plan.cockpit
+        assert cockpit is not None
+        argv = wiring.cockpit_argv(self.plan, headless=self.opts.cockpit_start)
+        how = "Starting it headless:" if self.opts.cockpit_start else "Start FlightGear with:"
+        self.view.announce(f"{cockpit.callsign}: flown from FlightGear's cockpit (no agent). {how}")
+        self.view.announce("  " + shlex.join(argv))
+        (self.folder.root / "cockpit-fgfs.txt").write_text(shlex.join(argv) + "\n", encoding="utf-8")
+        if self.opts.cockpit_start:
+            fg_home = self.folder.root / "fg" / "cockpit-home"
+            fg_home.mkdir(parents=True, exist_ok=True)
+            self.supervisor.start_many([(ProcessSpec(
+                COCKPIT_NAME, tuple(argv), self.folder.process_log(COCKPIT_NAME), restart=False,
+                env=(("FG_HOME", str(fg_home)),)), None, None)])
 
     def _learner_spec(self) -> ProcessSpec:
         # The same spec serves every restart: the learner resumes from <run>/learn/checkpoint.pt itself.
@@ -484,6 +529,8 @@ class Run:
         ports = {cs: {k: v for k, v in vars(p).items() if v is not None} for cs, p in self.plan.ports}
         doc = runfolder.scenario_doc(self.scenario, ports)
         doc["viewer"] = self.opts.viewer
+        if self.plan.cockpit is not None:
+            doc["cockpit_ports"] = vars(self.plan.cockpit)
         runfolder.write_json(self.folder.scenario_path, doc)
 
     def _write_summary(self) -> None:

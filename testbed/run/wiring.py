@@ -14,6 +14,11 @@ bound by ``testbed up`` itself (``bind_listeners``) and kept for the whole run, 
 With ``--learn`` one more process, ``agents.rl.a3c.online.learner``, listens on a TCP port (``Plan.learner``:
 ``base + n_aircraft * stride`` with fixed ports, a free one otherwise) and every tracker agent
 connects to it (``--learn HOST:PORT``).
+
+With a cockpit aircraft (``scenario.cockpit``, ``testbed up --cockpit``) a person flies that aircraft
+from FlightGear: no agent is started for it, its server listens for FlightGear's FGNetCtrls
+(``--native-ctrls-listen``) and sends it FGNetFDM (``--native-fdm-to``), and every other server sends
+its aircraft to that FlightGear as multiplayer traffic (``Plan.cockpit``, ``cockpit_argv``).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
+from testbed.fg.ports import PORT_MAX, free_port
 from testbed.run.scenario import AircraftSpec, InitialConditions, Scenario
 
 
@@ -44,6 +50,24 @@ class AircraftPorts:
 
 
 @dataclass(frozen=True)
+class CockpitPorts:
+    """The ports between the cockpit aircraft's server and the FlightGear a person flies it from.
+
+    All four are FlightGear's to know before it starts, so they are fixed here (never 0), and all
+    are below 32768 (FlightGear keeps multiplayer ports in a signed short)."""
+
+    callsign: str
+    fdm: int
+    """FlightGear's ``--native-fdm=socket,in`` port: the server's FGNetFDM goes there."""
+    ctrls: int
+    """The server's ``--native-ctrls-listen`` port: FlightGear's ``--native-ctrls=socket,out``."""
+    mp_in: int
+    """FlightGear's ``--multiplay=in`` port: every other aircraft's server sends there."""
+    mp_out: int
+    """FlightGear's ``--multiplay=out`` port (its own position; nobody needs to listen)."""
+
+
+@dataclass(frozen=True)
 class Plan:
     """The resolved wiring of a run."""
 
@@ -57,6 +81,8 @@ class Plan:
     observes its neighbours; the scripted pilot does not need them)."""
     learner: int | None = None
     """TCP port of the online learner (``testbed up --learn``), or None."""
+    cockpit: CockpitPorts | None = None
+    """The cockpit FlightGear's ports (``scenario.cockpit``), or None."""
 
     def of(self, callsign: str) -> AircraftPorts:
         """Ports of one aircraft."""
@@ -119,12 +145,30 @@ def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = Fals
     learner_port = None
     if learner:
         learner_port = p.port(len(scenario.aircraft), 0) if fixed else _free_tcp_port(p.host)
-    resolved = Plan(scenario, p.host, tuple(out), viewer, peer_routes, learner_port)
+    resolved = Plan(scenario, p.host, tuple(out), viewer, peer_routes, learner_port,
+                    _cockpit_ports(scenario))
     top = max(max(pt.ctrl, pt.mgmt, pt.agent, pt.recorder, pt.target or 0, pt.peers or 0) for _, pt in out)
     top = max(top, learner_port or 0)
     if top > 65535:
         raise PortError(f"{scenario.source}: ports: base + stride * aircraft reaches {top}, above 65535")
     return resolved
+
+
+def _cockpit_ports(scenario: Scenario) -> CockpitPorts | None:
+    """Fixed ports: the slot after the learner's (``base + (n + 1) * stride + 0..3``); else free ones
+    below 32768 (``testbed.fg.ports``)."""
+    if scenario.cockpit is None:
+        return None
+    p = scenario.ports
+    if p.base != 0:
+        ports = [p.port(len(scenario.aircraft) + 1, k) for k in range(4)]
+        if max(ports) > PORT_MAX:
+            raise PortError(f"{scenario.source}: cockpit ports reach {max(ports)}: FlightGear multiplayer "
+                            f"ports must be at most {PORT_MAX}; lower ports.base")
+    else:
+        taken: set[int] = set()
+        ports = [free_port(taken=taken) for _ in range(4)]
+    return CockpitPorts(scenario.cockpit, *ports)
 
 
 LISTENER_ROLES = ("agent", "target", "peers")
@@ -233,7 +277,8 @@ HostOf = Callable[[str, str], str | None]
 """``host_of(kind, callsign)``: the host for a route of that kind ending at that aircraft's process.
 
 Kinds: ``bind`` (a server or agent's own sockets), ``server`` (an aircraft's server, seen from its
-agent), ``agent`` (an aircraft's agent), ``recorder``. None drops the route (compose has no recorder).
+agent), ``agent`` (an aircraft's agent), ``recorder``, ``cockpit`` (the cockpit FlightGear). None drops
+the route (compose has no recorder).
 """
 
 
@@ -264,12 +309,41 @@ def server_argv(plan: Plan, spec: AircraftSpec, initial: InitialConditions, seed
         "--frames-per-step", str(s.rates.frames_per_step), "--state-hz", str(s.rates.state_hz),
         "--callsign", spec.callsign, "--on-silence", "hold", "--seed", str(seed),
     ]
+    cockpit = plan.cockpit
+    if cockpit is not None and cockpit.callsign == spec.callsign:
+        routes = routes[1:]  # no agent flies it: a person does, from FlightGear
+        fg = host("cockpit", spec.callsign)
+        if fg is not None:
+            argv += ["--native-ctrls-listen", f"{bind}:{cockpit.ctrls}",
+                     "--native-fdm-to", f"{fg}:{cockpit.fdm}"]
+    elif cockpit is not None:
+        fg = host("cockpit", spec.callsign)
+        if fg is not None:  # the swarm around the cockpit, as multiplayer traffic
+            argv += ["--mp-to", f"{fg}:{cockpit.mp_in}"]
     for route_host, port in routes:
         if route_host is not None:
             argv += ["--state-to", f"{route_host}:{port}"]
     if plan.viewer:
         argv += ["--mp-to", plan.viewer]
     return tuple(argv)
+
+
+def cockpit_argv(plan: Plan, *, fgfs: str | None = None, headless: bool = False) -> list[str]:
+    """The fgfs command line of the cockpit FlightGear (``plan.cockpit`` must be set)."""
+    from testbed.fg.command import cockpit_command
+
+    cockpit = plan.cockpit
+    if cockpit is None:
+        raise ValueError("the plan has no cockpit aircraft")
+    spec = next(a for a in plan.scenario.aircraft if a.callsign == cockpit.callsign)
+    i = spec.initial
+    from testbed.fg.headless import DEFAULT_FGFS
+
+    return cockpit_command(fdm_port=cockpit.fdm, ctrls_port=cockpit.ctrls, mp_in_port=cockpit.mp_in,
+                           mp_out_port=cockpit.mp_out, host=plan.host, callsign=spec.callsign,
+                           lat_deg=i.lat_deg, lon_deg=i.lon_deg, altitude_ft=i.alt_ft,
+                           heading_deg=i.heading_deg, speed_kt=i.speed_kt, headless=headless,
+                           state_hz=plan.scenario.rates.state_hz, fgfs=fgfs or DEFAULT_FGFS)
 
 
 LEARNER_NAME = "learner"
