@@ -341,6 +341,7 @@ def cockpit_argv(plan: Plan, *, fgfs: str | None = None, headless: bool = False)
 
     return cockpit_command(fdm_port=cockpit.fdm, ctrls_port=cockpit.ctrls, mp_in_port=cockpit.mp_in,
                            mp_out_port=cockpit.mp_out, host=plan.host, callsign=spec.callsign,
+                           aircraft=spec.model,
                            lat_deg=i.lat_deg, lon_deg=i.lon_deg, altitude_ft=i.alt_ft,
                            heading_deg=i.heading_deg, speed_kt=i.speed_kt, headless=headless,
                            state_hz=plan.scenario.rates.state_hz, fgfs=fgfs or DEFAULT_FGFS)
