@@ -44,7 +44,9 @@ of two ways: at once, with the management op ``reset`` or ``claim`` naming its c
 "next"``; ``LockstepClient.reset`` does this, which works through relays and NAT too), or by
 sending after the owner has been silent for ``config.owner_timeout`` (5 s in lockstep, 0.25 s in
 realtime, unless set). A lockstep takeover must start a new episode, so it
-always begins from a reset. IPv4-mapped IPv6 senders are the IPv4 address they map.
+always begins from a reset. In realtime, FlightGear's FGNetCtrls (``receive_native_ctrls``,
+``--native-ctrls-listen``) is one more controls sender under the same rule: whichever input holds
+the aircraft keeps it, the two never mix. IPv4-mapped IPv6 senders are the IPv4 address they map.
 
 Sequence and episode numbers must be whole numbers in 0..2^53-1 (``rejected["bad_number"]``): a
 larger double cannot be counted past (2^53 + 1 rounds back to 2^53).

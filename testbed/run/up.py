@@ -237,6 +237,7 @@ class Run:
         self.released_at: float | None = None
         self.ctrl: dict[str, tuple[str, int]] = {cs: (self.plan.host, p.ctrl) for cs, p in self.plan.ports}
         self._mgmt = _Mgmt()
+        self._cockpit_home: Path | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -281,6 +282,7 @@ class Run:
             self.stopped_at = time.monotonic()
             self.standin.close()
             self.supervisor.stop_all()
+            self._drop_cockpit_home()
             self.recorder.close()
             self.listeners.close()
             self._mgmt.close()
@@ -377,11 +379,29 @@ class Run:
         self.view.announce("  " + shlex.join(argv))
         (self.folder.root / "cockpit-fgfs.txt").write_text(shlex.join(argv) + "\n", encoding="utf-8")
         if self.opts.cockpit_start:
-            fg_home = self.folder.root / "fg" / "cockpit-home"
-            fg_home.mkdir(parents=True, exist_ok=True)
+            import tempfile
+
+            from testbed.fg.headless import LIGHT_OPTIONS
+            from testbed.fg.server import default_nav_cache, seed_home
+
+            # A private FG_HOME (two FlightGears must never share one), seeded with the machine's
+            # navigation cache as FlightGear servers are; removed when the run ends.
+            home = self._cockpit_home = Path(tempfile.mkdtemp(prefix="testbed-fg-cockpit-"))
+            seed_home(home, default_nav_cache())
+            headless = (*argv, *(o for o in LIGHT_OPTIONS if o not in argv))
             self.supervisor.start_many([(ProcessSpec(
-                COCKPIT_NAME, tuple(argv), self.folder.process_log(COCKPIT_NAME), restart=False,
-                env=(("FG_HOME", str(fg_home)),)), None, None)])
+                COCKPIT_NAME, headless, self.folder.process_log(COCKPIT_NAME), restart=False,
+                env=(("FG_HOME", str(home)),)), None, None)])
+
+    def _drop_cockpit_home(self) -> None:
+        home = self._cockpit_home
+        if home is not None:
+            import shutil
+
+            from testbed.fg.server import default_nav_cache, keep_cache
+
+            keep_cache(home, default_nav_cache())  # a cache this FlightGear built serves the next start
+            shutil.rmtree(home, ignore_errors=True)
 
     def _learner_spec(self) -> ProcessSpec:
         # The same spec serves every restart: the learner resumes from <run>/learn/checkpoint.pt itself.
