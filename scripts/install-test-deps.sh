@@ -24,7 +24,7 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 PY="${PY:-python3}"
-if ! "$PY" -c "import pytest, hypothesis, mypy, ruff, jsonschema, yaml, pytest_timeout, stable_baselines3, supersuit, ray" >/dev/null 2>&1; then
+if ! "$PY" -c "import pytest, hypothesis, mypy, ruff, jsonschema, yaml, pytest_timeout, stable_baselines3, supersuit, ray, flightgear_python" >/dev/null 2>&1; then
     echo "test-deps: installing the project's dev and ray extras"
     "$PY" -m pip install -q -e '.[dev,ray]'
 fi
