@@ -32,7 +32,7 @@ def test_table_shows_every_aircraft_in_80_columns() -> None:
     assert max(len(line) for line in text.splitlines()) <= 80
 
 
-def test_plain_mode_prints_a_line_per_interval_not_per_update() -> None:
+def test_plain_mode_prints_the_first_line_at_once_then_one_per_interval() -> None:
     out = io.StringIO()
     view = StatusView("plain", out=out, plain_every_s=0.0)
     with view:
@@ -44,7 +44,7 @@ def test_plain_mode_prints_a_line_per_interval_not_per_update() -> None:
     view = StatusView("plain", out=slow, plain_every_s=60.0)
     for k in range(100):
         view.update(ROWS, float(k), None)
-    assert slow.getvalue() == ""  # 100 updates inside one interval: nothing printed
+    assert len(slow.getvalue().splitlines()) == 1  # the first at once, then nothing inside the interval
     assert "\x1b[" not in out.getvalue()
 
 
