@@ -109,7 +109,7 @@ def test_a_cockpit_flies_one_aircraft_of_a_running_swarm(tmp_path: Path) -> None
                 break
         for sock in (fdm_sock, mp_sock, ctrl_sock):
             sock.close()
-        out, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=240)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

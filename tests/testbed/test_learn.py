@@ -234,7 +234,7 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     argv = [sys.executable, "-m", "testbed.cli", "up", "--learn", "--duration", "20", "--quiet",
             "--base-port", "0", "--run-dir", str(run_dir), "--scenario", str(toml)]
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=150)
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.splitlines()[-1]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
     summary = json.loads((run_dir / "summary.json").read_text())

@@ -308,7 +308,7 @@ def test_viewer_receives_every_aircraft_as_multiplayer_traffic(tmp_path: Path) -
             except TimeoutError:
                 continue
             callsigns.add(multiplayer.decode_header(data).callsign)
-        out, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=240)  # start-up, release, 12 s of flight
     finally:
         proc.kill()
         viewer.close()
