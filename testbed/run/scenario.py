@@ -116,6 +116,7 @@ class CourseSpec:
 
 
 REWARD_MODES = ("dense", "delayed", "sparse")  # agents.envs.rewards.REWARD_MODES, without importing agents
+ONLINE_SRCW_PRESETS = ("paper", "multiplicative", "warm-start")  # the online learner's --srcw choices
 
 
 @dataclass(frozen=True)
@@ -130,6 +131,8 @@ class LearnSpec:
     """Learner checkpoint every this many applied updates (and always at shutdown)."""
     episode_s: float = 30.0
     """Flight time that counts as one episode for SRCW and the episode curves."""
+    srcw: str = "paper"
+    """SRCW preset of the online learner (``agents.rl.srcw``): paper, multiplicative or warm-start."""
 
 
 @dataclass(frozen=True)
@@ -410,12 +413,13 @@ class _Parser:
         )
 
     def learn(self, table: Mapping[str, Any]) -> LearnSpec:
-        self.known(table, "learn", {"reward_mode", "t_max", "checkpoint_every", "episode_s"})
+        self.known(table, "learn", {"reward_mode", "t_max", "checkpoint_every", "episode_s", "srcw"})
         return LearnSpec(
             reward_mode=self.choice(table, "reward_mode", "learn", REWARD_MODES, "dense"),
             t_max=self.integer(table, "t_max", "learn", 20, 1, 1000),
             checkpoint_every=self.integer(table, "checkpoint_every", "learn", 20, 1, 100000),
             episode_s=self.number(table, "episode_s", "learn", 30.0, 1.0, 86400.0),
+            srcw=self.choice(table, "srcw", "learn", ONLINE_SRCW_PRESETS, "paper"),
         )
 
     # -- typed accessors ---------------------------------------------------------------------

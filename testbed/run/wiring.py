@@ -365,6 +365,7 @@ def learner_argv(plan: Plan, learn_dir: str, init: str | None,
             "--obs-dim", str(tracker_observation_size(max(1, len(s.trackers)))),
             "--reward-mode", s.learn.reward_mode, "--t-max", str(s.learn.t_max),
             "--checkpoint-every", str(s.learn.checkpoint_every), "--episode-s", f"{s.learn.episode_s:g}",
+            "--srcw", s.learn.srcw,
             "--seed", str(s.course.seed)]
     if init is not None:
         argv += ["--init", init]

@@ -127,3 +127,15 @@ def test_default_file_trackers_match_the_generated_v() -> None:
         assert mine.slot == gen.slot
         assert mine.initial.lat_deg == pytest.approx(gen.initial.lat_deg, abs=1e-5)
         assert mine.initial.lon_deg == pytest.approx(gen.initial.lon_deg, abs=1e-5)
+
+
+def test_learn_srcw_preset_reaches_the_online_learner_and_a_bad_one_is_named() -> None:
+    from testbed.run import wiring
+
+    s = sc.loads(GOOD + '[learn]\nsrcw = "warm-start"\n')
+    assert s.learn.srcw == "warm-start"
+    argv = wiring.learner_argv(wiring.plan(s, learner=True), "learn", None)
+    assert argv[argv.index("--srcw") + 1] == "warm-start"
+    assert sc.loads(GOOD).learn.srcw == "paper"
+    with pytest.raises(sc.ScenarioError, match=r"learn\.srcw"):
+        sc.loads(GOOD + '[learn]\nsrcw = "fast"\n')
