@@ -405,9 +405,11 @@ class Run:
 
     def _learner_spec(self) -> ProcessSpec:
         # The same spec serves every restart: the learner resumes from <run>/learn/checkpoint.pt itself.
-        argv = wiring.learner_argv(self.plan, str(self.learn_dir), self.learn_init)
+        fd = self.listeners.fds(wiring.LEARNER_NAME).get("listen")
+        argv = wiring.learner_argv(self.plan, str(self.learn_dir), self.learn_init, listen_fd=fd)
         return ProcessSpec(wiring.LEARNER_NAME, argv, self.folder.process_log(wiring.LEARNER_NAME),
-                           ready_prefix="READY ", ready_timeout_s=90.0, env=(("OMP_NUM_THREADS", "1"),))
+                           ready_prefix="READY ", ready_timeout_s=90.0, env=(("OMP_NUM_THREADS", "1"),),
+                           pass_fds=() if fd is None else (fd,))
 
     @property
     def learn_dir(self) -> Path:

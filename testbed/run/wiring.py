@@ -113,12 +113,6 @@ def _free_udp_ports(host: str, count: int) -> list[int]:
             s.close()
 
 
-def _free_tcp_port(host: str) -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((host, 0))
-        return int(s.getsockname()[1])
-
-
 def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = False,
          learner: bool = False) -> Plan:
     """Resolve the ports of every aircraft (and the learner's).
@@ -144,7 +138,7 @@ def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = Fals
                                               peers if tracker and peer_routes else None)))
     learner_port = None
     if learner:
-        learner_port = p.port(len(scenario.aircraft), 0) if fixed else _free_tcp_port(p.host)
+        learner_port = p.port(len(scenario.aircraft), 0) if fixed else 0  # 0: bound by bind_listeners
     resolved = Plan(scenario, p.host, tuple(out), viewer, peer_routes, learner_port,
                     _cockpit_ports(scenario))
     top = max(max(pt.ctrl, pt.mgmt, pt.agent, pt.recorder, pt.target or 0, pt.peers or 0) for _, pt in out)
@@ -215,10 +209,22 @@ def bind_listeners(plan: Plan) -> tuple[Plan, Listeners]:
                                     f"{exc.strerror}") from None
                 bound[role] = int(s.getsockname()[1])
             out.append((callsign, replace(ports, **bound)))
+        learner = plan.learner
+        if learner is not None:  # the learner's TCP port, listening for the whole run
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            sockets[(LEARNER_NAME, "listen")] = s
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((plan.host, learner))
+            except OSError as exc:
+                raise PortError(f"TCP port {learner} (learner) on {plan.host} is not free: "
+                                f"{exc.strerror}") from None
+            s.listen(16)
+            learner = int(s.getsockname()[1])
     except PortError:
         Listeners(sockets).close()
         raise
-    return replace(plan, ports=tuple(out)), Listeners(sockets)
+    return replace(plan, ports=tuple(out), learner=learner), Listeners(sockets)
 
 
 def with_ports(plan: Plan, callsign: str, **ports: int) -> Plan:
@@ -352,7 +358,7 @@ LEARNER_NAME = "learner"
 
 
 def learner_argv(plan: Plan, learn_dir: str, init: str | None,
-                 python: str = sys.executable) -> tuple[str, ...]:
+                 python: str = sys.executable, listen_fd: int | None = None) -> tuple[str, ...]:
     """``python -m agents.rl.a3c.online.learner ...`` (``testbed up --learn``).
 
     ``init``: policy/checkpoint or None."""
@@ -360,7 +366,8 @@ def learner_argv(plan: Plan, learn_dir: str, init: str | None,
 
     s = plan.scenario
     assert plan.learner is not None
-    argv = [python, "-m", "agents.rl.a3c.online.learner", "--listen", plan.addr(plan.learner),
+    listen = f"fd:{listen_fd}" if listen_fd is not None else plan.addr(plan.learner)
+    argv = [python, "-m", "agents.rl.a3c.online.learner", "--listen", listen,
             "--learn-dir", learn_dir,
             "--obs-dim", str(tracker_observation_size(max(1, len(s.trackers)))),
             "--reward-mode", s.learn.reward_mode, "--t-max", str(s.learn.t_max),

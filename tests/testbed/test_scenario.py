@@ -139,3 +139,24 @@ def test_learn_srcw_preset_reaches_the_online_learner_and_a_bad_one_is_named() -
     assert sc.loads(GOOD).learn.srcw == "paper"
     with pytest.raises(sc.ScenarioError, match=r"learn\.srcw"):
         sc.loads(GOOD + '[learn]\nsrcw = "fast"\n')
+
+
+def test_automatic_learner_port_is_bound_by_testbed_up_and_passed_to_the_learner() -> None:
+    import socket
+
+    from testbed.run import wiring
+
+    s = sc.loads(GOOD)
+    assert s.ports.base == 0
+    plan = wiring.plan(s, learner=True)
+    assert plan.learner == 0  # nothing picked and released
+    plan, listeners = wiring.bind_listeners(plan)
+    try:
+        fd = listeners.fds(wiring.LEARNER_NAME)["listen"]
+        assert plan.learner and plan.learner > 0
+        with socket.create_connection((plan.host, plan.learner), timeout=2):
+            pass  # it is listening: a client can connect before the learner has started
+        argv = wiring.learner_argv(plan, "learn", None, listen_fd=fd)
+        assert argv[argv.index("--listen") + 1] == f"fd:{fd}"
+    finally:
+        listeners.close()

@@ -55,7 +55,8 @@ log = logging.getLogger("agents.rl.a3c.online.learner")
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="agents.rl.a3c.online.learner", description=__doc__.split("\n")[0])
-    p.add_argument("--listen", default="127.0.0.1:0", help="HOST:PORT of the TCP learner link")
+    p.add_argument("--listen", default="127.0.0.1:0",
+                   help="HOST:PORT of the TCP learner link, or fd:N (a listening socket passed down)")
     p.add_argument("--learn-dir", required=True, type=Path, help="checkpoints, status.json, tb/")
     p.add_argument("--obs-dim", type=int, default=24, help="observation size for fresh weights")
     p.add_argument("--init", default=None, help="learner checkpoint (resume) or tracker policy (warm start)")
@@ -91,7 +92,11 @@ def build(ns: argparse.Namespace) -> tuple[GlobalModel, OnlineConfig]:
     """The model from parsed arguments."""
     from testbed.run.codecs import parse_addr
 
-    cfg = OnlineConfig(learn_dir=ns.learn_dir, listen=parse_addr(ns.listen), obs_dim=ns.obs_dim, init=ns.init,
+    inherited = ns.listen.startswith("fd:")
+    if inherited and not ns.listen[3:].isdigit():
+        raise ValueError(f"--listen {ns.listen!r}: fd:N needs a file descriptor number")
+    cfg = OnlineConfig(learn_dir=ns.learn_dir, listen=("", 0) if inherited else parse_addr(ns.listen),
+                       listen_fd=int(ns.listen[3:]) if inherited else None, obs_dim=ns.obs_dim, init=ns.init,
                        reward_mode=ns.reward_mode, checkpoint_every=max(1, ns.checkpoint_every),
                        episode_s=ns.episode_s)
     return GlobalModel(cfg, online_args(ns)), cfg

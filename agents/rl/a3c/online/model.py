@@ -57,6 +57,9 @@ class OnlineConfig:
     learn_dir: Path
     """Checkpoints, status.json and tb/ go here (``<run>/learn``)."""
     listen: tuple[str, int] = ("127.0.0.1", 0)
+    listen_fd: int | None = None
+    """A listening TCP socket inherited from the parent (``--listen fd:N``); then ``listen`` is unused.
+    ``testbed up`` binds the learner's port itself and keeps it across restarts of the learner."""
     obs_dim: int = 24
     """Observation size for fresh weights (``tracker_observation_size(n_trackers)``)."""
     act_dim: int = 4

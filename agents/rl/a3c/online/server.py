@@ -71,10 +71,13 @@ class LearnerServer:
         self.model, self.cfg = model, cfg
         self.stats = Stats(updates=model.updates, env_steps=model.env_steps)
         self.sel = selectors.DefaultSelector()
-        self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.listener.bind(cfg.listen)
-        self.listener.listen(16)
+        if cfg.listen_fd is not None:  # bound and listening already (the parent's)
+            self.listener = socket.socket(fileno=cfg.listen_fd)
+        else:
+            self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.listener.bind(cfg.listen)
+            self.listener.listen(16)
         self.listener.setblocking(False)
         self.sel.register(self.listener, selectors.EVENT_READ, None)
         self.address = self.listener.getsockname()
