@@ -150,9 +150,10 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
         assert abs(float(r["roll_deg"])) < 80.0, r
 
     trk = next(t for t in summary["trackers"] if t["callsign"] == "TRK1")
+    released_s = summary["released_s"]  # the figures count from the release; the log starts before it
     d = [float(r["slot_distance_m"]) for r in runfolder.read_flight_log(run_dir / "flight" / "TRK1.csv")
-         if r["slot_distance_m"]]
-    assert len(d) > 60 and trk["samples"] == len(d)
+         if r["slot_distance_m"] and float(r["time_s"]) >= released_s]
+    assert len(d) > 60 and abs(trk["samples"] - len(d)) <= 1  # released_s is rounded to the ms
     first, last = sum(d[:20]) / 20, sum(d[-20:]) / 20
     assert last < first - 50.0, (first, last)  # it followed FlightGear's aircraft (~200 m -> ~10 m)
 
