@@ -70,7 +70,7 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
     """Applications/s of synthetic gradient packets, and the bytes per packet and per broadcast."""
     import torch
 
-    from agents.rl.a3c.gradient_worker import GradientPacket, apply_packet, make_task
+    from agents.rl.a3c.gradient_worker import FlatGrads, GradientPacket, apply_packet, make_task
     from agents.rl.a3c.messages import UpdateReport
     from agents.rl.a3c.shared import build_shared
 
@@ -80,11 +80,17 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
     g = build_shared(args, obs_dim, act_dim, args.hyper)
     rng = np.random.default_rng(0)
 
-    def grads(params: Any) -> list[np.ndarray | None]:
-        return [rng.normal(0, 1e-3, tuple(p.shape)).astype(np.float32) for p in params if p.requires_grad]
+    def read_only(a: np.ndarray) -> np.ndarray:
+        a.flags.writeable = False  # as Ray hands a packet's arrays to the learner (zero-copy)
+        return a
+
+    def grads(params: Any) -> FlatGrads:
+        packed = FlatGrads.of([torch.from_numpy(rng.normal(0, 1e-3, tuple(p.shape)).astype(np.float32))
+                               for p in params if p.requires_grad])
+        return FlatGrads(read_only(packed.values), packed.present)
 
     report = UpdateReport(0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    rows = rng.normal(0, 1, (args.t_max * n_agents, obs_dim)).astype(np.float32)
+    rows = read_only(rng.normal(0, 1, (args.t_max * n_agents, obs_dim)).astype(np.float32))
     assert g.icm is not None
     groups = g.icm.parameter_groups()
     packet = GradientPacket(0, "bench", "bench", os.getpid(), args.t_max, grads(g.policy.parameters()),

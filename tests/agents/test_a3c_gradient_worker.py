@@ -13,7 +13,7 @@ import torch
 
 from agents.rl.a3c.agents_view import AgentsView
 from agents.rl.a3c.args import Args
-from agents.rl.a3c.gradient_worker import GradientWorker, apply_packet, make_task, state_arrays
+from agents.rl.a3c.gradient_worker import GradientWorker, apply_packet, make_task, packer
 from agents.rl.a3c.messages import UpdateReport, WorkerMessage
 from agents.rl.a3c.run_summary import WorkerTally, local_node_id, summary, write_summary
 from agents.rl.a3c.shared import build_shared
@@ -80,7 +80,7 @@ def test_both_backends_give_the_same_first_update_from_the_same_seed_and_rollout
     remote_report = next(m for m in messages if isinstance(m, UpdateReport))
     assert repr(remote_report) == repr(local_report)  # the same losses, update and step (nan == nan)
     assert packet.nbytes > 0
-    assert set(state_arrays(remote.policy)) == set(remote.policy.state_dict())
+    assert packer(remote.policy).keys == list(remote.policy.state_dict())  # every tensor travels
 
 
 def test_summary_lists_every_worker_with_totals(tmp_path: Path) -> None:

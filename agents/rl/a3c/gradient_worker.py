@@ -23,6 +23,8 @@ import dataclasses
 import os
 import threading
 import uuid
+import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,32 +40,108 @@ from agents.rl.icm import ICM, ICMConfig
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.srcw import Hyperparams
 
-StateArrays = dict[str, np.ndarray]
-"""A module's ``state_dict`` as numpy arrays (what travels between learner and workers)."""
+FlatState = dict[str, np.ndarray]
+"""A module's ``state_dict`` as one 1-D numpy array per dtype (``"float32"``, ``"float64"``), the
+tensors of that dtype back to back in ``state_dict`` order: what travels from learner to workers."""
 
 
-def state_arrays(module: torch.nn.Module) -> StateArrays:
-    """``module.state_dict()`` as contiguous numpy copies (parameters and buffers)."""
-    return {k: v.detach().cpu().numpy().copy() for k, v in module.state_dict().items()}
+class StatePacker:
+    """Packs a module's ``state_dict`` into a ``FlatState`` and loads one back, in place.
+
+    The layout is fixed when the packer is made; the module's tensors must be updated in place from
+    then on (optimisers, ``load_state_dict`` and the observation normaliser all do), so one
+    ``torch.cat`` per dtype makes the snapshot, with no ``state_dict`` built per call.
+    """
+
+    def __init__(self, module: torch.nn.Module) -> None:
+        items = [(k, v.detach()) for k, v in module.state_dict(keep_vars=True).items()]
+        self.keys = [k for k, _ in items]
+        self.shapes: dict[str, list[tuple[str, torch.Size]]] = {}
+        self._flat: dict[str, list[torch.Tensor]] = {}  # 1-D views of the module's tensors, per dtype
+        self._dst: dict[str, list[np.ndarray]] = {}  # numpy views of the same, for loading
+        for k, t in items:
+            dt = str(t.dtype).removeprefix("torch.")
+            self.shapes.setdefault(dt, []).append((k, t.shape))
+            self._flat.setdefault(dt, []).append(t.view(-1))
+            self._dst.setdefault(dt, []).append(t.numpy().reshape(-1))
+        self.sizes = {dt: sum(int(v.numel()) for v in vs) for dt, vs in self._flat.items()}
+
+    def pack(self) -> FlatState:
+        """A copy of the module's state now."""
+        with torch.no_grad():
+            return {dt: torch.cat(vs).numpy() for dt, vs in self._flat.items()}
+
+    def load(self, state: FlatState) -> None:
+        """Copy ``state`` (same layout: same module shape) into the module in place; read-only arrays
+        are fine (one copy, straight into the module's tensors)."""
+        if set(state) != set(self.sizes) or any(np.shape(state[dt]) != (n,) for dt, n in self.sizes.items()):
+            got = {dt: np.shape(a) for dt, a in state.items()}
+            raise ValueError(f"parameter snapshot has arrays {got}; this network needs "
+                             f"{ {dt: (n,) for dt, n in self.sizes.items()} }")
+        for dt, dsts in self._dst.items():
+            src, offset = state[dt], 0
+            for d in dsts:
+                np.copyto(d, src[offset:offset + d.size])
+                offset += d.size
 
 
-def as_tensor(a: np.ndarray) -> torch.Tensor:
-    """A tensor over ``a``; copied when ``a`` is read-only (Ray hands out zero-copy read-only arrays)."""
-    return torch.from_numpy(a if a.flags.writeable else a.copy())
+_packers: weakref.WeakKeyDictionary[torch.nn.Module, StatePacker] = weakref.WeakKeyDictionary()
 
 
-def load_state_arrays(module: torch.nn.Module, state: StateArrays) -> None:
-    """Copy ``state`` into ``module`` in place (strict: same keys and shapes)."""
-    with torch.no_grad():
-        module.load_state_dict({k: as_tensor(np.asarray(v)) for k, v in state.items()})
+def packer(module: torch.nn.Module) -> StatePacker:
+    """The ``StatePacker`` of ``module`` (made on first use, then reused)."""
+    p = _packers.get(module)
+    if p is None:
+        p = _packers[module] = StatePacker(module)
+    return p
+
+
+@dataclass(frozen=True)
+class FlatGrads:
+    """One optimiser's gradients as one float32 array: the present ones back to back in parameter order."""
+
+    values: np.ndarray
+    present: tuple[bool, ...] | None = None
+    """Which parameters have a gradient (None: every one)."""
+
+    @staticmethod
+    def of(grads: Sequence[torch.Tensor | None]) -> FlatGrads:
+        """Pack ``grads`` (``None``: that parameter has no gradient)."""
+        live = [g.detach().reshape(-1) for g in grads if g is not None]
+        values = torch.cat(live).numpy() if live else np.zeros(0, np.float32)
+        present = None if len(live) == len(grads) else tuple(g is not None for g in grads)
+        return FlatGrads(values, present)
+
+    def for_optimiser(self, params: Sequence[torch.Tensor]) -> torch.Tensor | list[torch.Tensor | None]:
+        """What ``apply`` takes: one flat tensor when every parameter has a gradient, else a list with
+        ``None`` for the missing ones. Read-only arrays (Ray's) are copied once; writable ones are used
+        as they are."""
+        values = self.values if self.values.flags.writeable else self.values.copy()
+        flat = torch.from_numpy(values)
+        if self.present is None:
+            return flat
+        if len(self.present) != len(params):
+            raise ValueError(f"gradient packet covers {len(self.present)} parameters, the optimiser "
+                             f"has {len(params)}")
+        out: list[torch.Tensor | None] = []
+        offset = 0
+        for p, has in zip(params, self.present, strict=True):
+            if has:
+                out.append(flat[offset:offset + p.numel()].view(p.shape))
+                offset += p.numel()
+            else:
+                out.append(None)
+        if offset != flat.numel():
+            raise ValueError(f"gradient packet holds {flat.numel()} values, its parameters {offset}")
+        return out
 
 
 @dataclass(frozen=True)
 class Task:
     """What the learner sends a worker for one update: fresh parameters and the live settings."""
 
-    policy: StateArrays
-    icm: StateArrays | None
+    policy: FlatState
+    icm: FlatState | None
     hyper: Hyperparams
     updates: int
     """The global optimiser's step count (the critic warm-up reads it)."""
@@ -82,11 +160,11 @@ class GradientPacket:
     pid: int
     env_steps: int
     """Environment steps this rollout took."""
-    policy_grads: list[np.ndarray | None] | None
-    icm_grads: list[np.ndarray | None] | None
+    policy_grads: FlatGrads | None
+    icm_grads: FlatGrads | None
     """The ICM's forward and inverse heads."""
     icm_lr: float | None
-    curiosity_grads: list[np.ndarray | None] | None
+    curiosity_grads: FlatGrads | None
     """The ICM's feature encoder."""
     curiosity_lr: float | None
     obs_rows: np.ndarray | None
@@ -97,9 +175,9 @@ class GradientPacket:
     @property
     def nbytes(self) -> int:
         """Bytes of array payload (gradients and observation rows)."""
-        arrays = [*(self.policy_grads or []), *(self.icm_grads or []), *(self.curiosity_grads or [])]
+        grads = (self.policy_grads, self.icm_grads, self.curiosity_grads)
         rows = self.obs_rows.nbytes if self.obs_rows is not None else 0
-        return sum(a.nbytes for a in arrays if a is not None) + rows
+        return sum(g.values.nbytes for g in grads if g is not None) + rows
 
 
 class GradientSink:
@@ -108,12 +186,12 @@ class GradientSink:
     def __init__(self) -> None:
         self.steps = 0
         self.lock = contextlib.nullcontext()
-        self.grads: list[np.ndarray | None] | None = None
+        self.grads: FlatGrads | None = None
         self.lr: float | None = None
 
     def apply(self, grads: list[torch.Tensor | None], lr: float | None = None) -> int:
-        """Record (copies of) the clipped gradients; the learner applies them."""
-        self.grads = [None if g is None else g.detach().numpy().copy() for g in grads]
+        """Record (a flat copy of) the clipped gradients; the learner applies them."""
+        self.grads = FlatGrads.of(grads)
         self.lr = lr
         return self.steps
 
@@ -188,9 +266,9 @@ class GradientWorker:
     def compute(self, task: Task) -> GradientPacket:
         """One update of the worker loop on ``task``'s parameters; the gradients are returned."""
         g, w = self.mirror, self.worker
-        load_state_arrays(g.policy, task.policy)
+        packer(g.policy).load(task.policy)
         if g.icm is not None and task.icm is not None:
-            load_state_arrays(g.icm, task.icm)
+            packer(g.icm).load(task.icm)
         g.hyper.write(task.hyper)
         policy_sink, icm_sink, curiosity_sink = g.policy_opt, g.icm_opt, g.curiosity_opt
         policy_sink.steps, policy_sink.grads = task.updates, None
@@ -222,15 +300,15 @@ def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool) -> list[Wo
     """Apply ``p`` to the global state as the embedded worker would; count its steps; return its
     messages with the ``UpdateReport`` stamped with the global update number and step count."""
     if p.policy_grads is not None:
-        g.policy_opt.apply([None if a is None else as_tensor(a) for a in p.policy_grads], lr=None)
+        g.policy_opt.apply(p.policy_grads.for_optimiser(g.policy_opt.params), lr=None)
     if g.icm_opt is not None and p.icm_grads is not None:
-        g.icm_opt.apply([None if a is None else as_tensor(a) for a in p.icm_grads], lr=p.icm_lr)
+        g.icm_opt.apply(p.icm_grads.for_optimiser(g.icm_opt.params), lr=p.icm_lr)
     if g.curiosity_opt is not None and p.curiosity_grads is not None:
-        g.curiosity_opt.apply([None if a is None else as_tensor(a) for a in p.curiosity_grads],
-                              lr=p.curiosity_lr)
+        g.curiosity_opt.apply(p.curiosity_grads.for_optimiser(g.curiosity_opt.params), lr=p.curiosity_lr)
     if not freeze_obs_norm and p.obs_rows is not None:
+        rows = torch.from_numpy(p.obs_rows.astype(np.float64))  # the one copy the statistics need
         with g.policy_opt.lock:
-            g.policy.obs_norm.update(as_tensor(p.obs_rows))
+            g.policy.obs_norm.update(rows)
     with g.env_steps.get_lock():
         g.env_steps.value += p.env_steps
     stamped: list[WorkerMessage] = []
@@ -243,9 +321,9 @@ def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool) -> list[Wo
 
 def make_task(g: Shared) -> Task:
     """The task a worker gets next: the global networks now, the live hyperparameters, counters."""
-    return Task(state_arrays(g.policy), state_arrays(g.icm) if g.icm is not None else None,
+    return Task(packer(g.policy).pack(), packer(g.icm).pack() if g.icm is not None else None,
                 g.hyper.read(), g.policy_opt.steps, int(g.env_steps.value))
 
 
-__all__ = ["GradientPacket", "as_tensor", "GradientSink", "GradientWorker", "StateArrays", "Task",
-           "apply_packet", "load_state_arrays", "make_task", "state_arrays"]
+__all__ = ["FlatGrads", "FlatState", "GradientPacket", "GradientSink", "GradientWorker", "StatePacker",
+           "Task", "apply_packet", "make_task", "packer"]

@@ -24,7 +24,12 @@ from agents.rl.a3c.args import Args, icm_config
 from agents.rl.a3c.messages import EpisodeReport
 from agents.rl.icm import ICM
 from agents.rl.networks import ActorCritic, NetworkConfig
-from agents.rl.shared_optim import load_state_tensors, make_shared_optimiser, state_tensors
+from agents.rl.shared_optim import (
+    flatten_parameters,
+    load_state_tensors,
+    make_shared_optimiser,
+    state_tensors,
+)
 from agents.rl.srcw import SRCW, Hyperparams, SharedHyperparams
 
 log = logging.getLogger("agents.rl.a3c.learner")
@@ -72,15 +77,22 @@ def probe_spaces(env_factory: EnvFactory, seed: int) -> tuple[int, int]:
 
 
 def build_shared(args: Args, obs_dim: int, act_dim: int, initial: Hyperparams) -> Shared:
-    """Global networks in shared memory, their shared optimisers, live hyperparameters, counters."""
+    """Global networks in shared memory, their shared optimisers, live hyperparameters, counters.
+
+    Each optimiser's parameters live in one flat shared buffer (the modules' parameters are views of
+    it); buffers such as the observation statistics keep their own storage."""
     ctx = mp.get_context("spawn")
     policy = ActorCritic(NetworkConfig(obs_dim, act_dim, tuple(args.hidden), args.log_std_init))
     policy.share_memory()
+    # one contiguous buffer per optimiser: its update is then one kernel per operation (shared_optim)
+    flatten_parameters(policy.parameters())
     icm = None if args.mode == "a3c" else ICM(obs_dim, act_dim, icm_config(args, initial))
     icm_opt = curiosity_opt = None
     if icm is not None:
         icm.share_memory()
         groups = icm.parameter_groups()
+        for group in groups.values():
+            flatten_parameters(group)
         icm_opt = make_shared_optimiser("adam", groups["icm_learning_rate"], initial.icm_learning_rate)
         curiosity_opt = make_shared_optimiser("adam", groups["curiosity_learning_rate"],
                                               initial.curiosity_learning_rate)
