@@ -8,10 +8,12 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, the backends 
   (1 target + 2 trackers, three fdm_servers over UDP). ``ray_<N>w``'s ratio is against
   ``local_<N>w`` (goal: >= 0.9); ``local_<N>w``'s against ``local_1w`` (scaling).
 * ``learner_applications_per_s``: gradient packets of the trackers' network shapes (synthetic,
-  random) that one learner applies per second, each followed by the parameter snapshot it sends
-  back (``apply_packet`` + ``make_task``: the learner's whole per-update work except Ray's RPC).
-* ``gradient_bytes`` / ``broadcast_bytes``: one packet's array payload, and one parameter
-  broadcast pickled (what travels per update each way).
+  random, read-only arrays as Ray delivers them) that one learner applies per second, each followed
+  by the parameter snapshot it sends back (``apply_packet`` + ``make_task``: the learner's whole
+  per-update work except Ray's RPC).
+* ``gradient_bytes`` / ``broadcast_bytes``: one packet's array payload (flat gradients and the
+  rollout's observation moments), and one parameter broadcast pickled (what travels per update each
+  way).
 * ``learner_applications_per_cpu_s``: the same per CPU-second of the learner's process (what a
   learner with a core of its own would do; on a shared machine the wall-clock rate is lower).
 * ``projected_workers_per_learner``: learner applications/s divided by the updates/s one worker
@@ -73,6 +75,7 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
     from agents.rl.a3c.gradient_worker import FlatGrads, GradientPacket, apply_packet, make_task
     from agents.rl.a3c.messages import UpdateReport
     from agents.rl.a3c.shared import build_shared
+    from agents.rl.networks import ObsNormalizer
 
     torch.set_num_threads(1)  # as the learner runs (``Learner.__init__``)
     with tempfile.TemporaryDirectory(prefix="a3c-scale-") as run_dir:
@@ -90,12 +93,14 @@ def learner_capacity(obs_dim: int, act_dim: int, n_agents: int, seconds: float) 
         return FlatGrads(read_only(packed.values), packed.present)
 
     report = UpdateReport(0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    rows = read_only(rng.normal(0, 1, (args.t_max * n_agents, obs_dim)).astype(np.float32))
+    rows = torch.from_numpy(rng.normal(0, 1, (args.t_max * n_agents, obs_dim)).astype(np.float32))
+    n, mean, var = ObsNormalizer.moments(rows, obs_dim)  # as the worker summarises its rollout
+    moments = (n, read_only(mean), read_only(var))
     assert g.icm is not None
     groups = g.icm.parameter_groups()
     packet = GradientPacket(0, "bench", "bench", os.getpid(), args.t_max, grads(g.policy.parameters()),
                             grads(groups["icm_learning_rate"]), 1e-3,
-                            grads(groups["curiosity_learning_rate"]), 1e-3, rows, [report])
+                            grads(groups["curiosity_learning_rate"]), 1e-3, moments, [report])
     n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         apply_packet(g, packet, freeze_obs_norm=False)

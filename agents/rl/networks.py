@@ -104,17 +104,31 @@ class ObsNormalizer(nn.Module):
     @torch.no_grad()
     def update(self, batch: torch.Tensor) -> None:
         """Fold a ``(N, dim)`` batch into the statistics."""
-        x = batch.reshape(-1, self.mean.shape[0]).to(torch.float64)
-        n = float(x.shape[0])
+        self.fold(*self.moments(batch, self.mean.shape[0]))
+
+    @staticmethod
+    @torch.no_grad()
+    def moments(batch: torch.Tensor, dim: int) -> tuple[float, np.ndarray, np.ndarray]:
+        """A ``(N, dim)`` batch's count, mean and biased variance (float64), as ``fold`` takes them."""
+        x = batch.reshape(-1, dim).to(torch.float64)
+        if x.shape[0] == 0:
+            return 0.0, np.zeros(dim), np.ones(dim)
+        return float(x.shape[0]), x.mean(0).numpy(), x.var(0, unbiased=False).numpy()
+
+    def fold(self, n: float, b_mean: np.ndarray, b_var: np.ndarray) -> None:
+        """Fold a batch's ``moments`` into the statistics, in place (Chan et al.)."""
         if n == 0:
             return
-        b_mean, b_var = x.mean(0), x.var(0, unbiased=False)
-        total = self.count + n
-        delta = b_mean - self.mean
-        m2 = self.var * self.count + b_var * n + delta.pow(2) * self.count * n / total
-        self.mean += delta * n / total
-        self.var.copy_(m2 / total)
-        self.count.copy_(total)
+        # numpy over views of the buffers: the float64 operations a tensor version would do, in the
+        # same order, without a dispatch for each of them on these tiny vectors
+        mean, var, count = self.mean.numpy(), self.var.numpy(), self.count.numpy()
+        c = float(count)
+        total = c + n
+        delta = b_mean - mean
+        m2 = var * c + b_var * n + delta * delta * c * n / total
+        mean += delta * n / total
+        var[...] = m2 / total
+        count[...] = total
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         count = float(self.count)

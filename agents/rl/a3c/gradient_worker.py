@@ -12,6 +12,13 @@ embedded backend's worker would have (policy gradients, the ICM heads' gradients
 ``icm_learning_rate``, the ICM encoder's at the live ``curiosity_learning_rate``, then the
 observation normaliser's statistics).
 
+The learner does this once per update for every worker, so the wire format keeps its work small:
+each optimiser's gradients travel as one flat array (``FlatGrads``; the learner copies it once and
+its shared optimiser updates its flat parameter buffer with one kernel per operation), the rollout's
+observations as their count, mean and variance (the worker computes them with the normaliser's own
+``moments``; the learner only folds them in), and the parameters go back as one array per dtype
+(``StatePacker``: one ``torch.cat``, no ``state_dict`` per call).
+
 Nothing here imports Ray: the Ray backend (``agents.rl.a3c.ray_backend``) wraps ``GradientWorker``
 in an actor, and the tests compare it with the embedded worker without a cluster.
 """
@@ -37,7 +44,7 @@ from agents.rl.a3c.messages import UpdateReport, WorkerMessage
 from agents.rl.a3c.shared import Shared
 from agents.rl.a3c.worker import Worker
 from agents.rl.icm import ICM, ICMConfig
-from agents.rl.networks import ActorCritic, NetworkConfig
+from agents.rl.networks import ActorCritic, NetworkConfig, ObsNormalizer
 from agents.rl.srcw import Hyperparams
 
 FlatState = dict[str, np.ndarray]
@@ -167,17 +174,18 @@ class GradientPacket:
     curiosity_grads: FlatGrads | None
     """The ICM's feature encoder."""
     curiosity_lr: float | None
-    obs_rows: np.ndarray | None
-    """The rollout's active observations, for the global normaliser (None when it is frozen)."""
+    obs_moments: tuple[float, np.ndarray, np.ndarray] | None
+    """Count, mean and variance of the rollout's active observations (``ObsNormalizer.moments``),
+    for the global normaliser to fold in (None when it is frozen)."""
     messages: list[WorkerMessage] = field(default_factory=list)
     """The ``UpdateReport`` of this update and any ``EpisodeReport``s, in order."""
 
     @property
     def nbytes(self) -> int:
-        """Bytes of array payload (gradients and observation rows)."""
+        """Bytes of array payload (gradients and observation moments)."""
         grads = (self.policy_grads, self.icm_grads, self.curiosity_grads)
-        rows = self.obs_rows.nbytes if self.obs_rows is not None else 0
-        return sum(g.values.nbytes for g in grads if g is not None) + rows
+        obs = self.obs_moments[1].nbytes + self.obs_moments[2].nbytes if self.obs_moments is not None else 0
+        return sum(g.values.nbytes for g in grads if g is not None) + obs
 
 
 class GradientSink:
@@ -280,16 +288,17 @@ class GradientWorker:
         w._sync()
         roll = w._collect(task.hyper.rollout_length)
         w._learn(roll, task.hyper)
-        rows = None
-        if not self.args.freeze_obs_norm:
+        moments = None
+        if not self.args.freeze_obs_norm:  # the rows the embedded worker folds in, summarised here
             d = self.view.obs_dim
-            rows = roll.storage.obs.reshape(-1, d)[roll.active.reshape(-1)].copy()
+            rows = roll.storage.obs.reshape(-1, d)[roll.active.reshape(-1)]
+            moments = ObsNormalizer.moments(torch.from_numpy(rows), d)
         return GradientPacket(
             self.id, self.incarnation, self.node_id, os.getpid(), w.local_steps - steps_before,
             policy_sink.grads, icm_sink.grads if icm_sink is not None else None,
             icm_sink.lr if icm_sink is not None else None,
             curiosity_sink.grads if curiosity_sink is not None else None,
-            curiosity_sink.lr if curiosity_sink is not None else None, rows, self.out.drain())
+            curiosity_sink.lr if curiosity_sink is not None else None, moments, self.out.drain())
 
     def close(self) -> None:
         """Close the environment (and its servers)."""
@@ -305,10 +314,9 @@ def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool) -> list[Wo
         g.icm_opt.apply(p.icm_grads.for_optimiser(g.icm_opt.params), lr=p.icm_lr)
     if g.curiosity_opt is not None and p.curiosity_grads is not None:
         g.curiosity_opt.apply(p.curiosity_grads.for_optimiser(g.curiosity_opt.params), lr=p.curiosity_lr)
-    if not freeze_obs_norm and p.obs_rows is not None:
-        rows = torch.from_numpy(p.obs_rows.astype(np.float64))  # the one copy the statistics need
+    if not freeze_obs_norm and p.obs_moments is not None:
         with g.policy_opt.lock:
-            g.policy.obs_norm.update(rows)
+            g.policy.obs_norm.fold(*p.obs_moments)
     with g.env_steps.get_lock():
         g.env_steps.value += p.env_steps
     stamped: list[WorkerMessage] = []
