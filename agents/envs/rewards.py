@@ -8,7 +8,14 @@ penalty delayed past a crash teaches nothing).
   + heading_weight * (1 + cos(heading error)) / 2``.
 * ``delayed``: the same terms accumulated and paid as one sum every ``delay_steps`` steps (and at
   the end of the episode), zero in between -- the delayed-reward problem the ICM is there to solve.
+  The default delay is 50 steps, 5 s at 10 Hz; a delay no longer than one A3C rollout would hand
+  every rollout its reward anyway, so trainers check it with ``check_delay``.
 * ``sparse``: ``capture_bonus`` on steps where the tracker is inside ``capture_radius_m``, else 0.
+
+Optional potential-based shaping (Ng, Harada & Russell 1999), paid every step in every mode:
+``F = shaping_gamma * Phi(s') - Phi(s)`` with ``Phi(s) = -shaping_weight * min(d, shaping_cap_m) /
+shaping_scale_m`` and ``Phi = 0`` at a terminal state, so the optimal policy of the unshaped reward is
+kept (with ``shaping_gamma`` equal to the learner's discount). Off by default (``shaping_weight = 0``).
 
 Safety penalties, each a ramp from 0 at its threshold to its weight at zero:
 separation from every other tracker below ``min_separation_m``; height above ground below
@@ -40,6 +47,10 @@ from agents.link.aircraft_state import AircraftState
 RewardMode = Literal["dense", "delayed", "sparse"]
 REWARD_MODES: tuple[RewardMode, ...] = ("dense", "delayed", "sparse")
 
+MIN_DELAY_S = 5.0
+"""Shortest delay ``check_delay`` accepts, simulated seconds: long enough that credit must travel
+across several rollouts and manoeuvres, not just across one step."""
+
 
 @dataclass(frozen=True, slots=True)
 class TrackerRewardConfig:
@@ -55,8 +66,9 @@ class TrackerRewardConfig:
     """Closing speed that earns the full closing weight."""
     heading_weight: float = 0.2
     """Weight of the heading-alignment term (1 aligned with the target, 0 opposite)."""
-    delay_steps: int = 10
-    """``delayed`` mode: pay the accumulated formation reward every this many steps."""
+    delay_steps: int = 50
+    """``delayed`` mode: pay the accumulated formation reward every this many steps (50 = 5 s at 10 Hz,
+    longer than the longest rollout Table 1 allows, 20)."""
     capture_radius_m: float = 50.0
     """``sparse`` mode: distance to the slot that counts as holding it."""
     capture_bonus: float = 1.0
@@ -73,12 +85,27 @@ class TrackerRewardConfig:
     """Airspeed below which the stall penalty starts (c172p stall ~25 m/s clean)."""
     stall_weight: float = 2.0
     """Stall penalty at zero airspeed."""
+    shaping_weight: float = 0.0
+    """Potential-based shaping: ``Phi = -shaping_weight * min(d, cap) / scale``; 0 turns it off."""
+    shaping_scale_m: float = 100.0
+    """Slot distance that is worth ``shaping_weight`` of potential."""
+    shaping_cap_m: float = 1000.0
+    """Distances beyond this have the potential of this distance: it bounds what a terminal state
+    (``Phi = 0``) can pay, ``shaping_weight * cap / scale``."""
+    shaping_gamma: float = 0.99
+    """Discount in ``F = gamma * Phi(s') - Phi(s)``; must equal the learner's (``Args.gamma``) for the
+    optimum to be kept exactly."""
 
     def __post_init__(self) -> None:
         if self.mode not in REWARD_MODES:
             raise ValueError(f"reward mode {self.mode!r} is not one of {REWARD_MODES}")
         if self.delay_steps < 1:
             raise ValueError(f"delay_steps must be >= 1, got {self.delay_steps}")
+        if self.shaping_weight < 0.0 or not 0.0 < self.shaping_gamma <= 1.0:
+            raise ValueError(
+                f"shaping_weight must be >= 0 and shaping_gamma in (0, 1], got {self.shaping_weight}, "
+                f"{self.shaping_gamma}"
+            )
         for name in (
             "distance_scale_m",
             "closing_scale_mps",
@@ -86,9 +113,34 @@ class TrackerRewardConfig:
             "min_separation_m",
             "min_agl_m",
             "min_airspeed_mps",
+            "shaping_scale_m",
+            "shaping_cap_m",
         ):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+
+def check_delay(cfg: TrackerRewardConfig, rollout_length: int, dt_s: float) -> None:
+    """Refuse a ``delayed`` reward that does not delay: ``delay_steps`` must cover ``MIN_DELAY_S`` of
+    flight at ``dt_s`` per step and be longer than ``rollout_length`` (the longest rollout the learner
+    may use). Other modes pass."""
+    if cfg.mode != "delayed":
+        return
+    if cfg.delay_steps <= rollout_length:
+        raise ValueError(
+            f"delay_steps {cfg.delay_steps} must be longer than the rollout ({rollout_length} steps): "
+            "a shorter delay pays every rollout its reward"
+        )
+    if cfg.delay_steps * dt_s < MIN_DELAY_S - 1e-9:
+        raise ValueError(
+            f"delay_steps {cfg.delay_steps} x {dt_s:g} s = {cfg.delay_steps * dt_s:g} s is shorter than "
+            f"{MIN_DELAY_S:g} s of flight (at least {math.ceil(MIN_DELAY_S / dt_s - 1e-9)} steps)"
+        )
+
+
+def potential(cfg: TrackerRewardConfig, slot_distance_m: float) -> float:
+    """The shaping potential ``Phi`` of a non-terminal state (0 when shaping is off)."""
+    return -cfg.shaping_weight * min(slot_distance_m, cfg.shaping_cap_m) / cfg.shaping_scale_m
 
 
 @dataclass(frozen=True, slots=True)
@@ -152,21 +204,37 @@ class TrackerReward:
     config: TrackerRewardConfig = field(default_factory=TrackerRewardConfig)
     _pending: float = 0.0
     _steps: int = 0
+    _phi: float | None = None
 
-    def reset(self) -> None:
-        """Forget anything accumulated."""
+    def reset(self, x: TrackerRewardInputs | None = None) -> None:
+        """Forget anything accumulated; ``x``: the episode's first state, whose potential the first
+        step's shaping starts from (None: the first step pays no shaping)."""
         self._pending = 0.0
         self._steps = 0
+        self._phi = None if x is None else potential(self.config, x.slot_distance_m)
+
+    def shaping(self, x: TrackerRewardInputs, terminal: bool) -> float:
+        """``gamma * Phi(s') - Phi(s)`` for the step into ``x`` (``Phi(s') = 0`` if ``terminal``);
+        remembers ``Phi(s')``."""
+        cfg = self.config
+        if cfg.shaping_weight == 0.0:
+            return 0.0
+        nxt = 0.0 if terminal else potential(cfg, x.slot_distance_m)
+        f = 0.0 if self._phi is None else cfg.shaping_gamma * nxt - self._phi
+        self._phi = nxt
+        return f
 
     @property
     def pending(self) -> float:
         """Formation reward accumulated and not yet paid (``delayed`` mode)."""
         return self._pending
 
-    def step(self, x: TrackerRewardInputs, episode_over: bool = False) -> float:
-        """Reward of one step; ``episode_over`` pays out whatever ``delayed`` mode still holds."""
+    def step(self, x: TrackerRewardInputs, episode_over: bool = False, terminal: bool = False) -> float:
+        """Reward of one step; ``episode_over`` pays out whatever ``delayed`` mode still holds;
+        ``terminal`` (a crash or loss, not a time limit) sets the next potential to 0."""
         cfg = self.config
-        penalty = safety_penalty(cfg, x)
+        # shaping is paid at once in every mode, like the penalties: it enters as a negative penalty
+        penalty = safety_penalty(cfg, x) - self.shaping(x, terminal)
         if cfg.mode == "sparse":
             return (cfg.capture_bonus if x.slot_distance_m <= cfg.capture_radius_m else 0.0) - penalty
         if cfg.mode == "dense":

@@ -13,6 +13,10 @@ Termination of a tracker: below ``min_agl_m``, slower than ``min_airspeed_mps``,
 ``max_slot_distance_m`` from its slot (lost); all trackers terminate if the target crashes.
 Truncation: ``episode_s`` elapsed. Finished agents leave ``agents``, as PettingZoo requires.
 
+Trackers start ``start_aft_m`` behind their slots, or, with ``curriculum`` set, at the offset of an
+``OffsetCurriculum`` that the env feeds with each finished episode (its trackers' time within the
+curriculum's radius) when the next ``reset`` comes; ``start_offset_m`` says where they start.
+
 The servers start on the first ``reset`` (``fleet.FleetOwner``), so the env pickles (SuperSuit's
 ``concat_vec_envs_v1`` and subprocess vector envs pickle it). ``state()`` is the global state
 (every aircraft's, PettingZoo's ``state_space``); PettingZoo's module convention is
@@ -33,6 +37,7 @@ import pymap3d
 from pettingzoo import ParallelEnv  # type: ignore[import-untyped]
 
 from agents.envs.course import Course, CourseConfig, Setpoint
+from agents.envs.curriculum import CurriculumConfig, OffsetCurriculum
 from agents.envs.fleet import FleetOwner, LinkConfig, StartState
 from agents.envs.geometry import (
     Slot,
@@ -113,6 +118,8 @@ class SwarmEnvConfig:
     """Target start calibrated airspeed (100 kt)."""
     start_aft_m: float = 240.0
     """Trackers start this far behind their slots ..."""
+    curriculum: CurriculumConfig | None = None
+    """None: trackers start ``start_aft_m`` behind their slots; else the curriculum's offset."""
     start_jitter_m: float = 10.0
     """... give or take this much (uniform, along and across; a third of it in height)."""
     start_speed_margin_mps: float = 5.0
@@ -180,6 +187,10 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
             FormationGuidance(slot, cfg.guidance, Autopilot(cfg.autopilot)) for slot in self.slots
         ]
         self._rewards = [TrackerReward(cfg.reward) for _ in self.possible_agents]
+        self.curriculum = OffsetCurriculum(cfg.curriculum) if cfg.curriculum is not None else None
+        """The start-offset curriculum (None: fixed ``start_aft_m``)."""
+        self._within = 0  # tracker-steps this episode inside the curriculum's radius ...
+        self._tracker_steps = 0  # ... of this many
         self._rng = np.random.default_rng()
         self._course: Course | None = None
         self._states: list[AircraftState] = []
@@ -229,6 +240,9 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         cfg = self.config
+        if self.curriculum is not None and self._tracker_steps > 0:
+            self.curriculum.record(self.curriculum.episode_succeeded(self._within, self._tracker_steps))
+        self._within = self._tracker_steps = 0
         heading_deg, self._course = Course.draw(
             self._rng, cfg.episode_s, cfg.start_alt_m, cfg.start_speed_mps, cfg.course
         )
@@ -241,7 +255,8 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         for i in range(cfg.n_trackers):
             self._stabilisers[i].reset()
             self._guidance[i].reset()
-            self._rewards[i].reset()
+            self._rewards[i].reset(measure(self.target_state, self.tracker_states[i], self.slots[i],
+                                           self._others(i)))
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":
             self.render()
@@ -249,12 +264,17 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
             a: self._info(i) for i, a in enumerate(self.possible_agents)
         }
 
+    @property
+    def start_offset_m(self) -> float:
+        """How far behind their slots the trackers start the next episode (or started this one)."""
+        return self.curriculum.offset_m if self.curriculum is not None else self.config.start_aft_m
+
     def _tracker_start(self, slot: Slot, heading_deg: float) -> StartState:
         cfg = self.config
         jitter = self._rng.uniform(-cfg.start_jitter_m, cfg.start_jitter_m, size=3) * np.array(
             [1.0, 1.0, 1 / 3]
         )
-        frd = slot.heading_frame_m() + np.array([-cfg.start_aft_m, 0.0, 0.0]) + jitter
+        frd = slot.heading_frame_m() + np.array([-self.start_offset_m, 0.0, 0.0]) + jitter
         n, e, d = heading_frame_to_ned(frd, math.radians(heading_deg))
         lat, lon, alt = pymap3d.ned2geodetic(n, e, d, cfg.lat_deg, cfg.lon_deg, cfg.start_alt_m)
         return StartState(
@@ -297,7 +317,12 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
                 or own.airspeed_mps < cfg.min_airspeed_mps
                 or x.slot_distance_m > cfg.max_slot_distance_m
             )
-            rewards[agent] = float(self._rewards[i].step(x, episode_over=terminated or truncated))
+            rewards[agent] = float(
+                self._rewards[i].step(x, episode_over=terminated or truncated, terminal=terminated)
+            )
+            if self.curriculum is not None:
+                self._tracker_steps += 1
+                self._within += x.slot_distance_m <= self.curriculum.config.success_radius_m
             terms[agent], truncs[agent] = bool(terminated), bool(truncated and not terminated)
             obs[agent], infos[agent] = self._observe(i), self._info(i)
         self.agents = [a for a in live if not (terms[a] or truncs[a])]

@@ -24,6 +24,7 @@ from agents.envs import (
     TrackerEnv,
     TrackerEnvConfig,
 )
+from agents.envs.curriculum import CurriculumConfig
 from agents.envs.rewards import TrackerRewardConfig
 from agents.link.fdm_client import Addr
 from agents.link.servers import ServerProcess, start_server
@@ -198,6 +199,56 @@ def test_reward_modes_dense_delayed_sparse(pool: list[tuple[Addr, Addr]]) -> Non
     assert list(paid) == [4, 9, 14, 19]  # every 5th step
     np.testing.assert_allclose(delayed[4], dense[:5].sum(), rtol=1e-9)
     assert np.all(sparse == 0.0)  # starting ~240 m out, never inside the 50 m capture radius
+
+
+def test_shaping_in_the_env_is_gamma_phi_next_minus_phi_of_the_slot_distances(
+    pool: list[tuple[Addr, Addr]],
+) -> None:
+    runs = {}
+    for w in (0.0, 4.0):
+        reward = TrackerRewardConfig(shaping_weight=w, shaping_gamma=0.95)
+        env = SwarmEnv(swarm_config(pool, 2, reward=reward))
+        try:
+            _, info = env.reset(seed=8)
+            dists, rews = [info["tracker_0"]["slot_distance_m"]], []
+            for _ in range(15):  # the guidance flies everyone, the same way for the same seed
+                _, rew, _, _, info = env.step({})
+                dists.append(info["tracker_0"]["slot_distance_m"])
+                rews.append(rew["tracker_0"])
+            runs[w] = (np.asarray(dists), np.asarray(rews))
+        finally:
+            env.close()
+    (d0, plain), (d4, shaped) = runs[0.0], runs[4.0]
+    np.testing.assert_allclose(d0, d4)
+    phi = -4.0 * d4 / 100.0
+    np.testing.assert_allclose(shaped - plain, 0.95 * phi[1:] - phi[:-1], rtol=1e-9, atol=1e-12)
+    assert np.all(np.diff(d4) < 0.0) and np.all(shaped > plain)  # closing in pays, beyond the discount
+
+
+def test_curriculum_widens_the_start_offset_after_a_success(pool: list[tuple[Addr, Addr]]) -> None:
+    cur = CurriculumConfig(start_m=30.0, final_m=240.0, step_m=60.0, window=1, promote_rate=1.0,
+                           success_radius_m=50.0, success_frac=0.9)
+    env = SwarmEnv(swarm_config(pool, 2, curriculum=cur))
+    try:
+        starts = []
+        for _ in range(3):
+            _, info = env.reset(seed=2)  # judges the episode before, then places the trackers
+            starts.append((env.start_offset_m, info["tracker_0"]["slot_distance_m"]))
+            while env.agents:  # the guidance flies: from 30 m it holds 50 m, from 90 m not in 3 s
+                _, _, _, _, info = env.step({})
+        assert env.curriculum is not None and env.curriculum.promotions == 1
+        (o1, d1), (o2, d2), (o3, d3) = starts
+        assert (o1, o2, o3) == (30.0, 90.0, 90.0)
+        assert abs(d1 - 30.0) < 20.0 and abs(d2 - 90.0) < 20.0 and abs(d3 - 90.0) < 20.0
+    finally:
+        env.close()
+    fixed = SwarmEnv(swarm_config(pool, 2))
+    try:
+        _, info = fixed.reset(seed=2)
+        assert fixed.curriculum is None and fixed.start_offset_m == 240.0
+        assert abs(info["tracker_0"]["slot_distance_m"] - 240.0) < 20.0
+    finally:
+        fixed.close()
 
 
 def test_missing_action_means_the_guidance_flies_it(pool: list[tuple[Addr, Addr]]) -> None:

@@ -14,8 +14,10 @@ from agents.envs.rewards import (
     TrackerReward,
     TrackerRewardConfig,
     TrackerRewardInputs,
+    check_delay,
     formation_reward,
     measure,
+    potential,
     safety_penalty,
     target_reward,
 )
@@ -131,3 +133,83 @@ def test_target_reward_hand_computed() -> None:
     assert target_reward(cfg, math.radians(5.0), 15.24, 24.0, 0.35) == pytest.approx(math.exp(-0.5))
     # Heading error wraps: 355 deg off is 5 deg off.
     assert target_reward(cfg, math.radians(355.0), 0.0, 0.0, 0.0) == pytest.approx(math.exp(-0.125))
+
+
+def test_default_delay_pays_fifty_steps_at_once() -> None:
+    cfg = TrackerRewardConfig(mode="delayed")
+    assert cfg.delay_steps == 50
+    reward = TrackerReward(cfg)
+    xs = [inputs(slot_distance_m=2.0 * i) for i in range(120)]
+    got = [reward.step(x, episode_over=i == len(xs) - 1) for i, x in enumerate(xs)]
+    assert [i for i, r in enumerate(got) if r != 0.0] == [49, 99, 119]
+    dense = TrackerRewardConfig(mode="dense")
+    assert got[49] == pytest.approx(sum(formation_reward(dense, x) for x in xs[:50]))
+    assert got[99] == pytest.approx(sum(formation_reward(dense, x) for x in xs[50:100]))
+    assert got[119] == pytest.approx(sum(formation_reward(dense, x) for x in xs[100:]))
+
+
+def test_check_delay_refuses_a_delay_that_does_not_delay() -> None:
+    check_delay(TrackerRewardConfig(mode="delayed", delay_steps=50), rollout_length=20, dt_s=0.1)
+    # dense and sparse do not delay: nothing to check
+    check_delay(TrackerRewardConfig(mode="dense", delay_steps=1), rollout_length=20, dt_s=0.1)
+    with pytest.raises(ValueError, match="longer than the rollout"):
+        check_delay(TrackerRewardConfig(mode="delayed", delay_steps=20), rollout_length=20, dt_s=0.5)
+    with pytest.raises(ValueError, match="shorter than 5 s of flight .at least 50 steps"):
+        check_delay(TrackerRewardConfig(mode="delayed", delay_steps=49), rollout_length=20, dt_s=0.1)
+    # at 20 Hz decisions, 5 s is 100 steps
+    with pytest.raises(ValueError, match="at least 100 steps"):
+        check_delay(TrackerRewardConfig(mode="delayed", delay_steps=60), rollout_length=20, dt_s=0.05)
+
+
+def test_potential_is_minus_scaled_capped_distance() -> None:
+    cfg = TrackerRewardConfig(shaping_weight=2.0, shaping_scale_m=100.0, shaping_cap_m=1000.0)
+    assert potential(cfg, 0.0) == 0.0
+    assert potential(cfg, 250.0) == pytest.approx(-5.0)
+    assert potential(cfg, 5000.0) == pytest.approx(-20.0)  # capped at 1000 m
+    assert potential(TrackerRewardConfig(), 250.0) == 0.0  # off by default
+
+
+def test_shaping_is_gamma_phi_next_minus_phi_and_zero_at_a_terminal() -> None:
+    cfg = TrackerRewardConfig(mode="sparse", shaping_weight=1.0, shaping_gamma=0.9)
+    reward = TrackerReward(cfg)
+    reward.reset(inputs(slot_distance_m=300.0))  # Phi = -3
+    # 300 -> 200 m, outside the capture radius: F = 0.9 * -2 - (-3) = 1.2
+    assert reward.step(inputs(slot_distance_m=200.0)) == pytest.approx(1.2)
+    # 200 -> 40 m, inside: bonus 1 + 0.9 * -0.4 - (-2)
+    assert reward.step(inputs(slot_distance_m=40.0)) == pytest.approx(1.0 - 0.36 + 2.0)
+    # a terminal step has Phi(s') = 0: F = -Phi(s) = 0.4; bonus 1 since still inside
+    assert reward.step(inputs(slot_distance_m=40.0), episode_over=True, terminal=True) == pytest.approx(1.4)
+
+
+def test_shaping_telescopes_and_keeps_the_dense_reward() -> None:
+    gamma = 0.99
+    shaped = TrackerReward(TrackerRewardConfig(shaping_weight=3.0, shaping_gamma=gamma))
+    plain = TrackerReward(TrackerRewardConfig())
+    ds = [400.0, 350.0, 380.0, 200.0, 90.0, 120.0, 30.0]
+    shaped.reset(inputs(slot_distance_m=ds[0]))
+    plain.reset(inputs(slot_distance_m=ds[0]))
+    disc_f = 0.0
+    for t, d in enumerate(ds[1:]):
+        x = inputs(slot_distance_m=d)
+        disc_f += gamma**t * (shaped.step(x) - plain.step(x))
+    # sum_t gamma^t F_t = gamma^T Phi(s_T) - Phi(s_0): the shaped return differs by a constant of s_0
+    # and the last state only, which is why the optimum is kept
+    T = len(ds) - 1
+    assert disc_f == pytest.approx(gamma**T * -3.0 * ds[-1] / 100.0 - (-3.0 * ds[0] / 100.0))
+
+
+def test_shaping_without_a_start_state_pays_nothing_on_the_first_step() -> None:
+    reward = TrackerReward(TrackerRewardConfig(shaping_weight=1.0))
+    x = inputs(slot_distance_m=100.0)
+    first = reward.step(x)
+    assert first == pytest.approx(formation_reward(reward.config, x))
+    assert reward.step(x) == pytest.approx(first + 0.99 * -1.0 - (-1.0))
+
+
+def test_bad_shaping_is_refused() -> None:
+    with pytest.raises(ValueError, match="shaping_weight"):
+        TrackerRewardConfig(shaping_weight=-1.0)
+    with pytest.raises(ValueError, match="shaping_gamma"):
+        TrackerRewardConfig(shaping_gamma=0.0)
+    with pytest.raises(ValueError, match="shaping_cap_m"):
+        TrackerRewardConfig(shaping_cap_m=0.0)

@@ -24,11 +24,20 @@ class SwarmSpec:
     """``attitude`` (setpoints held by the agent-side stabiliser) or ``surface``."""
     target_policy: str | None = None
     """Path of a target policy file (``None``: the scripted autopilot flies the target)."""
+    delay_steps: int = 50
+    """``delayed`` mode: steps whose reward is paid at once (``TrackerRewardConfig.delay_steps``)."""
+    shaping_weight: float = 0.0
+    """Potential-based shaping weight (``TrackerRewardConfig.shaping_weight``; 0: off)."""
+    shaping_gamma: float = 0.99
+    """Shaping discount; the learner's ``Args.gamma``."""
+    curriculum: bool = False
+    """Start-offset curriculum (``agents.envs.curriculum``, default settings) in training envs."""
 
 
 def swarm_config(spec: SwarmSpec) -> Any:
     """The ``SwarmEnvConfig`` a spec stands for (imports the envs lazily: workers pay, not importers)."""
     from agents.envs import SwarmEnvConfig
+    from agents.envs.curriculum import CurriculumConfig
     from agents.envs.rewards import TrackerRewardConfig
     from agents.policies import load_target_policy
 
@@ -37,7 +46,11 @@ def swarm_config(spec: SwarmSpec) -> Any:
     target = load_target_policy(spec.target_policy) if spec.target_policy is not None else None
     return SwarmEnvConfig(n_trackers=spec.n_trackers, episode_s=spec.episode_s,
                           action_mode=spec.action_mode,  # type: ignore[arg-type]
-                          reward=TrackerRewardConfig(mode=spec.reward_mode),  # type: ignore[arg-type]
+                          reward=TrackerRewardConfig(
+                              mode=spec.reward_mode,  # type: ignore[arg-type]
+                              delay_steps=spec.delay_steps, shaping_weight=spec.shaping_weight,
+                              shaping_gamma=spec.shaping_gamma),
+                          curriculum=CurriculumConfig() if spec.curriculum else None,
                           target_policy=target)
 
 

@@ -166,7 +166,8 @@ def evaluate(spec: SwarmSpec, policy: Any, seeds: list[int]) -> dict[str, float]
     from agents.envs import SwarmEnv
     from agents.rl.a3c import swarm_config
 
-    env = SwarmEnv(replace(swarm_config(spec), episode_s=120.0))
+    # the evaluation's task is fixed: 120 s from the full start offset, whatever training's curriculum
+    env = SwarmEnv(replace(swarm_config(spec), episode_s=120.0, curriculum=None))
     dists: list[float] = []
     lost = 0
     try:
@@ -233,6 +234,12 @@ class TrackerOptions:
     reward_mode: str = "dense"
     episode_s: float = 60.0
     """Training episode length, simulated seconds."""
+    delay_steps: int = 50
+    """``delayed`` reward: steps paid at once (>= 5 s of flight and longer than any rollout)."""
+    shaping: float = 0.0
+    """Potential-based shaping weight (``agents.envs.rewards``; 0: off)."""
+    curriculum: bool = False
+    """Widen the trackers' start offset as they succeed (``agents.envs.curriculum``)."""
     warm_start_steps: int = 0
     """Swarm steps of guidance demonstrations to clone first (0: from scratch)."""
     warm_start_noise: float = 0.15
@@ -277,6 +284,9 @@ class TrackerOptions:
             raise ValueError("backend ray needs Ray: pip install -e '.[ray]'")
         if not (self.budget_s > 0.0 and math.isfinite(self.budget_s)):
             raise ValueError(f"budget must be a positive number of seconds, got {self.budget_s}")
+        if self.shaping < 0.0:
+            raise ValueError(f"shaping must be >= 0, got {self.shaping}")
+        check_delay_options(self.reward_mode, self.delay_steps)
         if self.eval_episodes < 1 or self.workers < 1 or self.warm_start_steps < 0:
             raise ValueError("eval_episodes and workers must be >= 1, warm_start_steps >= 0")
         if self.ship and self.out is not None:
@@ -293,6 +303,18 @@ class TrackerOptions:
         return Path(self.out) if self.out is not None else Path(self.run_dir) / TRACKER_POLICY_NAME
 
 
+def check_delay_options(reward_mode: str, delay_steps: int) -> None:
+    """``agents.envs.rewards.check_delay`` against the longest rollout a run may use (``Args.t_max``
+    or the top of SRCW's ``rollout_length`` range) at the link's decision interval."""
+    from agents.envs.fleet import LinkConfig
+    from agents.envs.rewards import TrackerRewardConfig, check_delay
+    from agents.rl.srcw import SRCWRanges
+
+    longest = max(Args.t_max, SRCWRanges().rollout_length[1])
+    check_delay(TrackerRewardConfig(mode=reward_mode, delay_steps=delay_steps),  # type: ignore[arg-type]
+                longest, LinkConfig().dt_s)
+
+
 def shipped_policy() -> Path:
     """The shipped tracker policy, ``agents/policies/tracker_a3c.pt``."""
     from agents.policies import POLICY_DIR
@@ -301,7 +323,8 @@ def shipped_policy() -> Path:
 
 
 _FLAGS = {f: "--" + f.replace("_", "-") for f in (
-    "seed", "mode", "workers", "reward_mode", "episode_s", "warm_start_steps", "warm_start_noise", "dagger",
+    "seed", "mode", "workers", "reward_mode", "episode_s", "delay_steps", "shaping", "curriculum",
+    "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
     "critic_warmup", "srcw", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship",
     "backend", "ray_address")}
@@ -324,6 +347,12 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--workers", type=int, default=d.workers)
     p.add_argument("--reward-mode", default=d.reward_mode, choices=["dense", "delayed", "sparse"])
     p.add_argument("--episode-s", type=float, default=d.episode_s, help="training episode length")
+    p.add_argument("--delay-steps", type=int, default=d.delay_steps,
+                   help="delayed reward: steps paid at once (>= 5 s of flight, longer than a rollout)")
+    p.add_argument("--shaping", type=float, default=d.shaping,
+                   help="potential-based shaping weight, Phi = -w * slot distance / 100 m (0 = off)")
+    p.add_argument("--curriculum", action="store_true",
+                   help="start trackers near their slots and widen the offset as they succeed")
     p.add_argument("--warm-start-steps", type=int, default=d.warm_start_steps,
                    help="guidance demonstrations (0 = from scratch)")
     p.add_argument("--warm-start-noise", type=float, default=d.warm_start_noise)
@@ -376,7 +405,8 @@ def run(opts: TrackerOptions) -> int:
     t_start = time.monotonic()
     out = opts.policy_path()
     spec = SwarmSpec(n_trackers=2, reward_mode=opts.reward_mode, episode_s=opts.episode_s,
-                     target_policy=opts.target_policy)
+                     target_policy=opts.target_policy, delay_steps=opts.delay_steps,
+                     shaping_weight=opts.shaping, shaping_gamma=Args.gamma, curriculum=opts.curriculum)
     run_dir = Path(opts.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     base = Args(mode=opts.mode, seed=opts.seed, workers=opts.workers, run_dir=str(run_dir),
