@@ -1,19 +1,37 @@
-"""The delayed-reward experiment: A3C-ICM-SRCW vs A3C-ICM (fixed) vs plain A3C, delayed and sparse rewards.
+"""The delayed-reward experiment: plain A3C vs A3C-ICM (fixed hyperparameters) vs A3C-ICM-SRCW (paper preset).
 
-For every reward mode x algorithm x seed, train trackers (SwarmEnv, 2 workers, 2 trackers each) for
-the same environment-step budget and record each episode's mean distance to the formation slot.
-The score is the number of environment steps until the running mean (over ``--smooth`` episodes)
-of that distance first falls below ``--threshold-m``; a run that never gets there is reported as
-"not reached" with its best smoothed distance. Outputs (``--out``): ``results.json`` (every
-episode of every run), ``learning_curves.png`` and a Markdown table on stdout.
+For every reward mode x variant x seed, train trackers from scratch (SwarmEnv, ``--workers`` A3C
+workers, ``--trackers`` trackers each, one shared policy) for the same budget (``--minutes`` of wall
+clock and/or ``--budget-steps`` environment steps, whichever ends first) and record each episode's
+mean distance to the formation slot. Reward modes (``agents.envs.rewards``): ``dense`` every step,
+``delayed`` the reward of ``--delay-steps`` steps paid at once (checked: at least 5 s of flight and
+longer than any rollout), ``sparse`` only inside the capture radius.
 
-    python scripts/delayed_reward_experiment.py --budget-steps 20000 --seeds 1 2 3
-    python scripts/delayed_reward_experiment.py --small          # a smoke-sized run (minutes)
+The score of a run is the number of environment steps until the trailing mean (``--smooth``
+episodes) of that distance first falls to ``--threshold-m``; a run that never gets there is
+censored (counted as slower than every run that did). Per mode x variant the report gives the
+fraction of seeds that reached the threshold, the median steps to it with a bootstrap interval over
+seeds (``--bootstrap`` resamples; "not reached" where the median or a bound is censored), and per mode
+a two-sided exact Mann-Whitney test of A3C-ICM-SRCW against A3C on the censored scores (ties at
+"not reached" share a rank; a random-permutation test past ``EXACT_LIMIT`` assignments).
+
+Outputs (``--out``): one run folder per configuration, ``MODE-VARIANT-sSEED`` (TensorBoard events and
+checkpoint: ``testbed plot OUT/dense-*`` overlays the variants of a mode with seed bands; the script
+prints those commands), ``results.json`` (every episode of every run, written after each run, so an
+interrupted experiment keeps what finished; ``--keep`` merges an earlier file), ``learning_curves.png``
+and Markdown tables on stdout.
+
+    # the full experiment (3 modes x 3 variants x 5 seeds, 12 min each: about 3 h on 2 cores)
+    python scripts/delayed_reward_experiment.py --modes dense delayed sparse --seeds 1 2 3 4 5 --minutes 12
+    # an end-to-end check (2 seeds x 1 mode x 2 variants x 1 minute)
+    python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm-srcw --seeds 1 2 \\
+        --minutes 1 --out runs/delayed_check
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import platform
@@ -25,9 +43,14 @@ from typing import Any
 
 import numpy as np
 
-ALGOS = ("a3c-icm-srcw", "a3c-icm", "a3c")
+VARIANTS = ("a3c", "a3c-icm", "a3c-icm-srcw")
+"""Plain A3C; A3C with the ICM at fixed hyperparameters; A3C-ICM with SRCW's paper preset."""
+MODES = ("dense", "delayed", "sparse")
+EXACT_LIMIT = 200_000
+"""Largest number of group assignments the Mann-Whitney test enumerates exactly."""
 
 
+# -- scores -------------------------------------------------------------------------------------------
 def steps_to_threshold(steps: list[int], dist_m: list[float], threshold_m: float, smooth: int) -> int | None:
     """First env-step count at which the trailing mean of ``smooth`` episodes is <= threshold."""
     d = np.asarray(dist_m, dtype=float)
@@ -47,71 +70,191 @@ def best_smoothed(dist_m: list[float], smooth: int) -> float:
     return float(np.convolve(d, np.ones(smooth) / smooth, mode="valid").min())
 
 
-def run_one(reward_mode: str, algo: str, seed: int, cli: argparse.Namespace) -> dict[str, Any]:
-    """Train one configuration and return its learning curve."""
+def censored(scores: list[int | None]) -> np.ndarray:
+    """Steps to threshold with "not reached" as +inf (slower than any run that reached it)."""
+    return np.asarray([math.inf if s is None else float(s) for s in scores])
+
+
+def bootstrap_median(scores: list[int | None], resamples: int, seed: int = 0,
+                     level: float = 0.95) -> tuple[float, float, float]:
+    """Median of the censored scores and its percentile bootstrap interval over seeds (inf = censored).
+
+    The median of a sample with unreached runs is still defined while fewer than half are censored;
+    an interval bound at inf says that the budget is too short to bound it."""
+    x = censored(scores)
+    if len(x) == 0:
+        raise ValueError("bootstrap_median needs at least one score")
+    rng = np.random.default_rng(seed)
+    # sorted resamples: the median of an odd/even sample without averaging inf with a number
+    samples = np.sort(x[rng.integers(0, len(x), size=(resamples, len(x)))], axis=1)
+    meds = _median_sorted(samples)
+    lo, hi = np.percentile(meds, [100 * (1 - level) / 2, 100 * (1 + level) / 2], method="lower")
+    return float(_median_sorted(np.sort(x)[None, :])[0]), float(lo), float(hi)
+
+
+def _median_sorted(rows: np.ndarray) -> np.ndarray:
+    n = rows.shape[1]
+    if n % 2:
+        return rows[:, n // 2]
+    a, b = rows[:, n // 2 - 1], rows[:, n // 2]
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isinf(b), b, (a + b) / 2)
+
+
+def mann_whitney(a: list[int | None], b: list[int | None], seed: int = 0,
+                 permutations: int = 20_000) -> tuple[float, float]:
+    """Two-sided Mann-Whitney test on censored scores: (U of ``a``, p-value).
+
+    Exact (every assignment of the pooled ranks to the groups) up to ``EXACT_LIMIT`` assignments,
+    else ``permutations`` random ones. Lower scores are better: U counts pairs where ``a`` is faster
+    (ties half)."""
+    x, y = censored(a), censored(b)
+    if len(x) == 0 or len(y) == 0:
+        raise ValueError("mann_whitney needs scores in both groups")
+    pooled = np.concatenate([x, y])
+    ranks = _midranks(pooled)
+    n, m = len(x), len(y)
+    mean_r = n * (n + m + 1) / 2.0
+
+    def dev(idx: np.ndarray) -> np.ndarray:
+        return np.asarray(np.abs(ranks[idx].sum(axis=-1) - mean_r))
+
+    observed = float(abs(ranks[:n].sum() - mean_r))
+    if math.comb(n + m, n) <= EXACT_LIMIT:
+        groups = np.asarray(list(itertools.combinations(range(n + m), n)))
+    else:
+        rng = np.random.default_rng(seed)
+        groups = np.argsort(rng.random((permutations, n + m)), axis=1)[:, :n]
+    p = float(np.mean(dev(groups) >= observed - 1e-9))
+    u = float(sum((xi < yj) + 0.5 * (xi == yj) for xi in x for yj in y))
+    return u, p
+
+
+def _midranks(v: np.ndarray) -> np.ndarray:
+    order = np.argsort(v, kind="stable")
+    ranks = np.empty(len(v))
+    sv = v[order]
+    i = 0
+    while i < len(v):
+        j = i
+        while j + 1 < len(v) and sv[j + 1] == sv[i]:
+            j += 1
+        ranks[order[i:j + 1]] = (i + j) / 2.0 + 1.0
+        i = j + 1
+    return ranks
+
+
+# -- runs ---------------------------------------------------------------------------------------------
+def run_dir_of(out: Path, mode: str, variant: str, seed: int) -> Path:
+    """The run folder of one configuration."""
+    return out / f"{mode}-{variant}-s{seed}"
+
+
+def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict[str, Any]:
+    """Train one configuration from scratch and return its learning curve and score."""
     from agents.rl.a3c import Args, SwarmSpec, make_swarm_env, train_with_spec
 
-    spec = SwarmSpec(n_trackers=cli.trackers, reward_mode=reward_mode, episode_s=cli.episode_s)
-    args = Args(mode=algo, seed=seed, workers=cli.workers, total_env_steps=cli.budget_steps,
-                max_seconds=cli.max_seconds, run_dir=str(Path(cli.out) / f"{reward_mode}-{algo}-s{seed}"),
-                tensorboard=True, checkpoint_every_s=1e9)
+    spec = SwarmSpec(n_trackers=cli.trackers, reward_mode=mode, episode_s=cli.episode_s,
+                     delay_steps=cli.delay_steps, shaping_weight=cli.shaping, shaping_gamma=Args.gamma,
+                     curriculum=cli.curriculum)
+    # a3c-icm-srcw runs SRCW's paper preset (Args' default); a3c-icm keeps Args' fixed values
+    args = Args(mode=variant, seed=seed,  # type: ignore[arg-type]  # parse() admits VARIANTS only workers=cli.workers, total_env_steps=cli.budget_steps,
+                max_seconds=cli.minutes * 60.0, run_dir=str(run_dir_of(Path(cli.out), mode, variant, seed)),
+                tensorboard=True, reward_scale=cli.reward_scale)
     t0 = time.monotonic()
     result = train_with_spec(args, spec, make_swarm_env)
     eps = sorted(result.episodes, key=lambda e: e.env_steps)
     steps = [e.env_steps for e in eps]
     dist = [e.mean_slot_distance_m for e in eps]
-    return {"reward_mode": reward_mode, "algo": algo, "seed": seed, "env_steps": result.env_steps,
+    return {"reward_mode": mode, "variant": variant, "seed": seed, "env_steps": result.env_steps,
+            "run_dir": args.run_dir,
             "wall_s": round(time.monotonic() - t0, 1), "env_steps_per_s": round(result.env_steps_per_s, 1),
             "episode_steps": steps, "episode_slot_distance_m": dist,
             "episode_ext_return": [e.ext_return for e in eps],
+            "episode_int_return": [e.int_return for e in eps],
             "steps_to_threshold": steps_to_threshold(steps, dist, cli.threshold_m, cli.smooth),
             "best_smoothed_distance_m": best_smoothed(dist, cli.smooth),
             "final_hyper": result.hyper.as_dict(), "srcw_changes": len(result.srcw_changes)}
 
 
-def table(runs: list[dict[str, Any]], cli: argparse.Namespace) -> str:
-    """Markdown: per mode x algo, seeds reaching the threshold, median steps, best smoothed distance."""
-    lines = [f"| reward | algorithm | reached {cli.threshold_m:g} m (seeds) | median steps to reach | "
-             f"best {cli.smooth}-episode mean distance, m (per seed) | steps/s |",
-             "|---|---|---|---|---|---|"]
+# -- report -------------------------------------------------------------------------------------------
+def _fmt_steps(v: float) -> str:
+    return "not reached" if math.isinf(v) else f"{v:.0f}"
+
+
+def summary(runs: list[dict[str, Any]], cli: argparse.Namespace) -> dict[str, Any]:
+    """Per mode x variant: seeds reaching the threshold, median steps with its bootstrap interval;
+    per mode: the Mann-Whitney test of a3c-icm-srcw against a3c."""
+    cells: dict[str, Any] = {}
+    tests: dict[str, Any] = {}
     for mode in cli.modes:
-        for algo in cli.algos:
-            rs = [r for r in runs if r["reward_mode"] == mode and r["algo"] == algo]
+        for variant in cli.variants:
+            rs = [r for r in runs if r["reward_mode"] == mode and r["variant"] == variant]
             if not rs:
                 continue
-            reached = [r["steps_to_threshold"] for r in rs if r["steps_to_threshold"] is not None]
-            med = f"{int(np.median(reached))}" if reached else "not reached"
-            best = ", ".join(f"{r['best_smoothed_distance_m']:.0f}" for r in rs)
-            sps = np.mean([r["env_steps_per_s"] for r in rs])
-            lines.append(f"| {mode} | {algo} | {len(reached)}/{len(rs)} | {med} | {best} | {sps:.0f} |")
+            scores = [r["steps_to_threshold"] for r in rs]
+            med, lo, hi = bootstrap_median(scores, cli.bootstrap)
+            cells[f"{mode}/{variant}"] = {
+                "seeds": [r["seed"] for r in rs], "reached": sum(s is not None for s in scores),
+                "runs": len(rs), "median_steps": med, "ci95": [lo, hi],
+                "best_smoothed_distance_m": [r["best_smoothed_distance_m"] for r in rs],
+                "env_steps": [r["env_steps"] for r in rs],
+                "env_steps_per_s": float(np.mean([r["env_steps_per_s"] for r in rs]))}
+        a = [r["steps_to_threshold"] for r in runs if r["reward_mode"] == mode and r["variant"] == "a3c"]
+        s = [r["steps_to_threshold"] for r in runs
+             if r["reward_mode"] == mode and r["variant"] == "a3c-icm-srcw"]
+        if a and s:
+            u, p = mann_whitney(s, a)
+            tests[mode] = {"u_srcw_faster": u, "p_two_sided": p, "n_srcw": len(s), "n_a3c": len(a)}
+    return {"cells": cells, "tests": tests}
+
+
+def table(summ: dict[str, Any], cli: argparse.Namespace) -> str:
+    """Markdown tables of ``summary``."""
+    lines = [f"| reward | variant | reached {cli.threshold_m:g} m | median env steps to it (95 % bootstrap) "
+             f"| best {cli.smooth}-episode mean distance, m (per seed) | env steps (per seed) | steps/s |",
+             "|---|---|---|---|---|---|---|"]
+    for key, c in summ["cells"].items():
+        mode, variant = key.split("/")
+        best = ", ".join("-" if math.isnan(b) else f"{b:.0f}" for b in c["best_smoothed_distance_m"])
+        lines.append(f"| {mode} | {variant} | {c['reached']}/{c['runs']} | {_fmt_steps(c['median_steps'])} "
+                     f"({_fmt_steps(c['ci95'][0])} .. {_fmt_steps(c['ci95'][1])}) | {best} | "
+                     f"{', '.join(str(s) for s in c['env_steps'])} | {c['env_steps_per_s']:.0f} |")
+    if summ["tests"]:
+        lines += ["", "| reward | A3C-ICM-SRCW vs A3C: U (pairs where SRCW is faster) | n | p (two-sided) |",
+                  "|---|---|---|---|"]
+        for mode, t in summ["tests"].items():
+            lines.append(f"| {mode} | {t['u_srcw_faster']:g} of {t['n_srcw'] * t['n_a3c']} | "
+                         f"{t['n_srcw']} vs {t['n_a3c']} | {t['p_two_sided']:.3f} |")
     return "\n".join(lines)
 
 
 def plot(runs: list[dict[str, Any]], cli: argparse.Namespace, path: Path) -> None:
-    """One panel per reward mode: smoothed slot distance vs env steps, mean over seeds, per algorithm."""
+    """One panel per reward mode: smoothed slot distance vs env steps, per seed and mean, per variant."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(cli.modes), figsize=(6 * len(cli.modes), 4), squeeze=False)
-    grid = np.linspace(0, cli.budget_steps, 50)
+    top = max((r["env_steps"] for r in runs), default=1)
+    grid = np.linspace(0, top, 50)
     for ax, mode in zip(axes[0], cli.modes, strict=True):
-        for algo in cli.algos:
+        for variant in cli.variants:
             curves = []
-            for r in (r for r in runs if r["reward_mode"] == mode and r["algo"] == algo):
+            for r in (r for r in runs if r["reward_mode"] == mode and r["variant"] == variant):
                 d = np.asarray(r["episode_slot_distance_m"], float)
                 s = np.asarray(r["episode_steps"], float)
                 if len(d) < cli.smooth:
                     continue
                 sm = np.convolve(d, np.ones(cli.smooth) / cli.smooth, mode="valid")
-                curves.append(np.interp(grid, s[cli.smooth - 1:], sm, left=np.nan))
-                ax.plot(s[cli.smooth - 1:], sm, lw=0.5, alpha=0.35, color=_colour(algo))
+                curves.append(np.interp(grid, s[cli.smooth - 1:], sm, left=np.nan, right=np.nan))
+                ax.plot(s[cli.smooth - 1:], sm, lw=0.5, alpha=0.35, color=_colour(variant))
             if curves:
                 with np.errstate(all="ignore"), warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)  # grid points before any episode
                     mean = np.nanmean(np.vstack(curves), axis=0)
-                ax.plot(grid, mean, lw=2, color=_colour(algo), label=algo)
+                ax.plot(grid, mean, lw=2, color=_colour(variant), label=f"{variant} ({len(curves)} seeds)")
         ax.axhline(cli.threshold_m, ls="--", color="grey", lw=1)
         ax.set(title=f"reward mode: {mode}", xlabel="environment steps (all workers)",
                ylabel=f"slot distance, m ({cli.smooth}-episode mean)")
@@ -121,68 +264,79 @@ def plot(runs: list[dict[str, Any]], cli: argparse.Namespace, path: Path) -> Non
     plt.close(fig)
 
 
-def _colour(algo: str) -> str:
-    return {"a3c-icm-srcw": "tab:red", "a3c-icm": "tab:blue", "a3c": "tab:green"}[algo]
+def _colour(variant: str) -> str:
+    return {"a3c-icm-srcw": "tab:red", "a3c-icm": "tab:blue", "a3c": "tab:green"}[variant]
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    """Command line."""
+    """Command line; a delay that does not delay is refused here, before any run starts."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--modes", nargs="+", default=["delayed", "sparse"],
-                   choices=["dense", "delayed", "sparse"])
-    p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS))
-    p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
-    p.add_argument("--budget-steps", type=int, default=20_000, help="environment steps per run")
-    p.add_argument("--max-seconds", type=float, default=600.0, help="wall-clock cap per run")
+    p.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4, 5])
+    p.add_argument("--minutes", type=float, default=12.0, help="wall-clock budget per run")
+    p.add_argument("--budget-steps", type=int, default=10**9, help="environment-step budget per run")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--trackers", type=int, default=2)
     p.add_argument("--episode-s", type=float, default=60.0, help="training episode length, seconds")
+    p.add_argument("--delay-steps", type=int, default=50, help="delayed mode: steps paid at once")
+    p.add_argument("--shaping", type=float, default=0.0,
+                   help="potential-based shaping weight (0: off; it would undo the delay, so off by default)")
+    p.add_argument("--curriculum", action="store_true", help="start-offset curriculum in training")
+    p.add_argument("--reward-scale", type=float, default=0.05, help="Args.reward_scale (the recipe's)")
     p.add_argument("--threshold-m", type=float, default=150.0, help="tracking threshold (slot distance)")
     p.add_argument("--smooth", type=int, default=3, help="episodes in the trailing mean")
+    p.add_argument("--bootstrap", type=int, default=10_000, help="bootstrap resamples")
     p.add_argument("--out", default="runs/delayed_reward")
     p.add_argument("--keep", default=None,
-                   help="results.json of an earlier run: its runs of other configurations join the table")
-    p.add_argument("--small", action="store_true", help="smoke size: 1 seed, 2000 steps, 20 s episodes")
+                   help="results.json of an earlier run: its runs of other configurations join the report")
     cli = p.parse_args(argv)
-    if cli.small:
-        cli.seeds, cli.budget_steps, cli.episode_s, cli.smooth = cli.seeds[:1], 2000, 20.0, 2
+    if cli.minutes <= 0 or cli.budget_steps < 1 or cli.smooth < 1 or cli.bootstrap < 1:
+        p.error("--minutes, --budget-steps, --smooth and --bootstrap must be positive")
+    if "delayed" in cli.modes:
+        from agents.rl.recipes.trackers import check_delay_options
+
+        try:
+            check_delay_options("delayed", cli.delay_steps)
+        except ValueError as exc:
+            p.error(str(exc))
     return cli
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run every configuration, write results.json and the PNG, print the table."""
-    cli = parse(sys.argv[1:] if argv is None else argv)
+    """Run every configuration, write results.json and the PNG, print the tables and plot commands."""
+    argv = sys.argv[1:] if argv is None else argv
+    cli = parse(argv)
     out = Path(cli.out)
     out.mkdir(parents=True, exist_ok=True)
     runs: list[dict[str, Any]] = []
     if cli.keep:
-        todo = {(m, a, sd) for m in cli.modes for a in cli.algos for sd in cli.seeds}
+        todo = {(m, v, sd) for m in cli.modes for v in cli.variants for sd in cli.seeds}
         kept = json.loads(Path(cli.keep).read_text())["runs"]
-        runs = [r for r in kept if (r["reward_mode"], r["algo"], r["seed"]) not in todo]
+        runs = [r for r in kept if (r["reward_mode"], r["variant"], r["seed"]) not in todo]
+    meta = {"command": " ".join(["python", "scripts/delayed_reward_experiment.py", *argv]),
+            "machine": f"{platform.node()} {platform.processor() or platform.machine()}",
+            "cli": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(cli).items()}}
     for mode in cli.modes:
         for seed in cli.seeds:
-            for algo in cli.algos:
-                r = run_one(mode, algo, seed, cli)
+            for variant in cli.variants:
+                r = run_one(mode, variant, seed, cli)
                 runs.append(r)
-                print(f"{mode:8s} {algo:13s} seed {seed}: {r['env_steps']} steps in {r['wall_s']} s, "
+                print(f"{mode:8s} {variant:13s} seed {seed}: {r['env_steps']} steps in {r['wall_s']} s, "
                       f"to threshold: {r['steps_to_threshold']}, best {r['best_smoothed_distance_m']:.0f} m",
                       flush=True)
-                command = ["python", "scripts/delayed_reward_experiment.py", *sys.argv[1:]]
-                meta = {"command": " ".join(command),
-                        "machine": f"{platform.node()} {platform.processor() or platform.machine()}",
-                        "cli": {k: v for k, v in vars(replace_ns(cli)).items()}}
                 (out / "results.json").write_text(json.dumps({"meta": meta, "runs": runs}, indent=1))
     # report over every configuration present (kept ones included), in the canonical order
-    cli.modes = [m for m in ("dense", "delayed", "sparse") if any(r["reward_mode"] == m for r in runs)]
-    cli.algos = [a for a in ALGOS if any(r["algo"] == a for r in runs)]
+    cli.modes = [m for m in MODES if any(r["reward_mode"] == m for r in runs)]
+    cli.variants = [v for v in VARIANTS if any(r["variant"] == v for r in runs)]
+    summ = summary(runs, cli)
+    (out / "results.json").write_text(json.dumps({"meta": meta, "runs": runs, "summary": summ}, indent=1))
     plot(runs, cli, out / "learning_curves.png")
-    print(table(runs, cli))
+    print(table(summ, cli))
+    for mode in cli.modes:
+        dirs = " ".join(r["run_dir"] for r in runs if r["reward_mode"] == mode)
+        print(f"testbed plot {dirs} --out {out / 'plots' / mode}")
     return 0
-
-
-def replace_ns(ns: argparse.Namespace) -> argparse.Namespace:
-    """A JSON-friendly copy of the namespace."""
-    return argparse.Namespace(**{k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(ns).items()})
 
 
 if __name__ == "__main__":

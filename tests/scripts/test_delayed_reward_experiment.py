@@ -1,0 +1,75 @@
+"""The delayed-reward experiment's statistics (pure): scores, censoring, bootstrap, Mann-Whitney."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "delayed_reward_experiment.py"
+
+
+def load() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("delayed_reward_experiment", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+exp = load()
+
+
+def test_steps_to_threshold_uses_the_trailing_mean() -> None:
+    steps = [100, 200, 300, 400, 500]
+    dist = [400.0, 200.0, 120.0, 100.0, 90.0]
+    # trailing means of 3: 240, 140 (at 400 steps) -> first <= 150 at 400
+    assert exp.steps_to_threshold(steps, dist, 150.0, 3) == 400
+    assert exp.steps_to_threshold(steps, dist, 50.0, 3) is None
+    assert exp.best_smoothed(dist, 3) == pytest.approx((120 + 100 + 90) / 3)
+
+
+def test_bootstrap_median_of_censored_scores() -> None:
+    med, lo, hi = exp.bootstrap_median([100, 200, 300, 400, 500], resamples=4000)
+    assert med == 300.0 and 100.0 <= lo < med < hi <= 500.0
+    # two of five censored: the median is still the third-fastest, the upper bound unbounded
+    med, lo, hi = exp.bootstrap_median([100, 200, 300, None, None], resamples=4000)
+    assert med == 300.0 and lo >= 100.0 and math.isinf(hi)
+    # most censored: the median itself is "not reached"
+    med, _, _ = exp.bootstrap_median([100, None, None], resamples=100)
+    assert math.isinf(med)
+    # even count: the mean of the middle two, or inf if one of them is censored
+    assert exp.bootstrap_median([100, 300], resamples=10)[0] == 200.0
+    assert math.isinf(exp.bootstrap_median([100, None], resamples=10)[0])
+
+
+def test_mann_whitney_exact_p_values() -> None:
+    # complete separation, 5 vs 5: two of C(10, 5) = 252 assignments are as extreme
+    u, p = exp.mann_whitney([1, 2, 3, 4, 5], [6, 7, 8, 9, 10])
+    assert u == 25.0 and p == pytest.approx(2 / 252)
+    # censored runs lose to every run that reached the threshold, and tie with each other
+    u, p = exp.mann_whitney([1000, 2000, 3000], [None, None, None])
+    assert u == 9.0 and p == pytest.approx(2 / 20)
+    u, p = exp.mann_whitney([None, None], [None, None])
+    assert u == 2.0 and p == 1.0
+    # identical groups: no evidence
+    _, p = exp.mann_whitney([1, 2, 3], [1, 2, 3])
+    assert p == 1.0
+
+
+def test_mann_whitney_refuses_an_empty_group() -> None:
+    with pytest.raises(ValueError, match="both groups"):
+        exp.mann_whitney([], [1])
+
+
+def test_a_delay_that_does_not_delay_is_refused_before_any_run(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        exp.parse(["--modes", "delayed", "--delay-steps", "10"])
+    assert "longer than the rollout" in capsys.readouterr().err
+    cli = exp.parse(["--modes", "dense", "--delay-steps", "10"])  # no delayed mode: nothing to check
+    assert cli.modes == ["dense"] and cli.variants == list(exp.VARIANTS) and cli.seeds == [1, 2, 3, 4, 5]
