@@ -13,9 +13,14 @@ penalty delayed past a crash teaches nothing).
 * ``sparse``: ``capture_bonus`` on steps where the tracker is inside ``capture_radius_m``, else 0.
 
 Optional potential-based shaping (Ng, Harada & Russell 1999), paid every step in every mode:
-``F = shaping_gamma * Phi(s') - Phi(s)`` with ``Phi(s) = -shaping_weight * min(d, shaping_cap_m) /
-shaping_scale_m`` and ``Phi = 0`` at a terminal state, so the optimal policy of the unshaped reward is
-kept (with ``shaping_gamma`` equal to the learner's discount). Off by default (``shaping_weight = 0``).
+``F = shaping_gamma * Phi(s') - Phi(s)`` with ``Phi(s) = shaping_weight * (shaping_cap_m - min(d,
+shaping_cap_m)) / shaping_scale_m`` -- minus the scaled slot distance, plus the constant that makes it 0
+from the cap on -- and ``Phi = 0`` at a terminal state, so the optimal policy of the unshaped reward is
+kept (with ``shaping_gamma`` equal to the learner's discount). The constant matters in practice though
+not in theory: with ``Phi = -w d / scale`` a terminal state pays ``+w d / scale``, and getting lost
+(terminated past ``SwarmEnvConfig.max_slot_distance_m``) is then the best-paid act of an episode;
+measured, a policy trained so flew away. With the offset ``Phi >= 0``, ending an episode never pays
+(``F = -Phi(s) <= 0``) and a lost tracker gets nothing. Off by default (``shaping_weight = 0``).
 
 Safety penalties, each a ramp from 0 at its threshold to its weight at zero:
 separation from every other tracker below ``min_separation_m``; height above ground below
@@ -86,12 +91,12 @@ class TrackerRewardConfig:
     stall_weight: float = 2.0
     """Stall penalty at zero airspeed."""
     shaping_weight: float = 0.0
-    """Potential-based shaping: ``Phi = -shaping_weight * min(d, cap) / scale``; 0 turns it off."""
+    """Potential-based shaping: ``Phi = shaping_weight * (cap - min(d, cap)) / scale``; 0 turns it off."""
     shaping_scale_m: float = 100.0
     """Slot distance that is worth ``shaping_weight`` of potential."""
     shaping_cap_m: float = 1000.0
-    """Distances beyond this have the potential of this distance: it bounds what a terminal state
-    (``Phi = 0``) can pay, ``shaping_weight * cap / scale``."""
+    """Potential is 0 from this slot distance on (and at a terminal state), ``shaping_weight * cap /
+    scale`` on the slot."""
     shaping_gamma: float = 0.99
     """Discount in ``F = gamma * Phi(s') - Phi(s)``; must equal the learner's (``Args.gamma``) for the
     optimum to be kept exactly."""
@@ -140,7 +145,8 @@ def check_delay(cfg: TrackerRewardConfig, rollout_length: int, dt_s: float) -> N
 
 def potential(cfg: TrackerRewardConfig, slot_distance_m: float) -> float:
     """The shaping potential ``Phi`` of a non-terminal state (0 when shaping is off)."""
-    return -cfg.shaping_weight * min(slot_distance_m, cfg.shaping_cap_m) / cfg.shaping_scale_m
+    closer_than_cap_m = cfg.shaping_cap_m - min(slot_distance_m, cfg.shaping_cap_m)
+    return cfg.shaping_weight * closer_than_cap_m / cfg.shaping_scale_m
 
 
 @dataclass(frozen=True, slots=True)

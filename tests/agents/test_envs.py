@@ -220,9 +220,9 @@ def test_shaping_in_the_env_is_gamma_phi_next_minus_phi_of_the_slot_distances(
             env.close()
     (d0, plain), (d4, shaped) = runs[0.0], runs[4.0]
     np.testing.assert_allclose(d0, d4)
-    phi = -4.0 * d4 / 100.0
+    phi = 4.0 * (1000.0 - d4) / 100.0
     np.testing.assert_allclose(shaped - plain, 0.95 * phi[1:] - phi[:-1], rtol=1e-9, atol=1e-12)
-    assert np.all(np.diff(d4) < 0.0) and np.all(shaped > plain)  # closing in pays, beyond the discount
+    assert np.all(np.diff(d4) < 0.0)  # the guidance closes in: the potential rises every step
 
 
 def test_curriculum_widens_the_start_offset_after_a_success(pool: list[tuple[Addr, Addr]]) -> None:

@@ -161,29 +161,37 @@ def test_check_delay_refuses_a_delay_that_does_not_delay() -> None:
         check_delay(TrackerRewardConfig(mode="delayed", delay_steps=60), rollout_length=20, dt_s=0.05)
 
 
-def test_potential_is_minus_scaled_capped_distance() -> None:
+def test_potential_is_minus_scaled_distance_offset_to_zero_at_the_cap() -> None:
     cfg = TrackerRewardConfig(shaping_weight=2.0, shaping_scale_m=100.0, shaping_cap_m=1000.0)
-    assert potential(cfg, 0.0) == 0.0
-    assert potential(cfg, 250.0) == pytest.approx(-5.0)
-    assert potential(cfg, 5000.0) == pytest.approx(-20.0)  # capped at 1000 m
+    assert potential(cfg, 0.0) == pytest.approx(20.0)
+    assert potential(cfg, 250.0) == pytest.approx(15.0)
+    assert potential(cfg, 250.0) - potential(cfg, 350.0) == pytest.approx(2.0)  # -w d / scale + const
+    assert potential(cfg, 1000.0) == 0.0 and potential(cfg, 5000.0) == 0.0
     assert potential(TrackerRewardConfig(), 250.0) == 0.0  # off by default
 
 
 def test_shaping_is_gamma_phi_next_minus_phi_and_zero_at_a_terminal() -> None:
     cfg = TrackerRewardConfig(mode="sparse", shaping_weight=1.0, shaping_gamma=0.9)
     reward = TrackerReward(cfg)
-    reward.reset(inputs(slot_distance_m=300.0))  # Phi = -3
-    # 300 -> 200 m, outside the capture radius: F = 0.9 * -2 - (-3) = 1.2
-    assert reward.step(inputs(slot_distance_m=200.0)) == pytest.approx(1.2)
-    # 200 -> 40 m, inside: bonus 1 + 0.9 * -0.4 - (-2)
-    assert reward.step(inputs(slot_distance_m=40.0)) == pytest.approx(1.0 - 0.36 + 2.0)
-    # a terminal step has Phi(s') = 0: F = -Phi(s) = 0.4; bonus 1 since still inside
-    assert reward.step(inputs(slot_distance_m=40.0), episode_over=True, terminal=True) == pytest.approx(1.4)
+    reward.reset(inputs(slot_distance_m=300.0))  # Phi = 7
+    # 300 -> 200 m, outside the capture radius: F = 0.9 * 8 - 7 = 0.2
+    assert reward.step(inputs(slot_distance_m=200.0)) == pytest.approx(0.2)
+    # 200 -> 40 m, inside: bonus 1 + 0.9 * 9.6 - 8
+    assert reward.step(inputs(slot_distance_m=40.0)) == pytest.approx(1.0 + 8.64 - 8.0)
+    # a terminal step has Phi(s') = 0: F = -Phi(s) = -9.6; bonus 1 since still inside
+    assert reward.step(inputs(slot_distance_m=40.0), episode_over=True, terminal=True) == pytest.approx(-8.6)
+
+
+def test_getting_lost_pays_no_shaping() -> None:
+    reward = TrackerReward(TrackerRewardConfig(mode="sparse", shaping_weight=5.0))
+    reward.reset(inputs(slot_distance_m=2900.0))
+    assert reward.step(inputs(slot_distance_m=3100.0), episode_over=True, terminal=True) == 0.0
 
 
 def test_shaping_telescopes_and_keeps_the_dense_reward() -> None:
     gamma = 0.99
-    shaped = TrackerReward(TrackerRewardConfig(shaping_weight=3.0, shaping_gamma=gamma))
+    cfg = TrackerRewardConfig(shaping_weight=3.0, shaping_gamma=gamma)
+    shaped = TrackerReward(cfg)
     plain = TrackerReward(TrackerRewardConfig())
     ds = [400.0, 350.0, 380.0, 200.0, 90.0, 120.0, 30.0]
     shaped.reset(inputs(slot_distance_m=ds[0]))
@@ -195,7 +203,8 @@ def test_shaping_telescopes_and_keeps_the_dense_reward() -> None:
     # sum_t gamma^t F_t = gamma^T Phi(s_T) - Phi(s_0): the shaped return differs by a constant of s_0
     # and the last state only, which is why the optimum is kept
     T = len(ds) - 1
-    assert disc_f == pytest.approx(gamma**T * -3.0 * ds[-1] / 100.0 - (-3.0 * ds[0] / 100.0))
+    phi = [3.0 * (1000.0 - d) / 100.0 for d in (ds[0], ds[-1])]
+    assert disc_f == pytest.approx(gamma**T * phi[1] - phi[0])
 
 
 def test_shaping_without_a_start_state_pays_nothing_on_the_first_step() -> None:
@@ -203,7 +212,7 @@ def test_shaping_without_a_start_state_pays_nothing_on_the_first_step() -> None:
     x = inputs(slot_distance_m=100.0)
     first = reward.step(x)
     assert first == pytest.approx(formation_reward(reward.config, x))
-    assert reward.step(x) == pytest.approx(first + 0.99 * -1.0 - (-1.0))
+    assert reward.step(x) == pytest.approx(first + 0.99 * 9.0 - 9.0)
 
 
 def test_bad_shaping_is_refused() -> None:
