@@ -272,9 +272,11 @@ def parse(argv: list[str]) -> argparse.Namespace:
     """Command line; a delay that does not delay is refused here, before any run starts."""
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--variants", "--algos", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4, 5])
     p.add_argument("--minutes", type=float, default=12.0, help="wall-clock budget per run")
+    p.add_argument("--max-seconds", type=float, default=None, help="wall-clock budget per run, seconds "
+                   "(instead of --minutes)")
     p.add_argument("--budget-steps", type=int, default=10**9, help="environment-step budget per run")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--trackers", type=int, default=2)
@@ -291,6 +293,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--keep", default=None,
                    help="results.json of an earlier run: its runs of other configurations join the report")
     cli = p.parse_args(argv)
+    if cli.max_seconds is not None:
+        cli.minutes = cli.max_seconds / 60.0
     if cli.minutes <= 0 or cli.budget_steps < 1 or cli.smooth < 1 or cli.bootstrap < 1:
         p.error("--minutes, --budget-steps, --smooth and --bootstrap must be positive")
     if "delayed" in cli.modes:

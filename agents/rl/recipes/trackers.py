@@ -350,7 +350,8 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--delay-steps", type=int, default=d.delay_steps,
                    help="delayed reward: steps paid at once (>= 5 s of flight, longer than a rollout)")
     p.add_argument("--shaping", type=float, default=d.shaping,
-                   help="potential-based shaping weight, Phi = -w * slot distance / 100 m (0 = off)")
+                   help="potential-based shaping weight: Phi = w * (1000 m - slot distance) / 100 m, 0 from "
+                        "1000 m on (0 = off)")
     p.add_argument("--curriculum", action="store_true",
                    help="start trackers near their slots and widen the offset as they succeed")
     p.add_argument("--warm-start-steps", type=int, default=d.warm_start_steps,
