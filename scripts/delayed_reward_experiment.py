@@ -158,7 +158,8 @@ def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict
                      delay_steps=cli.delay_steps, shaping_weight=cli.shaping, shaping_gamma=Args.gamma,
                      curriculum=cli.curriculum)
     # a3c-icm-srcw runs SRCW's paper preset (Args' default); a3c-icm keeps Args' fixed values
-    args = Args(mode=variant, seed=seed,  # type: ignore[arg-type]  # parse() admits VARIANTS only workers=cli.workers, total_env_steps=cli.budget_steps,
+    args = Args(mode=variant,  # type: ignore[arg-type]  # parse() admits VARIANTS only
+                seed=seed, workers=cli.workers, total_env_steps=cli.budget_steps,
                 max_seconds=cli.minutes * 60.0, run_dir=str(run_dir_of(Path(cli.out), mode, variant, seed)),
                 tensorboard=True, reward_scale=cli.reward_scale)
     t0 = time.monotonic()
