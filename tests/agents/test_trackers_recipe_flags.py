@@ -1,0 +1,38 @@
+"""The trackers recipe's task options (shaping, curriculum, delay): command line and env config."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents.rl.a3c import SwarmSpec
+from agents.rl.a3c.envs import swarm_config
+from agents.rl.recipes import trackers
+
+
+def test_task_flags_round_trip_through_the_command_line() -> None:
+    opts = trackers.parse(["--minutes", "3", "--reward-mode", "delayed", "--delay-steps", "80",
+                           "--shaping", "3", "--curriculum"])
+    assert (opts.delay_steps, opts.shaping, opts.curriculum) == (80, 3.0, True)
+    assert trackers.parse(trackers.command(opts).split()[3:]) == opts
+    assert trackers.TrackerOptions() == trackers.parse([])  # off by default; delay 50 steps
+    assert (trackers.TrackerOptions().shaping, trackers.TrackerOptions().curriculum) == (0.0, False)
+
+
+def test_a_delay_that_does_not_delay_is_refused() -> None:
+    with pytest.raises(ValueError, match="longer than the rollout"):
+        trackers.TrackerOptions(reward_mode="delayed", delay_steps=20)
+    with pytest.raises(ValueError, match="5 s of flight"):
+        trackers.TrackerOptions(reward_mode="delayed", delay_steps=30)
+    trackers.TrackerOptions(reward_mode="dense", delay_steps=10)  # not delayed: not checked
+    with pytest.raises(ValueError, match="shaping"):
+        trackers.TrackerOptions(shaping=-1.0)
+
+
+def test_the_spec_carries_the_options_into_the_env_config() -> None:
+    cfg = swarm_config(SwarmSpec(reward_mode="delayed", delay_steps=70, shaping_weight=2.0,
+                                 shaping_gamma=0.9, curriculum=True))
+    assert (cfg.reward.mode, cfg.reward.delay_steps, cfg.reward.shaping_weight, cfg.reward.shaping_gamma) == (
+        "delayed", 70, 2.0, 0.9)
+    assert cfg.curriculum is not None and cfg.curriculum.start_m < cfg.start_aft_m
+    plain = swarm_config(SwarmSpec())
+    assert plain.curriculum is None and plain.reward.shaping_weight == 0.0
