@@ -30,7 +30,8 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
   back there, so only the first start on a machine pays for the build.
 * **Process group**: fgfs, Xvfb and dbus-daemon run in this process's own group (the supervisor's
   SIGTERM/SIGKILL of the group reaches them all). SIGTERM, SIGINT, or the death of the parent
-  (``PR_SET_PDEATHSIG`` = SIGTERM) stop the whole tree: SIGTERM, SIGKILL after 3 s, exit 0.
+  (``PR_SET_PDEATHSIG`` = SIGTERM) stop the whole tree: SIGTERM, SIGKILL after 3 s (0.5 s when the
+  parent has died: nothing outlives ``testbed up`` by more than a second), exit 0.
 * **Control latency**: FlightGear services its I/O channels once a frame, ahead of that frame's
   FDM update (measured: a datagram's echoed seq shows in the next state, its surface deflection
   one frame later), so a control waits for the next frame, moves the FDM in that frame and shows
@@ -79,6 +80,9 @@ NAV_CACHE_GLOB = "navdata_*.cache"
 READY_TIMEOUT_S = 300.0
 """Default wait for the first state datagram: a cold navigation-cache build on a loaded machine."""
 STOP_GRACE_S = 3.0
+ORPHAN_GRACE_S = 0.5
+"""SIGTERM grace when the supervisor is gone (its death stopped us): nothing may outlive ``testbed up``
+by more than a second, so FlightGear gets half of it to close before SIGKILL."""
 FRAME_HZ = 120
 """FlightGear's frame-rate throttle. Its channels run once a frame, its FDM catches up once a frame."""
 CTRL_HZ = 120
@@ -241,6 +245,7 @@ class _Tree:
 
     def __init__(self, command: list[str], home: Path, log_path: Path) -> None:
         self.log_path = log_path
+        self.parent = os.getppid()  # the supervisor; another parent later means it has died
         env = dict(os.environ, FG_HOME=str(home))
         with open(log_path, "ab") as log:
             self.proc = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=log,
@@ -260,8 +265,10 @@ class _Tree:
         return out
 
     def stop(self) -> None:
-        """SIGTERM the tree, SIGKILL what is left after STOP_GRACE_S."""
-        for sig, wait_s in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, 2.0)):
+        """SIGTERM the tree, SIGKILL what is left after ``STOP_GRACE_S`` (``ORPHAN_GRACE_S`` when the
+        supervisor has died)."""
+        grace = ORPHAN_GRACE_S if os.getppid() != self.parent else STOP_GRACE_S
+        for sig, wait_s in ((signal.SIGTERM, grace), (signal.SIGKILL, 2.0)):
             for pid in self.others():
                 with contextlib.suppress(ProcessLookupError, PermissionError):
                     os.kill(pid, sig)
@@ -309,7 +316,7 @@ def _wait_first_state(probe: socket.socket, tree: _Tree, timeout_s: float, stop:
     sel = selectors.DefaultSelector()
     sel.register(probe, selectors.EVENT_READ)
     while not stop:
-        seen = _flying(probe.recv(65536)) if sel.select(0.5) else None
+        seen = _flying(probe.recv(65536)) if sel.select(0.2) else None
         if seen is not None:
             sim_s, running = seen
             engine_since = (engine_since if engine_since is not None else sim_s) if running else None
@@ -381,7 +388,7 @@ def _serve(probe: socket.socket, tree: _Tree, stop: list[int]) -> int:
     sel = selectors.DefaultSelector()
     sel.register(probe, selectors.EVENT_READ)
     while not stop:
-        for _ in sel.select(0.5):
+        for _ in sel.select(0.2):  # a stop is seen within 0.2 s
             with contextlib.suppress(BlockingIOError):
                 while True:
                     probe.recv(65536)
