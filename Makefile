@@ -20,7 +20,7 @@ typecheck:
 
 test: test-deps lint typecheck
 	$(PY) -m pytest -q
-	TESTBED_PURE_PYTHON=1 $(PY) -m pytest -q -p no:cacheprovider tests/protocol
+	TESTBED_PURE_PYTHON=1 $(PY) -m pytest -q -p no:cacheprovider tests/protocol -m "not c_codec"
 
 test-fast: lint
 	$(PY) -m pytest -q -m "not process and not flightgear"
