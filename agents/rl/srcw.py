@@ -171,9 +171,8 @@ The six hyperparameters this preset does not tune keep Table 1's ranges."""
 WARM_START_RANGES = replace(WIDE_RANGES, icm_beta=(1e-3, 0.05), entropy_coefficient=(1e-5, 1e-3))
 """NOT the paper's, and below Table 1 entirely for ``icm_beta`` and ``entropy_coefficient``: for
 fine-tuning a warm-started (behaviour-cloned) tracker, whose log-std is -1.6 (entropy -0.18 nats per
-dimension). Measured in the first fine-tuning run: a random start of ``entropy_coefficient`` = 0.037
-pulled the log-std up faster than the policy gradient held it, and the noisier policy flew worse
-(mean slot distance 34 -> 50 m). From a good start exploration is a small bonus (1e-3 = the Mario
+dimension). A random start of ``entropy_coefficient`` near 0.04 pulls the log-std up faster than the
+policy gradient holds it, and the noisier policy flies worse (docs/notes/trackers.md). From a good start exploration is a small bonus (1e-3 = the Mario
 ICM setting 5e-4, doubled) and curiosity a bonus on top of a dense reward (noreward-rl's 0.01
 inside). Clip norm and learning rates keep ``WIDE_RANGES``."""
 

@@ -62,17 +62,20 @@ def viewer_command(
     ]
     if airport:
         argv.append(f"--airport={airport}")
-    for name, value in (
-        ("lat", lat_deg),
-        ("lon", lon_deg),
-        ("altitude", altitude_ft),
-        ("heading", heading_deg),
-    ):
-        if value is not None:
-            argv.append(f"--{name}={value}")
-    if headless:
-        argv = ["dbus-run-session", "--", "xvfb-run", "-a", "-s", "-screen 0 640x480x24", *argv]
-    return argv
+    argv += _position(lat_deg=lat_deg, lon_deg=lon_deg, altitude_ft=altitude_ft, heading_deg=heading_deg)
+    return _headless(argv) if headless else argv
+
+
+def _position(**values: float | None) -> list[str]:
+    """fgfs's position options (``--lat`` ...) for the values given; None leaves one out."""
+    names = {"lat_deg": "lat", "lon_deg": "lon", "altitude_ft": "altitude", "heading_deg": "heading",
+             "speed_kt": "vc"}
+    return [f"--{names[k]}={v}" for k, v in values.items() if v is not None]
+
+
+def _headless(argv: list[str]) -> list[str]:
+    """``argv`` under a session bus and a virtual screen (DESIGN.md's headless recipe)."""
+    return ["dbus-run-session", "--", "xvfb-run", "-a", "-s", "-screen 0 640x480x24", *argv]
 
 
 def cockpit_command(
@@ -125,15 +128,6 @@ def cockpit_command(
         "--disable-real-weather-fetch",
         "--timeofday=noon",
     ]
-    for name, value in (
-        ("lat", lat_deg),
-        ("lon", lon_deg),
-        ("altitude", altitude_ft),
-        ("heading", heading_deg),
-        ("vc", speed_kt),
-    ):
-        if value is not None:
-            argv.append(f"--{name}={value}")
-    if headless:
-        argv = ["dbus-run-session", "--", "xvfb-run", "-a", "-s", "-screen 0 640x480x24", *argv]
-    return argv
+    argv += _position(lat_deg=lat_deg, lon_deg=lon_deg, altitude_ft=altitude_ft, heading_deg=heading_deg,
+                      speed_kt=speed_kt)
+    return _headless(argv) if headless else argv
