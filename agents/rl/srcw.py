@@ -172,9 +172,9 @@ WARM_START_RANGES = replace(WIDE_RANGES, icm_beta=(1e-3, 0.05), entropy_coeffici
 """NOT the paper's, and below Table 1 entirely for ``icm_beta`` and ``entropy_coefficient``: for
 fine-tuning a warm-started (behaviour-cloned) tracker, whose log-std is -1.6 (entropy -0.18 nats per
 dimension). A random start of ``entropy_coefficient`` near 0.04 pulls the log-std up faster than the
-policy gradient holds it, and the noisier policy flies worse (docs/notes/trackers.md). From a good start exploration is a small bonus (1e-3 = the Mario
-ICM setting 5e-4, doubled) and curiosity a bonus on top of a dense reward (noreward-rl's 0.01
-inside). Clip norm and learning rates keep ``WIDE_RANGES``."""
+policy gradient holds it, and the noisier policy flies worse (docs/notes/trackers.md). From a good
+start exploration is a small bonus (1e-3 = the Mario ICM setting 5e-4, doubled) and curiosity a
+bonus on top of a dense reward (noreward-rl's 0.01 inside). Clip norm and learning rates keep ``WIDE_RANGES``."""
 
 
 @dataclass(frozen=True)
