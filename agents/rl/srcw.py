@@ -174,7 +174,8 @@ fine-tuning a warm-started (behaviour-cloned) tracker, whose log-std is -1.6 (en
 dimension). A random start of ``entropy_coefficient`` near 0.04 pulls the log-std up faster than the
 policy gradient holds it, and the noisier policy flies worse (docs/notes/trackers.md). From a good
 start exploration is a small bonus (1e-3 = the Mario ICM setting 5e-4, doubled) and curiosity a
-bonus on top of a dense reward (noreward-rl's 0.01 inside). Clip norm and learning rates keep ``WIDE_RANGES``."""
+bonus on top of a dense reward (noreward-rl's 0.01 inside). Clip norm and learning rates keep
+``WIDE_RANGES``."""
 
 
 @dataclass(frozen=True)
