@@ -138,13 +138,13 @@ def test_a_worker_that_keeps_failing_stops_the_run_with_its_report(cluster: list
     with pytest.raises(WorkerError) as err:
         learner.run()
     assert [f.worker_id for f in err.value.failures] == [1]
-    # the environment's own error: step 7 of an incarnation (or a later step, when a call the learner
-    # sent before it saw the failure reaches the same incarnation first)
+    # the environment's own error at step 7 of the second incarnation: after the first failure the
+    # learner sends nothing until a new incarnation answers, so no call reaches the old one again
     boom = re.search(r"RuntimeError: boom at step (\d+)", err.value.failures[0].traceback)
-    assert boom is not None and int(boom.group(1)) >= 7, err.value.failures[0].traceback
+    assert boom is not None and int(boom.group(1)) == 7, err.value.failures[0].traceback
     doc = json.loads((tmp_path / "summary.json").read_text())
     workers = {w["id"]: w for w in doc["workers"]}
     # each incarnation: steps 1-5 are one update, step 7 raises; after one restart the run stops
-    assert workers[1]["restarts"] == 1 and workers[1]["updates"] >= 2
+    assert workers[1]["restarts"] == 1 and workers[1]["updates"] == 2
     assert workers[0]["updates"] >= 1 and workers[0]["restarts"] == 0
     assert load_checkpoint(tmp_path / "checkpoint.pt").step == doc["env_steps"]

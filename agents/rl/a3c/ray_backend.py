@@ -199,11 +199,18 @@ class RayLearner(Learner):
                 or time.monotonic() - t0 > self.args.max_seconds)
 
     def _serve(self, t0: float) -> None:
-        """Keep one update in flight per worker; apply each as it arrives; stop on budget or failure."""
-        pending: dict[Any, int] = {}
+        """Keep one update in flight per worker; apply each as it arrives; stop on budget or failure.
+
+        After a worker fails the learner asks it ``hello`` (not for an update) until a new
+        incarnation answers: a call sent before Ray's kill took effect would otherwise reach the old
+        process and be counted as a second failure."""
+        pending: dict[Any, tuple[int, str]] = {}
 
         def submit(i: int) -> None:
-            pending[self._actors[i].compute.remote(make_task(self.g))] = i
+            pending[self._actors[i].compute.remote(make_task(self.g))] = (i, "compute")
+
+        def ask_hello(i: int) -> None:
+            pending[self._actors[i].hello.remote()] = (i, "hello")
 
         for i in range(self.args.workers):
             submit(i)
@@ -214,30 +221,39 @@ class RayLearner(Learner):
                 stopping_since = time.monotonic()
             if stopping_since is not None and time.monotonic() - stopping_since > self.args.stop_grace_s:
                 log.warning("workers %s did not return within %.0f s of the stop; ending the run",
-                            sorted(pending.values()), self.args.stop_grace_s)
+                            sorted(i for i, _ in pending.values()), self.args.stop_grace_s)
                 return
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
             for ref in ready:
-                i = pending.pop(ref)
-                if self._receive(i, ref) and not self._done(t0):
-                    submit(i)
+                i, call = pending.pop(ref)
+                following = self._next_call(i, call, ref)
+                if following is not None and not self._done(t0):
+                    (ask_hello if following == "hello" else submit)(i)
             if time.monotonic() - last_ckpt > self.args.checkpoint_every_s:
                 self.checkpoint()
                 last_ckpt = time.monotonic()
 
-    def _receive(self, i: int, ref: Any) -> bool:
-        """Apply worker ``i``'s finished update; False only when the worker is given up on."""
+    def _next_call(self, i: int, call: str, ref: Any) -> str | None:
+        """Handle worker ``i``'s finished ``call``; the call to send it next (None: none)."""
+        if call == "hello":
+            return {"again": "hello", "back": "compute"}.get(self._receive_hello(i, ref))
+        return {"restarting": "hello", "applied": "compute"}.get(self._receive(i, ref))
+
+    def _receive(self, i: int, ref: Any) -> str:
+        """Apply worker ``i``'s finished update: ``applied``, ``restarting`` (it failed and Ray is
+        starting it again) or ``given_up``."""
         try:
             packet: GradientPacket = ray.get(ref)
         except ActorUnavailableError:  # restarting (Ray retries the call on the new process): ask again
             time.sleep(0.1)
-            return True
+            return "applied"
         except RayActorError as exc:  # dead for good: Ray used up max_restarts
             self._fail(WorkerFailed(i, "ActorDied", f"worker {i} is dead after {self.options.max_restarts} "
                                     "restarts", "".join(traceback.format_exception(exc))))
-            return False
+            return "given_up"
         except RayTaskError as exc:  # its environment or loop raised: restart it with a fresh env
-            return self._failed(i, type(exc.cause).__name__ if exc.cause else "RayTaskError", exc)
+            kind = type(exc.cause).__name__ if exc.cause else "RayTaskError"
+            return "restarting" if self._failed(i, kind, exc) else "given_up"
         self._seen(i, packet.incarnation, packet.node_id, packet.pid)
         t = self.tallies[i]
         t.env_steps += packet.env_steps
@@ -245,7 +261,28 @@ class RayLearner(Learner):
             t.updates += 1
         for msg in apply_packet(self.g, packet, self.args.freeze_obs_norm):
             self._on_message(msg)
-        return True
+        return "applied"
+
+    def _receive_hello(self, i: int, ref: Any) -> str:
+        """Worker ``i``'s answer while it restarts: ``back`` (a new incarnation), ``again`` (still the
+        old one, or not up yet) or ``given_up``."""
+        try:
+            h: Hello = ray.get(ref)
+        except ActorUnavailableError:
+            time.sleep(0.1)
+            return "again"
+        except RayActorError as exc:
+            self._fail(WorkerFailed(i, "ActorDied", f"worker {i} is dead after {self.options.max_restarts} "
+                                    "restarts", "".join(traceback.format_exception(exc))))
+            return "given_up"
+        except RayTaskError as exc:  # the new incarnation could not even build its environment
+            kind = type(exc.cause).__name__ if exc.cause else "RayTaskError"
+            return "again" if self._failed(i, kind, exc) else "given_up"
+        if h.incarnation == self._incarnation.get(i):
+            time.sleep(0.05)  # Ray's kill has not reached the old process yet
+            return "again"
+        self._seen(i, h.incarnation, h.node_id, h.pid)
+        return "back"
 
     def _on_message(self, msg: WorkerMessage) -> None:
         if isinstance(msg, UpdateReport):
