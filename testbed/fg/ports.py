@@ -1,12 +1,18 @@
-"""Free loopback ports for FlightGear channels.
+"""Ports for FlightGear channels.
 
-FlightGear binds its own input ports, so we cannot hand it port 0; we pick a random port that is
-free right now. Multiplayer stores ports in a C ``short``: anything above 32767 silently breaks it,
-so every port here is below 32768 (and above the usual service range).
+* ``unconnected_udp_ports``: the receiving ports a FlightGear process holds. A generic input channel
+  given port 0 binds an ephemeral port like any other child of ``testbed up``; this reads it back
+  from ``/proc`` so the server can report it.
+* ``free_port``: a random port free right now, for the channels that cannot take port 0: a
+  multiplayer receive port of 0 makes FlightGear receive on its *transmit* port, and multiplayer
+  stores ports in a C ``short``, so anything above 32767 silently breaks it. Every port it picks is
+  in [20000, 32767]. Picking and binding are two steps, so another process can take the port in
+  between: only the cockpit's and a viewer's multiplayer ports are picked this way.
 """
 
 from __future__ import annotations
 
+import os
 import random
 import socket
 
@@ -38,3 +44,37 @@ def free_port(udp: bool = True, rng: random.Random | None = None, taken: set[int
             used.add(port)
             return port
     raise OSError(f"no free {'UDP' if udp else 'TCP'} port found in [{PORT_MIN}, {PORT_MAX}]")
+
+
+def unconnected_udp_ports(pids: list[int], host: str) -> list[int]:
+    """The local ports of the UDP sockets that processes ``pids`` hold bound on ``host`` (IPv4) with
+    no peer: their receiving sockets, as ``/proc`` shows them (Linux).
+
+    This is how a FlightGear given port 0 for an input channel reports the port it got: it binds
+    port 0 like any child of ``testbed up``, and this reads the port back.
+    """
+    inodes: set[str] = set()
+    for pid in pids:
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                link = os.readlink(f"/proc/{pid}/fd/{fd}")
+            except OSError:
+                continue
+            if link.startswith("socket:["):
+                inodes.add(link[8:-1])
+    want = socket.inet_aton(socket.gethostbyname(host))
+    ports = []
+    with open("/proc/net/udp") as table:
+        next(table)  # the header
+        for row in table:
+            fields = row.split()
+            local, remote, inode = fields[1], fields[2], fields[9]
+            addr_hex, port_hex = local.split(":")
+            addr = int(addr_hex, 16).to_bytes(4, "little")  # /proc prints the address in host order
+            if inode in inodes and remote == "00000000:0000" and addr == want:
+                ports.append(int(port_hex, 16))
+    return sorted(ports)

@@ -22,6 +22,10 @@ given to fgfs as ``--data=WORK/data``; nothing is written into FG_ROOT.
 * **READY**: one more output channel streams to a probe socket of this process; once its states
   show a running sim clock and an engine running for ``ENGINE_SETTLE_S``, FlightGear flies and
   ``READY {json}`` is printed (fdm_server's line, ``"mgmt": null``, ``"server": "flightgear"``).
+  ``--listen HOST:0`` (what ``testbed up --base-port 0`` gives): fgfs binds an ephemeral control
+  port and READY's ``"ctrl"`` names it (read back from ``/proc``, ``testbed.fg.ports``); nothing
+  picks a port for it. Only a viewer's multiplayer receive port is still picked (FlightGear cannot
+  take 0 there).
   FlightGear's start (20-60 s; 2 min more for a navigation-cache build) is waited for up to
   ``--ready-timeout-s``.
 * **Navigation cache**: each FlightGear gets a private, temporary FG_HOME (removed at exit; two
@@ -377,10 +381,32 @@ def _run(args: argparse.Namespace, work: Path, data: Path, home: Path, cache: Pa
     tree = _Tree(command, home, work / "fgfs.log")
     waited = _wait_first_state(probe, tree, args.ready_timeout_s, stop)
     keep_cache(home, cache)
-    print("READY " + json.dumps({"ctrl": args.listen, "mgmt": None, "pid": os.getpid(), "mode": "realtime",
+    ctrl = _ctrl_address(args.listen, tree, config.options)
+    print("READY " + json.dumps({"ctrl": ctrl, "mgmt": None, "pid": os.getpid(), "mode": "realtime",
                                  "aircraft": args.aircraft, "server": "flightgear",
                                  "fgfs_pid": tree.proc.pid, "start_s": round(waited, 1)}), flush=True)
     return _serve(probe, tree, stop)
+
+
+def _ctrl_address(listen: str, tree: _Tree, options: Sequence[str]) -> str:
+    """``HOST:PORT`` where FlightGear reads controls: ``listen``, with the port it bound for port 0.
+
+    With port 0 fgfs binds an ephemeral port; it is its one receiving UDP socket on HOST, apart from
+    the multiplayer receive port (named in ``options``). Exits 2 when that is not exactly one port.
+    """
+    from testbed.fg.ports import unconnected_udp_ports
+    from testbed.run.codecs import parse_addr
+
+    host, port = parse_addr(listen)
+    if port != 0:
+        return listen
+    mp_rx = {int(o.rsplit(",", 1)[1]) for o in options if o.startswith("--multiplay=in,")}
+    found = [p for p in unconnected_udp_ports(tree.others(), host) if p not in mp_rx]
+    if len(found) != 1:
+        tree.stop()
+        _fail(f"cannot tell which port FlightGear bound for --listen {listen}: receiving ports {found} "
+              f"on {host}")
+    return f"{host}:{found[0]}"
 
 
 def _serve(probe: socket.socket, tree: _Tree, stop: list[int]) -> int:

@@ -295,8 +295,6 @@ class Run:
         callsign = child.spec.name.removeprefix("fdm-")
         if child.spec.name != wiring.server_name(callsign):
             return
-        if self.scenario_aircraft(callsign).server != "fdm":
-            return
         try:
             self.plan = wiring.with_server_ports(self.plan, callsign, child.ready_line)
         except wiring.PortError as exc:
@@ -304,6 +302,8 @@ class Run:
             return
         ports = self.plan.of(callsign)
         self.ctrl[callsign] = (self.plan.host, ports.ctrl)
+        if self.scenario_aircraft(callsign).server != "fdm":
+            return  # FlightGear flies from its start: no management channel to pause it
         if self.released_at is None and not self._mgmt.request((self.plan.host, ports.mgmt), "pause"):
             self.supervisor.note(child.spec.name, "unpaused", "no reply to the pause request")
 

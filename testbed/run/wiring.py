@@ -101,37 +101,20 @@ class Plan:
         return f"{self.host}:{port}"
 
 
-def _free_udp_ports(host: str, count: int) -> list[int]:
-    # Hold every socket until all are chosen so the ports are distinct; the kernel picks them.
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(count)]
-    try:
-        for s in socks:
-            s.bind((host, 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 def plan(scenario: Scenario, viewer: str | None = None, peer_routes: bool = False,
          learner: bool = False) -> Plan:
     """Resolve the ports of every aircraft (and the learner's).
 
-    ``ports.base = 0``: every port is 0, to be bound (``bind_listeners``) or reported
-    (``with_server_ports``), except a FlightGear server's, which cannot report its ports: free ones
-    are picked for it now.
+    ``ports.base = 0``: every port is 0, to be bound (``bind_listeners``) or reported by the server
+    (``with_server_ports``; a FlightGear server reads back the control port fgfs bound).
     """
     p = scenario.ports
     fixed = p.base != 0
-    fg = [a for a in scenario.aircraft if a.server == "flightgear"]
-    free = iter([] if fixed else _free_udp_ports(p.host, 2 * len(fg)))
     out = []
     for i, a in enumerate(scenario.aircraft):
-        def pick(offset: int, i: int = i, server_side: bool = False, a: AircraftSpec = a) -> int:
-            if fixed:
-                return p.port(i, offset)
-            return next(free) if server_side and a.server == "flightgear" else 0
-        ctrl, mgmt = pick(p.ctrl, server_side=True), pick(p.mgmt, server_side=True)
+        def pick(offset: int, i: int = i) -> int:
+            return p.port(i, offset) if fixed else 0
+        ctrl, mgmt = pick(p.ctrl), pick(p.mgmt)
         agent, rec, tgt, peers = (pick(o) for o in (p.agent, p.recorder, p.target, p.peers))
         tracker = a.role == "tracker"
         out.append((a.callsign, AircraftPorts(ctrl, mgmt, agent, rec, tgt if tracker else None,
@@ -234,16 +217,20 @@ def with_ports(plan: Plan, callsign: str, **ports: int) -> Plan:
 
 
 def with_server_ports(plan: Plan, callsign: str, ready_line: str) -> Plan:
-    """The plan with the ctrl and mgmt ports an fdm_server reported on its ``READY {json}`` line."""
+    """The plan with the ctrl and mgmt ports a server reported on its ``READY {json}`` line (a
+    FlightGear server has no management port: ``"mgmt": null`` leaves it as planned)."""
     import json
 
     from testbed.run.codecs import parse_addr
 
     try:
         info = json.loads(ready_line.split(" ", 1)[1])
-        ctrl, mgmt = parse_addr(str(info["ctrl"]))[1], parse_addr(str(info["mgmt"]))[1]
+        ctrl = parse_addr(str(info["ctrl"]))[1]
+        mgmt = plan.of(callsign).mgmt if info["mgmt"] is None else parse_addr(str(info["mgmt"]))[1]
     except (IndexError, ValueError, KeyError, TypeError) as exc:
         raise PortError(f"{callsign}: cannot read the server's ports from {ready_line!r}: {exc}") from None
+    if ctrl == 0:
+        raise PortError(f"{callsign}: the server reported control port 0 in {ready_line!r}")
     return with_ports(plan, callsign, ctrl=ctrl, mgmt=mgmt)
 
 

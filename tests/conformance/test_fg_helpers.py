@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,7 +14,7 @@ import protocol
 from testbed.fg.command import viewer_command
 from testbed.fg.headless import FlightGear, FlightGearConfig, FlightGearNotFound, find_programs
 from testbed.fg.install import install_protocols, report
-from testbed.fg.ports import PORT_MAX, free_port
+from testbed.fg.ports import PORT_MAX, free_port, unconnected_udp_ports
 
 
 def test_viewer_command_has_both_multiplay_directions() -> None:
@@ -38,6 +42,31 @@ def test_free_port_is_below_32768_and_distinct() -> None:
     taken: set[int] = set()
     ports = [free_port(taken=taken) for _ in range(5)] + [free_port(udp=False, taken=taken)]
     assert len(set(ports)) == 6 and all(20000 <= p <= PORT_MAX for p in ports)
+
+
+def test_unconnected_udp_ports_reads_back_a_child_process_port_0_receiving_socket() -> None:
+    # A child binds a receiving socket on port 0 and a connected (sending) one, as fgfs does for an
+    # input channel given port 0 and an output channel; only the receiving port on the host is found.
+    child = subprocess.Popen([sys.executable, "-c", (
+        "import socket, sys\n"
+        "rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); rx.bind(('127.0.0.1', 0))\n"
+        "tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); tx.connect(('127.0.0.1', 9))\n"
+        "other = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); other.bind(('127.0.0.2', 0))\n"
+        "print(rx.getsockname()[1], tx.getsockname()[1], other.getsockname()[1], flush=True)\n"
+        "sys.stdin.read()\n")], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout is not None
+        rx, tx, other = (int(v) for v in child.stdout.readline().split())
+        assert unconnected_udp_ports([child.pid], "127.0.0.1") == [rx]
+        assert unconnected_udp_ports([child.pid], "127.0.0.2") == [other]
+        assert tx not in unconnected_udp_ports([child.pid, os.getpid()], "127.0.0.1")
+    finally:
+        child.kill()
+        child.wait()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as mine:
+        mine.bind(("127.0.0.1", 0))
+        assert unconnected_udp_ports([child.pid], "127.0.0.1") == []  # a dead process holds nothing
+        assert mine.getsockname()[1] in unconnected_udp_ports([os.getpid()], "127.0.0.1")
 
 
 def test_install_copies_then_reports_unchanged_then_replaced(tmp_path: Path) -> None:

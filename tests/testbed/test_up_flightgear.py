@@ -13,6 +13,7 @@ in this session, from its session FG_HOME, so the ~2 min cache build is paid onc
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -130,8 +131,12 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     ready = next(line for line in (run_dir / "logs" / "fdm-TGT.log").read_text().splitlines()
                  if line.startswith("READY "))
     assert json.loads(ready[6:])["server"] == "flightgear"
+    # fgfs bound port 0 for its control input; the port it got was read back and given to the agent
+    fg_ctrl = json.loads(ready[6:])["ctrl"]
+    assert fg_ctrl.startswith("127.0.0.1:") and int(fg_ctrl.rsplit(":", 1)[1]) > 0, fg_ctrl
     agent = next(line for line in (run_dir / "logs" / "agent-TGT.log").read_text().splitlines()
                  if line.startswith("READY "))
+    assert json.loads(agent[6:])["ctrl"] == fg_ctrl
     flown_by = json.loads(agent[6:])["policy"]
     assert (flown_by == "scripted") if target_policy == "scripted" else flown_by.endswith("target_a2c.pt")
 
@@ -148,6 +153,9 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
         assert 35.0 < float(r["airspeed_mps"]) < 75.0, r  # ~50 m/s (95 kt) cruise, far from the stall
         # Not inverted, no spiral (the course banks ~18 deg; measured: 20-25 deg, 42-55 at load 5).
         assert abs(float(r["roll_deg"])) < 80.0, r
+    # The agent's controls reached FlightGear: it banked into the course's turns (measured 20-25 deg);
+    # left alone, trimmed at 0.75 throttle, the aircraft holds its wings near level.
+    assert max(abs(float(r["roll_deg"])) for r in rows) > 10.0
 
     trk = next(t for t in summary["trackers"] if t["callsign"] == "TRK1")
     released_s = summary["released_s"]  # the figures count from the release; the log starts before it
@@ -251,3 +259,47 @@ def test_nav_cache_is_seeded_and_kept(tmp_path: Path) -> None:
     assert (cache / "navdata_2020_3.cache").read_bytes() == b"built"
     other = tmp_path / "home2"
     assert fg_server.seed_home(other, cache) and (other / "navdata_2020_3.cache").read_bytes() == b"built"
+
+
+@pytest.mark.slow
+@pytest.mark.flightgear
+def test_kill_9_of_up_takes_the_flightgear_tree_with_it(tmp_path: Path, nav_cache: Path) -> None:
+    # testbed up dies with no cleanup: the FlightGear wrapper's parent-death signal (SIGTERM) must
+    # stop fgfs, Xvfb and dbus-daemon, and remove the temporary FG_HOME.
+    scenario = tmp_path / "fg.toml"
+    scenario.write_text(SCENARIO.replace("TARGET_POLICY", "scripted"))
+    run_dir = tmp_path / "run"
+    argv = [sys.executable, "-m", "testbed.cli", "up", "--scenario", str(scenario), "--duration",
+            str(DURATION_S), "--quiet", "--base-port", "0", "--run-dir", str(run_dir)]
+    t_start = time.time()
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, TESTBED_FG_HOME=str(nav_cache)))
+    log, tree = run_dir / "logs" / "fdm-TGT.log", []
+    try:
+        deadline = time.monotonic() + DURATION_S
+        while time.monotonic() < deadline and proc.poll() is None:
+            if log.exists() and "\nREADY " in "\n" + log.read_text():
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None, "testbed up ended before FlightGear was ready"
+        tree = _run_processes(run_dir)
+        fgfs = [p for p in tree if Path(f"/proc/{p}/comm").read_text().strip() == "fgfs"]
+        assert fgfs, "no fgfs process among the run's processes"
+        proc.kill()
+        proc.wait(10)
+        killed = time.monotonic()
+        gone_after = None
+        while time.monotonic() < killed + 10.0:  # generous: the point is that they go
+            if not _run_processes(run_dir):
+                gone_after = time.monotonic() - killed
+                break
+            time.sleep(0.05)
+    finally:
+        proc.kill()
+        for p in _run_processes(run_dir):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(p, signal.SIGKILL)
+    assert gone_after is not None, f"still running 10 s after kill -9: {_run_processes(run_dir)}"
+    print(f"the FlightGear tree ({len(tree)} processes) was gone {gone_after:.2f} s after kill -9")
+    homes = Path(tempfile.gettempdir()).glob("testbed-fg-TGT-*")
+    assert [p for p in homes if p.stat().st_mtime >= t_start] == []
