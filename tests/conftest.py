@@ -1,4 +1,5 @@
-"""Suite-wide marks: which tests start OS processes (``make test-fast`` leaves them out).
+"""Suite-wide marks: which tests start OS processes (``make test-fast`` leaves them out), and which
+start FlightGear (one ``xdist_group``, so ``make test``'s two workers never run two FlightGears).
 
 A test "starts processes" when it launches an fdm_server, an agent, a learner, a spawned worker
 or FlightGear. Those tests are marked ``process`` here, by module or by test, so that the list is
@@ -32,8 +33,17 @@ PROCESS_TESTS = (
     "tests/conformance/",
 )
 
+FLIGHTGEAR_TESTS = ("tests/conformance/", "tests/testbed/test_up_flightgear.py",
+                    "tests/testbed/test_up_cockpit_fg.py")
+"""Tests that start FlightGear. Under ``pytest -n 2 --dist loadgroup`` they form one group, run by one
+worker in order: one FlightGear at a time, and one session FG_HOME whose navigation cache is built
+once."""
 
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         if item.nodeid.startswith(PROCESS_TESTS):
             item.add_marker(pytest.mark.process)
+        if item.nodeid.startswith(FLIGHTGEAR_TESTS) or item.get_closest_marker("flightgear"):
+            item.add_marker(pytest.mark.xdist_group("flightgear"))
