@@ -86,11 +86,12 @@ def _run_processes(run_dir: Path) -> list[int]:
 
 @pytest.mark.slow
 @pytest.mark.flightgear
-# The scripted pilot, and "auto": the shipped A2C target policy (agents/policies/target_a2c.pt), trained
-# on our lockstep server. It needs fg_server's low-latency FlightGear (120 fps drawing nothing, input
-# polled every frame): at FlightGear's old 30 fps under Xvfb it fell into an aileron limit cycle and, on
-# a loaded machine, bled its airspeed toward 30 m/s within the 60 s (see testbed/fg/server.py).
-@pytest.mark.parametrize("target_policy", ["scripted", "auto"])
+# "auto": the shipped A2C target policy (agents/policies/target_a2c.pt), trained on our lockstep server.
+# It needs fg_server's low-latency FlightGear (120 fps drawing nothing, input polled every frame): at
+# FlightGear's old 30 fps under Xvfb it fell into an aileron limit cycle and, on a loaded machine, bled
+# its airspeed toward 30 m/s within the 60 s (see testbed/fg/server.py). The scripted pilot flies a
+# FlightGear target in test_kill_9_of_up_takes_the_flightgear_tree_with_it.
+@pytest.mark.parametrize("target_policy", ["auto"])
 def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_cache: Path,
                                                           target_policy: str) -> None:
     scenario = tmp_path / "fg.toml"
@@ -277,11 +278,15 @@ def test_kill_9_of_up_takes_the_flightgear_tree_with_it(tmp_path: Path, nav_cach
     log, tree = run_dir / "logs" / "fdm-TGT.log", []
     try:
         deadline = time.monotonic() + DURATION_S
-        while time.monotonic() < deadline and proc.poll() is None:
-            if log.exists() and "\nREADY " in "\n" + log.read_text():
-                break
+        flight = run_dir / "flight" / "TGT.csv"
+        while time.monotonic() < deadline and proc.poll() is None:  # flying: 5 s of FlightGear's states
+            if log.exists() and "\nREADY " in "\n" + log.read_text() and flight.exists():
+                with contextlib.suppress(ValueError, KeyError):  # a row being written
+                    sim = [float(r["sim_time_s"]) for r in runfolder.read_flight_log(flight)]
+                    if sim and sim[-1] > sim[0] + 5.0:
+                        break
             time.sleep(0.5)
-        assert proc.poll() is None, "testbed up ended before FlightGear was ready"
+        assert proc.poll() is None, "testbed up ended before FlightGear flew"
         tree = _run_processes(run_dir)
         fgfs = [p for p in tree if Path(f"/proc/{p}/comm").read_text().strip() == "fgfs"]
         assert fgfs, "no fgfs process among the run's processes"
