@@ -25,6 +25,7 @@ PROCESS_TESTS = (
     "tests/testbed/test_cli_up.py",
     "tests/testbed/test_cli_tools.py::test_fdm_bad_aircraft_is_one_line_and_exit_2",
     "tests/testbed/test_cli_tools.py::test_bench_codec_quick_json_is_one_list_of_contract_rows",
+    "tests/testbed/test_cli_tools.py::test_bench_swarm_throughput_",
     "tests/testbed/test_cli_tools.py::test_eval_",
     "tests/testbed/test_cli_tools.py::test_train_",
     "tests/testbed/test_learn.py",

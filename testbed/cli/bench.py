@@ -9,11 +9,11 @@ from typing import Any
 import click
 
 from testbed.cli.output import progress, stdout_to_stderr
+from testbed.run.bench_runner import BENCHMARKS
 
 
 @click.command("bench")
-@click.argument("names", nargs=-1, type=click.Choice(
-    ("codec", "lockstep", "realtime", "a2c_throughput", "a3c_throughput")))
+@click.argument("names", nargs=-1, type=click.Choice(BENCHMARKS))
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON document (a list of rows) on stdout.")
 @click.option("--quick", is_flag=True, help="Much smaller workloads (a smoke test, not a measurement).")
 def bench_cmd(names: tuple[str, ...], as_json: bool, quick: bool) -> None:
@@ -28,7 +28,7 @@ def bench_cmd(names: tuple[str, ...], as_json: bool, quick: bool) -> None:
       testbed bench --quick codec --json
       testbed bench --json > bench.json
     """
-    from testbed.run.bench_runner import BENCHMARKS, BenchError, run_benchmarks
+    from testbed.run.bench_runner import BenchError, run_benchmarks
 
     chosen = names or BENCHMARKS
     redirect = stdout_to_stderr() if as_json else contextlib.nullcontext()

@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable, Mapping
 from types import ModuleType
 from typing import Any
 
-BENCHMARKS = ("codec", "lockstep", "realtime", "a2c_throughput", "a3c_throughput")
+BENCHMARKS = ("codec", "lockstep", "realtime", "a2c_throughput", "a3c_throughput", "swarm_throughput")
 """Every benchmark, in the order ``testbed bench`` runs them (cheap first)."""
 CONTRACT_KEYS = ("name", "value", "unit", "baseline", "baseline_value", "ratio")
 
@@ -32,6 +32,7 @@ QUICK_ARGS: Mapping[str, Mapping[str, Any]] = {
     "realtime": {"samples": 50, "max_servers": 10, "step": 5, "window_s": 1.0},
     "a2c_throughput": {"steps": 800, "repeats": 1},
     "a3c_throughput": {"steps": 600, "repeats": 1},
+    "swarm_throughput": {"steps": 400, "repeats": 1},
 }
 """Smaller workloads for ``--quick`` (a smoke test of the wiring, not a measurement)."""
 REQUIRED_ARGS: Mapping[str, Mapping[str, Any]] = {

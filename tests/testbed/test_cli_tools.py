@@ -188,6 +188,19 @@ def test_bench_codec_quick_json_is_one_list_of_contract_rows() -> None:
     assert {r["name"] for r in rows} >= {"generic.testbed-state.encode", "generic.testbed-state.decode"}
 
 
+def test_bench_swarm_throughput_rows_are_against_the_in_process_ceiling() -> None:
+    result = invoke("bench", "swarm_throughput", "--quick", "--json")
+    assert result.exit_code == 0, result.output
+    rows = json.loads(result.stdout)
+    assert [r["name"] for r in rows] == ["ceiling: JSBSim in-process", "swarm env, 2 processes",
+                                         "A3C-ICM on the swarm"]
+    for row in rows:
+        assert BENCH_KEYS <= set(row) and row["bench"] == "swarm_throughput", row
+        assert row["unit"] == "swarm_steps/s" and row["value"] > 0
+        assert row["baseline"] == "ceiling: JSBSim in-process" and row["baseline_value"] == rows[0]["value"]
+    assert rows[0]["ratio"] == 1.0
+
+
 def test_bench_unknown_name_is_a_usage_error() -> None:
     result = invoke("bench", "nosuch")
     assert result.exit_code == 2

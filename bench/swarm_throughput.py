@@ -1,0 +1,174 @@
+"""Swarm training throughput against its in-process ceiling, in one run.
+
+The trackers train on ``SwarmEnv`` (1 target + 2 trackers, every aircraft its own lockstep
+fdm_server over UDP, 12 physics frames per step), two A3C workers. What would the same aircraft
+allow if nothing but JSBSim ran? Rows, in swarm steps per second (one step moves all 3 aircraft):
+
+* ``ceiling: JSBSim in-process``: the baseline. Two processes (one per worker), each stepping the
+  swarm's 3 aircraft in-process with ``fdm_server.sim.Sim`` (c172p, 120 Hz, 12 frames a step: set
+  controls, step, read the state file's properties), no sockets, no learning. Both start together;
+  the row is the sum of their rates.
+* ``swarm env, 2 processes``: two processes each stepping a ``SwarmEnv`` with random actions (its
+  servers, the UDP link, observations and rewards, no learning): the price of the process boundary.
+* ``A3C-ICM on the swarm``: ``agents.rl.a3c.train`` (mode ``a3c-icm``, 2 workers) on the same
+  ``SwarmEnv``, counted from the moment every worker is ready (``bench.a3c_throughput``'s row).
+
+Each row's ratio is against the ceiling; rows interleave over ``--repeats`` runs and the medians
+are reported. Goal: A3C at >= 0.6 of the ceiling (``GOAL_RATIO``).
+
+    python -m bench.swarm_throughput [--steps 6000] [--repeats 3] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import multiprocessing as mp
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the checkout importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+GOAL_RATIO = 0.6
+N_AIRCRAFT = 3  # the swarm: 1 target + 2 trackers
+FRAMES_PER_STEP = 12
+WORKERS = 2
+
+
+def _ceiling_process(steps: int, start: Any, out: Any) -> None:
+    """One worker's share of the ceiling: step the swarm's aircraft in-process, report steps/s."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    from bench.lockstep import _quiet_stdout, _state_keys
+    from fdm_server.config import InitialConditions
+    from fdm_server.sim import Sim
+
+    with _quiet_stdout():  # JSBSim's banner and trim report
+        sims = [Sim("c172p", 1.0 / 120.0) for _ in range(N_AIRCRAFT)]
+        controls = []
+        for sim in sims:
+            sim.select_state(_state_keys())
+            controls.append(dict(sim.reset(InitialConditions(), 0).controls))
+    start.wait()
+    t0 = time.perf_counter()
+    for i in range(steps):
+        for sim, c in zip(sims, controls, strict=True):
+            c["/controls/flight/aileron"] = 0.01 * (i % 7)
+            sim.apply_controls(c)
+            sim.step(FRAMES_PER_STEP)
+            sim.read_state()
+    out.put(steps / (time.perf_counter() - t0))
+
+
+def _swarm_env_process(steps: int, seed: int, start: Any, out: Any) -> None:
+    """One worker's share of the env row: a ``SwarmEnv`` stepped with random actions."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    import numpy as np
+
+    from agents.rl.a3c import SwarmSpec, make_swarm_env
+
+    env = make_swarm_env(seed, 0, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
+    rng = np.random.default_rng(seed)
+    try:
+        env.reset(seed=seed)
+        start.wait()
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            acts = {a: rng.uniform(-1, 1, 4).astype(np.float32) for a in env.agents}
+            env.step(acts)
+            if not env.agents:
+                env.reset()
+        out.put(steps / (time.perf_counter() - t0))
+    finally:
+        env.close()
+
+
+def _two_processes(target: Callable[..., None], *args: Any) -> float:
+    """Run ``target(*args, start, out)`` in ``WORKERS`` spawned processes started together; sum of
+    their steps/s."""
+    ctx = mp.get_context("spawn")
+    start, out = ctx.Barrier(WORKERS), ctx.Queue()
+    procs = [ctx.Process(target=target, args=(*args, start, out)) for _ in range(WORKERS)]
+    for p in procs:
+        p.start()
+    try:
+        rates = [float(out.get(timeout=600)) for _ in procs]
+    finally:
+        for p in procs:
+            p.join(timeout=30)
+            if p.is_alive():
+                p.kill()
+    return sum(rates)
+
+
+def ceiling_steps_per_s(steps: int) -> float:
+    """The in-process ceiling: two processes stepping 3 aircraft each."""
+    return _two_processes(_ceiling_process, steps)
+
+
+def swarm_env_steps_per_s(steps: int, seed: int) -> float:
+    """Two processes stepping a ``SwarmEnv`` each (no learning)."""
+    return _two_processes(_swarm_env_process, steps // WORKERS, seed)
+
+
+def a3c_swarm_steps_per_s(steps: int, seed: int) -> float:
+    """A3C-ICM, 2 workers, on ``SwarmEnv`` (``bench.a3c_throughput``)."""
+    from agents.rl.a3c import SwarmSpec, make_swarm_env
+    from bench.a3c_throughput import a3c_steps_per_s
+
+    swarm = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
+    return a3c_steps_per_s(steps, seed, swarm)
+
+
+def run(steps: int = 6000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
+    """Measure every row; ``[{name, value, unit, baseline, baseline_value, ratio, samples}]``."""
+    from bench.a2c_throughput import quiet_stdout
+
+    cases: dict[str, Callable[[int], float]] = {
+        "ceiling: JSBSim in-process": lambda s: ceiling_steps_per_s(steps // WORKERS),
+        "swarm env, 2 processes": lambda s: swarm_env_steps_per_s(steps, s),
+        "A3C-ICM on the swarm": lambda s: a3c_swarm_steps_per_s(steps, s),
+    }
+    samples: dict[str, list[float]] = {name: [] for name in cases}
+    for r in range(repeats):  # interleaved: a noisy neighbour hurts every row alike
+        for name, case in cases.items():
+            with quiet_stdout():
+                samples[name].append(case(seed + r))
+    base_name = next(iter(cases))
+    base = statistics.median(samples[base_name])
+    return [{"name": name, "value": round(statistics.median(v), 1), "unit": "swarm_steps/s",
+             "baseline": base_name, "baseline_value": round(base, 1),
+             "ratio": round(statistics.median(v) / base, 3), "samples": [round(x, 1) for x in v]}
+            for name, v in samples.items()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the table (or ``--json``)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=6000, help="swarm steps per run (all processes)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per row; the median is reported")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", action="store_true", help="one JSON document instead of a table")
+    opts = parser.parse_args(argv)
+    rows = run(opts.steps, opts.repeats, opts.seed)
+    if opts.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"{'name':<28} {'swarm steps/s':>14} {'vs ceiling':>11}   samples")
+    for row in rows:
+        print(f"{row['name']:<28} {row['value']:>14.0f} {row['ratio']:>10.2f}x   {row['samples']}")
+    a3c = rows[-1]["ratio"]
+    print(f"goal: A3C >= {GOAL_RATIO:.1f} of the ceiling: {'met' if a3c >= GOAL_RATIO else 'not met'} "
+          f"({a3c:.2f}); {opts.steps} steps x {opts.repeats} runs per row, cpus={os.cpu_count()}, "
+          f"load avg {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
