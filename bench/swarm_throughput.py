@@ -16,7 +16,9 @@ allow if nothing but JSBSim ran? Rows, in swarm steps per second (one step moves
 Each row's ratio is against the ceiling; rows interleave over ``--repeats`` runs and the medians
 are reported. Goal: A3C at >= 0.6 of the ceiling (``GOAL_RATIO``).
 
-    python -m bench.swarm_throughput [--steps 6000] [--repeats 3] [--json]
+    python -m bench.swarm_throughput [--steps 12000] [--repeats 3] [--json]
+
+Runs much shorter than 12000 steps understate A3C (see ``bench.a3c_throughput``).
 """
 
 from __future__ import annotations
@@ -126,7 +128,7 @@ def a3c_swarm_steps_per_s(steps: int, seed: int) -> float:
     return a3c_steps_per_s(steps, seed, swarm)
 
 
-def run(steps: int = 6000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
+def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
     """Measure every row; ``[{name, value, unit, baseline, baseline_value, ratio, samples}]``."""
     from bench.a2c_throughput import quiet_stdout
 
@@ -151,7 +153,7 @@ def run(steps: int = 6000, repeats: int = 3, seed: int = 0) -> list[dict[str, An
 def main(argv: list[str] | None = None) -> int:
     """Print the table (or ``--json``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=6000, help="swarm steps per run (all processes)")
+    parser.add_argument("--steps", type=int, default=12000, help="swarm steps per run (all processes)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; the median is reported")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="one JSON document instead of a table")
