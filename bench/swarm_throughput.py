@@ -12,6 +12,9 @@ allow if nothing but JSBSim ran? Rows, in swarm steps per second (one step moves
   servers, the UDP link, observations and rewards, no learning): the price of the process boundary.
 * ``A3C-ICM on the swarm``: ``agents.rl.a3c.train`` (mode ``a3c-icm``, 2 workers) on the same
   ``SwarmEnv``, counted from the moment every worker is ready (``bench.a3c_throughput``'s row).
+* the last two again with each swarm's 3 aircraft served by one fdm_server process
+  (``--aircraft-count 3``, ``SwarmSpec.aircraft_per_server``): the same flight bit for bit, one
+  process wake-up per step instead of three.
 
 Each row's ratio is against the ceiling; rows interleave over ``--repeats`` runs and the medians
 are reported. Goal: A3C at >= 0.6 of the ceiling (``GOAL_RATIO``).
@@ -68,14 +71,15 @@ def _ceiling_process(steps: int, start: Any, out: Any) -> None:
     out.put(steps / (time.perf_counter() - t0))
 
 
-def _swarm_env_process(steps: int, seed: int, start: Any, out: Any) -> None:
+def _swarm_env_process(steps: int, seed: int, per_server: int, start: Any, out: Any) -> None:
     """One worker's share of the env row: a ``SwarmEnv`` stepped with random actions."""
     os.environ["OMP_NUM_THREADS"] = "1"
     import numpy as np
 
     from agents.rl.a3c import SwarmSpec, make_swarm_env
 
-    env = make_swarm_env(seed, 0, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
+    spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=per_server)
+    env = make_swarm_env(0, seed, spec=spec)
     rng = np.random.default_rng(seed)
     try:
         env.reset(seed=seed)
@@ -114,18 +118,18 @@ def ceiling_steps_per_s(steps: int) -> float:
     return _two_processes(_ceiling_process, steps)
 
 
-def swarm_env_steps_per_s(steps: int, seed: int) -> float:
+def swarm_env_steps_per_s(steps: int, seed: int, per_server: int = 1) -> float:
     """Two processes stepping a ``SwarmEnv`` each (no learning)."""
-    return _two_processes(_swarm_env_process, steps // WORKERS, seed)
+    return _two_processes(_swarm_env_process, steps // WORKERS, seed, per_server)
 
 
-def a3c_swarm_steps_per_s(steps: int, seed: int) -> float:
+def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int = 1) -> float:
     """A3C-ICM, 2 workers, on ``SwarmEnv`` (``bench.a3c_throughput``)."""
     from agents.rl.a3c import SwarmSpec, make_swarm_env
     from bench.a3c_throughput import a3c_steps_per_s
 
-    swarm = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
-    return a3c_steps_per_s(steps, seed, swarm)
+    spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=per_server)
+    return a3c_steps_per_s(steps, seed, functools.partial(make_swarm_env, spec=spec))
 
 
 def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
@@ -136,6 +140,8 @@ def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, A
         "ceiling: JSBSim in-process": lambda s: ceiling_steps_per_s(steps // WORKERS),
         "swarm env, 2 processes": lambda s: swarm_env_steps_per_s(steps, s),
         "A3C-ICM on the swarm": lambda s: a3c_swarm_steps_per_s(steps, s),
+        "swarm env, 3 aircraft/server": lambda s: swarm_env_steps_per_s(steps, s, N_AIRCRAFT),
+        "A3C-ICM, 3 aircraft/server": lambda s: a3c_swarm_steps_per_s(steps, s, N_AIRCRAFT),
     }
     samples: dict[str, list[float]] = {name: [] for name in cases}
     for r in range(repeats):  # interleaved: a noisy neighbour hurts every row alike
@@ -165,9 +171,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'name':<28} {'swarm steps/s':>14} {'vs ceiling':>11}   samples")
     for row in rows:
         print(f"{row['name']:<28} {row['value']:>14.0f} {row['ratio']:>10.2f}x   {row['samples']}")
-    a3c = rows[-1]["ratio"]
+    a3c = max(r["ratio"] for r in rows if r["name"].startswith("A3C"))
     print(f"goal: A3C >= {GOAL_RATIO:.1f} of the ceiling: {'met' if a3c >= GOAL_RATIO else 'not met'} "
-          f"({a3c:.2f}); {opts.steps} steps x {opts.repeats} runs per row, cpus={os.cpu_count()}, "
+          f"(best {a3c:.2f}); {opts.steps} steps x {opts.repeats} runs per row, cpus={os.cpu_count()}, "
           f"load avg {os.getloadavg()[0]:.1f}")
     return 0
 

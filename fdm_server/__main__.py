@@ -7,6 +7,12 @@ Contract other tools rely on:
   (plus ``"native_ctrls": "host:port"`` with ``--native-ctrls-listen``; the actual addresses,
   ephemeral ports resolved), and flushes it. Nothing else is ever written to stdout: JSBSim's own
   console output is sent to /dev/null.
+* ``--aircraft-count K`` (lockstep, ephemeral ports): one process serves K aircraft, each with its
+  own JSBSim, control and management sockets, counters and owner, exactly as K servers would (the
+  seed of aircraft k is ``--seed`` + k). READY's ``ctrl``/``mgmt`` are the first aircraft's and
+  ``"hosted": [{"ctrl": ..., "mgmt": ...}, ...]`` lists all K. One wake-up of the process answers
+  every aircraft whose controls arrived: a swarm stepped together costs one process wake-up, not
+  K (``bench/swarm_throughput.py``). A management ``shutdown`` of any aircraft stops the process.
 * A start-up error (unknown aircraft, bad protocol file, taken port, bad option) prints one line
   ``fdm_server: error: ...`` on stderr and exits with code 2.
 * SIGINT / SIGTERM (or the management ``shutdown`` op) stop it cleanly with exit code 0.
@@ -15,6 +21,8 @@ Contract other tools rely on:
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import os
 import sys
 from pathlib import Path
@@ -86,7 +94,30 @@ def build_parser() -> argparse.ArgumentParser:
     add("--spin-us", type=float, default=0.0,
         help="lockstep: busy-poll this long after each reply before blocking (0: never spin)")
     add("--jsbsim-root", type=Path, default=None, help="JSBSim root with aircraft/ (default: the package's)")
+    add("--aircraft-count", type=int, default=1, metavar="K",
+        help=f"lockstep: serve K aircraft from this one process, each on its own ephemeral ports "
+             f"(1..{MAX_HOSTED})")
     return p
+
+
+MAX_HOSTED = 32
+"""Most aircraft one process serves (``--aircraft-count``)."""
+
+
+def hosted_configs(config: ServerConfig, count: int) -> list[ServerConfig]:
+    """The configs of the ``count`` aircraft one process serves; ValueError names a bad option."""
+    if not 1 <= count <= MAX_HOSTED:
+        raise ValueError(f"--aircraft-count {count}: must be 1..{MAX_HOSTED}")
+    if count == 1:
+        return [config]
+    if config.mode != "lockstep":
+        raise ValueError("--aircraft-count above 1 needs --mode lockstep")
+    if config.listen[1] != 0 or config.mgmt_addr[1] != 0:
+        raise ValueError("--aircraft-count above 1 needs ephemeral ports "
+                         "(--listen HOST:0, --mgmt unset or HOST:0)")
+    if config.native_ctrls_listen is not None:
+        raise ValueError("--aircraft-count above 1 cannot take --native-ctrls-listen")
+    return [dataclasses.replace(config, seed=config.seed + k) for k in range(count)]
 
 
 def config_from_args(args: argparse.Namespace) -> ServerConfig:
@@ -136,10 +167,11 @@ def _restore_stdout(saved: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run one server; returns the exit code (0 clean stop, 2 start-up error)."""
     from fdm_server.app import StartupError, build_server
+    from fdm_server.udp import UdpServer, serve_together
 
     try:
         args = build_parser().parse_args(argv)
-        config = config_from_args(args)
+        configs = hosted_configs(config_from_args(args), args.aircraft_count)
     except SystemExit as exc:
         return int(exc.code or 0)
     except ValueError as exc:
@@ -148,21 +180,33 @@ def main(argv: list[str] | None = None) -> int:
         except SystemExit as stop:
             return int(stop.code or EXIT_STARTUP)
     saved_stdout = _park_stdout()
+    servers: list[UdpServer] = []
     try:
         try:
-            server, line = build_server(config)
+            lines = []
+            for config in configs:
+                server, line = build_server(config)
+                servers.append(server)
+                lines.append(line)
         except KeyboardInterrupt:  # SIGINT while JSBSim loads: stop quietly, nothing was served
             return 0
         except StartupError as exc:
             sys.stderr.write(f"fdm_server: error: {' '.join(str(exc).split())}\n")
             sys.stderr.flush()
             return EXIT_STARTUP
-        try:
-            return server.serve(on_ready=lambda: _write_line(saved_stdout, line))
-        finally:
-            server.close()
+        ready = lines[0] if len(lines) == 1 else _hosted_ready_line(lines)
+        return serve_together(servers, on_ready=lambda: _write_line(saved_stdout, ready))
     finally:
+        for server in servers:
+            server.close()
         _restore_stdout(saved_stdout)
+
+
+def _hosted_ready_line(lines: list[str]) -> str:
+    """The first aircraft's READY line with ``"hosted"``: every aircraft's ctrl and mgmt."""
+    infos = [json.loads(line.split(" ", 1)[1]) for line in lines]
+    info = {**infos[0], "hosted": [{"ctrl": i["ctrl"], "mgmt": i["mgmt"]} for i in infos]}
+    return "READY " + json.dumps(info, separators=(",", ":"))
 
 
 if __name__ == "__main__":

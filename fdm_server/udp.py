@@ -1,9 +1,11 @@
 """The thin socket adapter: owns the UDP sockets and the wall clock, feeds ``core`` and ``management``.
 
-One thread, one ``epoll`` loop over three file descriptors (four with ``--native-ctrls-listen``,
-FlightGear's FGNetCtrls in): the controls socket, the management socket and a wake-up socket that
-SIGINT/SIGTERM write to (``signal.set_wakeup_fd``), so a signal ends the loop cleanly even while it
-waits. Every datagram queued by a socket is read before the core is asked for output (FlightGear
+One thread, one ``epoll`` loop (``serve_together``) over each served aircraft's controls and
+management sockets (plus ``--native-ctrls-listen``, FlightGear's FGNetCtrls in) and a wake-up
+socket that SIGINT/SIGTERM write to (``signal.set_wakeup_fd``), so a signal ends the loop cleanly
+even while it waits. A process usually serves one aircraft (one ``UdpServer``); with
+``--aircraft-count`` it serves several, each ``UdpServer`` with its own sockets, core and
+management, and one wake-up answers every aircraft whose controls arrived. Every datagram queued by a socket is read before the core is asked for output (FlightGear
 drains its socket inputs the same way); state, FGNetFDM and multiplayer datagrams leave from the
 controls socket, management replies from the management socket.
 
@@ -17,6 +19,7 @@ kernel's socket buffer and are served in order; the client's resend covers what 
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import select
@@ -99,11 +102,8 @@ class UdpServer:
         # state / viewer host names: resolved here, once, not by every sendto
         self._dests = Destinations([*config.state_to, *config.native_fdm_to, *config.mp_to],
                                    self._ctrl.family, clock())
-        self._stop = False
         self._mgmt_muted_until: float | None = None  # management is not read before this time
-        self._wake_r, self._wake_w = socket.socketpair()
-        self._wake_r.setblocking(False)
-        self._wake_w.setblocking(False)
+        self._poller: select.epoll | None = None  # set by serve_together
 
     @property
     def bound(self) -> Bound:
@@ -111,64 +111,53 @@ class UdpServer:
         native = None if self._native is None else self._native.getsockname()[:2]
         return Bound(self._ctrl.getsockname()[:2], self._mgmt_sock.getsockname()[:2], native)
 
-    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
-        self._stop = True
-
     def serve(self, on_ready: Callable[[], None] | None = None) -> int:
         """Run until SIGINT/SIGTERM or a management ``shutdown``; returns the exit code (0).
 
         ``on_ready`` runs once the signal handlers are in place (the READY line goes out there, so a
         signal sent as soon as READY is read already stops the server cleanly).
         """
-        old = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-        old_fd = signal.set_wakeup_fd(self._wake_w.fileno(), warn_on_full_buffer=False)
-        try:
-            if on_ready is not None:
-                on_ready()
-            self._loop()
-        finally:
-            signal.set_wakeup_fd(old_fd)
-            for sig, handler in old.items():
-                signal.signal(sig, handler)
-        return 0
+        return serve_together([self], on_ready)
 
-    def _loop(self) -> None:
-        poller = select.epoll()
-        ctrl_fd, mgmt_fd, wake_fd = self._ctrl.fileno(), self._mgmt_sock.fileno(), self._wake_r.fileno()
-        for fd in (ctrl_fd, mgmt_fd, wake_fd):
+    @property
+    def stop_requested(self) -> bool:
+        """A management ``shutdown`` arrived."""
+        return self._core.shutdown_requested
+
+    def register(self, poller: select.epoll) -> dict[int, Callable[[], None]]:
+        """Watch this server's sockets on ``poller``; file descriptor -> what to do when readable."""
+        self._poller = poller
+        handlers: dict[int, Callable[[], None]] = {
+            self._ctrl.fileno(): self._answer_ctrl if self._config.mode == "lockstep" else self._drain_ctrl,
+            self._mgmt_sock.fileno(): self._serve_mgmt,
+        }
+        if self._native is not None:
+            handlers[self._native.fileno()] = self._drain_native
+        for fd in handlers:
             poller.register(fd, select.EPOLLIN)
-        native_fd = -1 if self._native is None else self._native.fileno()
-        if native_fd >= 0:
-            poller.register(native_fd, select.EPOLLIN)
-        core, clock = self._core, self._clock
-        spin_s = self._config.spin_s if self._config.mode == "lockstep" else 0.0
-        ready: list[tuple[int, int]] = []  # what the last spin found readable (lockstep --spin-us)
-        drain_ctrl = self._answer_ctrl if self._config.mode == "lockstep" else self._drain_ctrl
-        try:
-            while not self._stop and not core.shutdown_requested:
-                deadline = core.next_deadline()
-                muted = self._mgmt_muted_until
-                if muted is not None:
-                    if clock() >= muted:
-                        poller.modify(mgmt_fd, select.EPOLLIN)
-                        self._mgmt_muted_until = muted = None
-                    else:
-                        deadline = muted if deadline is None else min(deadline, muted)
-                events = ready or poller.poll(self._poll_timeout(deadline))
-                for fd, _ in events:
-                    if fd == ctrl_fd:
-                        drain_ctrl()
-                    elif fd == native_fd:
-                        self._drain_native()
-                    elif fd == mgmt_fd:
-                        if self._mgmt_muted_until is None and self._drain_mgmt():
-                            poller.modify(mgmt_fd, 0)  # not watched until the mute ends
-                    else:
-                        self._drain_wake()
-                self._flush(clock())
-                ready = _spin_until_ready(poller, clock, clock() + spin_s) if spin_s > 0.0 and events else []
-        finally:
-            poller.close()
+        return handlers
+
+    def next_deadline(self) -> float | None:
+        """When this server next has work without a datagram (a frame, a state, the end of a mute)."""
+        deadline = self._core.next_deadline()
+        muted = self._mgmt_muted_until
+        if muted is not None:
+            if self._clock() >= muted:
+                assert self._poller is not None
+                self._poller.modify(self._mgmt_sock.fileno(), select.EPOLLIN)
+                self._mgmt_muted_until = None
+            else:
+                deadline = muted if deadline is None else min(deadline, muted)
+        return deadline
+
+    def flush(self) -> None:
+        """Send whatever the core has queued."""
+        self._flush(self._clock())
+
+    def _serve_mgmt(self) -> None:
+        if self._mgmt_muted_until is None and self._drain_mgmt():
+            assert self._poller is not None
+            self._poller.modify(self._mgmt_sock.fileno(), 0)  # not watched until the mute ends
 
     def _poll_timeout(self, deadline: float | None) -> float:
         # epoll rounds up to whole milliseconds: a frame runs up to 1 ms after its due time, with
@@ -237,13 +226,6 @@ class UdpServer:
         self._core.counters.mgmt_deferred += 1
         return True
 
-    def _drain_wake(self) -> None:
-        try:
-            while self._wake_r.recv(512):
-                pass
-        except (BlockingIOError, InterruptedError):
-            pass
-
     def _flush(self, now: float) -> None:
         for data, addr in self._core.datagrams_to_send(now):
             dest = self._dests.get(addr, now)
@@ -260,10 +242,71 @@ class UdpServer:
 
     def close(self) -> None:
         """Close every socket."""
-        for sock in (self._ctrl, self._mgmt_sock, self._wake_r, self._wake_w):
+        for sock in (self._ctrl, self._mgmt_sock):
             sock.close()
         if self._native is not None:
             self._native.close()
+
+
+def serve_together(servers: list[UdpServer], on_ready: Callable[[], None] | None = None) -> int:
+    """Serve every server of this process in one ``epoll`` loop until SIGINT/SIGTERM or a management
+    ``shutdown`` of any of them; returns the exit code (0).
+
+    Each wake-up serves what is readable, then every server sends what it queued. With several
+    servers (``--aircraft-count``) one wake-up answers every aircraft whose controls have arrived.
+    """
+    stop: list[int] = []
+    wake_r, wake_w = socket.socketpair()
+    wake_r.setblocking(False)
+    wake_w.setblocking(False)
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.append(signum)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    old_fd = signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
+    poller = select.epoll()
+    try:
+        handlers: dict[int, Callable[[], None]] = {}
+        for server in servers:
+            handlers |= server.register(poller)
+        handlers[wake_r.fileno()] = functools.partial(_drain_wake, wake_r)
+        poller.register(wake_r.fileno(), select.EPOLLIN)
+        if on_ready is not None:
+            on_ready()
+        _loop(servers, poller, handlers, stop)
+    finally:
+        poller.close()
+        signal.set_wakeup_fd(old_fd)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        wake_r.close()
+        wake_w.close()
+    return 0
+
+
+def _loop(servers: list[UdpServer], poller: select.epoll, handlers: dict[int, Callable[[], None]],
+          stop: list[int]) -> None:
+    first = servers[0]
+    clock = first._clock
+    spin_s = first._config.spin_s if first._config.mode == "lockstep" else 0.0
+    ready: list[tuple[int, int]] = []  # what the last spin found readable (lockstep --spin-us)
+    while not stop and not any(s.stop_requested for s in servers):
+        deadlines = [d for d in (s.next_deadline() for s in servers) if d is not None]
+        events = ready or poller.poll(first._poll_timeout(min(deadlines) if deadlines else None))
+        for fd, _ in events:
+            handlers[fd]()
+        for server in servers:
+            server.flush()
+        ready = _spin_until_ready(poller, clock, clock() + spin_s) if spin_s > 0.0 and events else []
+
+
+def _drain_wake(sock: socket.socket) -> None:
+    try:
+        while sock.recv(512):
+            pass
+    except (BlockingIOError, InterruptedError):
+        pass
 
 
 def ready_line(bound: Bound, config: ServerConfig) -> str:

@@ -43,6 +43,10 @@ class LinkConfig:
     keep_trim: bool = True
     """Keep the trim each reset found (elevator, aileron, rudder trim) under every command, so a
     neutral surface action is trimmed flight."""
+    aircraft_per_server: int = 1
+    """Aircraft each started server process serves (``fdm_server --aircraft-count``): 1 is one
+    process per aircraft; more lets one process wake-up answer several aircraft of a step, for
+    training (``bench/swarm_throughput.py``). Each aircraft keeps its own ports, JSBSim and owner."""
     spin_us: float = 0.0
     """Busy-poll this many microseconds for each reply, client and started servers alike
     (``--spin-us``), before blocking: about twice the steps per second of one aircraft, at the
@@ -61,6 +65,8 @@ class LinkConfig:
             )
         if not 0.0 <= self.spin_us <= 1e6:
             raise ValueError(f"spin_us {self.spin_us} must be in 0..1e6 microseconds")
+        if not 1 <= self.aircraft_per_server <= 32:
+            raise ValueError(f"aircraft_per_server {self.aircraft_per_server} must be in 1..32")
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +103,7 @@ class Fleet:
         self.clients: list[LockstepClient] = []
         self._trims: list[Controls] = []
         try:
-            addrs = list(link.attach) or [self._start() for _ in range(n)]
+            addrs = list(link.attach) or self._start(n)
             for ctrl, mgmt in addrs:
                 self.clients.append(
                     LockstepClient(ctrl, mgmt, timeout_s=link.timeout_s, retries=link.retries,
@@ -108,23 +114,22 @@ class Fleet:
             raise
         self._trims = [Controls() for _ in self.clients]
 
-    def _start(self) -> tuple[Addr, Addr]:
+    def _start(self, n: int) -> list[tuple[Addr, Addr]]:
+        """Start server processes for ``n`` aircraft (``aircraft_per_server`` each, the last with the
+        rest); their (controls, management) addresses in order."""
         link = self.link
-        server = start_server(
-            [
-                "--aircraft",
-                link.aircraft,
-                "--physics-hz",
-                repr(link.physics_hz),
-                "--frames-per-step",
-                str(link.frames_per_step),
-                "--spin-us",
-                repr(link.spin_us),
-            ],
-            mode="lockstep",
-        )
-        self.servers.append(server)
-        return server.ctrl_addr, server.mgmt_addr
+        per = link.aircraft_per_server
+        addrs: list[tuple[Addr, Addr]] = []
+        for first in range(0, n, per):
+            count = min(per, n - first)
+            args = ["--aircraft", link.aircraft, "--physics-hz", repr(link.physics_hz),
+                    "--frames-per-step", str(link.frames_per_step), "--spin-us", repr(link.spin_us)]
+            if count > 1:
+                args += ["--aircraft-count", str(count)]
+            server = start_server(args, mode="lockstep")
+            self.servers.append(server)
+            addrs += server.hosted
+        return addrs
 
     def __len__(self) -> int:
         return len(self.clients)

@@ -82,6 +82,9 @@ class ServerProcess:
         """The READY line's JSON: ctrl, mgmt, pid, mode, aircraft."""
         self.ctrl_addr: Addr = parse_addr(ready["ctrl"])
         self.mgmt_addr: Addr = parse_addr(ready["mgmt"])
+        self.hosted: list[tuple[Addr, Addr]] = [
+            (parse_addr(h["ctrl"]), parse_addr(h["mgmt"])) for h in ready.get("hosted", [ready])]
+        """(controls, management) address of every aircraft the process serves (``--aircraft-count``)."""
         self.pid: int = proc.pid
         self.mode: str = ready.get("mode", "")
         self._finalizer = weakref.finalize(self, _terminate, proc, stderr)

@@ -184,6 +184,33 @@ def test_a_spinning_link_flies_the_same_episode(pool: list[tuple[Addr, Addr]]) -
         LinkConfig(spin_us=-1.0)
 
 
+def test_one_server_process_for_the_swarm_flies_the_same_episode(pool: list[tuple[Addr, Addr]]) -> None:
+    """``LinkConfig(aircraft_per_server=3)``: the swarm's three aircraft on one fdm_server process
+    (``--aircraft-count 3``) fly the episode that three server processes fly, bit for bit."""
+    def episode(config: SwarmEnvConfig) -> tuple[np.ndarray, list[str]]:
+        env = SwarmEnv(config)
+        rng = np.random.default_rng(4)
+        try:
+            obs, _ = env.reset(seed=9)
+            trace = [np.concatenate([obs[a] for a in sorted(obs)])]
+            for _ in range(12):
+                obs, *_ = env.step({a: rng.uniform(-1, 1, 4).astype(np.float32) for a in env.agents})
+                trace.append(np.concatenate([obs[a] for a in sorted(obs)]))
+            fleet = env._fleet
+            assert fleet is not None
+            return np.asarray(trace), [" ".join(map(str, s.proc.args)) for s in fleet.servers]
+        finally:
+            env.close()
+
+    apart, _ = episode(swarm_config(pool, 2))
+    hosted = LinkConfig(aircraft_per_server=3)
+    together, args = episode(SwarmEnvConfig(link=hosted, n_trackers=2, episode_s=3.0))
+    np.testing.assert_array_equal(apart, together)
+    assert len(args) == 1 and "--aircraft-count 3" in args[0]
+    with pytest.raises(ValueError, match="aircraft_per_server"):
+        LinkConfig(aircraft_per_server=0)
+
+
 def test_reward_modes_dense_delayed_sparse(pool: list[tuple[Addr, Addr]]) -> None:
     base = swarm_config(pool, 2)
     results = {}

@@ -102,6 +102,38 @@ def test_lockstep_determinism_same_bytes() -> None:
     assert len(set(streams[0])) == 30  # and the aircraft did move
 
 
+def test_one_process_serves_several_aircraft_each_as_its_own_server() -> None:
+    # --aircraft-count 3: three aircraft on their own ports; each resets, steps and counts alone,
+    # and flies exactly as a server of its own with the same seed does.
+    with start_server(["--seed", "7", "--aircraft-count", "3"]) as host, \
+            start_server(["--seed", "8"]) as alone:
+        assert len(host.hosted) == 3 and host.hosted[0] == (host.ctrl_addr, host.mgmt_addr)
+        ports = [a[1] for pair in host.hosted for a in pair]
+        assert len(set(ports)) == 6 and all(ports)
+        clients = [LockstepClient(c, m, timeout_s=0.3, retries=3) for c, m in host.hosted]
+        solo = LockstepClient(alone.ctrl_addr, alone.mgmt_addr, timeout_s=0.3, retries=3)
+        try:
+            headings = (0.0, 90.0, 180.0)
+            for c, heading in zip(clients, headings, strict=True):
+                c.reset({"heading_deg": heading, "alt_ft": 3000.0, "speed_kt": 95.0, "trim": True})
+            solo.reset({"heading_deg": 90.0, "alt_ft": 3000.0, "speed_kt": 95.0, "trim": True})
+            for _ in range(20):  # all three stepped together, as a swarm is
+                for c in clients:
+                    c.send(c.trim_controls)
+                states = [c.receive() for c in clients]
+                twin = solo.step(solo.trim_controls)
+            for state, heading in zip(states, headings, strict=True):
+                assert state.time_s == pytest.approx(2.1)
+                assert math.degrees(state.heading_rad) % 360.0 == pytest.approx(heading, abs=3.0)
+            assert states[1] == twin  # aircraft 1 (seed 7 + 1) flies as a lone server with seed 8
+            clients[2].step(clients[2].trim_controls)  # one more step for one aircraft only
+            counted = [c.mgmt("counters")["steps"] for c in clients]
+            assert counted[0] == counted[1] and counted[2] == counted[0] + 1
+        finally:
+            for c in [*clients, solo]:
+                c.close()
+
+
 def test_retransmit_duplicate_and_old(server: ServerProcess, client: LockstepClient) -> None:
     client.reset()
     client.mgmt("claim", owner="next")  # the raw socket's new episode below takes the aircraft
@@ -274,6 +306,9 @@ def test_startup_errors_exit_2_with_one_line() -> None:
         "unknown aircraft": ["--aircraft", "no_such_plane"],
         "protocol file": ["--state-protocol", "/nonexistent/state.xml"],
         "bind": ["--listen", f"127.0.0.1:{port}"],
+        "hosted with a fixed port": ["--listen", "127.0.0.1:5999", "--aircraft-count", "2"],
+        "hosted in realtime": ["--listen", "127.0.0.1:0", "--mode", "realtime", "--aircraft-count", "2"],
+        "hosted count": ["--listen", "127.0.0.1:0", "--aircraft-count", "0"],
     }
     for what, args in cases.items():
         proc = subprocess.run([sys.executable, "-m", "fdm_server", "--mgmt", "127.0.0.1:0", *args],

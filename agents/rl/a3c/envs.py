@@ -32,12 +32,16 @@ class SwarmSpec:
     """Shaping discount; the learner's ``Args.gamma``."""
     curriculum: bool = False
     """Start-offset curriculum (``agents.envs.curriculum``, default settings) in training envs."""
+    aircraft_per_server: int = 1
+    """Aircraft per fdm_server process (``LinkConfig.aircraft_per_server``; the same flight either
+    way, fewer process wake-ups per step with more)."""
 
 
 def swarm_config(spec: SwarmSpec) -> Any:
     """The ``SwarmEnvConfig`` a spec stands for (imports the envs lazily: workers pay, not importers)."""
     from agents.envs import SwarmEnvConfig
     from agents.envs.curriculum import CurriculumConfig
+    from agents.envs.fleet import LinkConfig
     from agents.envs.rewards import TrackerRewardConfig
     from agents.policies import load_target_policy
 
@@ -51,7 +55,8 @@ def swarm_config(spec: SwarmSpec) -> Any:
                               delay_steps=spec.delay_steps, shaping_weight=spec.shaping_weight,
                               shaping_gamma=spec.shaping_gamma),
                           curriculum=CurriculumConfig() if spec.curriculum else None,
-                          target_policy=target)
+                          target_policy=target,
+                          link=LinkConfig(aircraft_per_server=spec.aircraft_per_server))
 
 
 def make_swarm_env(worker_id: int, seed: int, spec: SwarmSpec) -> Any:
