@@ -66,9 +66,7 @@ def load_target_policy(path: Path | str = TARGET_POLICY_PATH) -> Policy:
     ``obs`` is one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``, in the layout of
     ``TargetEnv``'s observation space; the result has the matching shape, dtype float32.
     """
-    import torch
-
-    from agents.rl.networks import ActorCritic, NetworkConfig
+    from agents.rl.networks import ActorCritic, FastActor, NetworkConfig
 
     payload = load_policy_file(path)
     model = ActorCritic(NetworkConfig.from_dict(payload["network"]))
@@ -79,12 +77,14 @@ def load_target_policy(path: Path | str = TARGET_POLICY_PATH) -> Policy:
     model.eval()
     obs_dim = model.config.obs_dim
 
+    fast = FastActor(model)  # numpy over the model's weights: no torch dispatch per decision
+
     def policy(obs: np.ndarray) -> np.ndarray:
         x = np.asarray(obs, dtype=np.float32)
         if x.shape[-1:] != (obs_dim,) or x.ndim > 2:
             raise PolicyFileError(f"policy {Path(path).name} expects observations of shape ({obs_dim},) "
                                   f"or (n, {obs_dim}), got {x.shape}")
-        return model.mean_action(torch.from_numpy(x)).numpy()
+        return fast.mean_action(x)
 
     return policy
 

@@ -240,6 +240,12 @@ class FastActor:
         value = self._mlp(self._critic, z)[..., 0]
         return action.astype(np.float32), log_prob.astype(np.float32), value.astype(np.float32)
 
+    def mean_action(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic action, ``clip(mean, -1, 1)``, as float32 (``ActorCritic.mean_action``)."""
+        mean = self._mlp(self._actor, self._normalise(np.asarray(obs, dtype=np.float32)))
+        out: np.ndarray = np.clip(mean, -1.0, 1.0).astype(np.float32)
+        return out
+
     def value(self, obs: np.ndarray) -> np.ndarray:
         """``V(obs)`` as float32."""
         out: np.ndarray = self._mlp(self._critic, self._normalise(np.asarray(obs, np.float32)))[..., 0]

@@ -128,7 +128,9 @@ def test_policy_file_round_trip_and_shape_errors(tmp_path: Path) -> None:
     path = save_policy(tmp_path / "p.pt", model, obs_names=["a", "b", "c"], card={"seed": 1})
     policy = load_target_policy(path)
     obs = np.random.default_rng(0).normal(size=(7, 3)).astype(np.float32)
-    np.testing.assert_allclose(policy(obs), model.mean_action(torch.from_numpy(obs)).numpy(), rtol=1e-6)
+    with torch.no_grad():  # the file's policy runs the same network in numpy (FastActor)
+        expected = model.mean_action(torch.from_numpy(obs)).numpy()
+    np.testing.assert_allclose(policy(obs), expected, rtol=1e-5, atol=1e-6)
     assert policy(obs[0]).shape == (2,) and policy(obs[0]).dtype == np.float32
     with pytest.raises(PolicyFileError, match=r"\(3,\)"):
         policy(np.zeros(4))

@@ -113,6 +113,10 @@ def test_fast_actor_matches_the_torch_model_and_follows_its_updates() -> None:
         np.testing.assert_allclose(log_prob, lp.numpy(), rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(value, v.numpy(), rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(fast.value(obs), v.numpy(), rtol=1e-5, atol=1e-5)
+        with torch.no_grad():
+            mean = model.mean_action(torch.from_numpy(obs)).numpy()
+        assert fast.mean_action(obs).dtype == np.float32
+        np.testing.assert_allclose(fast.mean_action(obs), mean, rtol=1e-5, atol=1e-6)
 
     check()  # before the normaliser has seen anything
     model.obs_norm.update(torch.randn(200, 5) * 3.0 + 2.0)  # statistics change in place
