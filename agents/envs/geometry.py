@@ -77,13 +77,38 @@ def ned_offset_m(reference: GeodeticPoint, lat_deg: float, lon_deg: float, alt_m
     return np.array(_geodetic_to_ned(lat_deg, lon_deg, alt_m, ref.lat_deg, ref.lon_deg, ref.alt_m))
 
 
+WGS84_A_M = 6378137.0
+"""WGS-84 semi-major axis."""
+WGS84_B_M = WGS84_A_M * (1.0 - 1.0 / 298.257223563)
+"""WGS-84 semi-minor axis (from the flattening 1 / 298.257223563)."""
+
+
+def _ecef(lat_rad: float, lon_rad: float, alt_m: float) -> tuple[float, float, float]:
+    """Earth-centred, Earth-fixed position (m) of a geodetic point on WGS-84."""
+    a, b = WGS84_A_M, WGS84_B_M
+    sin_lat, cos_lat = math.sin(lat_rad), math.cos(lat_rad)
+    prime_vertical = a * a / math.hypot(a * cos_lat, b * sin_lat)  # radius of curvature, east-west
+    horizontal = (prime_vertical + alt_m) * cos_lat
+    return (horizontal * math.cos(lon_rad), horizontal * math.sin(lon_rad),
+            (prime_vertical * (b / a) ** 2 + alt_m) * sin_lat)
+
+
 @functools.lru_cache(maxsize=512)
 def _geodetic_to_ned(lat_deg: float, lon_deg: float, alt_m: float, lat0_deg: float, lon0_deg: float,
                      alt0_m: float) -> tuple[float, float, float]:
-    # Memoised: one swarm step asks for the same pair of aircraft several times (reward inputs,
-    # observation, info, separations), and pymap3d's WGS-84 conversion (~25 us) is the dearest part.
-    n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, lat0_deg, lon0_deg, alt0_m)
-    return float(n), float(e), float(d)
+    """NED (m) of a point from a reference point, both geodetic on WGS-84: the ECEF difference
+    rotated into the reference's local north-east-down axes (``pymap3d.geodetic2ned``'s result,
+    computed on floats: the same pair is asked for several times a swarm step, hence the cache)."""
+    lat0, lon0 = math.radians(lat0_deg), math.radians(lon0_deg)
+    x, y, z = _ecef(math.radians(lat_deg), math.radians(lon_deg), alt_m)
+    x0, y0, z0 = _ecef(lat0, lon0, alt0_m)
+    dx, dy, dz = x - x0, y - y0, z - z0
+    sin_lat, cos_lat, sin_lon, cos_lon = math.sin(lat0), math.cos(lat0), math.sin(lon0), math.cos(lon0)
+    t = cos_lon * dx + sin_lon * dy
+    east = -sin_lon * dx + cos_lon * dy
+    up = cos_lat * t + sin_lat * dz
+    north = -sin_lat * t + cos_lat * dz
+    return north, east, -up
 
 
 def position_of(state: AircraftState) -> GeodeticPoint:
@@ -117,13 +142,17 @@ def body_matrix(roll_rad: float, pitch_rad: float, heading_rad: float) -> np.nda
 
 
 def ned_to_heading_frame(vec_ned: np.ndarray, heading_rad: float) -> np.ndarray:
-    """A NED vector expressed in the heading frame (forward, right, down)."""
-    return np.asarray(heading_matrix(heading_rad) @ np.asarray(vec_ned, dtype=float), dtype=float)
+    """A NED vector expressed in the heading frame (forward, right, down): ``heading_matrix @ v``."""
+    n, e, d = float(vec_ned[0]), float(vec_ned[1]), float(vec_ned[2])
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return np.array([c * n + s * e, -s * n + c * e, d])
 
 
 def heading_frame_to_ned(vec_frd: np.ndarray, heading_rad: float) -> np.ndarray:
-    """A heading-frame vector (forward, right, down) expressed in NED."""
-    return np.asarray(heading_matrix(heading_rad).T @ np.asarray(vec_frd, dtype=float), dtype=float)
+    """A heading-frame vector (forward, right, down) expressed in NED: ``heading_matrix.T @ v``."""
+    f, r, d = float(vec_frd[0]), float(vec_frd[1]), float(vec_frd[2])
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    return np.array([c * f - s * r, s * f + c * r, d])
 
 
 def ned_to_body(vec_ned: np.ndarray, state: AircraftState) -> np.ndarray:

@@ -15,6 +15,7 @@ from agents.envs.geometry import (
     body_matrix,
     default_slots,
     heading_frame_to_ned,
+    heading_matrix,
     ned_offset_m,
     ned_to_body,
     ned_to_heading_frame,
@@ -34,6 +35,27 @@ def test_ned_offset_of_a_point_100m_north_east_and_below() -> None:
     np.testing.assert_allclose(relative_ned_m(level_state(), other), [100.0, -40.0, 25.0], atol=1e-6)
     ref = GeodeticPoint(LAT0, LON0, ALT0_M)
     np.testing.assert_allclose(ned_offset_m(ref, LAT0, LON0, ALT0_M + 10.0), [0.0, 0.0, -10.0], atol=1e-6)
+
+
+def test_ned_offsets_equal_pymap3d_anywhere_on_the_ellipsoid() -> None:
+    # The float WGS-84 conversion against pymap3d's, over the globe (poles and the antimeridian
+    # included) and up to ~20 km apart.
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        lat0, lon0, h0 = rng.uniform(-89.9, 89.9), rng.uniform(-180, 180), rng.uniform(-100, 9000)
+        lat = float(np.clip(lat0 + rng.normal(0, 0.1), -90, 90))
+        lon, h = lon0 + rng.normal(0, 0.1), rng.uniform(-100, 9000)
+        ours = ned_offset_m(GeodeticPoint(lat0, lon0, h0), lat, lon, h)
+        theirs = np.array(pymap3d.geodetic2ned(lat, lon, h, lat0, lon0, h0), float)
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-6)
+
+
+def test_heading_frame_rotations_are_the_heading_matrix_and_its_transpose() -> None:
+    rng = np.random.default_rng(6)
+    for _ in range(200):
+        v, heading = rng.normal(size=3) * 300.0, rng.uniform(-10.0, 10.0)
+        np.testing.assert_allclose(ned_to_heading_frame(v, heading), heading_matrix(heading) @ v, atol=1e-9)
+        np.testing.assert_allclose(heading_frame_to_ned(v, heading), heading_matrix(heading).T @ v, atol=1e-9)
 
 
 def test_heading_frame_of_east_heading() -> None:
