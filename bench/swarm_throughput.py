@@ -118,12 +118,12 @@ def ceiling_steps_per_s(steps: int) -> float:
     return _two_processes(_ceiling_process, steps)
 
 
-def swarm_env_steps_per_s(steps: int, seed: int, per_server: int = 1) -> float:
+def swarm_env_steps_per_s(steps: int, seed: int, per_server: int) -> float:
     """Two processes stepping a ``SwarmEnv`` each (no learning)."""
     return _two_processes(_swarm_env_process, steps // WORKERS, seed, per_server)
 
 
-def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int = 1) -> float:
+def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int) -> float:
     """A3C-ICM, 2 workers, on ``SwarmEnv`` (``bench.a3c_throughput``)."""
     from agents.rl.a3c import SwarmSpec, make_swarm_env
     from bench.a3c_throughput import a3c_steps_per_s
@@ -138,8 +138,8 @@ def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, A
 
     cases: dict[str, Callable[[int], float]] = {
         "ceiling: JSBSim in-process": lambda s: ceiling_steps_per_s(steps // WORKERS),
-        "swarm env, 2 processes": lambda s: swarm_env_steps_per_s(steps, s),
-        "A3C-ICM on the swarm": lambda s: a3c_swarm_steps_per_s(steps, s),
+        "swarm env, 2 processes": lambda s: swarm_env_steps_per_s(steps, s, 1),
+        "A3C-ICM on the swarm": lambda s: a3c_swarm_steps_per_s(steps, s, 1),
         "swarm env, 3 aircraft/server": lambda s: swarm_env_steps_per_s(steps, s, N_AIRCRAFT),
         "A3C-ICM, 3 aircraft/server": lambda s: a3c_swarm_steps_per_s(steps, s, N_AIRCRAFT),
     }

@@ -22,6 +22,10 @@ FT_PER_M = 1.0 / 0.3048
 KT_PER_MPS = 3600.0 / 1852.0
 
 
+MAX_AIRCRAFT_PER_SERVER = 32
+"""The most aircraft one fdm_server process serves (its ``--aircraft-count`` limit)."""
+
+
 @dataclass(frozen=True, slots=True)
 class LinkConfig:
     """How the environments reach their servers."""
@@ -65,8 +69,9 @@ class LinkConfig:
             )
         if not 0.0 <= self.spin_us <= 1e6:
             raise ValueError(f"spin_us {self.spin_us} must be in 0..1e6 microseconds")
-        if not 1 <= self.aircraft_per_server <= 32:
-            raise ValueError(f"aircraft_per_server {self.aircraft_per_server} must be in 1..32")
+        if not 1 <= self.aircraft_per_server <= MAX_AIRCRAFT_PER_SERVER:
+            raise ValueError(f"aircraft_per_server {self.aircraft_per_server} must be in "
+                             f"1..{MAX_AIRCRAFT_PER_SERVER}")
 
 
 @dataclass(frozen=True, slots=True)

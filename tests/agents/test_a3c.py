@@ -209,7 +209,9 @@ def test_tracker_policy_round_trip(tmp_path: Path) -> None:
     obs = np.random.default_rng(0).normal(size=(3, 4)).astype(np.float32)
     out = act(obs)
     assert out.shape == (3, 2) and act(obs[0]).shape == (2,)
-    np.testing.assert_allclose(out, net.mean_action(torch.from_numpy(obs)).numpy())
+    with torch.no_grad():  # the file's policy runs the same network in numpy (FastActor)
+        expected = net.mean_action(torch.from_numpy(obs)).numpy()
+    np.testing.assert_allclose(out, expected, rtol=1e-5, atol=1e-6)
     with pytest.raises(PolicyFileError, match="expects observations"):
         act(np.zeros(5, np.float32))
     assert json.loads((tmp_path / "tracker.json").read_text())["command"] == "x"

@@ -32,16 +32,17 @@ class SwarmSpec:
     """Shaping discount; the learner's ``Args.gamma``."""
     curriculum: bool = False
     """Start-offset curriculum (``agents.envs.curriculum``, default settings) in training envs."""
-    aircraft_per_server: int = 1
-    """Aircraft per fdm_server process (``LinkConfig.aircraft_per_server``; the same flight either
-    way, fewer process wake-ups per step with more)."""
+    aircraft_per_server: int = 0
+    """Aircraft per fdm_server process (``LinkConfig.aircraft_per_server``); 0: the whole swarm in one
+    process. The flight is the same bit for bit either way; one process per swarm trains about 1.5x
+    faster on two cores (``bench/swarm_throughput.py``, docs/results.md)."""
 
 
 def swarm_config(spec: SwarmSpec) -> Any:
     """The ``SwarmEnvConfig`` a spec stands for (imports the envs lazily: workers pay, not importers)."""
     from agents.envs import SwarmEnvConfig
     from agents.envs.curriculum import CurriculumConfig
-    from agents.envs.fleet import LinkConfig
+    from agents.envs.fleet import MAX_AIRCRAFT_PER_SERVER, LinkConfig
     from agents.envs.rewards import TrackerRewardConfig
     from agents.policies import load_target_policy
 
@@ -56,7 +57,8 @@ def swarm_config(spec: SwarmSpec) -> Any:
                               shaping_gamma=spec.shaping_gamma),
                           curriculum=CurriculumConfig() if spec.curriculum else None,
                           target_policy=target,
-                          link=LinkConfig(aircraft_per_server=spec.aircraft_per_server))
+                          link=LinkConfig(aircraft_per_server=spec.aircraft_per_server
+                                          or min(spec.n_trackers + 1, MAX_AIRCRAFT_PER_SERVER)))
 
 
 def make_swarm_env(worker_id: int, seed: int, spec: SwarmSpec) -> Any:
