@@ -93,6 +93,14 @@ class Args:
     freeze_obs_norm: bool = False
     """Keep the observation statistics fixed (fine-tuning a warm start: moving statistics would shift
     every input of a policy that was fitted to the old ones)."""
+    return_normalization: bool = False
+    """Divide every reward the learner trains on by the running standard deviation of the discounted
+    extrinsic return (``agents.rl.return_norm``, as SB3's ``VecNormalize`` does with ``norm_reward``),
+    the statistics shared by all workers and checkpointed; applied after ``reward_scale`` and the
+    intrinsic mix. Puts the critic's targets near unit scale whatever the reward's units."""
+    progress_every_s: float = 30.0
+    """Seconds between the learner's progress lines on stdout (env steps, rate, slot distance of recent
+    episodes, the live hyperparameters); 0: none."""
     tensorboard: bool = True
     """Write TensorBoard events (off in the unit tests to save a second)."""
 
@@ -101,6 +109,8 @@ class Args:
             raise ValueError("Args: workers and t_max must be >= 1")
         if not (self.reward_scale > 0.0 and self.actor_lr_scale > 0.0) or self.critic_warmup_updates < 0:
             raise ValueError("Args: reward_scale and actor_lr_scale must be > 0, critic_warmup_updates >= 0")
+        if self.progress_every_s < 0.0:
+            raise ValueError(f"Args.progress_every_s must be >= 0, got {self.progress_every_s}")
         if self.mode not in MODES:
             raise ValueError(f"Args.mode must be a3c, a3c-icm or a3c-icm-srcw, got {self.mode!r}")
         if self.srcw not in PRESETS:

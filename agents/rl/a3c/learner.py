@@ -146,7 +146,7 @@ class Learner:
         """Serve the workers' messages until all have finished (False) or, once the run is stopping,
         until ``stop_grace_s`` has passed with some still running (True: they are stuck)."""
         finished: set[int] = set()
-        last_ckpt = time.monotonic()
+        last_ckpt = last_progress = time.monotonic()
         stopping_since: float | None = None
         while len(finished) < len(procs):
             if stop_requested():  # SIGINT/SIGTERM (agents.rl.run_guard): the clean stop, final checkpoint
@@ -172,7 +172,34 @@ class Learner:
             if time.monotonic() - last_ckpt > self.args.checkpoint_every_s:
                 self.checkpoint()
                 last_ckpt = time.monotonic()
+            every = self.args.progress_every_s
+            if every > 0.0 and time.monotonic() - last_progress > every:
+                print(self.progress_line(time.monotonic() - t0), flush=True)
+                last_progress = time.monotonic()
         return False
+
+    def progress_line(self, elapsed_s: float, recent: int = 10) -> str:
+        """One line of progress: env steps and their rate, episodes, the mean slot distance and time
+        within 150 m of the last ``recent`` episodes, the live hyperparameters (SRCW's current values
+        when it tunes) and the return statistics' spread."""
+        steps = int(self.g.env_steps.value)
+        rate = (steps - self._start_steps) / elapsed_s if elapsed_s > 0 else math.nan
+        eps = self.result.episodes[-recent:]
+        dist = sum(e.mean_slot_distance_m for e in eps) / len(eps) if eps else math.nan
+        within = sum(e.time_within_150m_frac for e in eps) / len(eps) if eps else math.nan
+        hp = self.g.hyper.read()
+        hyper = (f"entropy {hp.entropy_coefficient:.3g} clip {hp.gradient_clipping_norm:.3g} "
+                 f"rollout {hp.rollout_length}")
+        if self.args.mode != "a3c":
+            hyper += f" icm_beta {hp.icm_beta:.3g} icm_lr {hp.icm_learning_rate:.2g}"
+        if self.srcw is not None:
+            hyper = f"SRCW {hyper} reward_norm {hp.reward_normalization}"
+        line = (f"[{elapsed_s:6.0f} s] env steps {steps} ({rate:.0f}/s), updates {self.g.policy_opt.steps}, "
+                f"episodes {len(self.result.episodes)}, last {len(eps)}: slot distance {dist:.0f} m, "
+                f"within 150 m {within:.0%}; {hyper}")
+        if self.g.return_stats is not None:
+            line += f"; return std {self.g.return_stats.std:.3g}"
+        return line
 
     def _fail(self, msg: WorkerFailed) -> None:
         log.error("worker %d failed: %s: %s\n%s", msg.worker_id, msg.exc_type, msg.message, msg.traceback)

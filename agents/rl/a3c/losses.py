@@ -98,11 +98,13 @@ def actor_critic_loss(net: ActorCritic, rollout: RolloutStorage, active: np.ndar
                       last_obs: np.ndarray, *, gamma: float, gae_lambda: float, value_coef: float,
                       entropy_coef: float, icm_beta: float, reward_scale: float,
                       critic_only: bool, normaliser: TotalRewardNormaliser | None = None,
-                      normalise: bool = False) -> ActorCriticLoss:
+                      normalise: bool = False, return_std: float = 1.0) -> ActorCriticLoss:
     """The A3C loss of a full rollout (module docstring, step 2); ``rollout`` is not modified.
 
     ``last_obs`` ``(N, obs_dim)`` is the observation after the last row (its value bootstraps the
     returns); a time-limit cut inside the rollout is bootstrapped from ``rollout.final_values``.
+    ``return_std`` divides the rewards last (``Args.return_normalization``; 1: off), clipped to
+    +-10 like ``agents.rl.return_norm.ReturnStats.scale``.
     """
     ext = rollout.rewards
     total = ext + np.float32(icm_beta) * r_int  # eq. 4, with Table 1's icm_beta
@@ -110,6 +112,8 @@ def actor_critic_loss(net: ActorCritic, rollout: RolloutStorage, active: np.ndar
         total = total.copy()
         total[active] = normaliser(total[active], normalise)
     rewards = total * np.float32(reward_scale)
+    if return_std != 1.0:
+        rewards = np.clip(rewards / np.float32(return_std), -10.0, 10.0).astype(np.float32)
     with torch.no_grad():
         last_v = net.value(torch.from_numpy(np.ascontiguousarray(last_obs, np.float32))).numpy()
     adv, ret = compute_gae(rewards, rollout.values, rollout.terminated, rollout.truncated, last_v,

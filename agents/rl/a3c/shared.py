@@ -24,6 +24,7 @@ from agents.rl.a3c.args import Args, icm_config
 from agents.rl.a3c.messages import EpisodeReport
 from agents.rl.icm import ICM
 from agents.rl.networks import ActorCritic, NetworkConfig
+from agents.rl.return_norm import ReturnStats
 from agents.rl.shared_optim import (
     flatten_parameters,
     load_state_tensors,
@@ -50,6 +51,8 @@ class Shared:
     env_steps: Any  # mp.Value('q')
     stop: Any  # mp.Event: the learner ends the run
     go: Any  # mp.Event: every worker is ready; nobody spends the step budget before the others start
+    return_stats: ReturnStats | None = None
+    """Running spread of the discounted returns (``Args.return_normalization``; None: off)."""
 
 
 @dataclass
@@ -98,8 +101,12 @@ def build_shared(args: Args, obs_dim: int, act_dim: int, initial: Hyperparams) -
                                               initial.curiosity_learning_rate)
     policy_opt = make_shared_optimiser(args.optimiser, policy.parameters(), args.learning_rate,
                                        actor_lr_scales(policy, args.actor_lr_scale))
+    return_stats = None
+    if args.return_normalization:
+        return_stats = ReturnStats()
+        return_stats.share_memory()
     return Shared(policy, icm, policy_opt, icm_opt, curiosity_opt, SharedHyperparams(initial),
-                  ctx.Value("q", 0), ctx.Event(), ctx.Event())
+                  ctx.Value("q", 0), ctx.Event(), ctx.Event(), return_stats)
 
 
 def actor_lr_scales(policy: ActorCritic, actor_scale: float) -> list[float]:
@@ -127,6 +134,8 @@ def _model(g: Shared) -> nn.Module:
     parts: dict[str, nn.Module] = {"policy": g.policy}
     if g.icm is not None:
         parts["icm"] = g.icm
+    if g.return_stats is not None:
+        parts["return_stats"] = g.return_stats
     return nn.ModuleDict(parts)
 
 

@@ -31,6 +31,7 @@ from agents.rl.a3c.messages import EpisodeReport, UpdateReport
 from agents.rl.a3c.shared import Shared
 from agents.rl.icm import ICM, CuriosityReward
 from agents.rl.networks import ActorCritic, FastActor
+from agents.rl.return_norm import ReturnStats, ReturnTracker
 from agents.rl.rollout import RolloutStorage
 from agents.rl.srcw import Hyperparams, TotalRewardNormaliser
 
@@ -60,6 +61,13 @@ class Worker:
             if shared.icm is not None else None
         self.curiosity = CuriosityReward(args.icm)
         self.reward_normaliser = TotalRewardNormaliser()  # Table 1's reward_normalization (total reward)
+        # Args.return_normalization: the run's shared statistics; a backend that shares none (a remote
+        # worker's mirror) gets this worker's own
+        self.return_stats: ReturnStats | None = None
+        if args.return_normalization:
+            self.return_stats = shared.return_stats if shared.return_stats is not None else ReturnStats()
+        self.returns = ReturnTracker(view.n, args.gamma)
+        self._seen_returns: list[np.ndarray] = []
         first = shared.hyper.read().rollout_length
         self.storage = RolloutStorage(first, view.n, (view.obs_dim,), (view.act_dim,))
         self.episode = 0
@@ -117,6 +125,9 @@ class Worker:
                 final = self.actor.value(res.obs)
             rewards = np.where(res.active, res.rewards, 0.0)
             dead = ~res.active  # inactive slots: a terminal no-op row, masked out of every loss
+            if self.return_stats is not None:
+                self._seen_returns.append(self.returns.step(rewards, res.active,
+                                                            res.terminated | res.truncated | dead))
             st.add(self.obs, action, logp, value, rewards, res.terminated | dead, res.truncated, final)
             next_obs[t], active[t] = res.obs, res.active
             self._count_step(res)
@@ -138,6 +149,7 @@ class Worker:
                                    float(t.ext.mean()), float(t.int_.mean()), mean_d, within))
         self.episode += 1
         self.tally = EpisodeTally(self.view.n)
+        self.returns.reset()
         self.obs = self.view.reset()
 
     def gradients(self, roll: Rollout, hp: Hyperparams) -> tuple[ActorCriticLoss, Intrinsic, float, float]:
@@ -147,16 +159,31 @@ class Worker:
         intrinsic = intrinsic_reward(self.local_icm, self.curiosity, self.local.obs_norm, st.obs, st.actions,
                                      roll.next_obs, roll.active)
         warming = self.g.policy_opt.steps < a.critic_warmup_updates
+        divisor = self._fold_returns()
         ac = actor_critic_loss(self.local, st, roll.active, intrinsic.reward, roll.last_obs, gamma=a.gamma,
                                gae_lambda=a.gae_lambda, value_coef=a.value_coef,
                                entropy_coef=hp.entropy_coefficient, icm_beta=hp.icm_beta,
                                reward_scale=a.reward_scale, critic_only=warming,
-                               normaliser=self.reward_normaliser, normalise=hp.reward_normalization)
+                               normaliser=self.reward_normaliser, normalise=hp.reward_normalization,
+                               return_std=divisor)
         backward(ac, intrinsic, self.local, self.local_icm)
         grad_norm = clip_gradients(self._policy_params, hp.gradient_clipping_norm)
         icm_norm = clip_gradients(self._icm_params, hp.gradient_clipping_norm) \
             if intrinsic.loss is not None else math.nan
         return ac, intrinsic, grad_norm, icm_norm
+
+    def _fold_returns(self) -> float:
+        """Fold the returns of the last rollout into the return statistics; the divisor of its rewards
+        (1 without ``Args.return_normalization``)."""
+        stats = self.return_stats
+        if stats is None:
+            return 1.0
+        if self._seen_returns:
+            seen = np.concatenate(self._seen_returns)
+            self._seen_returns.clear()
+            with self.g.policy_opt.lock:  # shared buffers, like the observation statistics: one writer
+                stats.fold(seen)
+        return stats.std
 
     def _learn(self, roll: Rollout, hp: Hyperparams) -> None:
         ac, intrinsic, grad_norm, icm_norm = self.gradients(roll, hp)

@@ -55,6 +55,7 @@ from agents.rl.checkpoints import require_checkpoint
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.recipes import command_argv
 from agents.rl.run_guard import guarded, json_line
+from agents.rl.srcw import Hyperparams
 
 EVAL_SEED_BASE = 900_000  # far from every training seed (worker seeds are seed * 1000 + id)
 
@@ -212,9 +213,33 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
     mode = "a3c-icm" if preset == "off" and base.mode == "a3c-icm-srcw" else base.mode
     actor_scale = cli.actor_lr_scale if cli.actor_lr_scale is not None else (0.1 if warm else 1.0)
     warmup = cli.critic_warmup if cli.critic_warmup is not None else (500 if warm else 0)
+    algo = cli.algorithm()
+    hyper = replace(base.hyper, entropy_coefficient=algo["entropy_coef"],
+                    gradient_clipping_norm=algo["grad_clip"])
     return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm,
-                   reward_scale=cli.reward_scale, actor_lr_scale=actor_scale, critic_warmup_updates=warmup,
-                   mode=mode, srcw=base.srcw if preset == "off" else preset)
+                   reward_scale=algo["reward_scale"], actor_lr_scale=actor_scale,
+                   critic_warmup_updates=warmup,
+                   mode=mode, srcw=base.srcw if preset == "off" else preset, gae_lambda=algo["gae_lambda"],
+                   t_max=int(algo["t_max"]), log_std_init=algo["log_std_init"],
+                   return_normalization=bool(algo["return_norm"]), hyper=hyper)
+
+
+FROM_SCRATCH: dict[str, float] = {"gae_lambda": 0.95, "t_max": 32, "entropy_coef": 0.0, "grad_clip": 0.5,
+                                  "return_norm": True, "reward_scale": 1.0, "log_std_init": -0.5}
+"""``--from-scratch``: the settings of SB3's PPO recipe that learns this task from scratch, carried over
+to A3C where A3C has them -- GAE with lambda 0.95, rewards divided by the running spread of the
+discounted return (``Args.return_normalization``, VecNormalize's ``norm_reward``) instead of a fixed
+scale, no entropy bonus, a global gradient clip of 0.5 -- and rollouts of 32 steps (64 tracker-steps
+per update with 2 trackers) instead of A3C's 20. Each value can be overridden by its own flag. They
+are the fixed hyperparameters of modes a3c and a3c-icm; mode a3c-icm-srcw's draws replace the
+entropy, clip and rollout length."""
+
+CLASSIC: dict[str, float] = {"gae_lambda": Args.gae_lambda, "t_max": Args.t_max,
+                             "entropy_coef": Hyperparams().entropy_coefficient,
+                             "grad_clip": Hyperparams().gradient_clipping_norm, "return_norm": False,
+                             "reward_scale": 0.05, "log_std_init": Args.log_std_init}
+"""The settings without ``--from-scratch``: A3C's n-step returns (lambda 1) over 20 steps, Table 1's
+fixed entropy 0.01 and clip 40, rewards x 0.05 (dense returns ~100 -> ~5)."""
 
 
 # -- options, run, main ---------------------------------------------------------------------------------
@@ -253,8 +278,22 @@ class TrackerOptions:
     """Critic learning rate; None: ``Args.learning_rate`` (1e-4 after a warm start)."""
     actor_lr_scale: float | None = None
     """Actor lr = learning rate x this; None: 0.1 after a warm start, else 1."""
-    reward_scale: float = 0.05
-    """``Args.reward_scale`` (dense returns ~100 -> ~5)."""
+    reward_scale: float | None = None
+    """``Args.reward_scale``; None: 0.05 (dense returns ~100 -> ~5), 1 with ``from_scratch``."""
+    from_scratch: bool = False
+    """Use the ``FROM_SCRATCH`` settings (the flags below still override each one)."""
+    gae_lambda: float | None = None
+    """``Args.gae_lambda``; None: the configuration's (``FROM_SCRATCH`` or ``CLASSIC``)."""
+    t_max: int | None = None
+    """Rollout length ``Args.t_max``; None: the configuration's."""
+    entropy_coef: float | None = None
+    """Fixed entropy coefficient (modes a3c, a3c-icm); None: the configuration's."""
+    grad_clip: float | None = None
+    """Fixed global gradient-clip norm (modes a3c, a3c-icm); None: the configuration's."""
+    return_norm: bool = False
+    """``Args.return_normalization`` (on with ``from_scratch``)."""
+    log_std_init: float | None = None
+    """Initial log-std of the policy; None: the configuration's."""
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
     srcw: str | None = None
@@ -286,7 +325,7 @@ class TrackerOptions:
             raise ValueError(f"budget must be a positive number of seconds, got {self.budget_s}")
         if self.shaping < 0.0:
             raise ValueError(f"shaping must be >= 0, got {self.shaping}")
-        check_delay_options(self.reward_mode, self.delay_steps)
+        check_delay_options(self.reward_mode, self.delay_steps, int(self.algorithm()["t_max"]))
         if self.eval_episodes < 1 or self.workers < 1 or self.warm_start_steps < 0:
             raise ValueError("eval_episodes and workers must be >= 1, warm_start_steps >= 0")
         if self.ship and self.out is not None:
@@ -296,6 +335,15 @@ class TrackerOptions:
         if not self.ship and self.policy_path().resolve() == shipped_policy().resolve():
             raise ValueError(f"{self.policy_path()} is the shipped policy: only ship writes it")
 
+    def algorithm(self) -> dict[str, float]:
+        """The learner's settings: ``FROM_SCRATCH`` or ``CLASSIC``, each overridden by its own option."""
+        out = dict(FROM_SCRATCH if self.from_scratch else CLASSIC)
+        for key in ("gae_lambda", "t_max", "entropy_coef", "grad_clip", "reward_scale", "log_std_init"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        out["return_norm"] = bool(out["return_norm"]) or self.return_norm
+        return out
+
     def policy_path(self) -> Path:
         """Where ``run`` writes the policy (see ``out`` and ``ship``)."""
         if self.ship:
@@ -303,14 +351,14 @@ class TrackerOptions:
         return Path(self.out) if self.out is not None else Path(self.run_dir) / TRACKER_POLICY_NAME
 
 
-def check_delay_options(reward_mode: str, delay_steps: int) -> None:
-    """``agents.envs.rewards.check_delay`` against the longest rollout a run may use (``Args.t_max``
+def check_delay_options(reward_mode: str, delay_steps: int, t_max: int = Args.t_max) -> None:
+    """``agents.envs.rewards.check_delay`` against the longest rollout a run may use (``t_max``
     or the top of SRCW's ``rollout_length`` range) at the link's decision interval."""
     from agents.envs.fleet import LinkConfig
     from agents.envs.rewards import TrackerRewardConfig, check_delay
     from agents.rl.srcw import SRCWRanges
 
-    longest = max(Args.t_max, SRCWRanges().rollout_length[1])
+    longest = max(t_max, SRCWRanges().rollout_length[1])
     check_delay(TrackerRewardConfig(mode=reward_mode, delay_steps=delay_steps),  # type: ignore[arg-type]
                 longest, LinkConfig().dt_s)
 
@@ -326,7 +374,8 @@ _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "seed", "mode", "workers", "reward_mode", "episode_s", "delay_steps", "shaping", "curriculum",
     "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
-    "critic_warmup", "srcw", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship",
+    "critic_warmup", "from_scratch", "gae_lambda", "t_max", "entropy_coef", "grad_clip", "return_norm",
+    "log_std_init", "srcw", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship",
     "backend", "ray_address")}
 
 
@@ -367,8 +416,20 @@ def parse(argv: list[str] | None) -> TrackerOptions:
                         "1e-4 after a warm start)")
     p.add_argument("--actor-lr-scale", type=float, default=None,
                    help="actor lr = learning rate x this (default 0.1 after a warm start, else 1)")
-    p.add_argument("--reward-scale", type=float, default=d.reward_scale,
-                   help="Args.reward_scale (dense returns ~100 -> ~5)")
+    p.add_argument("--reward-scale", type=float, default=None,
+                   help="Args.reward_scale (default 0.05: dense returns ~100 -> ~5; 1 with --from-scratch)")
+    p.add_argument("--from-scratch", action="store_true",
+                   help="the from-scratch settings: GAE lambda 0.95, rollouts of 32, rewards divided by the "
+                        "running std of the return, entropy 0, gradient clip 0.5 (each flag below overrides)")
+    p.add_argument("--gae-lambda", type=float, default=None, help="GAE lambda (1 = n-step returns)")
+    p.add_argument("--t-max", type=int, default=None, help="rollout length, steps")
+    p.add_argument("--entropy-coef", type=float, default=None,
+                   help="fixed entropy coefficient (modes a3c, a3c-icm)")
+    p.add_argument("--grad-clip", type=float, default=None,
+                   help="fixed global gradient-clip norm (modes a3c, a3c-icm)")
+    p.add_argument("--return-norm", action="store_true",
+                   help="divide rewards by the running std of the discounted return (VecNormalize-style)")
+    p.add_argument("--log-std-init", type=float, default=None, help="initial log-std of the policy")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
     p.add_argument("--srcw", default=None, choices=["paper", "multiplicative", "warm-start", "off"],
@@ -429,7 +490,8 @@ def run(opts: TrackerOptions) -> int:
     args = replace(args, max_seconds=max(remaining, 10.0))
     card["a3c_args"] = {k: v for k, v in args.to_dict().items()
                         if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
-                                 "srcw", "mode", "freeze_obs_norm", "t_max", "gamma", "max_seconds")}
+                                 "srcw", "mode", "freeze_obs_norm", "t_max", "gamma", "max_seconds",
+                                 "gae_lambda", "log_std_init", "return_normalization", "hyper")}
     factory = functools.partial(make_swarm_env, spec=spec)
     if opts.backend == "ray":
         from agents.rl.a3c.ray_backend import RayLearner, RayOptions

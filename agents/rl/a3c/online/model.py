@@ -46,6 +46,8 @@ ONLINE_REFUSED = {
     "resume": "the online learner always resumes from LEARN_DIR/checkpoint.pt when it exists; "
               "--init names another checkpoint",
     "init_policy": "the online learner's start is OnlineConfig.init (--init, testbed up --learn-from)",
+    "return_normalization": "the online trackers keep no shared return statistics",
+    "progress_every_s": "the online learner logs per update, not on a timer",
 }
 """``Args`` fields that mean nothing online: a value other than the default is refused, with the reason."""
 
