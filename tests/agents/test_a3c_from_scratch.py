@@ -1,0 +1,177 @@
+"""What the from-scratch A3C settings add: return-based reward scaling, progress lines, the recipe's
+configuration, and a final checkpoint when an A3C run is stopped by a signal."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from agents.rl.a3c import Args, Learner
+from agents.rl.a3c.losses import actor_critic_loss
+from agents.rl.checkpoints import load_checkpoint
+from agents.rl.networks import ActorCritic, NetworkConfig
+from agents.rl.recipes import trackers
+from agents.rl.return_norm import ReturnStats, ReturnTracker
+from agents.rl.rollout import RolloutStorage
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_a3c import point_env  # noqa: E402  (the cheap env of the A3C tests)
+
+
+def test_return_stats_fold_batches_to_the_variance_of_all_values() -> None:
+    rng = np.random.default_rng(0)
+    parts = [rng.normal(3.0, 5.0, n) for n in (7, 1, 40)]
+    stats = ReturnStats()
+    assert stats.std == 1.0  # nothing seen: rewards pass unscaled
+    for p in parts:
+        stats.fold(p)
+    allv = np.concatenate(parts)
+    assert float(stats.count) == len(allv)
+    assert float(stats.mean) == pytest.approx(allv.mean())
+    assert stats.std == pytest.approx(allv.std(), rel=1e-9)
+    np.testing.assert_allclose(stats.scale(np.array([allv.std(), -1e6])), [1.0, -10.0], rtol=1e-6)
+    with pytest.raises(ValueError, match="non-finite"):
+        stats.fold(np.array([1.0, np.nan]))
+    assert float(stats.count) == len(allv)  # the bad batch changed nothing
+
+
+def test_return_tracker_discounts_per_agent_and_restarts_finished_ones() -> None:
+    tr = ReturnTracker(2, gamma=0.5)
+    seen = tr.step(np.array([1.0, 2.0]), np.array([True, True]), np.array([False, False]))
+    np.testing.assert_allclose(seen, [1.0, 2.0])
+    seen = tr.step(np.array([1.0, 2.0]), np.array([True, True]), np.array([False, True]))
+    np.testing.assert_allclose(seen, [1.5, 3.0])  # both returned, then agent 1 restarts
+    seen = tr.step(np.array([4.0, 1.0]), np.array([False, True]), np.array([False, False]))
+    np.testing.assert_allclose(seen, [1.0])  # agent 0 not flying: unchanged and not reported
+    np.testing.assert_allclose(tr.returns, [1.5, 1.0])
+    with pytest.raises(ValueError, match="gamma"):
+        ReturnTracker(1, gamma=0.0)
+
+
+def test_dividing_by_the_return_std_is_a_reward_scale_of_its_inverse() -> None:
+    torch.manual_seed(0)
+    net = ActorCritic(NetworkConfig(3, 2, (8,)))
+    rng = np.random.default_rng(1)
+    st = RolloutStorage(6, 2, (3,), (2,))
+    for _ in range(6):
+        st.add(rng.normal(size=(2, 3)).astype(np.float32), rng.normal(size=(2, 2)).astype(np.float32),
+               np.zeros(2, np.float32), rng.normal(size=2).astype(np.float32),
+               rng.normal(size=2).astype(np.float32), np.zeros(2, bool), np.zeros(2, bool))
+    active = np.ones((6, 2), bool)
+    r_int = np.zeros((6, 2), np.float32)
+    last = rng.normal(size=(2, 3)).astype(np.float32)
+    common = {"gamma": 0.9, "gae_lambda": 0.95, "value_coef": 0.5, "entropy_coef": 0.0, "icm_beta": 0.0,
+              "critic_only": False}
+    by_std = actor_critic_loss(net, st, active, r_int, last, reward_scale=1.0, return_std=4.0, **common)
+    by_scale = actor_critic_loss(net, st, active, r_int, last, reward_scale=0.25, **common)
+    plain = actor_critic_loss(net, st, active, r_int, last, reward_scale=1.0, **common)
+    assert float(by_std.loss.detach()) == pytest.approx(float(by_scale.loss.detach()), rel=1e-6)
+    assert float(by_std.value_loss.detach()) != pytest.approx(float(plain.value_loss.detach()), rel=1e-3)
+
+
+def test_a3c_run_with_return_normalisation_shares_checkpoints_and_resumes_the_statistics(
+        tmp_path: Path) -> None:
+    args = Args(mode="a3c", workers=2, t_max=5, total_env_steps=200, run_dir=str(tmp_path),
+                tensorboard=False, hidden=(16,), seed=2, return_normalization=True, progress_every_s=0.0)
+    learner = Learner(args, point_env)
+    result = learner.run()
+    stats = learner.g.return_stats
+    assert stats is not None
+    # one agent per PointEnv: every step of every completed rollout was folded, by both workers
+    assert 0 < float(stats.count) <= result.env_steps
+    assert float(stats.count) % args.t_max == 0
+    assert stats.std != 1.0
+    line = learner.progress_line(12.0)
+    assert f"env steps {result.env_steps}" in line and "slot distance" in line and "return std" in line
+    saved = load_checkpoint(tmp_path / "checkpoint.pt").model_state
+    assert float(saved["return_stats.count"]) == float(stats.count)
+    resumed = Learner(Args(**{**args.__dict__, "resume": True}), point_env)
+    assert resumed.g.return_stats is not None
+    assert float(resumed.g.return_stats.var) == float(stats.var)
+
+
+def test_the_recipe_from_scratch_settings_reach_args_and_each_flag_overrides_them() -> None:
+    opts = trackers.parse(["--from-scratch", "--mode", "a3c", "--t-max", "48"])
+    assert trackers.parse(trackers.command(opts).split()[3:]) == opts
+    args = trackers.a3c_args(opts, Args(mode="a3c"), None)
+    assert (args.gae_lambda, args.t_max, args.return_normalization, args.reward_scale) == (0.95, 48, True, 1.0)
+    assert (args.hyper.entropy_coefficient, args.hyper.gradient_clipping_norm) == (0.0, 0.5)
+    classic = trackers.a3c_args(trackers.parse([]), Args(), None)
+    assert (classic.gae_lambda, classic.t_max, classic.return_normalization, classic.reward_scale) == (
+        1.0, 20, False, 0.05)
+    assert classic.hyper == Args().hyper
+    with pytest.raises(ValueError, match="longer than the rollout"):
+        trackers.TrackerOptions(reward_mode="delayed", delay_steps=60, t_max=64)
+
+
+A3C_TRAINER = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {tests!r})
+    from test_a3c import point_env
+    from agents.rl.a3c import Args, Learner
+    from agents.rl.run_guard import guarded
+
+    @guarded("a3c trainer")
+    def main():
+        args = Args(mode="a3c", workers=2, t_max=5, total_env_steps=10**9, max_seconds=600.0,
+                    run_dir={run_dir!r}, hidden=(16,), checkpoint_every_s=10**6, progress_every_s=0.5,
+                    return_normalization=True)
+        Learner(args, point_env).run()
+        return 0
+
+    if __name__ == "__main__":  # spawned workers import this file again
+        sys.exit(main())
+""")
+
+
+@pytest.mark.process
+def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> None:
+    script = tmp_path / "trainer.py"
+    run_dir = tmp_path / "run"
+    script.write_text(A3C_TRAINER.format(tests=str(Path(__file__).parent), run_dir=str(run_dir)))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    ckpt = run_dir / "checkpoint.pt"
+    try:
+        assert proc.stdout is not None
+        deadline = time.monotonic() + 120
+        while True:  # progress lines until one shows the workers stepping
+            line = proc.stdout.readline()
+            assert line and time.monotonic() < deadline, line
+            if "env steps" in line and not line.split("env steps ")[1].startswith("0 "):
+                break
+        assert not ckpt.exists()  # checkpoints only at the end (checkpoint_every_s is huge)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=90)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    last = json.loads(out.strip().splitlines()[-1])
+    assert last["stopped"] == "SIGTERM" and last["checkpoint"] == str(ckpt)
+    ck = load_checkpoint(ckpt)
+    assert ck.step == last["step"] > 0
+    assert float(ck.model_state["return_stats.count"]) > 0
+    assert "Traceback" not in err
+    deadline = time.monotonic() + 10
+    while any(p for p in os.listdir("/proc") if p.isdigit() and _child_of(int(p), proc.pid)):
+        assert time.monotonic() < deadline, "a worker outlived its learner"
+        time.sleep(0.1)
+
+
+def _child_of(pid: int, parent: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[1]) == parent
+    except (OSError, IndexError, ValueError):
+        return False
