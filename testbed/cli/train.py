@@ -175,6 +175,11 @@ def _lr_shown() -> str:
       help="Swarm steps of scripted-guidance demonstrations to clone first (0: off).")
 @_opt("--lr", "learning_rate", recipe="trackers", type=_positive, shown=_lr_shown,
       help="Actor-critic learning rate.")
+@click.option("--from-scratch", is_flag=True,
+              help="The recipe's from-scratch settings (agents.rl.recipes.trackers.FROM_SCRATCH): GAE 0.95, "
+                   "rollouts of 32, rewards divided by the running std of the return, entropy 0, clip 0.5.")
+@click.option("--target-policy", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
+              help="Target policy file (e.g. agents/policies/target_a2c.pt; default: scripted autopilot).")
 @_opt("--eval-episodes", recipe="trackers", pick=lambda o: o.eval_episodes, type=click.IntRange(min=1),
       help="Episodes of the evaluation after training (unseen seeds).")
 @click.option("--out", type=click.Path(path_type=Path, dir_okay=False), default=None,
@@ -190,7 +195,8 @@ def _lr_shown() -> str:
 def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, mode: str, srcw: str | None,
                        workers: int,
                        reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
-                       eval_episodes: int, out: Path | None, ship: bool, backend: str,
+                       from_scratch: bool, target_policy: Path | None, eval_episodes: int, out: Path | None,
+                       ship: bool, backend: str,
                        ray_address: str | None) -> None:
     """Train the trackers' shared policy with A3C-ICM-SRCW on SwarmEnv (agents/rl/recipes/trackers.py).
 
@@ -199,7 +205,9 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
 
     \b
     Examples:
-      testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship
+      testbed train trackers --budget-s 3600 --mode a3c --from-scratch \\
+          --target-policy agents/policies/target_a2c.pt
+      testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship   # behaviour-cloning warm start
       testbed train trackers --budget-s 300 --mode a3c --reward-mode sparse --run-dir runs/sparse
       testbed train trackers --backend ray --ray-address auto --workers 12   # on a Ray cluster
     """
@@ -209,5 +217,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
         budget_s=budget_s, run_dir=str(run_dir), resume=resume, seed=seed, mode=mode,  # type: ignore[arg-type]
         srcw=srcw, workers=workers, reward_mode=reward_mode, episode_s=episode_s,
         warm_start_steps=warm_start_steps,
-        learning_rate=learning_rate, eval_episodes=eval_episodes, out=None if out is None else str(out),
+        learning_rate=learning_rate, from_scratch=from_scratch,
+        target_policy=None if target_policy is None else str(target_policy),
+        eval_episodes=eval_episodes, out=None if out is None else str(out),
         ship=ship, backend=backend, ray_address=ray_address))
