@@ -214,7 +214,7 @@ class RayLearner(Learner):
 
         for i in range(self.args.workers):
             submit(i)
-        last_ckpt = time.monotonic()
+        last_ckpt = last_progress = time.monotonic()
         stopping_since: float | None = None
         while pending:
             if stopping_since is None and self._done(t0):
@@ -232,6 +232,10 @@ class RayLearner(Learner):
             if time.monotonic() - last_ckpt > self.args.checkpoint_every_s:
                 self.checkpoint()
                 last_ckpt = time.monotonic()
+            every = self.args.progress_every_s
+            if every > 0.0 and time.monotonic() - last_progress > every:
+                print(self.progress_line(time.monotonic() - t0), flush=True)
+                last_progress = time.monotonic()
 
     def _next_call(self, i: int, call: str, ref: Any) -> str | None:
         """Handle worker ``i``'s finished ``call``; the call to send it next (None: none)."""
