@@ -17,15 +17,13 @@ import pytest
 import torch
 
 from agents.rl.a3c import Args, Learner
-from agents.rl.a3c.losses import actor_critic_loss
+from agents.rl.a3c.losses import ActorCriticLoss, actor_critic_loss
 from agents.rl.checkpoints import load_checkpoint
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.recipes import trackers
 from agents.rl.return_norm import ReturnStats, ReturnTracker
 from agents.rl.rollout import RolloutStorage
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_a3c import point_env  # noqa: E402  (the cheap env of the A3C tests)
+from tests.agents.test_a3c import point_env  # the cheap env of the A3C tests
 
 
 def test_return_stats_fold_batches_to_the_variance_of_all_values() -> None:
@@ -70,11 +68,13 @@ def test_dividing_by_the_return_std_is_a_reward_scale_of_its_inverse() -> None:
     active = np.ones((6, 2), bool)
     r_int = np.zeros((6, 2), np.float32)
     last = rng.normal(size=(2, 3)).astype(np.float32)
-    common = {"gamma": 0.9, "gae_lambda": 0.95, "value_coef": 0.5, "entropy_coef": 0.0, "icm_beta": 0.0,
-              "critic_only": False}
-    by_std = actor_critic_loss(net, st, active, r_int, last, reward_scale=1.0, return_std=4.0, **common)
-    by_scale = actor_critic_loss(net, st, active, r_int, last, reward_scale=0.25, **common)
-    plain = actor_critic_loss(net, st, active, r_int, last, reward_scale=1.0, **common)
+
+    def loss(reward_scale: float, return_std: float = 1.0) -> ActorCriticLoss:
+        return actor_critic_loss(net, st, active, r_int, last, gamma=0.9, gae_lambda=0.95, value_coef=0.5,
+                                 entropy_coef=0.0, icm_beta=0.0, reward_scale=reward_scale, critic_only=False,
+                                 return_std=return_std)
+
+    by_std, by_scale, plain = loss(1.0, return_std=4.0), loss(0.25), loss(1.0)
     assert float(by_std.loss.detach()) == pytest.approx(float(by_scale.loss.detach()), rel=1e-6)
     assert float(by_std.value_loss.detach()) != pytest.approx(float(plain.value_loss.detach()), rel=1e-3)
 
@@ -104,7 +104,8 @@ def test_the_recipe_from_scratch_settings_reach_args_and_each_flag_overrides_the
     opts = trackers.parse(["--from-scratch", "--mode", "a3c", "--t-max", "48"])
     assert trackers.parse(trackers.command(opts).split()[3:]) == opts
     args = trackers.a3c_args(opts, Args(mode="a3c"), None)
-    assert (args.gae_lambda, args.t_max, args.return_normalization, args.reward_scale) == (0.95, 48, True, 1.0)
+    assert (args.gae_lambda, args.t_max, args.return_normalization, args.reward_scale) == (
+        0.95, 48, True, 1.0)
     assert (args.hyper.entropy_coefficient, args.hyper.gradient_clipping_norm) == (0.0, 0.5)
     classic = trackers.a3c_args(trackers.parse([]), Args(), None)
     assert (classic.gae_lambda, classic.t_max, classic.return_normalization, classic.reward_scale) == (
@@ -116,8 +117,8 @@ def test_the_recipe_from_scratch_settings_reach_args_and_each_flag_overrides_the
 
 A3C_TRAINER = textwrap.dedent("""
     import sys
-    sys.path.insert(0, {tests!r})
-    from test_a3c import point_env
+    sys.path.insert(0, {root!r})
+    from tests.agents.test_a3c import point_env
     from agents.rl.a3c import Args, Learner
     from agents.rl.run_guard import guarded
 
@@ -138,7 +139,7 @@ A3C_TRAINER = textwrap.dedent("""
 def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> None:
     script = tmp_path / "trainer.py"
     run_dir = tmp_path / "run"
-    script.write_text(A3C_TRAINER.format(tests=str(Path(__file__).parent), run_dir=str(run_dir)))
+    script.write_text(A3C_TRAINER.format(root=str(Path(__file__).parents[2]), run_dir=str(run_dir)))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env)
