@@ -19,6 +19,13 @@ Within one wall-clock budget (``--minutes``, default 30, the training limit):
    ``agents/policies/tracker_a3c.pt``, which nothing else overwrites) with a JSON card beside it
    (command, seed, budget, metrics).
 
+From scratch (``--from-scratch``: ``FROM_SCRATCH``'s settings; no warm start, nothing scripted flies):
+
+    python -m agents.rl.recipes.trackers --minutes 60 --mode a3c --from-scratch --learning-rate 7e-4 \
+        --episode-s 120 --log-std-init -1.0 --target-policy agents/policies/target_a2c.pt
+
+With the behaviour-cloning warm start (the shipped policy's procedure; not from scratch):
+
     python -m agents.rl.recipes.trackers --minutes 30 --seed 1 --warm-start-steps 6000 --ship
 """
 
