@@ -5,8 +5,9 @@ management sockets (plus ``--native-ctrls-listen``, FlightGear's FGNetCtrls in) 
 socket that SIGINT/SIGTERM write to (``signal.set_wakeup_fd``), so a signal ends the loop cleanly
 even while it waits. A process usually serves one aircraft (one ``UdpServer``); with
 ``--aircraft-count`` it serves several, each ``UdpServer`` with its own sockets, core and
-management, and one wake-up answers every aircraft whose controls arrived. Every datagram queued by a socket is read before the core is asked for output (FlightGear
-drains its socket inputs the same way); state, FGNetFDM and multiplayer datagrams leave from the
+management, and one wake-up answers every aircraft whose controls arrived. Every datagram queued
+by a socket is read before the core is asked for output (FlightGear drains its socket inputs the
+same way); state, FGNetFDM and multiplayer datagrams leave from the
 controls socket, management replies from the management socket.
 
 Management work is bounded so that it cannot starve the simulation: each wake-up serves at most
