@@ -205,8 +205,8 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
 
     \b
     Examples:
-      testbed train trackers --budget-s 3600 --mode a3c --from-scratch \\
-          --target-policy agents/policies/target_a2c.pt
+      testbed train trackers --budget-s 3600 --mode a3c --from-scratch --learning-rate 7e-4 \\
+          --episode-s 120 --log-std-init -1.0 --target-policy agents/policies/target_a2c.pt
       testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship   # behaviour-cloning warm start
       testbed train trackers --budget-s 300 --mode a3c --reward-mode sparse --run-dir runs/sparse
       testbed train trackers --backend ray --ray-address auto --workers 12   # on a Ray cluster
