@@ -6,8 +6,10 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, interleaved):
   env, 4 envs in a ``DummyVecEnv`` (the A2C throughput baseline of ``bench/a2c_throughput.py``).
 * ``a3c_icm_jsbgym``: our A3C with the ICM on (``agents.rl.a3c.train``, mode ``a3c-icm``, 2 worker
   processes, each with its own jsbgym env): like for like on the same environment.
-* ``a3c_icm_swarm``: the same on ``SwarmEnv`` (1 target + 2 trackers, every aircraft its own
-  fdm_server over UDP): the testbed as the trackers train (steps of the swarm, 2 agent-steps each).
+* ``a3c_icm_swarm``: the same on ``SwarmEnv`` (1 target + 2 trackers over UDP, the swarm's 3
+  aircraft on one fdm_server process, ``SwarmSpec``'s default): the testbed as the trackers train
+  (steps of the swarm, 2 agent-steps each). ``bench/swarm_throughput.py`` sets this against
+  JSBSim stepping the same aircraft in-process, with one server per aircraft beside it.
 
 Our rows count from the moment every worker is ready (process start-up excluded, as SB3's
 construction is excluded). Each row's ratio is against ``sb3_a2c_jsbgym``.
