@@ -21,35 +21,17 @@ Each row's ratio is against ``sb3_a2c_jsbgym``. Needs the ``bench`` extra (stabl
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
-import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
 JSBGYM_ENV = "C172-HeadingControlTask-Shaping.STANDARD-NoFG-v0"
 NUM_ENVS = 4
-
-
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence fd 1 (JSBSim prints its banner from C++ on every new FDMExec), keep Python's stdout."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
 
 
 def _jsbgym_factory() -> Callable[[], Any]:
@@ -98,6 +80,8 @@ def _target_factory() -> Callable[[], Any] | None:
 
 def run(steps: int = 8000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
     """Measure every row; returns ``[{name, value, unit, baseline, baseline_value, ratio}, ...]``."""
+    from bench._rows import interleaved_rows
+
     jsbgym = _jsbgym_factory()
     target = _target_factory()
     cases: dict[str, Callable[[int], float]] = {
@@ -107,19 +91,7 @@ def run(steps: int = 8000, repeats: int = 3, seed: int = 0) -> list[dict[str, An
     if target is not None:
         cases["a2c_target_env"] = lambda s: ours_steps_per_s(steps, s, target, True)
         cases["a2c_target_env_threads"] = lambda s: ours_steps_per_s(steps, s, target, True, split=False)
-    samples: dict[str, list[float]] = {name: [] for name in cases}
-    for r in range(repeats):  # interleaved, so a noisy neighbour hurts every row alike
-        for name, case in cases.items():
-            with quiet_stdout():
-                samples[name].append(case(seed + r))
-    base = statistics.median(samples["sb3_a2c_jsbgym"])
-    rows = []
-    for name, values in samples.items():
-        med = statistics.median(values)
-        rows.append({"name": name, "value": round(med, 1), "unit": "env_steps/s",
-                     "baseline": "sb3_a2c_jsbgym", "baseline_value": round(base, 1),
-                     "ratio": round(med / base, 3), "samples": [round(v, 1) for v in values]})
-    return rows
+    return interleaved_rows(cases, repeats, seed, "env_steps/s")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,7 +27,6 @@ import argparse
 import functools
 import json
 import os
-import statistics
 import sys
 import tempfile
 from collections.abc import Callable
@@ -61,7 +60,8 @@ def a3c_steps_per_s(steps: int, seed: int, factory: Callable[[int, int], Any]) -
 def run(steps: int, repeats: int, seed: int) -> list[dict[str, Any]]:
     """Measure every row; ``[{name, value, unit, baseline, baseline_value, ratio, samples}]``."""
     from agents.rl.a3c import SwarmSpec, make_swarm_env
-    from bench.a2c_throughput import quiet_stdout, sb3_steps_per_s
+    from bench._rows import interleaved_rows
+    from bench.a2c_throughput import sb3_steps_per_s
 
     swarm = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
     cases: dict[str, Callable[[int], float]] = {
@@ -69,16 +69,7 @@ def run(steps: int, repeats: int, seed: int) -> list[dict[str, Any]]:
         "a3c_icm_jsbgym": lambda s: a3c_steps_per_s(steps, s, jsbgym_env),
         "a3c_icm_swarm": lambda s: a3c_steps_per_s(steps, s, swarm),
     }
-    samples: dict[str, list[float]] = {name: [] for name in cases}
-    for r in range(repeats):  # interleaved: a noisy neighbour hurts every row alike
-        for name, case in cases.items():
-            with quiet_stdout():
-                samples[name].append(case(seed + r))
-    base = statistics.median(samples["sb3_a2c_jsbgym"])
-    return [{"name": name, "value": round(statistics.median(v), 1), "unit": "env_steps/s",
-             "baseline": "sb3_a2c_jsbgym", "baseline_value": round(base, 1),
-             "ratio": round(statistics.median(v) / base, 3), "samples": [round(x, 1) for x in v]}
-            for name, v in samples.items()]
+    return interleaved_rows(cases, repeats, seed, "env_steps/s")
 
 
 def main(argv: list[str] | None = None) -> int:

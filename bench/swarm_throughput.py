@@ -31,7 +31,6 @@ import functools
 import json
 import multiprocessing as mp
 import os
-import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -50,11 +49,12 @@ WORKERS = 2
 def _ceiling_process(steps: int, start: Any, out: Any) -> None:
     """One worker's share of the ceiling: step the swarm's aircraft in-process, report steps/s."""
     os.environ["OMP_NUM_THREADS"] = "1"
-    from bench.lockstep import _quiet_stdout, _state_keys
+    from bench._rows import quiet_stdout
+    from bench.lockstep import _state_keys
     from fdm_server.config import InitialConditions
     from fdm_server.sim import Sim
 
-    with _quiet_stdout():  # JSBSim's banner and trim report
+    with quiet_stdout():  # JSBSim's banner and trim report
         sims = [Sim("c172p", 1.0 / 120.0) for _ in range(N_AIRCRAFT)]
         controls = []
         for sim in sims:
@@ -134,7 +134,7 @@ def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int) -> float:
 
 def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
     """Measure every row; ``[{name, value, unit, baseline, baseline_value, ratio, samples}]``."""
-    from bench.a2c_throughput import quiet_stdout
+    from bench._rows import interleaved_rows
 
     cases: dict[str, Callable[[int], float]] = {
         "ceiling: JSBSim in-process": lambda s: ceiling_steps_per_s(steps // WORKERS),
@@ -143,17 +143,7 @@ def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, A
         "swarm env, 3 aircraft/server": lambda s: swarm_env_steps_per_s(steps, s, N_AIRCRAFT),
         "A3C-ICM, 3 aircraft/server": lambda s: a3c_swarm_steps_per_s(steps, s, N_AIRCRAFT),
     }
-    samples: dict[str, list[float]] = {name: [] for name in cases}
-    for r in range(repeats):  # interleaved: a noisy neighbour hurts every row alike
-        for name, case in cases.items():
-            with quiet_stdout():
-                samples[name].append(case(seed + r))
-    base_name = next(iter(cases))
-    base = statistics.median(samples[base_name])
-    return [{"name": name, "value": round(statistics.median(v), 1), "unit": "swarm_steps/s",
-             "baseline": base_name, "baseline_value": round(base, 1),
-             "ratio": round(statistics.median(v) / base, 3), "samples": [round(x, 1) for x in v]}
-            for name, v in samples.items()]
+    return interleaved_rows(cases, repeats, seed, "swarm_steps/s")
 
 
 def main(argv: list[str] | None = None) -> int:
