@@ -203,13 +203,18 @@ class ServerCore:
             counters.controls_clamped += clamped
         if self._lockstep_mode:
             return self._lockstep(values, sender, now)
-        if sender != owner:
+        self._hold_realtime(values, sender, now)
+        return None
+
+    def _hold_realtime(self, values: dict[str, float], sender: Addr, now: float) -> None:
+        """Realtime: ``values`` from ``sender`` (already checked) are the controls from the next
+        frame on; a sender other than the owner takes the aircraft over."""
+        if sender != self.owner:
             self._take_over(sender)
         self._owner_seen = now
         self._pending = values
         self._last_control_at = now
         self._silent = False
-        return None
 
     def receive_native_ctrls(self, data: bytes, addr: Addr, now: float) -> None:
         """Realtime: take one FGNetCtrls datagram (``--native-ctrls-listen``) from ``addr``.
@@ -236,12 +241,7 @@ class ServerCore:
             return
         values, clamped = properties.clamp_controls(values, self._bounds)
         counters.controls_clamped += clamped
-        if sender != owner:
-            self._take_over(sender)
-        self._owner_seen = now
-        self._pending = values
-        self._last_control_at = now
-        self._silent = False
+        self._hold_realtime(values, sender, now)
 
     def _take_over(self, sender: Addr) -> None:
         if self._last_owner is not None and sender != self._last_owner:

@@ -20,20 +20,9 @@ from pathlib import Path
 import pytest
 
 from agents.link.fdm_client import RealtimeClient
-from testbed.fg.headless import find_programs
 from tests.testbed.test_up_e2e import alive, started
 
 pytestmark = [pytest.mark.flightgear, pytest.mark.process, pytest.mark.slow]
-
-
-@pytest.fixture(scope="session")
-def nav_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    find_programs()  # fail (not skip) at once, naming the missing packages
-    env = os.environ.get("TESTBED_FG_HOME")
-    if env:
-        return Path(env)
-    warm = sorted(tmp_path_factory.getbasetemp().glob("fg-home*/navdata_*.cache"))
-    return warm[0].parent if warm else tmp_path_factory.mktemp("fg-nav-cache")
 
 
 def _group_alive(pgid: int) -> bool:

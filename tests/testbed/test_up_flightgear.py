@@ -27,7 +27,6 @@ import pytest
 
 from protocol import multiplayer
 from testbed.fg import server as fg_server
-from testbed.fg.headless import find_programs
 from testbed.run import runfolder, scenario, wiring
 from testbed.run.codecs import state_decoder
 from testbed.run.recorder import Recorder
@@ -54,17 +53,6 @@ server = "fdm"
 slot = { aft_m = 60, right_m = 40, up_m = 0 }
 initial = { lat_deg = 37.619458, lon_deg = -122.372455, alt_ft = 3000, heading_deg = 280, speed_kt = 95 }
 """
-
-
-@pytest.fixture(scope="session")
-def nav_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Where FlightGear's navigation cache is kept for this session (see the module docstring)."""
-    find_programs()  # fail (not skip) at once, naming the missing packages
-    env = os.environ.get("TESTBED_FG_HOME")
-    if env:
-        return Path(env)
-    warm = sorted(tmp_path_factory.getbasetemp().glob("fg-home*/navdata_*.cache"))
-    return warm[0].parent if warm else tmp_path_factory.mktemp("fg-nav-cache")
 
 
 def _run_processes(run_dir: Path) -> list[int]:
