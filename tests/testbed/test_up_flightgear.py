@@ -142,7 +142,7 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
         assert 35.0 < float(r["airspeed_mps"]) < 75.0, r  # ~50 m/s (95 kt) cruise, far from the stall
         # Not inverted, no spiral (the course banks ~18 deg; measured: 20-25 deg, 42-55 at load 5).
         assert abs(float(r["roll_deg"])) < 80.0, r
-    # The agent's controls reached FlightGear: it banked into the course's turns (measured 20-25 deg);
+    # The agent's controls reached FlightGear: it banked into the course's turns (the course banks ~18 deg);
     # left alone, trimmed at 0.75 throttle, the aircraft holds its wings near level.
     assert max(abs(float(r["roll_deg"])) for r in rows) > 10.0
 

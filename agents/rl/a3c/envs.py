@@ -34,8 +34,8 @@ class SwarmSpec:
     """Start-offset curriculum (``agents.envs.curriculum``, default settings) in training envs."""
     aircraft_per_server: int = 0
     """Aircraft per fdm_server process (``LinkConfig.aircraft_per_server``); 0: the whole swarm in one
-    process. The flight is the same bit for bit either way; one process per swarm trains about 1.5x
-    faster on two cores (``bench/swarm_throughput.py``, docs/results.md)."""
+    process. The flight is the same bit for bit either way; one process per swarm costs one process
+    wake-up per step instead of one per aircraft (``bench/swarm_throughput.py``; docs/results.md)."""
 
 
 def swarm_config(spec: SwarmSpec) -> Any:
