@@ -112,14 +112,6 @@ class UdpServer:
         native = None if self._native is None else self._native.getsockname()[:2]
         return Bound(self._ctrl.getsockname()[:2], self._mgmt_sock.getsockname()[:2], native)
 
-    def serve(self, on_ready: Callable[[], None] | None = None) -> int:
-        """Run until SIGINT/SIGTERM or a management ``shutdown``; returns the exit code (0).
-
-        ``on_ready`` runs once the signal handlers are in place (the READY line goes out there, so a
-        signal sent as soon as READY is read already stops the server cleanly).
-        """
-        return serve_together([self], on_ready)
-
     @property
     def stop_requested(self) -> bool:
         """A management ``shutdown`` arrived."""
@@ -159,14 +151,6 @@ class UdpServer:
         if self._mgmt_muted_until is None and self._drain_mgmt():
             assert self._poller is not None
             self._poller.modify(self._mgmt_sock.fileno(), 0)  # not watched until the mute ends
-
-    def _poll_timeout(self, deadline: float | None) -> float:
-        # epoll rounds up to whole milliseconds: a frame runs up to 1 ms after its due time, with
-        # one wake-up per frame (waking early and sleeping the rest would double the wake-ups,
-        # which costs more capacity on a busy machine than the lateness it saves).
-        if deadline is None:
-            return -1.0
-        return max(0.0, deadline - self._clock())
 
     def _drain_ctrl(self) -> None:
         recv, core, clock = self._ctrl.recvfrom, self._core, self._clock
@@ -294,12 +278,21 @@ def _loop(servers: list[UdpServer], poller: select.epoll, handlers: dict[int, Ca
     ready: list[tuple[int, int]] = []  # what the last spin found readable (lockstep --spin-us)
     while not stop and not any(s.stop_requested for s in servers):
         deadlines = [d for d in (s.next_deadline() for s in servers) if d is not None]
-        events = ready or poller.poll(first._poll_timeout(min(deadlines) if deadlines else None))
+        events = ready or poller.poll(_poll_timeout(min(deadlines) if deadlines else None, clock))
         for fd, _ in events:
             handlers[fd]()
         for server in servers:
             server.flush()
         ready = _spin_until_ready(poller, clock, clock() + spin_s) if spin_s > 0.0 and events else []
+
+
+def _poll_timeout(deadline: float | None, clock: Clock) -> float:
+    # epoll rounds up to whole milliseconds: a frame runs up to 1 ms after its due time, with
+    # one wake-up per frame (waking early and sleeping the rest would double the wake-ups,
+    # which costs more capacity on a busy machine than the lateness it saves).
+    if deadline is None:
+        return -1.0
+    return max(0.0, deadline - clock())
 
 
 def _drain_wake(sock: socket.socket) -> None:
