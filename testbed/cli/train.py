@@ -146,7 +146,7 @@ def target_options(*, budget_s: float, run_dir: Path, resume: bool, seed: int, n
 def _lr_shown() -> str:
     from agents.rl.a3c import Args
 
-    return f"Args.learning_rate, {Args.learning_rate:g}; 1e-4 after a warm start"
+    return f"Args.learning_rate, {Args.learning_rate:g}; 7e-4 with --from-scratch; 1e-4 after a warm start"
 
 
 @train_group.command("trackers")
@@ -177,7 +177,8 @@ def _lr_shown() -> str:
       help="Actor-critic learning rate.")
 @click.option("--from-scratch", is_flag=True,
               help="The recipe's from-scratch settings (agents.rl.recipes.trackers.FROM_SCRATCH): GAE 0.95, "
-                   "rollouts of 32, rewards divided by the running std of the return, entropy 0, clip 0.5.")
+                   "rollouts of 32, rewards divided by the running std of the return, entropy 0, clip 0.5, "
+                   "lr 7e-4, log-std -1.0, the action-bound loss.")
 @click.option("--target-policy", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
               help="Target policy file (e.g. agents/policies/target_a2c.pt; default: scripted autopilot).")
 @_opt("--eval-episodes", recipe="trackers", pick=lambda o: o.eval_episodes, type=click.IntRange(min=1),
@@ -205,8 +206,8 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
 
     \b
     Examples:
-      testbed train trackers --budget-s 3600 --mode a3c --from-scratch --learning-rate 7e-4 \\
-          --episode-s 120 --log-std-init -1.0 --target-policy agents/policies/target_a2c.pt
+      testbed train trackers --budget-s 3600 --mode a3c --from-scratch --episode-s 120 \\
+          --target-policy agents/policies/target_a2c.pt
       testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship   # behaviour-cloning warm start
       testbed train trackers --budget-s 300 --mode a3c --reward-mode sparse --run-dir runs/sparse
       testbed train trackers --backend ray --ray-address auto --workers 12   # on a Ray cluster

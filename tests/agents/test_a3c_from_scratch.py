@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from agents.rl.a3c import Args, Learner
-from agents.rl.a3c.losses import ActorCriticLoss, actor_critic_loss
+from agents.rl.a3c.losses import ActorCriticLoss, action_bound_loss, actor_critic_loss
 from agents.rl.checkpoints import load_checkpoint
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.recipes import trackers
@@ -79,6 +79,49 @@ def test_dividing_by_the_return_std_is_a_reward_scale_of_its_inverse() -> None:
     assert float(by_std.value_loss.detach()) != pytest.approx(float(plain.value_loss.detach()), rel=1e-3)
 
 
+def test_the_action_bound_loss_is_zero_inside_the_box_and_pulls_a_mean_outside_it_back() -> None:
+    mean = torch.tensor([[0.5, -0.99], [1.5, -3.0], [2.0, 0.0]], requires_grad=True)
+    mask = torch.tensor([1.0, 1.0, 0.0])  # the third row is not flying: it costs nothing
+    loss = action_bound_loss(mean, mask)
+    assert float(loss) == pytest.approx((0.5**2 + 2.0**2) / 2)
+    loss.backward()
+    assert mean.grad is not None
+    grad = mean.grad.tolist()
+    assert grad[0] == [0.0, 0.0] and grad[2] == [0.0, 0.0]
+    # gradient descent moves 1.5 down and -3.0 up: both back towards the box
+    assert grad[1][0] > 0.0 and grad[1][1] < 0.0
+
+
+def test_the_bound_coefficient_adds_the_bound_loss_of_the_actor_means_to_the_a3c_loss() -> None:
+    torch.manual_seed(0)
+    net = ActorCritic(NetworkConfig(3, 2, (8,)))
+    with torch.no_grad():  # an actor whose means sit far outside the box
+        net.actor[-1].bias.fill_(4.0)
+    rng = np.random.default_rng(1)
+    st = RolloutStorage(4, 2, (3,), (2,))
+    for _ in range(4):
+        st.add(rng.normal(size=(2, 3)).astype(np.float32), rng.normal(size=(2, 2)).astype(np.float32),
+               np.zeros(2, np.float32), rng.normal(size=2).astype(np.float32),
+               rng.normal(size=2).astype(np.float32), np.zeros(2, bool), np.zeros(2, bool))
+    active = np.ones((4, 2), bool)
+    last = rng.normal(size=(2, 3)).astype(np.float32)
+
+    def loss(bound_coef: float, critic_only: bool = False) -> float:
+        return float(actor_critic_loss(net, st, active, np.zeros((4, 2), np.float32),
+                                       last, gamma=0.9, gae_lambda=0.95,
+                                       value_coef=0.5, entropy_coef=0.0, icm_beta=0.0, reward_scale=1.0,
+                                       critic_only=critic_only, bound_coef=bound_coef).loss.detach())
+
+    with torch.no_grad():
+        means = net.actor(net.obs_norm(torch.from_numpy(st.obs.reshape(-1, 3))))
+    expected = float(action_bound_loss(means, torch.ones(8)))
+    assert expected > 2.0  # every mean is about 3 outside the box
+    assert loss(2.0) - loss(0.0) == pytest.approx(2.0 * expected, rel=1e-5)
+    assert loss(2.0, critic_only=True) == loss(0.0, critic_only=True)  # the warm-up leaves the actor alone
+    with pytest.raises(ValueError, match="action_bound_coef"):
+        Args(action_bound_coef=-1.0)
+
+
 def test_a3c_run_with_return_normalisation_shares_checkpoints_and_resumes_the_statistics(
         tmp_path: Path) -> None:
     args = Args(mode="a3c", workers=2, t_max=5, total_env_steps=200, run_dir=str(tmp_path),
@@ -107,9 +150,14 @@ def test_the_recipe_from_scratch_settings_reach_args_and_each_flag_overrides_the
     assert (args.gae_lambda, args.t_max, args.return_normalization, args.reward_scale) == (
         0.95, 48, True, 1.0)
     assert (args.hyper.entropy_coefficient, args.hyper.gradient_clipping_norm) == (0.0, 0.5)
+    assert (args.learning_rate, args.log_std_init, args.action_bound_coef) == (7e-4, -1.0, 1.0)
+    own = trackers.a3c_args(trackers.parse(["--from-scratch", "--learning-rate", "1e-3",
+                                            "--action-bound-coef", "0"]), Args(mode="a3c"), None)
+    assert (own.learning_rate, own.action_bound_coef) == (1e-3, 0.0)
     classic = trackers.a3c_args(trackers.parse([]), Args(), None)
     assert (classic.gae_lambda, classic.t_max, classic.return_normalization, classic.reward_scale) == (
         1.0, 20, False, 0.05)
+    assert (classic.learning_rate, classic.action_bound_coef) == (Args.learning_rate, 0.0)
     assert classic.hyper == Args().hyper
     with pytest.raises(ValueError, match="longer than the rollout"):
         trackers.TrackerOptions(reward_mode="delayed", delay_steps=60, t_max=64)

@@ -98,6 +98,12 @@ class Args:
     extrinsic return (``agents.rl.return_norm``, as SB3's ``VecNormalize`` does with ``norm_reward``),
     the statistics shared by all workers and checkpointed; applied after ``reward_scale`` and the
     intrinsic mix. Puts the critic's targets near unit scale whatever the reward's units."""
+    action_bound_coef: float = 0.0
+    """Weight of the action-bound loss ``mean(sum(relu(|mu| - 1)^2))`` on the policy's Gaussian mean
+    (``agents.rl.a3c.losses.action_bound_loss``); 0: off, the A3C loss as published. The environment
+    clips each action to [-1, 1], so beyond the box the action no longer depends on the mean and the
+    policy gradient there is pure noise: a mean that drifts out stays out and the policy flies
+    bang-bang. The loss pulls it back; inside the box it is zero."""
     progress_every_s: float = 30.0
     """Seconds between the learner's progress lines on stdout (env steps, rate, slot distance of recent
     episodes, the live hyperparameters); 0: none."""
@@ -109,6 +115,8 @@ class Args:
             raise ValueError("Args: workers and t_max must be >= 1")
         if not (self.reward_scale > 0.0 and self.actor_lr_scale > 0.0) or self.critic_warmup_updates < 0:
             raise ValueError("Args: reward_scale and actor_lr_scale must be > 0, critic_warmup_updates >= 0")
+        if not self.action_bound_coef >= 0.0:
+            raise ValueError(f"Args.action_bound_coef must be >= 0, got {self.action_bound_coef}")
         if self.progress_every_s < 0.0:
             raise ValueError(f"Args.progress_every_s must be >= 0, got {self.progress_every_s}")
         if self.mode not in MODES:

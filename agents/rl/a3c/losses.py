@@ -12,7 +12,8 @@ those rows only (a finished agent's rows are terminal no-ops). Per update:
    running standard deviation first when Table 1's ``reward_normalization`` is on), bootstrapped n-step
    returns (GAE with ``gae_lambda = 1``) and ``A = R - V(s)``, the policy loss ``-mean(log pi * A)``,
    the critic loss ``0.5 * mean((R - V)^2)`` and the entropy; ``update_loss`` weighs them, dropping the
-   actor's terms during the critic warm-up;
+   actor's terms during the critic warm-up; with ``bound_coef > 0`` (``Args.action_bound_coef``, not
+   part of the published A3C loss) the actor also pays ``action_bound_loss`` for means outside [-1, 1];
 3. ``backward`` (one pass for both losses: the ICM and the actor-critic share no parameter, so each
    network gets exactly its own loss's gradients) and ``clip_gradients`` (one global norm per network).
 """
@@ -31,7 +32,7 @@ from agents.rl.networks import ActorCritic, clip_action
 from agents.rl.rollout import RolloutStorage, compute_gae
 from agents.rl.srcw import TotalRewardNormaliser
 
-__all__ = ["ActorCriticLoss", "Intrinsic", "actor_critic_loss", "backward", "clip_gradients",
+__all__ = ["ActorCriticLoss", "Intrinsic", "action_bound_loss", "actor_critic_loss", "backward", "clip_gradients",
            "intrinsic_reward", "update_loss"]
 
 
@@ -94,17 +95,26 @@ def update_loss(policy_loss: torch.Tensor, value_loss: torch.Tensor, entropy: to
     return policy_loss + value_coef * value_loss - entropy_coef * entropy
 
 
+def action_bound_loss(mean: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``sum_i relu(|mean_i| - 1)^2`` per row, masked mean over rows: zero while every component of the
+    Gaussian mean ``(rows, act_dim)`` is inside the action box [-1, 1]."""
+    excess = (mean.abs() - 1.0).clamp(min=0.0).pow(2).sum(-1)
+    return (excess * mask).sum() / mask.sum().clamp(min=1.0)
+
+
 def actor_critic_loss(net: ActorCritic, rollout: RolloutStorage, active: np.ndarray, r_int: np.ndarray,
                       last_obs: np.ndarray, *, gamma: float, gae_lambda: float, value_coef: float,
                       entropy_coef: float, icm_beta: float, reward_scale: float,
                       critic_only: bool, normaliser: TotalRewardNormaliser | None = None,
-                      normalise: bool = False, return_std: float = 1.0) -> ActorCriticLoss:
+                      normalise: bool = False, return_std: float = 1.0,
+                      bound_coef: float = 0.0) -> ActorCriticLoss:
     """The A3C loss of a full rollout (module docstring, step 2); ``rollout`` is not modified.
 
     ``last_obs`` ``(N, obs_dim)`` is the observation after the last row (its value bootstraps the
     returns); a time-limit cut inside the rollout is bootstrapped from ``rollout.final_values``.
     ``return_std`` divides the rewards last (``Args.return_normalization``; 1: off), clipped to
-    +-10 like ``agents.rl.return_norm.ReturnStats.scale``.
+    +-10 like ``agents.rl.return_norm.ReturnStats.scale``. ``bound_coef`` weighs
+    ``action_bound_loss`` on the actor's mean (``Args.action_bound_coef``; 0: off).
     """
     ext = rollout.rewards
     total = ext + np.float32(icm_beta) * r_int  # eq. 4, with Table 1's icm_beta
@@ -128,6 +138,9 @@ def actor_critic_loss(net: ActorCritic, rollout: RolloutStorage, active: np.ndar
     value_loss = 0.5 * ((ret_t - v).pow(2) * m).sum() / denom
     entropy = (ent * m).sum() / denom
     loss = update_loss(policy_loss, value_loss, entropy, value_coef, entropy_coef, critic_only)
+    if bound_coef > 0.0 and not critic_only:
+        obs = torch.from_numpy(rollout.obs.reshape(-1, d))
+        loss = loss + bound_coef * action_bound_loss(net.actor(net.obs_norm(obs)), m)
     any_active = bool(active.any())
     return ActorCriticLoss(loss, policy_loss, value_loss, entropy,
                            float(ext[active].mean()) if any_active else 0.0,

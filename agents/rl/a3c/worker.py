@@ -165,7 +165,7 @@ class Worker:
                                entropy_coef=hp.entropy_coefficient, icm_beta=hp.icm_beta,
                                reward_scale=a.reward_scale, critic_only=warming,
                                normaliser=self.reward_normaliser, normalise=hp.reward_normalization,
-                               return_std=divisor)
+                               return_std=divisor, bound_coef=a.action_bound_coef)
         backward(ac, intrinsic, self.local, self.local_icm)
         grad_norm = clip_gradients(self._policy_params, hp.gradient_clipping_norm)
         icm_norm = clip_gradients(self._icm_params, hp.gradient_clipping_norm) \

@@ -21,8 +21,8 @@ Within one wall-clock budget (``--minutes``, default 30, the training limit):
 
 From scratch (``--from-scratch``: ``FROM_SCRATCH``'s settings; no warm start, nothing scripted flies):
 
-    python -m agents.rl.recipes.trackers --minutes 60 --mode a3c --from-scratch --learning-rate 7e-4 \
-        --episode-s 120 --log-std-init -1.0 --target-policy agents/policies/target_a2c.pt
+    python -m agents.rl.recipes.trackers --minutes 60 --mode a3c --from-scratch --episode-s 120 \
+        --target-policy agents/policies/target_a2c.pt
 
 With the behaviour-cloning warm start (the shipped policy's procedure; not from scratch):
 
@@ -213,7 +213,6 @@ def reuse_warm_start(path: str, run_dir: Path) -> str:
 def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
     """The run's ``Args``: after a warm start, a slow actor, a critic warm-up and the warm-start preset."""
     warm = bc_path is not None
-    lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else base.learning_rate)
     # warm-start after a warm start: measured, the paper's entropy range (0.005..0.02) makes a cloned
     # policy noisier and it flies worse (agents.rl.srcw.WARM_START_RANGES)
     preset = cli.srcw or ("warm-start" if warm else "paper")
@@ -221,6 +220,7 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
     actor_scale = cli.actor_lr_scale if cli.actor_lr_scale is not None else (0.1 if warm else 1.0)
     warmup = cli.critic_warmup if cli.critic_warmup is not None else (500 if warm else 0)
     algo = cli.algorithm()
+    lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else algo["learning_rate"])
     hyper = replace(base.hyper, entropy_coefficient=algo["entropy_coef"],
                     gradient_clipping_norm=algo["grad_clip"])
     return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm,
@@ -228,25 +228,31 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
                    critic_warmup_updates=warmup,
                    mode=mode, srcw=base.srcw if preset == "off" else preset, gae_lambda=algo["gae_lambda"],
                    t_max=int(algo["t_max"]), log_std_init=algo["log_std_init"],
-                   return_normalization=bool(algo["return_norm"]), hyper=hyper)
+                   return_normalization=bool(algo["return_norm"]),
+                   action_bound_coef=algo["action_bound_coef"], hyper=hyper)
 
 
 FROM_SCRATCH: dict[str, float] = {"gae_lambda": 0.95, "t_max": 32, "entropy_coef": 0.0, "grad_clip": 0.5,
-                                  "return_norm": True, "reward_scale": 1.0, "log_std_init": -0.5}
+                                  "return_norm": True, "reward_scale": 1.0, "log_std_init": -1.0,
+                                  "learning_rate": 7e-4, "action_bound_coef": 1.0}
 """``--from-scratch``: the settings of SB3's PPO recipe that learns this task from scratch, carried over
 to A3C where A3C has them -- GAE with lambda 0.95, rewards divided by the running spread of the
 discounted return (``Args.return_normalization``, VecNormalize's ``norm_reward``) instead of a fixed
 scale, no entropy bonus, a global gradient clip of 0.5 -- and rollouts of 32 steps (64 tracker-steps
-per update with 2 trackers) instead of A3C's 20. Each value can be overridden by its own flag. They
-are the fixed hyperparameters of modes a3c and a3c-icm; mode a3c-icm-srcw's draws replace the
-entropy, clip and rollout length."""
+per update with 2 trackers) instead of A3C's 20; then what this recipe's own runs chose (docs/results.md,
+"Trackers from scratch"): learning rate 7e-4, initial log-std -1.0 (std 0.37) and the action-bound
+loss (``Args.action_bound_coef``: without it the policy's means left the action box and it flew
+bang-bang, full throttle and full rudder). Each value can be overridden by its own flag. They are the
+fixed hyperparameters of modes a3c and a3c-icm; mode a3c-icm-srcw's draws replace the entropy, clip
+and rollout length."""
 
 CLASSIC: dict[str, float] = {"gae_lambda": Args.gae_lambda, "t_max": Args.t_max,
                              "entropy_coef": Hyperparams().entropy_coefficient,
                              "grad_clip": Hyperparams().gradient_clipping_norm, "return_norm": False,
-                             "reward_scale": 0.05, "log_std_init": Args.log_std_init}
+                             "reward_scale": 0.05, "log_std_init": Args.log_std_init,
+                             "learning_rate": Args.learning_rate, "action_bound_coef": 0.0}
 """The settings without ``--from-scratch``: A3C's n-step returns (lambda 1) over 20 steps, Table 1's
-fixed entropy 0.01 and clip 40, rewards x 0.05 (dense returns ~100 -> ~5)."""
+fixed entropy 0.01 and clip 40, rewards x 0.05 (dense returns ~100 -> ~5), the A3C loss alone."""
 
 
 # -- options, run, main ---------------------------------------------------------------------------------
@@ -282,7 +288,8 @@ class TrackerOptions:
     warm_start_seconds: float = 0.0
     """With ``warm_start_from``: what that warm start cost; charged to the budget."""
     learning_rate: float | None = None
-    """Critic learning rate; None: ``Args.learning_rate`` (1e-4 after a warm start)."""
+    """Critic learning rate; None: the configuration's (``FROM_SCRATCH`` or ``CLASSIC``), 1e-4 after a
+    warm start."""
     actor_lr_scale: float | None = None
     """Actor lr = learning rate x this; None: 0.1 after a warm start, else 1."""
     reward_scale: float | None = None
@@ -301,6 +308,8 @@ class TrackerOptions:
     """``Args.return_normalization`` (on with ``from_scratch``)."""
     log_std_init: float | None = None
     """Initial log-std of the policy; None: the configuration's."""
+    action_bound_coef: float | None = None
+    """``Args.action_bound_coef``; None: the configuration's (1 with ``from_scratch``, else 0)."""
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
     srcw: str | None = None
@@ -345,7 +354,8 @@ class TrackerOptions:
     def algorithm(self) -> dict[str, float]:
         """The learner's settings: ``FROM_SCRATCH`` or ``CLASSIC``, each overridden by its own option."""
         out = dict(FROM_SCRATCH if self.from_scratch else CLASSIC)
-        for key in ("gae_lambda", "t_max", "entropy_coef", "grad_clip", "reward_scale", "log_std_init"):
+        for key in ("gae_lambda", "t_max", "entropy_coef", "grad_clip", "reward_scale", "log_std_init",
+                    "learning_rate", "action_bound_coef"):
             if getattr(self, key) is not None:
                 out[key] = getattr(self, key)
         out["return_norm"] = bool(out["return_norm"]) or self.return_norm
@@ -382,7 +392,7 @@ _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
     "critic_warmup", "from_scratch", "gae_lambda", "t_max", "entropy_coef", "grad_clip", "return_norm",
-    "log_std_init", "srcw", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship",
+    "log_std_init", "action_bound_coef", "srcw", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship",
     "backend", "ray_address")}
 
 
@@ -419,15 +429,16 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--warm-start-seconds", type=float, default=d.warm_start_seconds,
                    help="with --warm-start-from: what that warm start cost; charged to --minutes")
     p.add_argument("--learning-rate", type=float, default=None,
-                   help=f"critic learning rate; default: Args' ({Args.learning_rate:g}; "
-                        "1e-4 after a warm start)")
+                   help=f"critic learning rate; default: Args' ({Args.learning_rate:g}; 7e-4 with "
+                        "--from-scratch; 1e-4 after a warm start)")
     p.add_argument("--actor-lr-scale", type=float, default=None,
                    help="actor lr = learning rate x this (default 0.1 after a warm start, else 1)")
     p.add_argument("--reward-scale", type=float, default=None,
                    help="Args.reward_scale (default 0.05: dense returns ~100 -> ~5; 1 with --from-scratch)")
     p.add_argument("--from-scratch", action="store_true",
-                   help="the from-scratch settings: GAE lambda 0.95, rollouts of 32, rewards divided by the "
-                        "running std of the return, entropy 0, gradient clip 0.5 (each flag below overrides)")
+                   help="the from-scratch settings (FROM_SCRATCH): GAE lambda 0.95, rollouts of 32, rewards "
+                        "divided by the running std of the return, entropy 0, gradient clip 0.5, lr 7e-4, "
+                        "log-std -1.0, action-bound loss 1 (each flag overrides its own)")
     p.add_argument("--gae-lambda", type=float, default=None, help="GAE lambda (1 = n-step returns)")
     p.add_argument("--t-max", type=int, default=None, help="rollout length, steps")
     p.add_argument("--entropy-coef", type=float, default=None,
@@ -437,6 +448,9 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--return-norm", action="store_true",
                    help="divide rewards by the running std of the discounted return (VecNormalize-style)")
     p.add_argument("--log-std-init", type=float, default=None, help="initial log-std of the policy")
+    p.add_argument("--action-bound-coef", type=float, default=None,
+                   help="weight of the loss on policy means outside [-1, 1] (default 1 with --from-scratch, "
+                        "else 0)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
     p.add_argument("--srcw", default=None, choices=["paper", "multiplicative", "warm-start", "off"],
@@ -498,7 +512,8 @@ def run(opts: TrackerOptions) -> int:
     card["a3c_args"] = {k: v for k, v in args.to_dict().items()
                         if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
                                  "srcw", "mode", "freeze_obs_norm", "t_max", "gamma", "max_seconds",
-                                 "gae_lambda", "log_std_init", "return_normalization", "hyper")}
+                                 "gae_lambda", "log_std_init", "return_normalization", "action_bound_coef",
+                                 "hyper")}
     factory = functools.partial(make_swarm_env, spec=spec)
     if opts.backend == "ray":
         from agents.rl.a3c.ray_backend import RayLearner, RayOptions
