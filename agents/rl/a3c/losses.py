@@ -32,8 +32,8 @@ from agents.rl.networks import ActorCritic, clip_action
 from agents.rl.rollout import RolloutStorage, compute_gae
 from agents.rl.srcw import TotalRewardNormaliser
 
-__all__ = ["ActorCriticLoss", "Intrinsic", "action_bound_loss", "actor_critic_loss", "backward", "clip_gradients",
-           "intrinsic_reward", "update_loss"]
+__all__ = ["ActorCriticLoss", "Intrinsic", "action_bound_loss", "actor_critic_loss", "backward",
+           "clip_gradients", "intrinsic_reward", "update_loss"]
 
 
 @dataclass(frozen=True)

@@ -392,8 +392,8 @@ _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
     "critic_warmup", "from_scratch", "gae_lambda", "t_max", "entropy_coef", "grad_clip", "return_norm",
-    "log_std_init", "action_bound_coef", "srcw", "target_policy", "eval_episodes", "run_dir", "resume", "out", "ship",
-    "backend", "ray_address")}
+    "log_std_init", "action_bound_coef", "srcw", "target_policy", "eval_episodes", "run_dir", "resume",
+    "out", "ship", "backend", "ray_address")}
 
 
 def command(opts: TrackerOptions) -> str:
