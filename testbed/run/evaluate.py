@@ -12,9 +12,11 @@ Who flies:
 * target: a target policy file (``agents.policies.load_target_policy``; by default the shipped
   ``target_a2c.pt`` if present), else the scripted ``Autopilot`` on the episode's evasive course.
 
-Metrics, per tracker and over all trackers: mean and 95th-percentile distance to the formation slot,
-fraction of decision steps within 150 m of it, and the mean episode reward (sum over an episode of
-the configured reward mode, averaged over episodes). The functions here know nothing of click.
+Metrics, per tracker and over all trackers (``agents.envs.slot_metrics``): mean and 95th-percentile
+distance to the formation slot and the fraction of decision steps within 150 m of it, over whole
+episodes and over the steady state (from 30 s on); the join time (first within 50 m of the slot);
+and the mean episode reward (sum over an episode of the configured reward mode, averaged over
+episodes). The functions here know nothing of click.
 """
 
 from __future__ import annotations
@@ -27,12 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from agents.envs.slot_metrics import JOIN_M, STEADY_FROM_S, WITHIN_M, SlotTrace, formation_metrics, slot_stats
+
 EVAL_SEED_BASE = 900_000
 """First evaluation seed (``agents/rl/recipes/trackers.py`` evaluates on the same ones)."""
 SEED_STRIDE = 1000
 """Seeds of ``--seed S`` start at ``EVAL_SEED_BASE + SEED_STRIDE * S``; at most this many episodes."""
-WITHIN_M = 150.0
-"""A tracker this close to its slot counts as holding it (``summary.json``'s ``time_within_150m_frac``)."""
 REWARD_MODES = ("dense", "delayed", "sparse")
 AUTO = "auto"
 SCRIPTED = "scripted"
@@ -188,37 +190,26 @@ def check_fits(policy: Policy, obs_dim: int, what: str) -> None:
 
 @dataclass
 class TrackerTally:
-    """Samples of one tracker over every episode."""
+    """One tracker over every episode: its slot trace per episode, rewards and terminations."""
 
     name: str
-    distances_m: list[float] = field(default_factory=list)
+    traces: list[SlotTrace] = field(default_factory=list)
     episode_rewards: list[float] = field(default_factory=list)
     terminated: int = 0
-
-
-def slot_stats(distances_m: list[float] | np.ndarray) -> dict[str, float | int | None]:
-    """Mean, p95 and fraction within ``WITHIN_M`` of a set of slot distances (None when empty)."""
-    d = np.asarray(distances_m, dtype=float)
-    if d.size == 0:
-        return {"samples": 0, "mean_slot_distance_m": None, "p95_slot_distance_m": None,
-                "time_within_150m_frac": None}
-    return {"samples": int(d.size), "mean_slot_distance_m": float(d.mean()),
-            "p95_slot_distance_m": float(np.percentile(d, 95.0)),
-            "time_within_150m_frac": float((d <= WITHIN_M).mean())}
 
 
 def tally_doc(tally: TrackerTally) -> dict[str, Any]:
     """One tracker's row of the result."""
     mean_reward = float(np.mean(tally.episode_rewards)) if tally.episode_rewards else None
-    return {"tracker": tally.name, **slot_stats(tally.distances_m), "mean_episode_reward": mean_reward,
+    return {"tracker": tally.name, **formation_metrics(tally.traces), "mean_episode_reward": mean_reward,
             "episodes_terminated": tally.terminated}
 
 
 def overall_doc(tallies: list[TrackerTally]) -> dict[str, Any]:
     """Every tracker's samples pooled."""
-    distances = [d for t in tallies for d in t.distances_m]
     rewards = [r for t in tallies for r in t.episode_rewards]
-    return {**slot_stats(distances), "mean_episode_reward": float(np.mean(rewards)) if rewards else None,
+    return {**formation_metrics(tr for t in tallies for tr in t.traces),
+            "mean_episode_reward": float(np.mean(rewards)) if rewards else None,
             "episodes_terminated": sum(t.terminated for t in tallies)}
 
 
@@ -235,7 +226,7 @@ def fly_episode(env: Any, seed: int, tracker_policy: Policy | None, tallies: lis
     """One episode; appends to ``tallies`` and returns the episode's own row."""
     obs, _ = env.reset(seed=seed)
     rewards = {a: 0.0 for a in env.possible_agents}
-    own: dict[str, list[float]] = {a: [] for a in env.possible_agents}
+    own = {a: SlotTrace() for a in env.possible_agents}
     steps = 0
     while env.agents:
         actions: dict[str, np.ndarray] = {}
@@ -245,17 +236,17 @@ def fly_episode(env: Any, seed: int, tracker_policy: Policy | None, tallies: lis
             actions = {a: np.asarray(batch[i], np.float32) for i, a in enumerate(live)}
         obs, reward, terminated, _, infos = env.step(actions)
         for agent, info in infos.items():
-            own[agent].append(float(info["slot_distance_m"]))
+            own[agent].add(info["time_s"], info["slot_distance_m"])
             rewards[agent] += float(reward[agent])
             if terminated[agent]:
                 tallies[env.possible_agents.index(agent)].terminated += 1
         steps += 1
         on_step()
     for i, agent in enumerate(env.possible_agents):
-        tallies[i].distances_m += own[agent]
+        tallies[i].traces.append(own[agent])
         tallies[i].episode_rewards.append(rewards[agent])
     return {"seed": seed, "steps": steps, "flown_s": steps * env.config.link.dt_s,
-            "mean_slot_distance_m": {a: slot_stats(own[a])["mean_slot_distance_m"] for a in own},
+            "mean_slot_distance_m": {a: slot_stats(own[a].distances_m)["mean_slot_distance_m"] for a in own},
             "episode_reward": rewards}
 
 
@@ -321,12 +312,18 @@ def format_table(result: dict[str, Any]) -> str:
              f"reward {cfg['reward_mode']}, seeds {cfg['seeds'][0]}..{cfg['seeds'][-1]}",
              f"trackers: {result['pilots']['trackers']['reason']}",
              f"target:   {result['pilots']['target']['reason']}",
-             f"{'tracker':<12} {'mean m':>9} {'p95 m':>9} {'<=150 m':>8} {'ep. reward':>11} {'lost':>5}"]
+             f"{'tracker':<12} {'mean m':>9} {'p95 m':>9} {'<=150 m':>8} {'steady m':>9} {'join s':>7} "
+             f"{'joined':>7} {'ep. reward':>11} {'lost':>5}"]
     for row in [*result["trackers"], {"tracker": "all", **result["overall"]}]:
+        join = row["join"]
         lines.append(f"{row['tracker']:<12} {_num(row['mean_slot_distance_m'], '9.1f')} "
                      f"{_num(row['p95_slot_distance_m'], '9.1f')} "
                      f"{_num(row['time_within_150m_frac'], '8.3f')} "
+                     f"{_num(row['steady_state']['mean_slot_distance_m'], '9.1f')} "
+                     f"{_num(join['median_join_time_s'], '7.1f')} {join['joined']:>3}/{join['traces']:<3} "
                      f"{_num(row['mean_episode_reward'], '11.2f')} {row['episodes_terminated']:>5}")
+    lines.append(f"steady m: mean slot distance from {STEADY_FROM_S:g} s on; join s: median time to first "
+                 f"come within {JOIN_M:g} m of the slot")
     return "\n".join(lines)
 
 

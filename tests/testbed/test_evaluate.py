@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents.envs.slot_metrics import STEADY_FROM_S, SlotTrace, formation_metrics, slot_stats
 from testbed.run import evaluate as ev
 
 
@@ -44,19 +45,40 @@ def test_pilot_choice(tmp_path: Path) -> None:
         ev.choose_pilot("target", str(tmp_path / "nope.pt"), shipped, "a2c", "Autopilot")
 
 
+def _trace(*samples: tuple[float, float]) -> SlotTrace:
+    tr = SlotTrace()
+    for t, d in samples:
+        tr.add(t, d)
+    return tr
+
+
 def test_slot_stats_and_pooling() -> None:
-    stats = ev.slot_stats([100.0, 200.0, 140.0, 160.0])
+    stats = slot_stats([100.0, 200.0, 140.0, 160.0])
     assert stats["mean_slot_distance_m"] == pytest.approx(150.0)
     assert stats["time_within_150m_frac"] == pytest.approx(0.5)
     assert stats["p95_slot_distance_m"] == pytest.approx(np.percentile([100, 200, 140, 160], 95))
-    assert ev.slot_stats([])["mean_slot_distance_m"] is None
-    a = ev.TrackerTally("a", [10.0, 20.0], [1.0, 3.0], 0)
-    b = ev.TrackerTally("b", [300.0], [-2.0], 1)
+    assert slot_stats([])["mean_slot_distance_m"] is None
+    a = ev.TrackerTally("a", [_trace((0.1, 10.0), (0.2, 20.0))], [1.0, 3.0], 0)
+    b = ev.TrackerTally("b", [_trace((0.1, 300.0))], [-2.0], 1)
     pooled = ev.overall_doc([a, b])
     assert pooled["samples"] == 3 and pooled["mean_slot_distance_m"] == pytest.approx(110.0)
     assert pooled["mean_episode_reward"] == pytest.approx(2.0 / 3.0)
     assert pooled["episodes_terminated"] == 1
     assert ev.tally_doc(a)["mean_episode_reward"] == pytest.approx(2.0)
+
+
+def test_steady_state_and_join_time_split_an_episode_at_30_s_and_at_50_m() -> None:
+    # joins at 12 s (first sample within 50 m), then holds 20 m off from 30 s on
+    joins = _trace((0.0, 240.0), (12.0, 50.0), (20.0, 80.0), (STEADY_FROM_S, 20.0), (60.0, 20.0))
+    never = _trace((0.0, 240.0), (STEADY_FROM_S, 300.0))
+    m = formation_metrics([joins, never])
+    assert m["samples"] == 7 and m["mean_slot_distance_m"] == pytest.approx(950.0 / 7)
+    assert m["steady_state"]["samples"] == 3
+    assert m["steady_state"]["mean_slot_distance_m"] == pytest.approx(340.0 / 3)
+    assert m["join"] == {"within_m": 50.0, "traces": 2, "joined": 1, "median_join_time_s": 12.0,
+                         "max_join_time_s": 12.0}
+    assert formation_metrics([never])["join"]["median_join_time_s"] is None
+    assert formation_metrics([])["steady_state"]["mean_slot_distance_m"] is None
 
 
 def _untrained_policies(tmp_path: Path) -> tuple[Path, Path]:

@@ -169,30 +169,45 @@ def warm_start(spec: SwarmSpec, cli: TrackerOptions, base: Args, path: str) -> d
 
 
 # -- evaluation ---------------------------------------------------------------------------------------
-def evaluate(spec: SwarmSpec, policy: Any, seeds: list[int]) -> dict[str, float]:
-    """Fly 120 s episodes; ``policy`` None = the scripted guidance law flies every tracker."""
+def evaluate(spec: SwarmSpec, policy: Any, seeds: list[int]) -> dict[str, Any]:
+    """Fly 120 s episodes; ``policy`` None = the scripted guidance law flies every tracker. The slot
+    metrics of ``agents.envs.slot_metrics``: whole episodes, the steady state from 30 s on, the join."""
     from agents.envs import SwarmEnv
+    from agents.envs.slot_metrics import SlotTrace, formation_metrics
     from agents.rl.a3c import swarm_config
 
     # the evaluation's task is fixed: 120 s from the full start offset, whatever training's curriculum
     env = SwarmEnv(replace(swarm_config(spec), episode_s=120.0, curriculum=None))
-    dists: list[float] = []
+    traces: list[SlotTrace] = []
     lost = 0
     try:
         for seed in seeds:
             obs, info = env.reset(seed=seed)
+            own = {a: SlotTrace() for a in env.possible_agents}
             while env.agents:
                 acts = {} if policy is None else {a: policy(obs[a]) for a in env.agents}
                 obs, _, term, _, info = env.step(acts)
-                dists += [info[a]["slot_distance_m"] for a in info]
+                for a in info:
+                    own[a].add(info[a]["time_s"], info[a]["slot_distance_m"])
                 lost += sum(bool(t) for t in term.values())
+            traces += own.values()
     finally:
         env.close()
-    d = np.asarray(dists)
-    return {"mean_slot_distance_m": round(float(d.mean()), 1),
-            "p95_slot_distance_m": round(float(np.percentile(d, 95)), 1),
-            "time_within_150m_frac": round(float((d <= 150.0).mean()), 3),
+    m = formation_metrics(traces)
+    steady, join = m["steady_state"], m["join"]
+    return {"mean_slot_distance_m": _round(m["mean_slot_distance_m"]),
+            "p95_slot_distance_m": _round(m["p95_slot_distance_m"]),
+            "time_within_150m_frac": _round(m["time_within_150m_frac"], 3),
+            "steady_mean_slot_distance_m": _round(steady["mean_slot_distance_m"]),
+            "steady_p95_slot_distance_m": _round(steady["p95_slot_distance_m"]),
+            "steady_time_within_150m_frac": _round(steady["time_within_150m_frac"], 3),
+            "median_join_time_s": _round(join["median_join_time_s"]),
+            "joined": f"{join['joined']}/{join['traces']}",
             "trackers_terminated": lost, "episodes": len(seeds)}
+
+
+def _round(x: float | None, digits: int = 1) -> float | None:
+    return None if x is None else round(float(x), digits)
 
 
 def reuse_warm_start(path: str, run_dir: Path) -> str:
