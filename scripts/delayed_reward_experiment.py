@@ -152,16 +152,23 @@ def run_dir_of(out: Path, mode: str, variant: str, seed: int) -> Path:
 
 def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict[str, Any]:
     """Train one configuration from scratch and return its learning curve and score."""
+    from dataclasses import replace
+
     from agents.rl.a3c import Args, SwarmSpec, make_swarm_env, train_with_spec
+    from agents.rl.recipes.trackers import TrackerOptions, a3c_args
 
     spec = SwarmSpec(n_trackers=cli.trackers, reward_mode=mode, episode_s=cli.episode_s,
                      delay_steps=cli.delay_steps, shaping_weight=cli.shaping, shaping_gamma=Args.gamma,
-                     curriculum=cli.curriculum)
-    # a3c-icm-srcw runs SRCW's paper preset (Args' default); a3c-icm keeps Args' fixed values
-    args = Args(mode=variant,  # type: ignore[arg-type]  # parse() admits VARIANTS only
-                seed=seed, workers=cli.workers, total_env_steps=cli.budget_steps,
-                max_seconds=cli.minutes * 60.0, run_dir=str(run_dir_of(Path(cli.out), mode, variant, seed)),
-                tensorboard=True, reward_scale=cli.reward_scale)
+                     curriculum=cli.curriculum, target_policy=cli.target_policy)
+    # the tracker recipe's learner settings (FROM_SCRATCH unless --classic); a3c-icm-srcw runs SRCW's
+    # paper preset, whose draws replace the entropy, clip and rollout length; a3c-icm keeps them fixed
+    opts = TrackerOptions(mode=variant, from_scratch=not cli.classic,  # type: ignore[arg-type]
+                          reward_scale=cli.reward_scale, reward_mode=mode, delay_steps=cli.delay_steps,
+                          workers=cli.workers)
+    base = Args(mode=variant, seed=seed, workers=cli.workers)  # type: ignore[arg-type]
+    args = replace(a3c_args(opts, base, None), total_env_steps=cli.budget_steps,
+                   max_seconds=cli.minutes * 60.0, tensorboard=True,
+                   run_dir=str(run_dir_of(Path(cli.out), mode, variant, seed)))
     t0 = time.monotonic()
     result = train_with_spec(args, spec, make_swarm_env)
     eps = sorted(result.episodes, key=lambda e: e.env_steps)
@@ -281,12 +288,19 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--budget-steps", type=int, default=10**9, help="environment-step budget per run")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--trackers", type=int, default=2)
-    p.add_argument("--episode-s", type=float, default=60.0, help="training episode length, seconds")
+    p.add_argument("--episode-s", type=float, default=120.0,
+                   help="training episode length, seconds (the from-scratch recipe's 120)")
     p.add_argument("--delay-steps", type=int, default=50, help="delayed mode: steps paid at once")
     p.add_argument("--shaping", type=float, default=0.0,
                    help="potential-based shaping weight (0: off; it would undo the delay, so off by default)")
     p.add_argument("--curriculum", action="store_true", help="start-offset curriculum in training")
-    p.add_argument("--reward-scale", type=float, default=0.05, help="Args.reward_scale (the recipe's)")
+    p.add_argument("--reward-scale", type=float, default=None,
+                   help="Args.reward_scale (default: the recipe's, 1 from scratch, 0.05 with --classic)")
+    p.add_argument("--classic", action="store_true",
+                   help="the recipe's settings without --from-scratch (A3C n-step returns over 20 steps, "
+                        "Table 1's entropy and clip, rewards x 0.05); default: its FROM_SCRATCH settings")
+    p.add_argument("--target-policy", default="agents/policies/target_a2c.pt",
+                   help="target policy file (the shipped A2C policy by default; 'scripted': the autopilot)")
     p.add_argument("--threshold-m", type=float, default=150.0, help="tracking threshold (slot distance)")
     p.add_argument("--smooth", type=int, default=3, help="episodes in the trailing mean")
     p.add_argument("--bootstrap", type=int, default=10_000, help="bootstrap resamples")
@@ -294,15 +308,17 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--keep", default=None,
                    help="results.json of an earlier run: its runs of other configurations join the report")
     cli = p.parse_args(argv)
+    if cli.target_policy == "scripted":
+        cli.target_policy = None
     if cli.max_seconds is not None:
         cli.minutes = cli.max_seconds / 60.0
     if cli.minutes <= 0 or cli.budget_steps < 1 or cli.smooth < 1 or cli.bootstrap < 1:
         p.error("--minutes, --budget-steps, --smooth and --bootstrap must be positive")
     if "delayed" in cli.modes:
-        from agents.rl.recipes.trackers import check_delay_options
+        from agents.rl.recipes.trackers import TrackerOptions
 
-        try:
-            check_delay_options("delayed", cli.delay_steps)
+        try:  # the recipe refuses a delay no longer than its rollouts (or SRCW's longest) or than 5 s
+            TrackerOptions(reward_mode="delayed", delay_steps=cli.delay_steps, from_scratch=not cli.classic)
         except ValueError as exc:
             p.error(str(exc))
     return cli
