@@ -132,8 +132,10 @@ def test_a_worker_that_keeps_failing_stops_the_run_with_its_report(cluster: list
     from agents.rl.a3c.ray_backend import RayLearner, RayOptions
     from tests.agents.test_a3c import point_env
 
+    # the run ends by the second failure; the time limit only stops a broken learner, and is long
+    # because on a loaded 2-core machine this cluster ran at 11 env steps/s and 120 s ran out first
     args = Args(mode="a3c", workers=2, t_max=5, hidden=(8,), total_env_steps=10**6, run_dir=str(tmp_path),
-                tensorboard=False, max_seconds=120.0)
+                tensorboard=False, max_seconds=900.0)
     learner = RayLearner(args, functools.partial(point_env, crash_worker=1), RayOptions(max_restarts=1))
     with pytest.raises(WorkerError) as err:
         learner.run()

@@ -238,8 +238,11 @@ def test_eval_table_and_bad_options(tmp_path: Path) -> None:
     assert lines[0].startswith("1 episode(s) of 2 s, 1 tracker(s), reward delayed, seeds 900000..900000")
     assert "scripted FormationGuidance (asked for)" in lines[1]
     assert "scripted Autopilot (asked for)" in lines[2]
-    assert [line.split()[0] for line in lines[4:]] == ["tracker_0", "all"]
-    assert float(lines[-1].split()[1]) > 0.0
+    assert [line.split()[0] for line in lines[4:-1]] == ["tracker_0", "all"]
+    assert float(lines[-2].split()[1]) > 0.0
+    # a 2 s episode has no steady state (from 30 s) and no join: shown as "-", and the legend says why
+    assert lines[-2].split()[4:6] == ["-", "-"]
+    assert lines[-1].startswith("steady m: mean slot distance from 30 s on")
     missing = invoke("eval", "--tracker-policy", str(tmp_path / "none.pt"))
     assert missing.exit_code == 2
     assert "none.pt: no such file" in missing.stderr

@@ -33,6 +33,7 @@ ONLINE_HONOURED = {
     "gradients and the learner applies none to the actor while its update count is below it",
     "actor_lr_scale": "the actor's and log-std's learning rate in the learner's optimiser",
     "freeze_obs_norm": "the learner's observation statistics", "tensorboard": "the learner's event file",
+    "action_bound_coef": "every tracker's loss (sent with PARAMS)",
 }
 """``Args`` fields the online learner honours, and where."""
 
@@ -262,8 +263,8 @@ class GlobalModel:
                 "gamma": a.gamma, "gae_lambda": a.gae_lambda, "value_coef": a.value_coef,
                 "icm": asdict(self.icm_cfg),
                 "reward_scale": a.reward_scale, "critic_warmup_updates": a.critic_warmup_updates,
-                "reward_mode": self.cfg.reward_mode, "action_mode": self.action_mode,
-                "episode_s": self.cfg.episode_s}
+                "action_bound_coef": a.action_bound_coef, "reward_mode": self.cfg.reward_mode,
+                "action_mode": self.action_mode, "episode_s": self.cfg.episode_s}
 
     def params_frame(self) -> bytes:
         """PARAMS: every parameter and buffer, the config and the live hyperparameters."""
