@@ -218,6 +218,42 @@ def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> Non
         time.sleep(0.1)
 
 
+@pytest.mark.process
+def test_workers_die_with_a_learner_killed_without_warning(tmp_path: Path) -> None:
+    script = tmp_path / "trainer.py"
+    script.write_text(A3C_TRAINER.format(root=str(Path(__file__).parents[2]), run_dir=str(tmp_path / "run")))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True, env=env)
+    try:
+        assert proc.stdout is not None
+        deadline = time.monotonic() + 120
+        while True:  # progress lines until one shows the workers stepping
+            line = proc.stdout.readline()
+            assert line and time.monotonic() < deadline, line
+            if "env steps" in line and not line.split("env steps ")[1].startswith("0 "):
+                break
+        workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and _child_of(int(p), proc.pid)
+                   and "spawn_main" in Path(f"/proc/{p}/cmdline").read_text(errors="replace")]
+        assert len(workers) == 2
+        proc.kill()  # SIGKILL: the learner runs no shutdown code at all
+        proc.wait(timeout=10)
+    finally:
+        proc.kill()
+    deadline = time.monotonic() + 20
+    while alive := [w for w in workers if _alive(w)]:
+        assert time.monotonic() < deadline, f"workers {alive} outlived their killed learner"
+        time.sleep(0.1)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def _child_of(pid: int, parent: int) -> bool:
     try:
         with open(f"/proc/{pid}/stat") as f:

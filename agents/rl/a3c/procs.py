@@ -1,6 +1,7 @@
 """The spawned worker processes of ``agents.rl.a3c.learner``: their entry point, deaths and shutdown.
 
-``worker_main`` runs in each spawned interpreter (one thread, seeded): it builds the worker's env,
+``worker_main`` runs in each spawned interpreter (one thread, seeded, set to get SIGTERM when the
+learner's process dies, however it dies, so no worker outlives it): it builds the worker's env,
 reports ``WorkerStarted``, waits until every worker is ready, runs the ``Worker`` loop and
 always closes the env and reports ``WorkerFinished``; anything raised is sent as ``WorkerFailed``
 with its traceback. A worker that dies without a word (a signal, the OOM killer) is noticed by the
@@ -20,6 +21,7 @@ from typing import Any
 
 import torch
 
+from agents.link.process_lifetime import die_with_parent
 from agents.rl.a3c.agents_view import AgentsView, EnvFactory
 from agents.rl.a3c.args import Args
 from agents.rl.a3c.messages import WorkerFailed, WorkerFinished, WorkerMessage, WorkerStarted
@@ -31,6 +33,10 @@ log = logging.getLogger("agents.rl.a3c.learner")
 
 def worker_main(worker_id: int, args: Args, env_factory: EnvFactory, shared: Shared, out: Any) -> None:
     """Entry point of a spawned worker process: build the env, report, wait for ``go``, run, close."""
+    parent = os.getppid()
+    die_with_parent()
+    if os.getppid() != parent:  # the learner died before the kernel was told to tell us
+        os._exit(1)
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)
     torch.manual_seed(args.seed * 1000 + worker_id)
