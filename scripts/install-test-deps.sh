@@ -29,10 +29,12 @@ if [ ${#missing[@]} -gt 0 ]; then
 fi
 
 # The installed project must be this checkout (a clean clone next to another checkout re-points the
-# editable install here), with every test tool importable.
+# editable install here), with its C module built in it (a fresh clone at a path an earlier clone had
+# looks installed but holds no build) and every test tool importable.
 here="$(pwd -P)"
 installed="$(cd / && "$PY" -c "import pathlib, testbed; print(pathlib.Path(testbed.__file__).resolve().parents[1])" 2>/dev/null || true)"
-if [ "$installed" != "$here" ] || ! "$PY" -c "import pytest, hypothesis, mypy, ruff, jsonschema, yaml, pytest_timeout, xdist, stable_baselines3, supersuit, ray, flightgear_python" >/dev/null 2>&1; then
+if [ "$installed" != "$here" ] || ! (cd / && "$PY" -c "import protocol.generic._rawcodec") >/dev/null 2>&1 \
+        || ! "$PY" -c "import pytest, hypothesis, mypy, ruff, jsonschema, yaml, pytest_timeout, xdist, stable_baselines3, supersuit, ray, flightgear_python" >/dev/null 2>&1; then
     echo "test-deps: installing this checkout with its dev and ray extras (CPU torch wheel)"
     "$PY" -m pip install -q -e '.[dev,ray]' 2>&1 | grep -v -E '^(WARNING|DEPRECATION)' || true
     "$PY" -c "import testbed, xdist, ray" || { echo "test-deps: pip install -e '.[dev,ray]' failed" >&2; exit 1; }

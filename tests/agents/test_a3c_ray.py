@@ -55,9 +55,14 @@ def cluster() -> Iterator[list[str]]:
 SWARM = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=1, episode_s=20.0))
 
 
+FAULT_WAIT_S = 600.0
+"""How long the fault test waits for each stage: only a broken learner takes it. On a 2-core machine
+busy with a training run, two workers coming back from SIGKILL took longer than 150 s."""
+
+
 def _args(run_dir: Path, total: int, resume: bool = False) -> Args:
     return Args(mode="a3c-icm-srcw", workers=2, t_max=10, hidden=(32,), total_env_steps=total,
-                run_dir=str(run_dir), resume=resume, checkpoint_every_s=5.0, max_seconds=180.0)
+                run_dir=str(run_dir), resume=resume, checkpoint_every_s=5.0, max_seconds=2 * FAULT_WAIT_S)
 
 
 def _children(pid: int) -> list[int]:
@@ -69,6 +74,7 @@ def _children(pid: int) -> list[int]:
     return found
 
 
+@pytest.mark.timeout(3 * FAULT_WAIT_S)
 def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[str], tmp_path: Path) -> None:
     from agents.rl.a3c.ray_backend import RayLearner, RayOptions
 
@@ -79,7 +85,7 @@ def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[s
         """Once both workers applied updates: SIGKILL worker 0's process and worker 1's fdm_servers;
         once both are back and applied updates again, stop the run."""
         t = learner.tallies
-        deadline = time.monotonic() + 150.0
+        deadline = time.monotonic() + FAULT_WAIT_S
         while time.monotonic() < deadline and not (t[0].updates >= 1 and t[1].updates >= 1):
             time.sleep(0.05)
         seen["pids"] = dict(learner.pids)
@@ -126,6 +132,7 @@ def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[s
     assert load_checkpoint(tmp_path / "checkpoint.pt").step == resumed.env_steps
 
 
+@pytest.mark.timeout(1200)
 def test_a_worker_that_keeps_failing_stops_the_run_with_its_report(cluster: list[str],
                                                                    tmp_path: Path) -> None:
     from agents.rl.a3c.messages import WorkerError
