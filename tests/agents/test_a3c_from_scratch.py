@@ -24,6 +24,7 @@ from agents.rl.recipes import trackers
 from agents.rl.return_norm import ReturnStats, ReturnTracker
 from agents.rl.rollout import RolloutStorage
 from tests.agents.test_a3c import point_env  # the cheap env of the A3C tests
+from tests.procfs import alive, child_of
 
 
 def test_return_stats_fold_batches_to_the_variance_of_all_values() -> None:
@@ -183,23 +184,33 @@ A3C_TRAINER = textwrap.dedent("""
 """)
 
 
-@pytest.mark.process
-def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> None:
+def _start_trainer(tmp_path: Path, run_dir: Path, stderr: int) -> subprocess.Popen[str]:
+    """``A3C_TRAINER`` in its own interpreter, its progress lines on a pipe."""
     script = tmp_path / "trainer.py"
-    run_dir = tmp_path / "run"
     script.write_text(A3C_TRAINER.format(root=str(Path(__file__).parents[2]), run_dir=str(run_dir)))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+    return subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=stderr, text=True,
+                            env=env)
+
+
+def _wait_until_stepping(proc: subprocess.Popen[str]) -> None:
+    """Read progress lines until one shows the workers stepping."""
+    assert proc.stdout is not None
+    deadline = time.monotonic() + 120
+    while True:
+        line = proc.stdout.readline()
+        assert line and time.monotonic() < deadline, line
+        if "env steps" in line and not line.split("env steps ")[1].startswith("0 "):
+            return
+
+
+@pytest.mark.process
+def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    proc = _start_trainer(tmp_path, run_dir, stderr=subprocess.PIPE)
     ckpt = run_dir / "checkpoint.pt"
     try:
-        assert proc.stdout is not None
-        deadline = time.monotonic() + 120
-        while True:  # progress lines until one shows the workers stepping
-            line = proc.stdout.readline()
-            assert line and time.monotonic() < deadline, line
-            if "env steps" in line and not line.split("env steps ")[1].startswith("0 "):
-                break
+        _wait_until_stepping(proc)
         assert not ckpt.exists()  # checkpoints only at the end (checkpoint_every_s is huge)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=90)
@@ -213,27 +224,17 @@ def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> Non
     assert float(ck.model_state["return_stats.count"]) > 0
     assert "Traceback" not in err
     deadline = time.monotonic() + 10
-    while any(p for p in os.listdir("/proc") if p.isdigit() and _child_of(int(p), proc.pid)):
+    while any(p for p in os.listdir("/proc") if p.isdigit() and child_of(int(p), proc.pid)):
         assert time.monotonic() < deadline, "a worker outlived its learner"
         time.sleep(0.1)
 
 
 @pytest.mark.process
 def test_workers_die_with_a_learner_killed_without_warning(tmp_path: Path) -> None:
-    script = tmp_path / "trainer.py"
-    script.write_text(A3C_TRAINER.format(root=str(Path(__file__).parents[2]), run_dir=str(tmp_path / "run")))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                            text=True, env=env)
+    proc = _start_trainer(tmp_path, tmp_path / "run", stderr=subprocess.DEVNULL)
     try:
-        assert proc.stdout is not None
-        deadline = time.monotonic() + 120
-        while True:  # progress lines until one shows the workers stepping
-            line = proc.stdout.readline()
-            assert line and time.monotonic() < deadline, line
-            if "env steps" in line and not line.split("env steps ")[1].startswith("0 "):
-                break
-        workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and _child_of(int(p), proc.pid)
+        _wait_until_stepping(proc)
+        workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and child_of(int(p), proc.pid)
                    and "spawn_main" in Path(f"/proc/{p}/cmdline").read_text(errors="replace")]
         assert len(workers) == 2
         proc.kill()  # SIGKILL: the learner runs no shutdown code at all
@@ -241,22 +242,6 @@ def test_workers_die_with_a_learner_killed_without_warning(tmp_path: Path) -> No
     finally:
         proc.kill()
     deadline = time.monotonic() + 20
-    while alive := [w for w in workers if _alive(w)]:
-        assert time.monotonic() < deadline, f"workers {alive} outlived their killed learner"
+    while survivors := [w for w in workers if alive(w)]:
+        assert time.monotonic() < deadline, f"workers {survivors} outlived their killed learner"
         time.sleep(0.1)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
-def _child_of(pid: int, parent: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return int(f.read().rsplit(")", 1)[1].split()[1]) == parent
-    except (OSError, IndexError, ValueError):
-        return False

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -12,15 +11,7 @@ import pytest
 
 from agents.link.fdm_client import LockstepClient
 from agents.link.servers import ServerStartError, start_server, start_servers
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    with open(f"/proc/{pid}/stat") as f:  # a zombie waiting for its reaper counts as gone
-        return f.read().split(")")[1].split()[0] != "Z"
+from tests.procfs import alive as _alive
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

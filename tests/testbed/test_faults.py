@@ -20,6 +20,7 @@ from testbed.cli import main
 from testbed.run import scenario
 from testbed.run.stalls import StallWatch, process_stopped
 from testbed.run.supervisor import Child, Interrupted, ProcessSpec, Supervisor
+from tests.procfs import alive as _alive
 
 PY = sys.executable
 DEFAULT = scenario.default_path().read_text()
@@ -153,14 +154,6 @@ def test_a_stopped_agent_dies_with_its_killed_parent() -> None:
         parent.kill()
         if agent and _alive(agent):
             os.kill(agent, signal.SIGKILL)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 # -- stalls ----------------------------------------------------------------------------------------

@@ -25,6 +25,7 @@ import pytest
 from agents.envs.geometry import Slot
 from agents.link.aircraft_state import AircraftState
 from agents.rl.a3c.online import wire as wire
+from tests.procfs import alive as _alive
 
 # -- codec ------------------------------------------------------------------------------------------
 
@@ -211,14 +212,6 @@ def test_learner_applies_gradients_rejects_junk_and_checkpoints(tmp_path: Path) 
 
 
 # -- end to end ----------------------------------------------------------------------------------------
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 @pytest.mark.slow

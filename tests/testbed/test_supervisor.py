@@ -12,17 +12,9 @@ from pathlib import Path
 import pytest
 
 from testbed.run.supervisor import Backoff, Event, ProcessSpec, StartError, Supervisor
+from tests.procfs import alive
 
 PY = sys.executable
-
-
-def alive(pid: int) -> bool:
-    """True while ``pid`` exists and is not a zombie."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def spec(tmp_path: Path, name: str, code: str, **kw: object) -> ProcessSpec:

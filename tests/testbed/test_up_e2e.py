@@ -20,19 +20,11 @@ from pathlib import Path
 import pytest
 
 from testbed.run import runfolder
+from tests.procfs import alive
 
 pytestmark = [pytest.mark.slow, pytest.mark.process]
 
 CONTRACT_TRACKER_KEYS = {"callsign", "mean_slot_distance_m", "p95_slot_distance_m", "time_within_150m_frac"}
-
-
-def alive(pid: int) -> bool:
-    """True while ``pid`` exists and is not a zombie."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def up(run_dir: Path, *args: str) -> subprocess.Popen[str]:
