@@ -56,8 +56,8 @@ SWARM = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=1, episode_s
 
 
 FAULT_WAIT_S = 600.0
-"""How long the fault test waits for each stage: only a broken learner takes it. On a 2-core machine
-busy with a training run, two workers coming back from SIGKILL took longer than 150 s."""
+"""How long the fault tests wait for each stage: only a broken learner takes it all. Long, because
+workers restarted by Ray on a 2-core machine that is busy with other work come back slowly."""
 
 
 def _args(run_dir: Path, total: int, resume: bool = False) -> Args:
@@ -132,17 +132,16 @@ def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[s
     assert load_checkpoint(tmp_path / "checkpoint.pt").step == resumed.env_steps
 
 
-@pytest.mark.timeout(1200)
+@pytest.mark.timeout(2 * FAULT_WAIT_S)
 def test_a_worker_that_keeps_failing_stops_the_run_with_its_report(cluster: list[str],
                                                                    tmp_path: Path) -> None:
     from agents.rl.a3c.messages import WorkerError
     from agents.rl.a3c.ray_backend import RayLearner, RayOptions
     from tests.agents.test_a3c import point_env
 
-    # the run ends by the second failure; the time limit only stops a broken learner, and is long
-    # because on a loaded 2-core machine this cluster ran at 11 env steps/s and 120 s ran out first
+    # the run ends by the second failure; the time limit only stops a broken learner
     args = Args(mode="a3c", workers=2, t_max=5, hidden=(8,), total_env_steps=10**6, run_dir=str(tmp_path),
-                tensorboard=False, max_seconds=900.0)
+                tensorboard=False, max_seconds=1.5 * FAULT_WAIT_S)
     learner = RayLearner(args, functools.partial(point_env, crash_worker=1), RayOptions(max_restarts=1))
     with pytest.raises(WorkerError) as err:
         learner.run()

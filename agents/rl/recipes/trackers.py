@@ -256,8 +256,8 @@ discounted return (``Args.return_normalization``, VecNormalize's ``norm_reward``
 scale, no entropy bonus, a global gradient clip of 0.5 -- and rollouts of 32 steps (64 tracker-steps
 per update with 2 trackers) instead of A3C's 20; then what this recipe's own runs chose (docs/results.md,
 "Trackers from scratch"): learning rate 7e-4, initial log-std -1.0 (std 0.37) and the action-bound
-loss (``Args.action_bound_coef``: without it the policy's means left the action box and it flew
-bang-bang, full throttle and full rudder). Each value can be overridden by its own flag. They are the
+loss (``Args.action_bound_coef``: keeps the policy's means inside the action box the env clips to,
+where the policy gradient can still move them). Each value can be overridden by its own flag. They are the
 fixed hyperparameters of modes a3c and a3c-icm; mode a3c-icm-srcw's draws replace the entropy, clip
 and rollout length."""
 

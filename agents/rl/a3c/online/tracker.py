@@ -334,7 +334,7 @@ class LearningTracker:
                                reward_scale=cfg["reward_scale"],
                                critic_only=self.version < int(cfg["critic_warmup_updates"]),
                                normaliser=self.reward_normaliser, normalise=bool(hp["reward_normalization"]),
-                               bound_coef=float(cfg.get("action_bound_coef", 0.0)))
+                               bound_coef=float(cfg["action_bound_coef"]))
         backward(ac, intrinsic, self.net, self.icm)
         norm = clip_gradients(self._trainable(self.net), hp["gradient_clipping_norm"])
         if intrinsic.loss is not None:
