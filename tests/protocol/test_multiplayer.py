@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from protocol import LocalProtocolError, RemoteProtocolError
@@ -156,16 +156,33 @@ def test_ecef_round_trip_against_pymap3d(lat: float, lon: float, alt: float) -> 
 @given(
     st.floats(-85, 85), st.floats(-180, 180), st.floats(-179, 179), st.floats(-85, 85), st.floats(0, 359.9)
 )
+@example(0.0, 0.0, -62.0, 84.0, 296.0)  # |vec| = 6.17 rad: pitch comes back 0.0097 deg off
 def test_attitude_round_trip_within_float32_tolerance(
     lat: float, lon: float, roll: float, pitch: float, heading: float
 ) -> None:
     vec = mp.orientation_from_euler(lat, lon, roll, pitch, heading)
     assert all(v == float(np.float32(v)) for v in vec)  # float32 on the wire, as FlightGear
     r, p, h = mp.euler_from_orientation(lat, lon, vec)
-    assert p == pytest.approx(pitch, abs=2e-3)
+    # FlightGear's float32 getAngleAxis takes acos of the quaternion's w and divides by the float32
+    # sine of that half angle. Where |vec| nears 2 pi (w near -1) the half angle is off by about
+    # eps32 / sin and the sine, relatively, by eps32 / sin^2, which scales the whole vector: the
+    # attitude any receiver (FlightGear included) reads back is off by that much. The tolerance
+    # follows the conditioning, with a margin of about 3 over the worst of 60000 random attitudes.
+    s = abs(math.sin(0.5 * math.sqrt(sum(v * v for v in vec))))
+    tol = math.degrees(32 * float(np.finfo(np.float32).eps) / max(s, 1e-3) ** 2)
+    assert p == pytest.approx(pitch, abs=tol)
     # Near +-90 pitch roll and heading trade places; compare the attitude as a rotation instead.
-    tol = 2e-3 / max(math.cos(math.radians(pitch)), 1e-3)
+    tol /= max(math.cos(math.radians(pitch)), 1e-3)
     assert _angle_diff(r, roll) < tol and _angle_diff(h, heading) < tol
+
+
+def test_attitude_round_trip_is_tight_away_from_a_full_turn() -> None:
+    # The failure the conditioning above excuses is local: at ordinary attitudes the round trip
+    # holds to a few float32 steps, so a loose decode would not hide behind the tolerance.
+    vec = mp.orientation_from_euler(47.0, 8.5, 12.0, -7.0, 123.0)
+    assert 0.5 < math.sqrt(sum(v * v for v in vec)) < 3.0
+    r, p, h = mp.euler_from_orientation(47.0, 8.5, vec)
+    assert (r, p, h) == pytest.approx((12.0, -7.0, 123.0), abs=1e-4)
 
 
 def _angle_diff(a: float, b: float) -> float:
