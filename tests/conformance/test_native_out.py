@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from protocol import multiplayer, net_ctrls, net_fdm
+from protocol._mp_properties import PROPERTIES
 from protocol.errors import RemoteProtocolError
 from tests.conformance.native_run import CALLSIGN, NativeCapture, capture_native
 
@@ -95,5 +96,29 @@ def test_multiplayer_out_decodes_to_flightgears_position_and_attitude(native: Na
 
 
 def test_multiplayer_out_reencodes_byte_for_byte(native: NativeCapture) -> None:
-    for datagram in (native.mp[0], native.mp[-1]):
-        assert multiplayer.encode(multiplayer.decode(datagram)) == datagram
+    for i, datagram in enumerate(native.mp):
+        ours = multiplayer.encode(multiplayer.decode(datagram))
+        assert len(ours) == len(datagram), f"MP datagram {i}: {len(ours)} bytes back, {len(datagram)} sent"
+        bad = [k for k in range(0, len(ours), 4) if ours[k : k + 4] != datagram[k : k + 4]]
+        for k in bad:
+            assert _garbage_bool(datagram[k : k + 4], ours[k : k + 4]), (
+                f"MP datagram {i}: word at byte {k} re-encodes as {ours[k : k + 4].hex()}, "
+                f"FlightGear sent {datagram[k : k + 4].hex()}"
+            )
+
+
+def _garbage_bool(sent: bytes, ours: bytes) -> bool:
+    """A short-form bool FlightGear filled from memory it never wrote, re-encoded as true.
+
+    FlightGear's sender writes ``int_value`` for every short-int property, but sets it from the node
+    only when the aircraft's node is int, long or bool; for a node of another type (or none) the
+    low half is not the property's value (another member's bits, or what the heap held). A CI run
+    once got 0x16 in the low byte of the word that, in this capture's layout, carries
+    ``controls/armament/station[0]/jettison-all``. FlightGear's receiver, like our decode, reads any
+    non-zero value as true, so the bool we keep is the one its peers see; only the stray bits are
+    not kept, and every other word must come back exact.
+    """
+    word, mine = int.from_bytes(sent, "big"), int.from_bytes(ours, "big")
+    row = PROPERTIES.get(word >> 16)
+    return (row is not None and row.type == "bool" and row.transmit == "short"
+            and word & 0xFFFF not in (0, 1) and mine == (word & 0xFFFF0000) | 1)
