@@ -46,7 +46,8 @@ def _run_dir(tmp_path: Path, feature_dim: int) -> tuple[Path, ActorCritic, ICM]:
     cfg = asdict(ICMConfig(hidden_dim=32))  # the config's feature_dim is the initial one; SRCW resizes
     both = nn.ModuleDict({"policy": policy, "icm": icm})
     checkpoints.save_checkpoint(tmp_path / "checkpoint.pt", model=both, optimizer=None, step=1000,
-                                config={"icm": cfg}, extra={"network": policy.config.to_dict(), "hyper": {"icm_beta": 0.25}})
+                                config={"icm": cfg},
+                                extra={"network": policy.config.to_dict(), "hyper": {"icm_beta": 0.25}})
     return tmp_path, policy, icm
 
 
