@@ -13,7 +13,8 @@ censored (counted as slower than every run that did). Per mode x variant the rep
 fraction of seeds that reached the threshold, the median steps to it with a bootstrap interval over
 seeds (``--bootstrap`` resamples; "not reached" where the median or a bound is censored), and per mode
 a two-sided exact Mann-Whitney test of A3C-ICM-SRCW against A3C on the censored scores (ties at
-"not reached" share a rank; a random-permutation test past ``EXACT_LIMIT`` assignments).
+"not reached" share a rank; a random-permutation test past ``EXACT_LIMIT`` assignments), and the same
+test on the best trailing-mean distance each run reached (which still ranks runs that all missed).
 
 Outputs (``--out``): one run folder per configuration, ``MODE-VARIANT-sSEED`` (TensorBoard events and
 checkpoint: ``testbed plot OUT/dense-*`` overlays the variants of a mode with seed bands; the script
@@ -208,12 +209,16 @@ def summary(runs: list[dict[str, Any]], cli: argparse.Namespace) -> dict[str, An
                 "best_smoothed_distance_m": [r["best_smoothed_distance_m"] for r in rs],
                 "env_steps": [r["env_steps"] for r in rs],
                 "env_steps_per_s": float(np.mean([r["env_steps_per_s"] for r in rs]))}
-        a = [r["steps_to_threshold"] for r in runs if r["reward_mode"] == mode and r["variant"] == "a3c"]
-        s = [r["steps_to_threshold"] for r in runs
-             if r["reward_mode"] == mode and r["variant"] == "a3c-icm-srcw"]
-        if a and s:
-            u, p = mann_whitney(s, a)
-            tests[mode] = {"u_srcw_faster": u, "p_two_sided": p, "n_srcw": len(s), "n_a3c": len(a)}
+        a3c = [r for r in runs if r["reward_mode"] == mode and r["variant"] == "a3c"]
+        srcw = [r for r in runs if r["reward_mode"] == mode and r["variant"] == "a3c-icm-srcw"]
+        if a3c and srcw:
+            u, p = mann_whitney([r["steps_to_threshold"] for r in srcw],
+                                [r["steps_to_threshold"] for r in a3c])
+            # where few runs reach the threshold, the closest each run came still ranks them
+            u_d, p_d = mann_whitney([r["best_smoothed_distance_m"] for r in srcw],
+                                    [r["best_smoothed_distance_m"] for r in a3c])
+            tests[mode] = {"u_srcw_faster": u, "p_two_sided": p, "n_srcw": len(srcw), "n_a3c": len(a3c),
+                           "u_srcw_closer": u_d, "p_closer_two_sided": p_d}
     return {"cells": cells, "tests": tests}
 
 
@@ -229,11 +234,14 @@ def table(summ: dict[str, Any], cli: argparse.Namespace) -> str:
                      f"({_fmt_steps(c['ci95'][0])} .. {_fmt_steps(c['ci95'][1])}) | {best} | "
                      f"{', '.join(str(s) for s in c['env_steps'])} | {c['env_steps_per_s']:.0f} |")
     if summ["tests"]:
-        lines += ["", "| reward | A3C-ICM-SRCW vs A3C: U (pairs where SRCW is faster) | n | p (two-sided) |",
-                  "|---|---|---|---|"]
+        lines += ["", "| reward | A3C-ICM-SRCW vs A3C: U (pairs where SRCW is faster) | n | p (two-sided) "
+                  "| U on the best distance (pairs where SRCW came closer) | p (two-sided) |",
+                  "|---|---|---|---|---|---|"]
         for mode, t in summ["tests"].items():
-            lines.append(f"| {mode} | {t['u_srcw_faster']:g} of {t['n_srcw'] * t['n_a3c']} | "
-                         f"{t['n_srcw']} vs {t['n_a3c']} | {t['p_two_sided']:.3f} |")
+            pairs = t["n_srcw"] * t["n_a3c"]
+            lines.append(f"| {mode} | {t['u_srcw_faster']:g} of {pairs} | "
+                         f"{t['n_srcw']} vs {t['n_a3c']} | {t['p_two_sided']:.3f} | "
+                         f"{t['u_srcw_closer']:g} of {pairs} | {t['p_closer_two_sided']:.3f} |")
     return "\n".join(lines)
 
 

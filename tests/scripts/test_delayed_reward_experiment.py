@@ -73,3 +73,20 @@ def test_a_delay_that_does_not_delay_is_refused_before_any_run(capsys: pytest.Ca
     assert "longer than the rollout" in capsys.readouterr().err
     cli = exp.parse(["--modes", "dense", "--delay-steps", "10"])  # no delayed mode: nothing to check
     assert cli.modes == ["dense"] and cli.variants == list(exp.VARIANTS) and cli.seeds == [1, 2, 3, 4, 5]
+
+
+def _run(mode: str, variant: str, seed: int, steps: int | None, best: float) -> dict[str, object]:
+    return {"reward_mode": mode, "variant": variant, "seed": seed, "steps_to_threshold": steps,
+            "best_smoothed_distance_m": best, "env_steps": 1000, "env_steps_per_s": 500.0}
+
+
+def test_summary_tests_both_the_steps_and_the_closest_approach() -> None:
+    # nobody reaches the threshold, but SRCW comes closer in every seed: only the second test sees it
+    runs = [_run("delayed", "a3c", s, None, 400.0 + s) for s in range(1, 6)]
+    runs += [_run("delayed", "a3c-icm-srcw", s, None, 200.0 + s) for s in range(1, 6)]
+    cli = exp.parse(["--modes", "delayed", "--variants", "a3c", "a3c-icm-srcw", "--bootstrap", "200"])
+    t = exp.summary(runs, cli)["tests"]["delayed"]
+    assert t["p_two_sided"] == 1.0 and t["u_srcw_faster"] == 12.5
+    assert t["u_srcw_closer"] == 25.0 and t["p_closer_two_sided"] == pytest.approx(2 / 252)
+    table = exp.table(exp.summary(runs, cli), cli)
+    assert "| delayed | 12.5 of 25 | 5 vs 5 | 1.000 | 25 of 25 | 0.008 |" in table
