@@ -42,6 +42,10 @@ HANDOVER_S = 0.5  # the stand-in keeps flying this long after an agent (re)start
 FG_STALL_S = 5.0  # FlightGear's own frame stalls of a few seconds are not worth an event each
 MGMT_TIMEOUT_S = 1.0  # one management request (pause, resume) waits this long per try
 COCKPIT_NAME = "fgfs-cockpit"
+# How long a server, agent or the learner may take to print READY. A process that dies is seen at
+# once; this only bounds one that hangs, so it is generous: on a loaded 2-core machine, with
+# FlightGear starting beside them, several agents importing torch at once took over 60 s.
+START_TIMEOUT_S = 180.0
 """Process name of the cockpit FlightGear (``--cockpit-start``)."""
 
 
@@ -354,7 +358,8 @@ class Run:
             fds = self.listeners.fds(a.callsign)
             argv = wiring.agent_argv(self.plan, a, self.policies[a.callsign][0], self.course_epoch, fds=fds)
             agents.append((ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
-                                       ready_timeout_s=60.0, env=threads, pass_fds=tuple(fds.values())),
+                                       ready_timeout_s=START_TIMEOUT_S, env=threads,
+                                       pass_fds=tuple(fds.values())),
                            None, None))
         if self._stop:
             raise Interrupted("stopped while starting")
@@ -408,7 +413,8 @@ class Run:
         fd = self.listeners.fds(wiring.LEARNER_NAME).get("listen")
         argv = wiring.learner_argv(self.plan, str(self.learn_dir), self.learn_init, listen_fd=fd)
         return ProcessSpec(wiring.LEARNER_NAME, argv, self.folder.process_log(wiring.LEARNER_NAME),
-                           ready_prefix="READY ", ready_timeout_s=90.0, env=(("OMP_NUM_THREADS", "1"),),
+                           ready_prefix="READY ", ready_timeout_s=START_TIMEOUT_S,
+                           env=(("OMP_NUM_THREADS", "1"),),
                            pass_fds=() if fd is None else (fd,))
 
     @property
@@ -437,7 +443,7 @@ class Run:
         argv = wiring.server_argv(self.plan, a, ic, self.scenario.course.seed)
         name = wiring.server_name(a.callsign)
         return ProcessSpec(name, argv, self.folder.process_log(name), ready_prefix="READY ",
-                           ready_timeout_s=60.0)
+                           ready_timeout_s=START_TIMEOUT_S)
 
     def _fg_server_spec(self, a: AircraftSpec, ic: InitialConditions) -> ProcessSpec:
         """A headless FlightGear (``testbed.fg.server``) in place of the aircraft's fdm_server."""
