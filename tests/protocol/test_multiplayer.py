@@ -371,3 +371,18 @@ def test_launchbar_state_travels_as_short_id_120_in_v2_and_as_a_string_in_v1() -
     assert dict(mp.decode(v1).properties)[108] == "Completed"
     # A v1-style word 120 carries no state: FlightGear reads its low half (120) and sets "".
     assert dict(mp.decode(with_props(struct.pack(">I", 120))).properties)[108] == ""
+
+
+def test_a_short_bool_with_stray_bits_reads_true_and_re_encodes_canonical() -> None:
+    # FlightGear's sender can fill a short-form bool's low half with bits that are not the value
+    # (tests/conformance/test_native_out.py); its receiver reads any non-zero value as true.
+    data = bytearray(FG_MP.read_bytes())
+    words = range(mp.MIN_POSITION_LEN, len(data), 4)
+    at = next(k for k in words if data[k : k + 2] == (1006).to_bytes(2, "big"))
+    assert data[at + 2 : at + 4] == b"\0\0"  # the capture's jettison-all: false
+    data[at + 2 : at + 4] = b"\x00\x16"
+    msg = mp.decode(bytes(data))
+    assert dict(msg.properties)[1006] is True and msg.unparsed == b""
+    again = mp.encode(msg)
+    assert again[at : at + 4] == bytes.fromhex("03ee0001")
+    assert again[:at] == data[:at] and again[at + 4 :] == data[at + 4 :]
