@@ -139,7 +139,9 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     assert sim[-1] > sim[0] + 50.0, (sim[0], sim[-1])
     for r in rows:
         assert 700.0 < float(r["alt_m"]) < 1200.0, r  # 3000 ft = 914 m start; the course stays near it
-        assert 35.0 < float(r["airspeed_mps"]) < 75.0, r  # ~50 m/s (95 kt) cruise, far from the stall
+        # ~50 m/s (95 kt) cruise; the floor is 1.2x the c172p's clean stall (48 kt, 24.7 m/s). A
+        # loaded machine (load 6) saw the policy climb through a turn at 33.8 m/s.
+        assert 30.0 < float(r["airspeed_mps"]) < 75.0, r
         # Not inverted, no spiral (the course banks ~18 deg; measured: 20-25 deg, 42-55 at load 5).
         assert abs(float(r["roll_deg"])) < 80.0, r
     # The agent's controls reached FlightGear: it banked into the course's turns (the course banks ~18 deg);
