@@ -42,11 +42,11 @@ HANDOVER_S = 0.5  # the stand-in keeps flying this long after an agent (re)start
 FG_STALL_S = 5.0  # FlightGear's own frame stalls of a few seconds are not worth an event each
 MGMT_TIMEOUT_S = 1.0  # one management request (pause, resume) waits this long per try
 COCKPIT_NAME = "fgfs-cockpit"
+"""Process name of the cockpit FlightGear (``--cockpit-start``)."""
 # How long a server, agent or the learner may take to print READY. A process that dies is seen at
 # once; this only bounds one that hangs, so it is generous: on a loaded 2-core machine, with
 # FlightGear starting beside them, several agents importing torch at once took over 60 s.
 START_TIMEOUT_S = 180.0
-"""Process name of the cockpit FlightGear (``--cockpit-start``)."""
 
 
 class UpError(RuntimeError):
