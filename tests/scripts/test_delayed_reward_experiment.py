@@ -2,27 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
-from types import ModuleType
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "delayed_reward_experiment.py"
+from tests.scripts.script_module import load_script
 
-
-def load() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("delayed_reward_experiment", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-exp = load()
+exp = load_script("delayed_reward_experiment")
 
 
 def test_steps_to_threshold_uses_the_trailing_mean() -> None:

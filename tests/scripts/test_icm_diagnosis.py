@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from dataclasses import asdict
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 import pytest
@@ -18,20 +15,9 @@ from agents.rl import checkpoints
 from agents.rl.a3c.losses import intrinsic_reward
 from agents.rl.icm import ICM, CuriosityReward, ICMConfig
 from agents.rl.networks import ActorCritic, NetworkConfig
+from tests.scripts.script_module import load_script
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "icm_diagnosis.py"
-
-
-def load() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("icm_diagnosis", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-diag = load()
+diag = load_script("icm_diagnosis")
 OBS, ACT = 11, 4
 
 
