@@ -28,6 +28,8 @@ import time
 import numpy as np
 import torch
 
+from agents.rl.rank_stats import spearman
+
 
 def record(steps: int, mode: str, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(obs, action, next_obs) rows of every active tracker for ``steps`` swarm steps."""
@@ -73,12 +75,6 @@ def knn_novelty(train: torch.Tensor, x: torch.Tensor) -> np.ndarray:
     """Distance of each row of ``x`` to its nearest row of ``train``."""
     out = [torch.cdist(chunk, train).min(dim=1).values for chunk in torch.split(x, 512)]
     return torch.cat(out).numpy()
-
-
-def spearman(x: np.ndarray, y: np.ndarray) -> float:
-    """Spearman rank correlation."""
-    rx, ry = x.argsort().argsort().astype(np.float64), y.argsort().argsort().astype(np.float64)
-    return float(np.corrcoef(rx, ry)[0, 1])
 
 
 def main() -> None:

@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.rl.rank_stats import midranks
+
 VARIANTS = ("a3c", "a3c-icm", "a3c-icm-srcw")
 """Plain A3C; A3C with the ICM at fixed hyperparameters; A3C-ICM with SRCW's paper preset."""
 MODES = ("dense", "delayed", "sparse")
@@ -113,7 +115,7 @@ def mann_whitney(a: list[int | None], b: list[int | None], seed: int = 0,
     if len(x) == 0 or len(y) == 0:
         raise ValueError("mann_whitney needs scores in both groups")
     pooled = np.concatenate([x, y])
-    ranks = _midranks(pooled)
+    ranks = midranks(pooled)
     n, m = len(x), len(y)
     mean_r = n * (n + m + 1) / 2.0
 
@@ -129,20 +131,6 @@ def mann_whitney(a: list[int | None], b: list[int | None], seed: int = 0,
     p = float(np.mean(dev(groups) >= observed - 1e-9))
     u = float(sum((xi < yj) + 0.5 * (xi == yj) for xi in x for yj in y))
     return u, p
-
-
-def _midranks(v: np.ndarray) -> np.ndarray:
-    order = np.argsort(v, kind="stable")
-    ranks = np.empty(len(v))
-    sv = v[order]
-    i = 0
-    while i < len(v):
-        j = i
-        while j + 1 < len(v) and sv[j + 1] == sv[i]:
-            j += 1
-        ranks[order[i:j + 1]] = (i + j) / 2.0 + 1.0
-        i = j + 1
-    return ranks
 
 
 # -- runs ---------------------------------------------------------------------------------------------

@@ -33,6 +33,9 @@ from typing import Any
 
 import numpy as np
 
+from agents.rl.rank_stats import midranks as ranks  # noqa: F401  (the ranking spearman uses, for its tests)
+from agents.rl.rank_stats import spearman
+
 BANDS_M = (0.0, 50.0, 150.0, 500.0, 1500.0, float("inf"))
 PILOTS = ("policy", "slot", "random")
 
@@ -130,24 +133,6 @@ def r_squared(pred: np.ndarray, target: np.ndarray) -> float:
     """1 - SSE / SST over all components (the variance of the target about its mean)."""
     sst = float(((target - target.mean(0)) ** 2).sum())
     return 1.0 - float(((pred - target) ** 2).sum()) / sst if sst > 0 else float("nan")
-
-
-def ranks(x: np.ndarray) -> np.ndarray:
-    """Ranks from 1, ties sharing their mean rank."""
-    order = np.argsort(x, kind="stable")
-    r = np.empty(len(x))
-    r[order] = np.arange(1, len(x) + 1)
-    values, inverse = np.unique(x, return_inverse=True)
-    sums = np.bincount(inverse, weights=r, minlength=len(values))
-    return (sums / np.bincount(inverse, minlength=len(values)))[inverse]
-
-
-def spearman(a: np.ndarray, b: np.ndarray) -> float:
-    """Spearman's rank correlation (Pearson's of the tie-averaged ranks); nan when either is constant."""
-    ra, rb = ranks(a), ranks(b)
-    if ra.std() == 0 or rb.std() == 0:
-        return float("nan")
-    return float(np.corrcoef(ra, rb)[0, 1])
 
 
 def report(pilot: str, t: dict[str, np.ndarray], s: dict[str, np.ndarray], beta: float) -> dict[str, Any]:
