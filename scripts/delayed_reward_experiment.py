@@ -22,8 +22,14 @@ prints those commands), ``results.json`` (every episode of every run, written af
 interrupted experiment keeps what finished; ``--keep`` merges an earlier file), ``learning_curves.png``
 and Markdown tables on stdout.
 
-    # the full experiment (3 modes x 3 variants x 5 seeds, 12 min each: about 3 h on 2 cores)
-    python scripts/delayed_reward_experiment.py --modes dense delayed sparse --seeds 1 2 3 4 5 --minutes 12
+    # the experiment of docs/results.md: 450k environment steps a run (6-20 min each on 2 cores),
+    # one seed per command, pooled into one results.json with --keep
+    python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm a3c-icm-srcw \
+        --seeds 1 --budget-steps 450000 --minutes 100 --out runs/delayed_reward \
+        --keep runs/delayed_reward/results.json
+    # SRCW with the policy's log-std bounded (--log-std-max, a departure from the paper)
+    python scripts/delayed_reward_experiment.py --modes delayed --variants a3c-icm-srcw --seeds 1 \
+        --budget-steps 450000 --minutes 100 --log-std-max -0.5 --out runs/delayed_reward_bounded
     # an end-to-end check (2 seeds x 1 mode x 2 variants x 1 minute)
     python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm-srcw --seeds 1 2 \\
         --minutes 1 --out runs/delayed_check
@@ -153,7 +159,7 @@ def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict
     # paper preset, whose draws replace the entropy, clip and rollout length; a3c-icm keeps them fixed
     opts = TrackerOptions(mode=variant, from_scratch=not cli.classic,  # type: ignore[arg-type]
                           reward_scale=cli.reward_scale, reward_mode=mode, delay_steps=cli.delay_steps,
-                          workers=cli.workers)
+                          workers=cli.workers, log_std_max=cli.log_std_max)
     base = Args(mode=variant, seed=seed, workers=cli.workers)  # type: ignore[arg-type]
     args = replace(a3c_args(opts, base, None), total_env_steps=cli.budget_steps,
                    max_seconds=cli.minutes * 60.0, tensorboard=True,
@@ -295,6 +301,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--classic", action="store_true",
                    help="the recipe's settings without --from-scratch (A3C n-step returns over 20 steps, "
                         "Table 1's entropy and clip, rewards x 0.05); default: its FROM_SCRATCH settings")
+    p.add_argument("--log-std-max", type=float, default=None,
+                   help="keep the policy's log-std <= this (Args.log_std_max, a departure from the paper)")
     p.add_argument("--target-policy", default="agents/policies/target_a2c.pt",
                    help="target policy file (the shipped A2C policy by default; 'scripted': the autopilot)")
     p.add_argument("--threshold-m", type=float, default=150.0, help="tracking threshold (slot distance)")

@@ -252,6 +252,18 @@ class FastActor:
         return out.astype(np.float32)
 
 
+def bound_log_std_(model: ActorCritic, log_std_max: float | None) -> None:
+    """Project the policy's log-std onto ``<= log_std_max`` in place (``Args.log_std_max``; None: no-op).
+
+    In place, so ``FastActor`` views and shared-memory tensors stay valid. Called after every update of
+    the actor-critic, it makes the bound a constraint of the optimisation, not of the distribution:
+    the log-prob and entropy keep their plain Gaussian form.
+    """
+    if log_std_max is not None:
+        with torch.no_grad():
+            model.log_std.clamp_(max=float(log_std_max))
+
+
 def clip_action(action: torch.Tensor) -> torch.Tensor:
     """What the environment receives for a sampled action."""
     return action.clamp(-1.0, 1.0)

@@ -179,6 +179,9 @@ def _lr_shown() -> str:
               help="The recipe's from-scratch settings (agents.rl.recipes.trackers.FROM_SCRATCH): GAE 0.95, "
                    "rollouts of 32, rewards divided by the running std of the return, entropy 0, clip 0.5, "
                    "lr 7e-4, log-std -1.0, the action-bound loss.")
+@click.option("--log-std-max", type=float, default=None,
+              help="Keep the policy's log-std <= this after every update (Args.log_std_max; a departure "
+                   "from the paper; default: unbounded).")
 @click.option("--target-policy", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
               help="Target policy file (e.g. agents/policies/target_a2c.pt; default: scripted autopilot).")
 @_opt("--eval-episodes", recipe="trackers", pick=lambda o: o.eval_episodes, type=click.IntRange(min=1),
@@ -196,7 +199,8 @@ def _lr_shown() -> str:
 def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, mode: str, srcw: str | None,
                        workers: int,
                        reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
-                       from_scratch: bool, target_policy: Path | None, eval_episodes: int, out: Path | None,
+                       from_scratch: bool, log_std_max: float | None, target_policy: Path | None,
+                       eval_episodes: int, out: Path | None,
                        ship: bool, backend: str,
                        ray_address: str | None) -> None:
     """Train the trackers' shared policy with A3C-ICM-SRCW on SwarmEnv (agents/rl/recipes/trackers.py).
@@ -218,7 +222,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
         budget_s=budget_s, run_dir=str(run_dir), resume=resume, seed=seed, mode=mode,  # type: ignore[arg-type]
         srcw=srcw, workers=workers, reward_mode=reward_mode, episode_s=episode_s,
         warm_start_steps=warm_start_steps,
-        learning_rate=learning_rate, from_scratch=from_scratch,
+        learning_rate=learning_rate, from_scratch=from_scratch, log_std_max=log_std_max,
         target_policy=None if target_policy is None else str(target_policy),
         eval_episodes=eval_episodes, out=None if out is None else str(out),
         ship=ship, backend=backend, ray_address=ray_address))

@@ -7,6 +7,7 @@ no meaning for (``agents.rl.a3c.online.model.check_online_args``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal
 
@@ -104,6 +105,13 @@ class Args:
     clips each action to [-1, 1], so beyond the box the action no longer depends on the mean and the
     policy gradient there is pure noise: a mean that drifts out stays out and the policy flies
     bang-bang. The loss pulls it back; inside the box it is zero."""
+    log_std_max: float | None = None
+    """Upper bound on the policy's Gaussian log-std, kept by projecting after every update
+    (``agents.rl.networks.bound_log_std_``); None: unbounded, the A3C of the paper. **A departure from
+    the paper when set.** The env clips each action to [-1, 1], so once the noise is wide an entropy
+    bonus meets nothing that opposes it and the log-std grows without end (SRCW's paper preset keeps
+    the entropy coefficient >= 0.005: std 1.9-612 after 450k steps in the delayed-reward experiment).
+    -0.5 (std 0.61, the default start) keeps the noise where it explores without living at the clip."""
     progress_every_s: float = 30.0
     """Seconds between the learner's progress lines on stdout (env steps, rate, slot distance of recent
     episodes, the live hyperparameters); 0: none."""
@@ -117,6 +125,8 @@ class Args:
             raise ValueError("Args: reward_scale and actor_lr_scale must be > 0, critic_warmup_updates >= 0")
         if not self.action_bound_coef >= 0.0:
             raise ValueError(f"Args.action_bound_coef must be >= 0, got {self.action_bound_coef}")
+        if self.log_std_max is not None and not math.isfinite(self.log_std_max):
+            raise ValueError(f"Args.log_std_max must be finite or None, got {self.log_std_max}")
         if self.progress_every_s < 0.0:
             raise ValueError(f"Args.progress_every_s must be >= 0, got {self.progress_every_s}")
         if self.mode not in MODES:

@@ -44,7 +44,7 @@ from agents.rl.a3c.messages import UpdateReport, WorkerMessage
 from agents.rl.a3c.shared import Shared
 from agents.rl.a3c.worker import Worker
 from agents.rl.icm import ICM, ICMConfig
-from agents.rl.networks import ActorCritic, NetworkConfig, ObsNormalizer
+from agents.rl.networks import ActorCritic, NetworkConfig, ObsNormalizer, bound_log_std_
 from agents.rl.srcw import Hyperparams
 
 FlatState = dict[str, np.ndarray]
@@ -305,11 +305,14 @@ class GradientWorker:
         self.view.close()
 
 
-def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool) -> list[WorkerMessage]:
-    """Apply ``p`` to the global state as the embedded worker would; count its steps; return its
-    messages with the ``UpdateReport`` stamped with the global update number and step count."""
+def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool,
+                 log_std_max: float | None = None) -> list[WorkerMessage]:
+    """Apply ``p`` to the global state as the embedded worker would (``log_std_max``:
+    ``Args.log_std_max``); count its steps; return its messages with the ``UpdateReport`` stamped with
+    the global update number and step count."""
     if p.policy_grads is not None:
         g.policy_opt.apply(p.policy_grads.for_optimiser(g.policy_opt.params), lr=None)
+        bound_log_std_(g.policy, log_std_max)
     if g.icm_opt is not None and p.icm_grads is not None:
         g.icm_opt.apply(p.icm_grads.for_optimiser(g.icm_opt.params), lr=p.icm_lr)
     if g.curiosity_opt is not None and p.curiosity_grads is not None:

@@ -263,7 +263,7 @@ class RayLearner(Learner):
         t.env_steps += packet.env_steps
         if packet.policy_grads is not None:
             t.updates += 1
-        for msg in apply_packet(self.g, packet, self.args.freeze_obs_norm):
+        for msg in apply_packet(self.g, packet, self.args.freeze_obs_norm, self.args.log_std_max):
             self._on_message(msg)
         return "applied"
 

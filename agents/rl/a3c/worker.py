@@ -30,7 +30,7 @@ from agents.rl.a3c.losses import (
 from agents.rl.a3c.messages import EpisodeReport, UpdateReport
 from agents.rl.a3c.shared import Shared
 from agents.rl.icm import ICM, CuriosityReward
-from agents.rl.networks import ActorCritic, FastActor
+from agents.rl.networks import ActorCritic, FastActor, bound_log_std_
 from agents.rl.return_norm import ReturnStats, ReturnTracker
 from agents.rl.rollout import RolloutStorage
 from agents.rl.srcw import Hyperparams, TotalRewardNormaliser
@@ -194,6 +194,7 @@ class Worker:
         warming = self.g.policy_opt.steps < a.critic_warmup_updates  # the actor got no gradient
         if applied:
             self.g.policy_opt.apply([p.grad for p in self._policy_params])
+            bound_log_std_(self.g.policy, a.log_std_max)
         icm_applied = intrinsic.loss is not None and math.isfinite(icm_norm)
         if icm_applied:
             self.g.icm_opt.apply([p.grad for p in self._icm_head_params], lr=hp.icm_learning_rate)

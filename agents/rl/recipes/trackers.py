@@ -244,7 +244,7 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
                    mode=mode, srcw=base.srcw if preset == "off" else preset, gae_lambda=algo["gae_lambda"],
                    t_max=int(algo["t_max"]), log_std_init=algo["log_std_init"],
                    return_normalization=bool(algo["return_norm"]),
-                   action_bound_coef=algo["action_bound_coef"], hyper=hyper)
+                   action_bound_coef=algo["action_bound_coef"], log_std_max=cli.log_std_max, hyper=hyper)
 
 
 FROM_SCRATCH: dict[str, float] = {"gae_lambda": 0.95, "t_max": 32, "entropy_coef": 0.0, "grad_clip": 0.5,
@@ -325,6 +325,8 @@ class TrackerOptions:
     """Initial log-std of the policy; None: the configuration's."""
     action_bound_coef: float | None = None
     """``Args.action_bound_coef``; None: the configuration's (1 with ``from_scratch``, else 0)."""
+    log_std_max: float | None = None
+    """``Args.log_std_max``, the bound on the policy's log-std (a departure from the paper); None: none."""
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
     srcw: str | None = None
@@ -407,8 +409,8 @@ _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
     "critic_warmup", "from_scratch", "gae_lambda", "t_max", "entropy_coef", "grad_clip", "return_norm",
-    "log_std_init", "action_bound_coef", "srcw", "target_policy", "eval_episodes", "run_dir", "resume",
-    "out", "ship", "backend", "ray_address")}
+    "log_std_init", "action_bound_coef", "log_std_max", "srcw", "target_policy", "eval_episodes", "run_dir",
+    "resume", "out", "ship", "backend", "ray_address")}
 
 
 def command(opts: TrackerOptions) -> str:
@@ -466,6 +468,9 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--action-bound-coef", type=float, default=None,
                    help="weight of the loss on policy means outside [-1, 1] (default 1 with --from-scratch, "
                         "else 0)")
+    p.add_argument("--log-std-max", type=float, default=None,
+                   help="keep the policy's log-std <= this after every update (a departure from the paper; "
+                        "default: unbounded)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
     p.add_argument("--srcw", default=None, choices=["paper", "multiplicative", "warm-start", "off"],
@@ -528,7 +533,7 @@ def run(opts: TrackerOptions) -> int:
                         if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
                                  "srcw", "mode", "freeze_obs_norm", "t_max", "gamma", "max_seconds",
                                  "gae_lambda", "log_std_init", "return_normalization", "action_bound_coef",
-                                 "hyper")}
+                                 "log_std_max", "hyper")}
     factory = functools.partial(make_swarm_env, spec=spec)
     if opts.backend == "ray":
         from agents.rl.a3c.ray_backend import RayLearner, RayOptions

@@ -34,6 +34,7 @@ ONLINE_HONOURED = {
     "actor_lr_scale": "the actor's and log-std's learning rate in the learner's optimiser",
     "freeze_obs_norm": "the learner's observation statistics", "tensorboard": "the learner's event file",
     "action_bound_coef": "every tracker's loss (sent with PARAMS)",
+    "log_std_max": "the learner's actor-critic after every update",
 }
 """``Args`` fields the online learner honours, and where."""
 
@@ -308,6 +309,8 @@ class GlobalModel:
 
     def apply(self, msg: wire.Message) -> int:
         """Apply a checked GRADS message; returns the new update count."""
+        from agents.rl.networks import bound_log_std_
+
         torch, hp = self.torch, self.hyper
         grads: dict[str, np.ndarray | None] = dict(wire.unprefixed("policy", msg.tensors))
         # A gradient computed during the critic warm-up (on parameters older than its end) is critic-only:
@@ -315,6 +318,7 @@ class GlobalModel:
         if int(msg.meta["version"]) < self.args.critic_warmup_updates:
             grads.update(dict.fromkeys(self.actor_names))
         self._step(self.policy_opt, self.policy_names, grads, hp.gradient_clipping_norm, None)
+        bound_log_std_(self.policy, self.args.log_std_max)
         if self.icm is not None and self.icm_opt is not None:
             icm_grads = wire.unprefixed("icm", msg.tensors)
             self._step(self.icm_opt, self.icm_head_names, icm_grads, hp.gradient_clipping_norm,
