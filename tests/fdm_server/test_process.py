@@ -17,6 +17,7 @@ import protocol.generic as generic
 from agents.link.aircraft_state import Controls
 from agents.link.fdm_client import FdmError, FdmTimeout, LockstepClient, RealtimeClient, subscribe_to
 from agents.link.servers import ServerProcess, start_server
+from fdm_server.config import ServerConfig
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +63,7 @@ def test_ready_line_and_ping(server: ServerProcess, client: LockstepClient) -> N
 
 
 def test_start_from_a_server_config() -> None:
-    from fdm_server.config import InitialConditions, ServerConfig
+    from fdm_server.config import InitialConditions
 
     config = ServerConfig(ic=InitialConditions(alt_ft=4321.0, heading_deg=123.0, trim=False), seed=3,
                           frames_per_step=6, allow=("127.0.0.0/8",))
@@ -265,7 +266,12 @@ def test_fan_out_to_two_destinations() -> None:
 
 def test_realtime_rate_and_subscribers() -> None:
     """30 Hz state and 1x real time, accounted drift-free: what a loaded machine makes the server
-    skip is counted, so sent + skipped ticks and flown + skipped frames match the wall clock."""
+    skip is counted, so sent + skipped ticks and flown + skipped frames match the wall clock.
+
+    Every reading is bracketed by the test's clock (``a`` before it, ``b`` after it), so a test process
+    descheduled between a state and its timestamp widens the bracket instead of failing the check; the
+    slack is the server's own: a backlog of up to ``max_lag_s`` it has not yet flown or counted."""
+    lag_s, tick = ServerConfig().max_lag_s, 1.0 / 30.0
     with start_server(["--state-hz", "30"], mode="realtime") as srv:
         with RealtimeClient(srv.ctrl_addr, srv.mgmt_addr) as rt:
             rt.subscribe()
@@ -274,9 +280,13 @@ def test_realtime_rate_and_subscribers() -> None:
             sub = rt._own
             assert sub is not None
             before = rt.mgmt("counters")
-            start, count0, t0 = rt.wait_state(5.0), sub.received, time.monotonic()
+            a0 = time.monotonic()
+            start, count0 = rt.wait_state(5.0), sub.received
+            b0 = time.monotonic()
             time.sleep(2.0)
-            end, count1, t1 = rt.wait_state(5.0), sub.received, time.monotonic()
+            a1 = time.monotonic()
+            end, count1 = rt.wait_state(5.0), sub.received
+            b1 = time.monotonic()
             after = rt.mgmt("counters")
             rt.send(Controls(aileron=0.1))
             rt.send(Controls(aileron=0.2))
@@ -285,15 +295,19 @@ def test_realtime_rate_and_subscribers() -> None:
                 echoed = rt.wait_state(5.0)
             watched = watcher.latest()
             watcher.close()
-    wall = t1 - t0
-    ticks = (count1 - count0) + (after["state_ticks_skipped"] - before["state_ticks_skipped"])
-    assert ticks == pytest.approx(30.0 * wall, rel=0.15)
+    shortest, longest = a1 - b0, b1 - a0  # the server's time between the two states lies between these
+    received = count1 - count0
+    ticks_skipped = after["state_ticks_skipped"] - before["state_ticks_skipped"]
+    assert received <= longest / tick + 2  # never faster than 30 Hz
+    assert received + ticks_skipped >= (shortest - lag_s) / tick - 2  # every tick sent or counted skipped
+    flown_s = end.time_s - start.time_s
     skipped_s = (after["frames_skipped"] - before["frames_skipped"]) / 120.0
-    assert (end.time_s - start.time_s) + skipped_s == pytest.approx(wall, abs=0.25)  # 1x real time
+    assert flown_s <= longest + lag_s + 2 / 120.0  # never faster than real time
+    assert flown_s + skipped_s >= shortest - lag_s - 2 / 120.0  # and what it did not fly, it counted
     assert watched is not None and watched.time_s >= end.time_s
     # Every frame of the window is flown (and timed) or, after a stall past max_lag_s, counted skipped.
     flown = after["lateness"]["frames"] - before["lateness"]["frames"]
-    assert flown + (after["frames_skipped"] - before["frames_skipped"]) >= 240
+    assert flown + (after["frames_skipped"] - before["frames_skipped"]) >= 120 * (longest - lag_s) - 4
 
 
 def test_startup_errors_exit_2_with_one_line() -> None:
