@@ -30,6 +30,11 @@ and Markdown tables on stdout.
     # SRCW with the policy's log-std bounded (--log-std-max, a departure from the paper)
     python scripts/delayed_reward_experiment.py --modes delayed --variants a3c-icm-srcw --seeds 1 \
         --budget-steps 450000 --minutes 100 --log-std-max -0.5 --out runs/delayed_reward_bounded
+    # train nothing: the report over several results files (a later file's run of the same
+    # configuration replaces an earlier one), e.g. the bounded SRCW runs against plain A3C
+    python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \
+        runs/delayed_reward_bounded/results.json --modes delayed --variants a3c a3c-icm-srcw \
+        --out runs/report_bounded
     # an end-to-end check (2 seeds x 1 mode x 2 variants x 1 minute)
     python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm-srcw --seeds 1 2 \\
         --minutes 1 --out runs/delayed_check
@@ -311,6 +316,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--out", default="runs/delayed_reward")
     p.add_argument("--keep", default=None,
                    help="results.json of an earlier run: its runs of other configurations join the report")
+    p.add_argument("--report", nargs="+", default=None, metavar="RESULTS_JSON",
+                   help="train nothing: pool these results files (a later file's run replaces an earlier "
+                        "one of the same mode, variant and seed), keep the --modes and --variants given, "
+                        "and write the report to --out")
     cli = p.parse_args(argv)
     if cli.target_policy == "scripted":
         cli.target_policy = None
@@ -335,6 +344,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(cli.out)
     out.mkdir(parents=True, exist_ok=True)
     runs: list[dict[str, Any]] = []
+    if cli.report:
+        return report(cli, argv)
     if cli.keep:
         todo = {(m, v, sd) for m in cli.modes for v in cli.variants for sd in cli.seeds}
         kept = json.loads(Path(cli.keep).read_text())["runs"]
@@ -351,6 +362,31 @@ def main(argv: list[str] | None = None) -> int:
                       f"to threshold: {r['steps_to_threshold']}, best {r['best_smoothed_distance_m']:.0f} m",
                       flush=True)
                 (out / "results.json").write_text(json.dumps({"meta": meta, "runs": runs}, indent=1))
+    write_report(runs, meta, cli)
+    return 0
+
+
+def report(cli: argparse.Namespace, argv: list[str]) -> int:
+    """``--report``: the pooled runs of several results files, filtered by ``--modes`` and ``--variants``."""
+    pooled: dict[tuple[str, str, int], dict[str, Any]] = {}
+    for path in cli.report:
+        for r in json.loads(Path(path).read_text())["runs"]:
+            if r["reward_mode"] in cli.modes and r["variant"] in cli.variants:
+                pooled[(r["reward_mode"], r["variant"], r["seed"])] = r
+    if not pooled:
+        print(f"no run of modes {cli.modes} and variants {cli.variants} in {' '.join(cli.report)}",
+              file=sys.stderr)
+        return 2
+    meta = {"command": " ".join(["python", "scripts/delayed_reward_experiment.py", *argv]),
+            "pooled": list(cli.report)}
+    runs = sorted(pooled.values(), key=lambda r: (r["reward_mode"], r["variant"], r["seed"]))
+    write_report(runs, meta, cli)
+    return 0
+
+
+def write_report(runs: list[dict[str, Any]], meta: dict[str, Any], cli: argparse.Namespace) -> None:
+    """results.json with the summary, the PNG, the tables and the ``testbed plot`` commands."""
+    out = Path(cli.out)
     # report over every configuration present (kept ones included), in the canonical order
     cli.modes = [m for m in MODES if any(r["reward_mode"] == m for r in runs)]
     cli.variants = [v for v in VARIANTS if any(r["variant"] == v for r in runs)]
@@ -361,7 +397,6 @@ def main(argv: list[str] | None = None) -> int:
     for mode in cli.modes:
         dirs = " ".join(r["run_dir"] for r in runs if r["reward_mode"] == mode)
         print(f"testbed plot {dirs} --out {out / 'plots' / mode}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -1,8 +1,11 @@
-"""The delayed-reward experiment's statistics (pure): scores, censoring, bootstrap, Mann-Whitney."""
+"""The delayed-reward experiment's statistics (pure): scores, censoring, bootstrap, Mann-Whitney; and its
+report over pooled results files."""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -76,3 +79,25 @@ def test_summary_tests_both_the_steps_and_the_closest_approach() -> None:
     assert t["u_srcw_closer"] == 25.0 and t["p_closer_two_sided"] == pytest.approx(2 / 252)
     table = exp.table(exp.summary(runs, cli), cli)
     assert "| delayed | 12.5 of 25 | 5 vs 5 | 1.000 | 25 of 25 | 0.008 |" in table
+
+
+def test_report_pools_results_files_the_later_run_winning_and_trains_nothing(tmp_path: Path) -> None:
+    def full(mode: str, variant: str, seed: int, best: float) -> dict[str, object]:
+        return {**_run(mode, variant, seed, None, best), "run_dir": f"runs/{mode}-{variant}-s{seed}",
+                "episode_steps": [100, 200, 300], "episode_slot_distance_m": [900.0, best, best]}
+
+    first, second = tmp_path / "a.json", tmp_path / "b.json"
+    first.write_text(json.dumps({"runs": [full("delayed", "a3c", 1, 300.0),
+                                          full("delayed", "a3c-icm-srcw", 1, 500.0),
+                                          full("dense", "a3c", 1, 90.0)]}))
+    # e.g. a variant run again: the later file's run replaces the earlier one
+    second.write_text(json.dumps({"runs": [full("delayed", "a3c-icm-srcw", 1, 250.0)]}))
+    out = tmp_path / "report"
+    assert exp.main(["--report", str(first), str(second), "--modes", "delayed", "--out", str(out),
+                     "--bootstrap", "100"]) == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert [(r["reward_mode"], r["variant"], r["best_smoothed_distance_m"]) for r in doc["runs"]] == [
+        ("delayed", "a3c", 300.0), ("delayed", "a3c-icm-srcw", 250.0)]  # the dense run is left out
+    assert doc["meta"]["pooled"] == [str(first), str(second)]
+    assert (out / "learning_curves.png").stat().st_size > 0
+    assert exp.main(["--report", str(second), "--modes", "dense", "--out", str(out)]) == 2  # none to report
