@@ -52,6 +52,21 @@ class Checkpoint:
     extra: dict[str, Any]
 
 
+def _snapshot(value: Any) -> Any:
+    """``value`` with every tensor copied: what is hashed is then what is written, even when the live
+    tensors are shared memory that A3C workers go on updating while the learner saves."""
+    if isinstance(value, torch.Tensor):
+        return value.detach().clone()
+    if isinstance(value, dict):  # a state_dict's OrderedDict stays one, with its module versions
+        out = type(value)((key, _snapshot(item)) for key, item in value.items())
+        if hasattr(value, "_metadata"):
+            out._metadata = value._metadata  # type: ignore[attr-defined]
+        return out
+    if isinstance(value, list | tuple):
+        return type(value)(_snapshot(item) for item in value)
+    return value
+
+
 def _walk(value: Any, h: Any) -> None:
     """Feed a canonical rendering of ``value`` (tensors and primitive containers) to hash ``h``."""
     if isinstance(value, torch.Tensor):
@@ -162,14 +177,14 @@ def save_checkpoint(path: Path | str, *, model: nn.Module, optimizer: torch.opti
         config_json = json.loads(json.dumps(dict(config)))
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"config for {path} is not JSON-serialisable: {exc}") from None
-    payload = {
+    payload = _snapshot({
         "format": FORMAT,
         "step": int(step),
         "config": config_json,
         "model": model.state_dict(),
         "optimizer": None if optimizer is None else optimizer.state_dict(),
         "extra": dict(extra or {}),
-    }
+    })
     payload["digest"] = digest(payload)
     atomic_write(path, lambda f: torch.save(payload, f))
     atomic_write_json(config_path(path), {"format": FORMAT, "checkpoint": path.name, "step": int(step),

@@ -52,6 +52,34 @@ def test_round_trip_restores_model_optimiser_step_config(tmp_path: Path) -> None
     assert beside["checkpoint"] == "checkpoint.pt"
 
 
+def test_a_checkpoint_is_what_the_tensors_held_when_it_was_saved_even_if_they_change_while_it_is_written(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A3C's learner saves shared-memory tensors that its workers go on updating: simulate a worker's
+    # update landing between the digest and the write. The file must load, and hold the values of
+    # the moment of saving.
+    model, opt = trained_pair()
+    extra = {"policy_opt": {"exp_avg": torch.ones(3)}}
+    saved = {k: v.clone() for k, v in model.state_dict().items()}
+    real_write = checkpoints.atomic_write
+
+    def write_after_an_update(path: Path, write: object) -> None:
+        with torch.no_grad():
+            for p in model.parameters():
+                p.add_(1.0)
+        extra["policy_opt"]["exp_avg"].add_(1.0)
+        real_write(path, write)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(checkpoints, "atomic_write", write_after_an_update)
+    path = save_checkpoint(tmp_path / "checkpoint.pt", model=model, optimizer=opt, step=5, config={},
+                           extra=extra)
+    ckpt = load_checkpoint(path)  # no "does not match its SHA-256 digest"
+    for name, value in saved.items():
+        torch.testing.assert_close(ckpt.model_state[name], value, msg=name)
+    torch.testing.assert_close(ckpt.extra["policy_opt"]["exp_avg"], torch.ones(3))
+    fresh = ActorCritic(CFG)
+    fresh.load_state_dict(ckpt.model_state)  # the state dict is still a module's
+
+
 def test_loading_refuses_pickled_code_and_junk(tmp_path: Path) -> None:
     evil = tmp_path / "evil.pt"
     torch.save({"format": checkpoints.FORMAT, "obj": Path("/etc/passwd")}, evil)  # an arbitrary class
