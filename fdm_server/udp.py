@@ -148,6 +148,9 @@ class UdpServer:
         self._flush(self._clock())
 
     def _serve_mgmt(self) -> None:
+        # Run what is due first: a server woken late by a busy machine then answers (counters, state)
+        # as of now, with the frames it flew or skipped meanwhile counted, not as of its last wake-up.
+        self.flush()
         if self._mgmt_muted_until is None and self._drain_mgmt():
             assert self._poller is not None
             self._poller.modify(self._mgmt_sock.fileno(), 0)  # not watched until the mute ends

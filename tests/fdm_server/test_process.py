@@ -310,6 +310,33 @@ def test_realtime_rate_and_subscribers() -> None:
     assert flown + (after["frames_skipped"] - before["frames_skipped"]) >= 120 * (longest - lag_s) - 4
 
 
+def test_a_server_woken_late_answers_management_as_of_now() -> None:
+    """Stopped for 1 s (as a starved machine can leave it) with a counters request waiting, the server
+    counts the frames it could not fly in its first reply after waking."""
+    import os
+    import signal
+    import threading
+
+    with start_server([], mode="realtime") as srv:
+        with RealtimeClient(srv.ctrl_addr, srv.mgmt_addr) as rt:
+            rt.subscribe()
+            rt.wait_state(5.0)
+            before = rt.mgmt("counters")
+            replies: list[dict[str, object]] = []
+            os.kill(srv.pid, signal.SIGSTOP)
+            try:
+                asking = threading.Thread(target=lambda: replies.append(rt.mgmt("counters")))
+                asking.start()  # the request waits in the stopped server's socket
+                time.sleep(1.0)
+            finally:
+                os.kill(srv.pid, signal.SIGCONT)
+            asking.join(timeout=30.0)
+    assert replies, "no reply to the counters request"
+    after = replies[0]
+    skipped = int(after["frames_skipped"]) - int(before["frames_skipped"])  # type: ignore[call-overload]
+    assert skipped >= 120 * (1.0 - ServerConfig().max_lag_s) - 4  # the 1 s stop, counted in this reply
+
+
 def test_startup_errors_exit_2_with_one_line() -> None:
     import subprocess
     import sys
