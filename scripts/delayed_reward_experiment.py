@@ -30,8 +30,8 @@ and Markdown tables on stdout.
     # SRCW with the policy's log-std bounded (--log-std-max, a departure from the paper)
     python scripts/delayed_reward_experiment.py --modes delayed --variants a3c-icm-srcw --seeds 1 \
         --budget-steps 450000 --minutes 100 --log-std-max -0.5 --out runs/delayed_reward_bounded
-    # train nothing: the report over several results files (a later file's run of the same
-    # configuration replaces an earlier one), e.g. the bounded SRCW runs against plain A3C
+    # train nothing: the report over several results files (a later file's runs of a mode and
+    # variant replace the earlier files' runs of it), e.g. the bounded SRCW runs against plain A3C
     python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \
         runs/delayed_reward_bounded/results.json --modes delayed --variants a3c a3c-icm-srcw \
         --out runs/report_bounded
@@ -317,9 +317,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--keep", default=None,
                    help="results.json of an earlier run: its runs of other configurations join the report")
     p.add_argument("--report", nargs="+", default=None, metavar="RESULTS_JSON",
-                   help="train nothing: pool these results files (a later file's run replaces an earlier "
-                        "one of the same mode, variant and seed), keep the --modes and --variants given, "
-                        "and write the report to --out")
+                   help="train nothing: pool these results files (a later file's runs of a mode and "
+                        "variant replace all earlier runs of that mode and variant), keep the --modes and "
+                        "--variants given, and write the report to --out")
     cli = p.parse_args(argv)
     if cli.target_policy == "scripted":
         cli.target_policy = None
@@ -367,12 +367,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def report(cli: argparse.Namespace, argv: list[str]) -> int:
-    """``--report``: the pooled runs of several results files, filtered by ``--modes`` and ``--variants``."""
-    pooled: dict[tuple[str, str, int], dict[str, Any]] = {}
+    """``--report``: the pooled runs of several results files, filtered by ``--modes`` and ``--variants``;
+    each mode x variant cell comes whole from the last file that has it."""
+    cells: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for path in cli.report:
+        mine: dict[tuple[str, str], list[dict[str, Any]]] = {}
         for r in json.loads(Path(path).read_text())["runs"]:
             if r["reward_mode"] in cli.modes and r["variant"] in cli.variants:
-                pooled[(r["reward_mode"], r["variant"], r["seed"])] = r
+                mine.setdefault((r["reward_mode"], r["variant"]), []).append(r)
+        cells.update(mine)  # a cell this file has replaces the earlier files' runs of it
+    pooled = {(r["reward_mode"], r["variant"], r["seed"]): r for rs in cells.values() for r in rs}
     if not pooled:
         print(f"no run of modes {cli.modes} and variants {cli.variants} in {' '.join(cli.report)}",
               file=sys.stderr)

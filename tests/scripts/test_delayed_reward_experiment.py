@@ -81,7 +81,8 @@ def test_summary_tests_both_the_steps_and_the_closest_approach() -> None:
     assert "| delayed | 12.5 of 25 | 5 vs 5 | 1.000 | 25 of 25 | 0.008 |" in table
 
 
-def test_report_pools_results_files_the_later_run_winning_and_trains_nothing(tmp_path: Path) -> None:
+def test_report_pools_results_files_a_later_cell_replacing_an_earlier_one_and_trains_nothing(
+        tmp_path: Path) -> None:
     def full(mode: str, variant: str, seed: int, best: float) -> dict[str, object]:
         return {**_run(mode, variant, seed, None, best), "run_dir": f"runs/{mode}-{variant}-s{seed}",
                 "episode_steps": [100, 200, 300], "episode_slot_distance_m": [900.0, best, best]}
@@ -89,8 +90,9 @@ def test_report_pools_results_files_the_later_run_winning_and_trains_nothing(tmp
     first, second = tmp_path / "a.json", tmp_path / "b.json"
     first.write_text(json.dumps({"runs": [full("delayed", "a3c", 1, 300.0),
                                           full("delayed", "a3c-icm-srcw", 1, 500.0),
+                                          full("delayed", "a3c-icm-srcw", 2, 510.0),
                                           full("dense", "a3c", 1, 90.0)]}))
-    # e.g. a variant run again: the later file's run replaces the earlier one
+    # e.g. a variant run again with another setting: the later file's cell replaces the earlier one whole
     second.write_text(json.dumps({"runs": [full("delayed", "a3c-icm-srcw", 1, 250.0)]}))
     out = tmp_path / "report"
     assert exp.main(["--report", str(first), str(second), "--modes", "delayed", "--out", str(out),
