@@ -33,7 +33,6 @@ from typing import Any
 
 import numpy as np
 
-from agents.rl.rank_stats import midranks as ranks  # noqa: F401  (the ranking spearman uses, for its tests)
 from agents.rl.rank_stats import spearman
 
 BANDS_M = (0.0, 50.0, 150.0, 500.0, 1500.0, float("inf"))

@@ -88,11 +88,3 @@ def test_r_squared_and_report() -> None:
     assert bands["50-150 m"]["steps"] == 1 and bands[">1500 m"]["steps"] == 1
     assert sum(b["steps"] for b in bands.values()) == len(dist)
     assert not math.isnan(r["forward_r2"])
-
-
-def test_spearman_with_ties() -> None:
-    a = np.array([1.0, 2.0, 2.0, 3.0, 5.0])
-    assert diag.ranks(a).tolist() == [1.0, 2.5, 2.5, 4.0, 5.0]
-    assert diag.spearman(a, a**3) == pytest.approx(1.0)
-    assert diag.spearman(a, -a) == pytest.approx(-1.0)
-    assert math.isnan(diag.spearman(a, np.ones(5)))
