@@ -24,16 +24,16 @@ and Markdown tables on stdout.
 
     # the experiment of docs/results.md: 450k environment steps a run (6-20 min each on 2 cores),
     # one seed per command, pooled into one results.json with --keep
-    python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm a3c-icm-srcw \
-        --seeds 1 --budget-steps 450000 --minutes 100 --out runs/delayed_reward \
+    python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm a3c-icm-srcw \\
+        --seeds 1 --budget-steps 450000 --minutes 100 --out runs/delayed_reward \\
         --keep runs/delayed_reward/results.json
     # SRCW with the policy's log-std bounded (--log-std-max, a departure from the paper)
-    python scripts/delayed_reward_experiment.py --modes delayed --variants a3c-icm-srcw --seeds 1 \
+    python scripts/delayed_reward_experiment.py --modes delayed --variants a3c-icm-srcw --seeds 1 \\
         --budget-steps 450000 --minutes 100 --log-std-max -0.5 --out runs/delayed_reward_bounded
     # train nothing: the report over several results files (a later file's runs of a mode and
     # variant replace the earlier files' runs of it), e.g. the bounded SRCW runs against plain A3C
-    python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \
-        runs/delayed_reward_bounded/results.json --modes delayed --variants a3c a3c-icm-srcw \
+    python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \\
+        runs/delayed_reward_bounded/results.json --modes delayed --variants a3c a3c-icm-srcw \\
         --out runs/report_bounded
     # an end-to-end check (2 seeds x 1 mode x 2 variants x 1 minute)
     python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm-srcw --seeds 1 2 \\

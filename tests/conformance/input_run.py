@@ -28,7 +28,7 @@ RATE_HZ = 20
 SENTINEL_NODE = "/testbed/in/sentinel/value"
 SENTINEL_XML = (
     '<?xml version="1.0"?><PropertyList><generic><input><binary_mode>false</binary_mode>'
-    f"<var_separator>,</var_separator><line_separator>newline</line_separator>"
+    "<var_separator>,</var_separator><line_separator>newline</line_separator>"
     f"<chunk><node>{SENTINEL_NODE}</node><type>int</type></chunk></input></generic></PropertyList>\n"
 )
 WAIT_S = 60.0
