@@ -160,11 +160,12 @@ def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict
     spec = SwarmSpec(n_trackers=cli.trackers, reward_mode=mode, episode_s=cli.episode_s,
                      delay_steps=cli.delay_steps, shaping_weight=cli.shaping, shaping_gamma=Args.gamma,
                      curriculum=cli.curriculum, target_policy=cli.target_policy)
-    # the tracker recipe's learner settings (FROM_SCRATCH unless --classic); a3c-icm-srcw runs SRCW's
-    # paper preset, whose draws replace the entropy, clip and rollout length; a3c-icm keeps them fixed
+    # the tracker recipe's learner settings (FROM_SCRATCH unless --classic); a3c-icm-srcw runs the
+    # --srcw preset (paper by default), whose draws replace the entropy, clip and rollout length;
+    # a3c-icm keeps them fixed
     opts = TrackerOptions(mode=variant, from_scratch=not cli.classic,  # type: ignore[arg-type]
                           reward_scale=cli.reward_scale, reward_mode=mode, delay_steps=cli.delay_steps,
-                          workers=cli.workers, log_std_max=cli.log_std_max)
+                          workers=cli.workers, log_std_max=cli.log_std_max, srcw=cli.srcw)
     base = Args(mode=variant, seed=seed, workers=cli.workers)  # type: ignore[arg-type]
     args = replace(a3c_args(opts, base, None), total_env_steps=cli.budget_steps,
                    max_seconds=cli.minutes * 60.0, tensorboard=True,
@@ -182,7 +183,8 @@ def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict
             "episode_int_return": [e.int_return for e in eps],
             "steps_to_threshold": steps_to_threshold(steps, dist, cli.threshold_m, cli.smooth),
             "best_smoothed_distance_m": best_smoothed(dist, cli.smooth),
-            "final_hyper": result.hyper.as_dict(), "srcw_changes": len(result.srcw_changes)}
+            "final_hyper": result.hyper.as_dict(), "srcw_changes": len(result.srcw_changes),
+            "srcw_preset": args.srcw if variant == "a3c-icm-srcw" else None}
 
 
 # -- report -------------------------------------------------------------------------------------------
@@ -308,6 +310,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
                         "Table 1's entropy and clip, rewards x 0.05); default: its FROM_SCRATCH settings")
     p.add_argument("--log-std-max", type=float, default=None,
                    help="keep the policy's log-std <= this (Args.log_std_max, a departure from the paper)")
+    p.add_argument("--srcw", default="paper", choices=["paper", "paper-entropy-0"],
+                   help="SRCW preset of variant a3c-icm-srcw: paper (Table 1, the default) or "
+                        "paper-entropy-0 (Table 1 with the entropy range reaching 0; not the paper's)")
     p.add_argument("--target-policy", default="agents/policies/target_a2c.pt",
                    help="target policy file (the shipped A2C policy by default; 'scripted': the autopilot)")
     p.add_argument("--threshold-m", type=float, default=150.0, help="tracking threshold (slot distance)")

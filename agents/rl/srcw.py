@@ -51,10 +51,12 @@ weights and ``feature_dim`` are drawn once and held (no rule of the paper moves 
 ``feature_dim`` means a new ICM encoder, which the optional adjustment alone may ask for).
 ``icm_learning_rate`` is drawn and held too: the pseudocode tunes only ``curiosity_learning_rate``.
 
+The ``paper-entropy-0`` preset is the paper's rules over ``ENTROPY_TO_ZERO_RANGES``: Table 1 with the
+entropy coefficient's range starting at 0 instead of 0.005, so that the rules can remove the bonus.
 The ``multiplicative`` preset keeps this project's own earlier rules (scale by x0.8 / x1.25, decay
 ``icm_beta`` while improving, a curiosity-dominance rule the paper does not have) over
 ``WIDE_RANGES``; ``warm-start`` is the same rules over ``WARM_START_RANGES``, for fine-tuning a
-behaviour-cloned policy. Neither is the paper's (README, "Where we depart from the paper").
+behaviour-cloned policy. None of the three is the paper's (README, "Where we depart from the paper").
 
 Every change is a ``Change`` with its reason, kept in ``SRCW.changes`` and logged on the
 ``agents.rl.srcw`` logger.
@@ -82,6 +84,9 @@ NAMES = ("icm_beta", "icm_learning_rate", "entropy_coefficient", "gradient_clipp
 INTEGER_NAMES = frozenset({"rollout_length", "feature_dim"})
 BOOLEAN_NAMES = frozenset({"reward_normalization"})
 LOG_UNIFORM_NAMES = frozenset({"icm_learning_rate", "curiosity_learning_rate"})
+ZERO_FLOOR_NAMES = frozenset({"entropy_coefficient"})
+"""The one hyperparameter whose range may start at 0 (no entropy bonus): it is drawn uniformly and
+moved by additive steps and a decay, all of which a floor of 0 keeps meaningful."""
 
 RuleSet = Literal["paper", "multiplicative"]
 
@@ -129,7 +134,10 @@ class SRCWRanges:
                     raise ValueError(f"SRCWRanges.{f.name}: need a non-empty tuple of bools, got {choices}")
                 continue
             lo, hi = getattr(self, f.name)
-            if not 0.0 < lo <= hi:
+            if f.name in ZERO_FLOOR_NAMES:
+                if not 0.0 <= lo <= hi:
+                    raise ValueError(f"SRCWRanges.{f.name}: need 0 <= low <= high, got ({lo}, {hi})")
+            elif not 0.0 < lo <= hi:
                 raise ValueError(f"SRCWRanges.{f.name}: need 0 < low <= high, got ({lo}, {hi})")
             if f.name in INTEGER_NAMES and (int(lo) != lo or int(hi) != hi):
                 raise ValueError(f"SRCWRanges.{f.name}: integer bounds needed, got ({lo}, {hi})")
@@ -177,6 +185,13 @@ start exploration is a small bonus (1e-3 = the Mario ICM setting 5e-4, doubled) 
 bonus on top of a dense reward (noreward-rl's 0.01 inside). Clip norm and learning rates keep
 ``WIDE_RANGES``."""
 
+ENTROPY_TO_ZERO_RANGES = replace(TABLE_1, entropy_coefficient=(0.0, 0.02))
+"""NOT the paper's: Table 1 with the entropy coefficient's range widened down to 0 (Table 1:
+0.005-0.02), everything else as printed. Under Table 1 the bonus never falls below 0.005, and on a
+Gaussian policy whose actions the environment clips to [-1, 1] that floor keeps pulling the log-std
+up (README, "What the paper preset does to our Gaussian policy"). With a floor of 0, rule 1's -0.002
+steps and rule 4's x0.95 decay can take the bonus away, as the from-scratch recipe's A3C runs
+without one."""
 
 @dataclass(frozen=True)
 class Hyperparams:
@@ -590,6 +605,9 @@ PRESETS: dict[str, SRCWPreset] = {
     "warm-start": SRCWPreset("warm-start", WARM_START_RANGES, "multiplicative",
                              "not the paper's: multiplicative rules over WARM_START_RANGES, for "
                              "fine-tuning a behaviour-cloned policy"),
+    "paper-entropy-0": SRCWPreset("paper-entropy-0", ENTROPY_TO_ZERO_RANGES, "paper",
+                                  "not the paper's: the paper's four rules over Table 1 with the "
+                                  "entropy coefficient's range reaching 0 (ENTROPY_TO_ZERO_RANGES)"),
 }
 """Every SRCW preset by its CLI name; ``off`` (no tuning) is the absence of one."""
 

@@ -21,6 +21,10 @@ import click
 
 from testbed.cli.output import time_progress
 
+SRCW_CHOICES = ["paper", "multiplicative", "warm-start", "paper-entropy-0", "off"]
+"""``agents.rl.srcw.PRESET_CHOICES``, written out so that ``--help`` need not import torch (a test
+keeps the two equal)."""
+
 
 def _options(recipe: str) -> Any:
     """The options dataclass of ``agents.rl.recipes.<recipe>`` (imported on first use)."""
@@ -161,10 +165,11 @@ def _lr_shown() -> str:
 @_opt("--mode", recipe="trackers", pick=lambda o: o.mode,
       type=click.Choice(["a3c", "a3c-icm", "a3c-icm-srcw"]),
       help="Plain A3C, with the ICM, or ICM tuned online by SRCW.")
-@click.option("--srcw", type=click.Choice(["paper", "multiplicative", "warm-start", "off"]), default=None,
+@click.option("--srcw", type=click.Choice(SRCW_CHOICES), default=None,
               help="SRCW preset (agents.rl.srcw.PRESETS): paper = Table 1 and the paper's four rules "
-                   "(default from scratch); warm-start (default after a warm start) and multiplicative "
-                   "are this project's, not the paper's; off = mode a3c-icm.")
+                   "(default from scratch); warm-start (default after a warm start), multiplicative "
+                   "and paper-entropy-0 (the paper's rules, entropy range reaching 0) are this "
+                   "project's, not the paper's; off = mode a3c-icm.")
 @_opt("--workers", recipe="trackers", pick=lambda o: o.workers, type=click.IntRange(min=1),
       help="Asynchronous workers.")
 @_opt("--reward-mode", recipe="trackers", pick=lambda o: o.reward_mode,

@@ -116,7 +116,7 @@ class CourseSpec:
 
 
 REWARD_MODES = ("dense", "delayed", "sparse")  # agents.envs.rewards.REWARD_MODES, without importing agents
-ONLINE_SRCW_PRESETS = ("paper", "multiplicative", "warm-start")  # the online learner's --srcw choices
+ONLINE_SRCW_PRESETS = ("paper", "multiplicative", "warm-start", "paper-entropy-0")  # agents.rl.srcw.PRESETS
 
 
 @dataclass(frozen=True)

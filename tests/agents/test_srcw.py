@@ -4,12 +4,14 @@ against values computed by hand; both directions of every clamp; 1000 seeded dra
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 import torch.multiprocessing as mp
 
 from agents.rl.srcw import (
+    ENTROPY_TO_ZERO_RANGES,
     NAMES,
     PRESET_CHOICES,
     SRCW,
@@ -232,7 +234,7 @@ def test_rollout_length_and_feature_dim_held_unless_the_option_is_on() -> None:
 
 # -- Presets ---------------------------------------------------------------------------------------
 def test_presets() -> None:
-    assert PRESET_CHOICES == ("paper", "multiplicative", "warm-start", "off")
+    assert PRESET_CHOICES == ("paper", "multiplicative", "warm-start", "paper-entropy-0", "off")
     paper = make_srcw("paper", seed=2)
     assert paper is not None and paper.ranges == TABLE_1 and paper.rules == "paper"
     assert make_srcw("off", seed=2) is None
@@ -248,6 +250,43 @@ def test_warm_start_ranges_lie_below_table_1_for_beta_and_entropy() -> None:
     for seed in range(100):
         hp = random_init(WARM_START_RANGES, seed)
         assert WARM_START_RANGES.contains(hp) and not TABLE_1.contains(hp)
+
+
+def test_entropy_to_zero_preset_is_table_1_but_the_entropy_floor() -> None:
+    """paper-entropy-0: the paper's rules; Table 1 everywhere but the entropy range, which reaches 0."""
+    from dataclasses import replace
+
+    t = make_srcw("paper-entropy-0", seed=0)
+    assert t is not None and t.rules == "paper" and t.ranges == ENTROPY_TO_ZERO_RANGES
+    assert ENTROPY_TO_ZERO_RANGES.entropy_coefficient == (0.0, 0.02)
+    assert replace(ENTROPY_TO_ZERO_RANGES, entropy_coefficient=TABLE_1.entropy_coefficient) == TABLE_1
+    draws = [random_init(ENTROPY_TO_ZERO_RANGES, seed).entropy_coefficient for seed in range(400)]
+    assert all(0.0 <= e <= 0.02 for e in draws) and min(draws) < 0.005  # below Table 1's floor
+    # rule 1 steps the bonus down by 0.002 to 0 (Table 1 would stop it at 0.005) and stays there
+    r = SRCW(ENTROPY_TO_ZERO_RANGES, initial=replace(MID, entropy_coefficient=0.003))
+    _feed(r, [_m(-10.0 - i, entropy=2.0) for i in range(4)])
+    assert r.current.entropy_coefficient == 0.0
+    assert [c.new for c in r.changes if c.name == "entropy_coefficient"] == pytest.approx([0.001, 0.0])
+    # rule 4's decay goes on below 0.005 too
+    d = SRCW(ENTROPY_TO_ZERO_RANGES, initial=replace(MID, entropy_coefficient=0.0051))
+    _feed(d, [_m(float(x)) for x in range(-100, -80)])
+    assert d.current.entropy_coefficient == pytest.approx(0.0051 * 0.95**9)
+    # only the entropy coefficient may start at 0
+    from agents.rl.srcw import SRCWRanges
+    with pytest.raises(ValueError, match="icm_beta"):
+        SRCWRanges(icm_beta=(0.0, 0.6))
+    with pytest.raises(ValueError, match="entropy_coefficient"):
+        SRCWRanges(entropy_coefficient=(-0.01, 0.02))
+
+
+def test_preset_lists_outside_the_srcw_module_match_it() -> None:
+    """The CLI and the scenario schema spell the presets out (so as not to import torch)."""
+    from agents.rl.srcw import PRESETS
+    from testbed.cli.train import SRCW_CHOICES
+    from testbed.run.scenario import ONLINE_SRCW_PRESETS
+
+    assert tuple(SRCW_CHOICES) == PRESET_CHOICES
+    assert ONLINE_SRCW_PRESETS == tuple(PRESETS)
 
 
 def test_multiplicative_rules_scale_instead_of_stepping() -> None:
@@ -291,28 +330,31 @@ def test_names_aliases_and_mappings() -> None:
         Hyperparams.from_mapping({"clip": 1.0})
 
 
-def _reader(shared: SharedHyperparams, q: mp.Queue) -> None:  # type: ignore[type-arg]
-    q.put("ready")
-    for _ in range(2000):
-        hp = shared.read()
-        if hp.icm_beta == 0.123:
-            q.put(hp)
-            return
-        mp.get_context("spawn").Event().wait(0.005)
-    q.put(None)
+def _reader(shared: SharedHyperparams, written: Any, q: mp.Queue) -> None:  # type: ignore[type-arg]
+    q.put(("ready", shared.read()))
+    q.put(("read", shared.read() if written.wait(600) else None))
 
 
 @pytest.mark.process
 def test_shared_hyperparams_reach_a_live_worker() -> None:
+    """A worker that read the old values sees the new ones once the learner has written them (events
+    only: how long the spawned worker takes to start does not matter)."""
     ctx = mp.get_context("spawn")
     shared = SharedHyperparams(MID)
+    written = ctx.Event()
     q = ctx.Queue()
-    p = ctx.Process(target=_reader, args=(shared, q))
+    p = ctx.Process(target=_reader, args=(shared, written, q))
     p.start()
-    assert q.get(timeout=60) == "ready"
-    new = Hyperparams(icm_beta=0.123, entropy_coefficient=0.02, gradient_clipping_norm=21.0, rollout_length=7,
-                      feature_dim=200, curiosity_learning_rate=4e-5, reward_normalization=True)
-    shared.write(new)
-    assert q.get(timeout=30) == new
-    p.join(timeout=30)
-    assert p.exitcode == 0
+    try:
+        assert q.get(timeout=600) == ("ready", MID)
+        new = Hyperparams(icm_beta=0.123, entropy_coefficient=0.02, gradient_clipping_norm=21.0,
+                          rollout_length=7, feature_dim=200, curiosity_learning_rate=4e-5,
+                          reward_normalization=True)
+        shared.write(new)
+        written.set()
+        assert q.get(timeout=600) == ("read", new)
+        p.join(timeout=600)
+        assert p.exitcode == 0
+    finally:
+        if p.is_alive():
+            p.kill()

@@ -36,3 +36,16 @@ def test_the_spec_carries_the_options_into_the_env_config() -> None:
     assert cfg.curriculum is not None and cfg.curriculum.start_m < cfg.start_aft_m
     plain = swarm_config(SwarmSpec())
     assert plain.curriculum is None and plain.reward.shaping_weight == 0.0
+
+
+def test_every_srcw_preset_reaches_the_learner_and_an_unknown_one_is_refused() -> None:
+    from agents.rl.a3c import Args
+    from agents.rl.srcw import PRESETS, make_srcw
+
+    for name in PRESETS:
+        opts = trackers.parse(["--mode", "a3c-icm-srcw", "--from-scratch", "--srcw", name])
+        args = trackers.a3c_args(opts, Args(mode="a3c-icm-srcw"), None)
+        tuner = make_srcw(args.srcw, seed=1)
+        assert args.srcw == name and tuner is not None and tuner.ranges == PRESETS[name].ranges
+    with pytest.raises(ValueError, match="paper-entropy-0"):
+        trackers.TrackerOptions(srcw="table-1")

@@ -59,7 +59,8 @@ class Args:
     SRCW the tuner's random start replaces all ten. Plain A3C ignores icm_beta."""
     srcw: str = "paper"
     """The SRCW preset of mode a3c-icm-srcw (``agents.rl.srcw.PRESETS``): ``paper`` (Table 1 and the
-    paper's four rules), ``multiplicative`` or ``warm-start`` (this project's, not the paper's)."""
+    paper's four rules), ``multiplicative``, ``warm-start`` or ``paper-entropy-0`` (this project's, not
+    the paper's)."""
     srcw_thresholds: SRCWThresholds = field(default_factory=SRCWThresholds)
     """What the pseudocode leaves open: thresholds, the lost multiplier, the optional adjustment."""
     total_env_steps: int = 20_000

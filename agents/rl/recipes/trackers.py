@@ -62,7 +62,7 @@ from agents.rl.checkpoints import require_checkpoint
 from agents.rl.networks import ActorCritic, NetworkConfig
 from agents.rl.recipes import command_argv
 from agents.rl.run_guard import guarded, json_line
-from agents.rl.srcw import Hyperparams
+from agents.rl.srcw import PRESET_CHOICES, Hyperparams
 
 EVAL_SEED_BASE = 900_000  # far from every training seed (worker seeds are seed * 1000 + id)
 
@@ -330,8 +330,8 @@ class TrackerOptions:
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
     srcw: str | None = None
-    """SRCW preset (``agents.rl.srcw.PRESET_CHOICES``): ``paper``, ``multiplicative``, ``warm-start`` or
-    ``off`` (mode a3c-icm); None: warm-start after a warm start, else paper."""
+    """SRCW preset (``agents.rl.srcw.PRESET_CHOICES``): ``paper``, ``multiplicative``, ``warm-start``,
+    ``paper-entropy-0`` or ``off`` (mode a3c-icm); None: warm-start after a warm start, else paper."""
     target_policy: str | None = None
     """Target policy file (None: the scripted autopilot flies the target)."""
     eval_episodes: int = 5
@@ -363,8 +363,8 @@ class TrackerOptions:
             raise ValueError("eval_episodes and workers must be >= 1, warm_start_steps >= 0")
         if self.ship and self.out is not None:
             raise ValueError("give ship or out, not both")
-        if self.srcw not in (None, "paper", "multiplicative", "warm-start", "off"):
-            raise ValueError(f"srcw must be paper, multiplicative, warm-start or off, got {self.srcw!r}")
+        if self.srcw is not None and self.srcw not in PRESET_CHOICES:
+            raise ValueError(f"srcw must be one of {', '.join(PRESET_CHOICES)}, got {self.srcw!r}")
         if not self.ship and self.policy_path().resolve() == shipped_policy().resolve():
             raise ValueError(f"{self.policy_path()} is the shipped policy: only ship writes it")
 
@@ -473,9 +473,10 @@ def parse(argv: list[str] | None) -> TrackerOptions:
                         "default: unbounded)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
-    p.add_argument("--srcw", default=None, choices=["paper", "multiplicative", "warm-start", "off"],
+    p.add_argument("--srcw", default=None, choices=list(PRESET_CHOICES),
                    help="SRCW preset: paper (Table 1 and the paper's rules; default from scratch), "
-                        "multiplicative, warm-start (default after a warm start), off")
+                        "multiplicative, warm-start (default after a warm start), paper-entropy-0 "
+                        "(the paper's rules, entropy range reaching 0), off")
     p.add_argument("--target-policy", default=None, help="target policy file (default: scripted autopilot)")
     p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     p.add_argument("--run-dir", default=d.run_dir)

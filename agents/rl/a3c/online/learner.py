@@ -46,6 +46,7 @@ from agents.rl.a3c.online.server import (
     LearnerServer,
     Stats,
 )
+from agents.rl.srcw import PRESETS
 
 __all__ = ["MAX_CLIENTS", "MAX_OBS_ROWS", "MAX_OUTBOX_BYTES", "UPDATE_STATS", "Conn", "GlobalModel",
            "LearnerServer", "OnlineConfig", "Start", "Stats", "build", "main", "online_args", "read_init"]
@@ -61,7 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--obs-dim", type=int, default=24, help="observation size for fresh weights")
     p.add_argument("--init", default=None, help="learner checkpoint (resume) or tracker policy (warm start)")
     p.add_argument("--mode", default=Args.mode, choices=MODES)
-    p.add_argument("--srcw", default=Args.srcw, choices=("paper", "multiplicative", "warm-start"),
+    p.add_argument("--srcw", default=Args.srcw, choices=tuple(PRESETS),
                    help="SRCW preset of mode a3c-icm-srcw (agents.rl.srcw.PRESETS; paper = Table 1 and "
                         "the paper's rules)")
     p.add_argument("--reward-mode", default="dense", choices=("dense", "delayed", "sparse"))
