@@ -35,6 +35,10 @@ and Markdown tables on stdout.
     python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \\
         runs/delayed_reward_bounded/results.json --modes delayed --variants a3c a3c-icm-srcw \\
         --out runs/report_bounded
+    # one ingredient of the from-scratch learner changed (--set ARGS_FIELD=VALUE, hyper.NAME for
+    # Table 1's fixed values), e.g. A3C's n-step returns instead of GAE, against dense plain A3C
+    python scripts/delayed_reward_experiment.py --modes dense --variants a3c --seeds 1 2 3 \
+        --budget-steps 450000 --minutes 100 --set gae_lambda=1.0 --out runs/ablation/gae_lambda=1.0
     # an end-to-end check (2 seeds x 1 mode x 2 variants x 1 minute)
     python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm-srcw --seeds 1 2 \\
         --minutes 1 --out runs/delayed_check
@@ -170,6 +174,7 @@ def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict
     args = replace(a3c_args(opts, base, None), total_env_steps=cli.budget_steps,
                    max_seconds=cli.minutes * 60.0, tensorboard=True,
                    run_dir=str(run_dir_of(Path(cli.out), mode, variant, seed)))
+    args = with_overrides(args, cli.set)
     t0 = time.monotonic()
     result = train_with_spec(args, spec, make_swarm_env)
     eps = sorted(result.episodes, key=lambda e: e.env_steps)
@@ -184,7 +189,66 @@ def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict
             "steps_to_threshold": steps_to_threshold(steps, dist, cli.threshold_m, cli.smooth),
             "best_smoothed_distance_m": best_smoothed(dist, cli.smooth),
             "final_hyper": result.hyper.as_dict(), "srcw_changes": len(result.srcw_changes),
-            "srcw_preset": args.srcw if variant == "a3c-icm-srcw" else None}
+            "srcw_preset": args.srcw if variant == "a3c-icm-srcw" else None, "overrides": dict(cli.set)}
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``FIELD=VALUE`` of ``--set``: FIELD an ``Args`` field or ``hyper.NAME`` (Table 1's fixed values),
+    VALUE typed as the field's default is (``true``/``false``, ``none`` where the default is None)."""
+    from dataclasses import fields
+
+    from agents.rl.a3c import Args
+    from agents.rl.srcw import Hyperparams
+
+    key, eq, raw = text.partition("=")
+    if not eq or not key or not raw:
+        raise ValueError(f"--set {text!r}: need FIELD=VALUE")
+    settable = {f.name: f for f in fields(Args) if f.name not in NOT_SETTABLE}
+    if key.startswith("hyper."):
+        default: Any = getattr(Hyperparams(), key[len("hyper."):], _MISSING)
+        if default is _MISSING:
+            raise ValueError(f"--set {key}: Hyperparams has no field {key[len('hyper.'):]!r}; "
+                             f"it has {', '.join(Hyperparams().as_dict())}")
+    elif key in settable:
+        default = getattr(Args(), key)
+    else:
+        raise ValueError(f"--set {key}: not a field of Args that a run may set; those are "
+                         f"{', '.join(sorted(settable))} and hyper.NAME")
+    low = raw.strip().lower()
+    if isinstance(default, bool):
+        if low not in ("true", "false"):
+            raise ValueError(f"--set {key}: true or false, got {raw!r}")
+        return key, low == "true"
+    if low == "none":
+        if default is not None and key != "log_std_max":
+            raise ValueError(f"--set {key}: none is not a value of this field")
+        return key, None
+    try:
+        value: Any = int(raw) if isinstance(default, int) else float(raw)
+    except ValueError:
+        raise ValueError(f"--set {key}: a number, got {raw!r}") from None
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ValueError(f"--set {key}: a finite number, got {raw!r}")
+    return key, value
+
+
+NOT_SETTABLE = frozenset({"mode", "seed", "workers", "hyper", "srcw", "srcw_thresholds", "total_env_steps",
+                          "max_seconds", "run_dir", "resume", "init_policy", "tensorboard", "icm"})
+"""``Args`` fields ``--set`` refuses: the experiment's own axes (variant, seed, budget, output) and the
+structured ones (``hyper.NAME`` sets Table 1's values one at a time)."""
+
+_MISSING = object()
+
+
+def with_overrides(args: Any, overrides: list[tuple[str, Any]]) -> Any:
+    """``args`` (an ``Args``) with the ``--set`` values applied (its own checks run again)."""
+    from dataclasses import replace
+
+    plain = {k: v for k, v in overrides if not k.startswith("hyper.")}
+    hyper = {k[len("hyper."):]: v for k, v in overrides if k.startswith("hyper.")}
+    if hyper:
+        plain["hyper"] = replace(args.hyper, **hyper)
+    return replace(args, **plain) if plain else args
 
 
 # -- report -------------------------------------------------------------------------------------------
@@ -313,6 +377,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--srcw", default="paper", choices=["paper", "paper-entropy-0"],
                    help="SRCW preset of variant a3c-icm-srcw: paper (Table 1, the default) or "
                         "paper-entropy-0 (Table 1 with the entropy range reaching 0; not the paper's)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change one setting of every run's learner: an Args field (gae_lambda=1.0, t_max=20, "
+                        "return_normalization=false, ...) or hyper.NAME (hyper.entropy_coefficient=0.01); "
+                        "repeatable; recorded in results.json")
     p.add_argument("--target-policy", default="agents/policies/target_a2c.pt",
                    help="target policy file (the shipped A2C policy by default; 'scripted': the autopilot)")
     p.add_argument("--threshold-m", type=float, default=150.0, help="tracking threshold (slot distance)")
@@ -326,6 +394,14 @@ def parse(argv: list[str]) -> argparse.Namespace:
                         "variant replace all earlier runs of that mode and variant), keep the --modes and "
                         "--variants given, and write the report to --out")
     cli = p.parse_args(argv)
+    try:
+        cli.set = [parse_override(s) for s in cli.set]
+        if cli.set and not cli.report:
+            from agents.rl.a3c import Args
+
+            with_overrides(Args(), cli.set)  # Args' own checks, before any run starts
+    except (TypeError, ValueError) as exc:
+        p.error(str(exc))
     if cli.target_policy == "scripted":
         cli.target_policy = None
     if cli.max_seconds is not None:

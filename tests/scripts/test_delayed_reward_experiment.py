@@ -103,3 +103,27 @@ def test_report_pools_results_files_a_later_cell_replacing_an_earlier_one_and_tr
     assert doc["meta"]["pooled"] == [str(first), str(second)]
     assert (out / "learning_curves.png").stat().st_size > 0
     assert exp.main(["--report", str(second), "--modes", "dense", "--out", str(out)]) == 2  # none to report
+
+
+def test_set_changes_one_learner_setting_typed_and_refuses_what_it_cannot_set(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from agents.rl.a3c import Args
+
+    cli = exp.parse(["--modes", "dense", "--set", "gae_lambda=1", "--set", "t_max=20",
+                     "--set", "return_normalization=false", "--set", "hyper.entropy_coefficient=0.01",
+                     "--set", "log_std_max=none"])
+    assert cli.set == [("gae_lambda", 1.0), ("t_max", 20), ("return_normalization", False),
+                       ("hyper.entropy_coefficient", 0.01), ("log_std_max", None)]
+    base = Args(return_normalization=True, t_max=32, gae_lambda=0.95, log_std_max=-0.5)
+    args = exp.with_overrides(base, cli.set)
+    assert (args.gae_lambda, args.t_max, args.return_normalization, args.log_std_max) == (1.0, 20, False, None)
+    assert isinstance(args.t_max, int) and args.hyper.entropy_coefficient == 0.01
+    assert args.hyper.gradient_clipping_norm == base.hyper.gradient_clipping_norm  # the rest kept
+    assert exp.with_overrides(base, []) is base
+    for bad, says in [("gae_lambda", "FIELD=VALUE"), ("seed=3", "not a field"), ("nonsense=1", "not a field"),
+                      ("hyper.nonsense=1", "no field"), ("t_max=abc", "a number"), ("t_max=0", "t_max"),
+                      ("return_normalization=2", "true or false"), ("gae_lambda=nan", "finite"),
+                      ("learning_rate=none", "none")]:
+        with pytest.raises(SystemExit):
+            exp.parse(["--modes", "dense", "--set", bad])
+        assert says in capsys.readouterr().err, bad
