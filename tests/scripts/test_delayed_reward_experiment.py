@@ -116,7 +116,8 @@ def test_set_changes_one_learner_setting_typed_and_refuses_what_it_cannot_set(
                        ("hyper.entropy_coefficient", 0.01), ("log_std_max", None)]
     base = Args(return_normalization=True, t_max=32, gae_lambda=0.95, log_std_max=-0.5)
     args = exp.with_overrides(base, cli.set)
-    assert (args.gae_lambda, args.t_max, args.return_normalization, args.log_std_max) == (1.0, 20, False, None)
+    assert (args.gae_lambda, args.t_max, args.return_normalization, args.log_std_max) == (
+        1.0, 20, False, None)
     assert isinstance(args.t_max, int) and args.hyper.entropy_coefficient == 0.01
     assert args.hyper.gradient_clipping_norm == base.hyper.gradient_clipping_norm  # the rest kept
     assert exp.with_overrides(base, []) is base
