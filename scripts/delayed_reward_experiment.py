@@ -37,7 +37,7 @@ and Markdown tables on stdout.
         --out runs/report_bounded
     # one ingredient of the from-scratch learner changed (--set ARGS_FIELD=VALUE, hyper.NAME for
     # Table 1's fixed values), e.g. A3C's n-step returns instead of GAE, against dense plain A3C
-    python scripts/delayed_reward_experiment.py --modes dense --variants a3c --seeds 1 2 3 \
+    python scripts/delayed_reward_experiment.py --modes dense --variants a3c --seeds 1 2 3 \\
         --budget-steps 450000 --minutes 100 --set gae_lambda=1.0 --out runs/ablation/gae_lambda=1.0
     # an end-to-end check (2 seeds x 1 mode x 2 variants x 1 minute)
     python scripts/delayed_reward_experiment.py --modes delayed --variants a3c a3c-icm-srcw --seeds 1 2 \\
@@ -412,7 +412,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
         from agents.rl.recipes.trackers import TrackerOptions
 
         try:  # the recipe refuses a delay no longer than its rollouts (or SRCW's longest) or than 5 s
-            TrackerOptions(reward_mode="delayed", delay_steps=cli.delay_steps, from_scratch=not cli.classic)
+            TrackerOptions(reward_mode="delayed", delay_steps=cli.delay_steps, from_scratch=not cli.classic,
+                           t_max=dict(cli.set).get("t_max"))
         except ValueError as exc:
             p.error(str(exc))
     return cli

@@ -128,3 +128,11 @@ def test_set_changes_one_learner_setting_typed_and_refuses_what_it_cannot_set(
         with pytest.raises(SystemExit):
             exp.parse(["--modes", "dense", "--set", bad])
         assert says in capsys.readouterr().err, bad
+
+
+def test_a_rollout_set_longer_than_the_delay_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        exp.parse(["--modes", "delayed", "--delay-steps", "60", "--set", "t_max=64"])
+    assert "longer than the rollout" in capsys.readouterr().err
+    cli = exp.parse(["--modes", "delayed", "--delay-steps", "60", "--set", "t_max=40"])
+    assert cli.set == [("t_max", 40)]
