@@ -41,6 +41,13 @@ class ServerStartError(RuntimeError):
     """The server did not print READY in time, or exited; the message includes its stderr tail."""
 
 
+READY_TIMEOUT_S = 120.0
+"""How long ``start_server(s)`` waits for a server's READY line. A server that fails to start exits
+and is reported at once (its stderr tail in the error), so this bounds only a server that hangs.
+Starting Python and JSBSim usually takes 1-2 s, but on a 2-core machine at load 10 (two training
+runs and the test suite) a restarted Ray worker's server printed nothing for 30 s."""
+
+
 def config_to_args(config: ServerConfig) -> list[str]:
     """Command-line arguments that reproduce ``config`` (``python -m fdm_server`` options)."""
     ic = config.ic
@@ -151,7 +158,7 @@ def start_server(
     *,
     mode: str | None = None,
     ephemeral: bool = True,
-    ready_timeout_s: float = 30.0,
+    ready_timeout_s: float = READY_TIMEOUT_S,
     python: str = sys.executable,
     cwd: str | Path | None = None,
 ) -> ServerProcess:
@@ -172,7 +179,7 @@ def start_servers(
     *,
     mode: str | None = None,
     ephemeral: bool = True,
-    ready_timeout_s: float = 30.0,
+    ready_timeout_s: float = READY_TIMEOUT_S,
     python: str = sys.executable,
     cwd: str | Path | None = None,
 ) -> list[ServerProcess]:
