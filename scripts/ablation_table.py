@@ -55,8 +55,7 @@ def row(label: str, change: str, runs: list[dict[str, Any]], base: list[dict[str
     reached = sum(s is not None for s in steps)
     step_txt = ", ".join("not reached" if s is None else f"{s:,}" for s in steps)
     best_txt = ", ".join(f"{b:.0f}" for b in best)
-    scores = [math.inf if s is None else float(s) for s in steps]
-    med = statistics.median(scores)
+    med = statistics.median(exp.censored(steps).tolist())
     med_txt = "not reached" if math.isinf(med) else f"{med:,.0f}"
     if base is None:
         tests = "--"

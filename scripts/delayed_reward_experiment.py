@@ -203,12 +203,13 @@ def parse_override(text: str) -> tuple[str, Any]:
     key, eq, raw = text.partition("=")
     if not eq or not key or not raw:
         raise ValueError(f"--set {text!r}: need FIELD=VALUE")
-    settable = {f.name: f for f in fields(Args) if f.name not in NOT_SETTABLE}
+    settable = {f.name for f in fields(Args)} - NOT_SETTABLE
     if key.startswith("hyper."):
-        default: Any = getattr(Hyperparams(), key[len("hyper."):], _MISSING)
-        if default is _MISSING:
-            raise ValueError(f"--set {key}: Hyperparams has no field {key[len('hyper.'):]!r}; "
+        name = key[len("hyper."):]
+        if name not in Hyperparams().as_dict():
+            raise ValueError(f"--set {key}: Hyperparams has no field {name!r}; "
                              f"it has {', '.join(Hyperparams().as_dict())}")
+        default: Any = getattr(Hyperparams(), name)
     elif key in settable:
         default = getattr(Args(), key)
     else:
@@ -220,7 +221,7 @@ def parse_override(text: str) -> tuple[str, Any]:
             raise ValueError(f"--set {key}: true or false, got {raw!r}")
         return key, low == "true"
     if low == "none":
-        if default is not None and key != "log_std_max":
+        if default is not None:
             raise ValueError(f"--set {key}: none is not a value of this field")
         return key, None
     try:
@@ -236,8 +237,6 @@ NOT_SETTABLE = frozenset({"mode", "seed", "workers", "hyper", "srcw", "srcw_thre
                           "max_seconds", "run_dir", "resume", "init_policy", "tensorboard", "icm"})
 """``Args`` fields ``--set`` refuses: the experiment's own axes (variant, seed, budget, output) and the
 structured ones (``hyper.NAME`` sets Table 1's values one at a time)."""
-
-_MISSING = object()
 
 
 def with_overrides(args: Any, overrides: list[tuple[str, Any]]) -> Any:
