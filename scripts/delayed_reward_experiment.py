@@ -35,6 +35,10 @@ and Markdown tables on stdout.
     python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \\
         runs/delayed_reward_bounded/results.json --modes delayed --variants a3c a3c-icm-srcw \\
         --out runs/report_bounded
+    # one configuration run in chunks into several folders: pool each cell's seeds across the
+    # files (--pool-seeds; refused if the files' recorded learner settings differ)
+    python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \
+        runs/more_seeds/results.json --pool-seeds --out runs/report
     # one ingredient of the from-scratch learner changed (--set ARGS_FIELD=VALUE, hyper.NAME for
     # Table 1's fixed values), e.g. A3C's n-step returns instead of GAE, against dense plain A3C
     python scripts/delayed_reward_experiment.py --modes dense --variants a3c --seeds 1 2 3 \\
@@ -392,6 +396,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
                    help="train nothing: pool these results files (a later file's runs of a mode and "
                         "variant replace all earlier runs of that mode and variant), keep the --modes and "
                         "--variants given, and write the report to --out")
+    p.add_argument("--pool-seeds", action="store_true",
+                   help="with --report: pool each cell's seeds across the files instead (a later file's "
+                        "run of a mode, variant and seed replaces an earlier one), for one configuration "
+                        "run in chunks; refused if the files record different learner settings")
     cli = p.parse_args(argv)
     try:
         cli.set = [parse_override(s) for s in cli.set]
@@ -401,6 +409,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
             with_overrides(Args(), cli.set)  # Args' own checks, before any run starts
     except (TypeError, ValueError) as exc:
         p.error(str(exc))
+    if cli.pool_seeds and not cli.report:
+        p.error("--pool-seeds pools the files of --report")
     if cli.target_policy == "scripted":
         cli.target_policy = None
     if cli.max_seconds is not None:
@@ -447,23 +457,76 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+LEARNER_SETTINGS = ("budget_steps", "workers", "trackers", "episode_s", "delay_steps", "shaping",
+                    "curriculum", "reward_scale", "classic", "log_std_max", "srcw", "set", "target_policy")
+"""The command-line settings that change what a run learns (``--pool-seeds`` pools only equal ones)."""
+
+
+def learner_settings(meta: dict[str, Any]) -> dict[str, Any] | None:
+    """What a results file's runs were trained with: its last command's ``LEARNER_SETTINGS`` (a setting
+    that command predates takes today's default), a report's ``settings``, or None if not recorded."""
+    if "settings" in meta:
+        return dict(meta["settings"])
+    if "cli" not in meta:
+        return None
+    defaults = vars(parse([]))
+    cli = meta["cli"]
+    return {k: (list(map(list, cli[k])) if k == "set" and k in cli else cli.get(k, defaults[k]))
+            for k in LEARNER_SETTINGS}
+
+
+def common_settings(docs: list[tuple[str, dict[str, Any]]]) -> dict[str, Any] | None:
+    """The learner settings every results file records (ValueError naming the first difference);
+    a file that records none is pooled unchecked, with a warning."""
+    known: list[tuple[str, dict[str, Any]]] = []
+    for path, doc in docs:
+        s = learner_settings(doc.get("meta", {}))
+        if s is None:
+            print(f"--pool-seeds: {path} records no settings; its runs are pooled unchecked", file=sys.stderr)
+        else:
+            known.append((path, s))
+    for path, s in known[1:]:
+        first_path, first = known[0]
+        differ = [k for k in LEARNER_SETTINGS if s.get(k) != first.get(k)]
+        if differ:
+            raise ValueError(f"{path} and {first_path} were trained with different settings: "
+                             + ", ".join(f"{k} {s.get(k)!r} vs {first.get(k)!r}" for k in differ))
+    return known[0][1] if known else None
+
+
 def report(cli: argparse.Namespace, argv: list[str]) -> int:
     """``--report``: the pooled runs of several results files, filtered by ``--modes`` and ``--variants``;
-    each mode x variant cell comes whole from the last file that has it."""
+    each mode x variant cell comes whole from the last file that has it, or with ``--pool-seeds`` each
+    run of a mode, variant and seed from the last file that has it (the files' settings must agree)."""
+    docs = [(path, json.loads(Path(path).read_text())) for path in cli.report]
+    settings: dict[str, Any] | None = None
+    if cli.pool_seeds:
+        try:
+            settings = common_settings(docs)
+        except ValueError as exc:
+            print(f"--pool-seeds: {exc}", file=sys.stderr)
+            return 2
     cells: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for path in cli.report:
+    for _, doc in docs:
         mine: dict[tuple[str, str], list[dict[str, Any]]] = {}
-        for r in json.loads(Path(path).read_text())["runs"]:
+        for r in doc["runs"]:
             if r["reward_mode"] in cli.modes and r["variant"] in cli.variants:
                 mine.setdefault((r["reward_mode"], r["variant"]), []).append(r)
-        cells.update(mine)  # a cell this file has replaces the earlier files' runs of it
+        for cell, rs in mine.items():
+            if cli.pool_seeds:  # a later run of a seed replaces an earlier one; other seeds stay
+                kept = {r["seed"]: r for r in cells.get(cell, [])} | {r["seed"]: r for r in rs}
+                cells[cell] = list(kept.values())
+            else:  # a cell this file has replaces the earlier files' runs of it
+                cells[cell] = rs
     pooled = {(r["reward_mode"], r["variant"], r["seed"]): r for rs in cells.values() for r in rs}
     if not pooled:
         print(f"no run of modes {cli.modes} and variants {cli.variants} in {' '.join(cli.report)}",
               file=sys.stderr)
         return 2
-    meta = {"command": " ".join(["python", "scripts/delayed_reward_experiment.py", *argv]),
-            "pooled": list(cli.report)}
+    meta: dict[str, Any] = {"command": " ".join(["python", "scripts/delayed_reward_experiment.py", *argv]),
+                            "pooled": list(cli.report)}
+    if settings is not None:
+        meta["settings"] = settings
     runs = sorted(pooled.values(), key=lambda r: (r["reward_mode"], r["variant"], r["seed"]))
     write_report(runs, meta, cli)
     return 0

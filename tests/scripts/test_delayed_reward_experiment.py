@@ -81,19 +81,20 @@ def test_summary_tests_both_the_steps_and_the_closest_approach() -> None:
     assert "| delayed | 12.5 of 25 | 5 vs 5 | 1.000 | 25 of 25 | 0.008 |" in table
 
 
+def _full(mode: str, variant: str, seed: int, best: float) -> dict[str, object]:
+    return {**_run(mode, variant, seed, None, best), "run_dir": f"runs/{mode}-{variant}-s{seed}",
+            "episode_steps": [100, 200, 300], "episode_slot_distance_m": [900.0, best, best]}
+
+
 def test_report_pools_results_files_a_later_cell_replacing_an_earlier_one_and_trains_nothing(
         tmp_path: Path) -> None:
-    def full(mode: str, variant: str, seed: int, best: float) -> dict[str, object]:
-        return {**_run(mode, variant, seed, None, best), "run_dir": f"runs/{mode}-{variant}-s{seed}",
-                "episode_steps": [100, 200, 300], "episode_slot_distance_m": [900.0, best, best]}
-
     first, second = tmp_path / "a.json", tmp_path / "b.json"
-    first.write_text(json.dumps({"runs": [full("delayed", "a3c", 1, 300.0),
-                                          full("delayed", "a3c-icm-srcw", 1, 500.0),
-                                          full("delayed", "a3c-icm-srcw", 2, 510.0),
-                                          full("dense", "a3c", 1, 90.0)]}))
+    first.write_text(json.dumps({"runs": [_full("delayed", "a3c", 1, 300.0),
+                                          _full("delayed", "a3c-icm-srcw", 1, 500.0),
+                                          _full("delayed", "a3c-icm-srcw", 2, 510.0),
+                                          _full("dense", "a3c", 1, 90.0)]}))
     # e.g. a variant run again with another setting: the later file's cell replaces the earlier one whole
-    second.write_text(json.dumps({"runs": [full("delayed", "a3c-icm-srcw", 1, 250.0)]}))
+    second.write_text(json.dumps({"runs": [_full("delayed", "a3c-icm-srcw", 1, 250.0)]}))
     out = tmp_path / "report"
     assert exp.main(["--report", str(first), str(second), "--modes", "delayed", "--out", str(out),
                      "--bootstrap", "100"]) == 0
@@ -103,6 +104,40 @@ def test_report_pools_results_files_a_later_cell_replacing_an_earlier_one_and_tr
     assert doc["meta"]["pooled"] == [str(first), str(second)]
     assert (out / "learning_curves.png").stat().st_size > 0
     assert exp.main(["--report", str(second), "--modes", "dense", "--out", str(out)]) == 2  # none to report
+
+
+def _results(path: Path, runs: list[dict[str, object]], *argv: str) -> Path:
+    """A results file as a training command with these options would have recorded it."""
+    cli = {k: v for k, v in vars(exp.parse(list(argv))).items()}
+    path.write_text(json.dumps({"meta": {"cli": cli}, "runs": runs}))
+    return path
+
+
+def test_pool_seeds_joins_one_configuration_run_in_chunks_and_refuses_different_settings(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    first = _results(tmp_path / "a.json", [_full("dense", "a3c", 1, 90.0), _full("dense", "a3c", 2, 95.0),
+                                           _full("dense", "a3c-icm-srcw", 1, 130.0)], "--seeds", "1", "2")
+    later = _results(tmp_path / "b.json", [_full("dense", "a3c-icm-srcw", 2, 200.0),
+                                           _full("dense", "a3c-icm-srcw", 1, 140.0)], "--seeds", "2")
+    out = tmp_path / "report"
+    assert exp.main(["--report", str(first), str(later), "--pool-seeds", "--modes", "dense",
+                     "--out", str(out), "--bootstrap", "100"]) == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert [(r["variant"], r["seed"], r["best_smoothed_distance_m"]) for r in doc["runs"]] == [
+        ("a3c", 1, 90.0), ("a3c", 2, 95.0), ("a3c-icm-srcw", 1, 140.0), ("a3c-icm-srcw", 2, 200.0)]
+    assert doc["meta"]["settings"]["budget_steps"] == 10**9
+    # the pooled report can be pooled again: its settings travel with it
+    assert exp.main(["--report", str(out / "results.json"), str(first), "--pool-seeds", "--modes", "dense",
+                     "--out", str(tmp_path / "again"), "--bootstrap", "100"]) == 0
+    # runs of another setting (here the bounded noise) are not seeds of the same cell
+    bounded = _results(tmp_path / "c.json", [_full("dense", "a3c-icm-srcw", 3, 120.0)],
+                       "--log-std-max", "-0.5")
+    assert exp.main(["--report", str(first), str(bounded), "--pool-seeds", "--modes", "dense",
+                     "--out", str(tmp_path / "no")]) == 2
+    err = capsys.readouterr().err
+    assert "different settings" in err and "log_std_max -0.5 vs None" in err
+    with pytest.raises(SystemExit):
+        exp.parse(["--pool-seeds"])  # nothing to pool without --report
 
 
 def test_set_changes_one_learner_setting_typed_and_refuses_what_it_cannot_set(
