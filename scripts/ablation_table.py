@@ -11,6 +11,9 @@ statistics: a run that never reached the threshold counts as slower than every r
     # the from-scratch learner's ingredients, each changed on dense plain A3C (docs/results.md)
     python scripts/ablation_table.py --baseline runs/delayed_reward/results.json --mode dense \\
         --variant a3c runs/ablation/*/results.json
+    # a change whose seeds ran in several folders: pool them first, the pooled folder names the row
+    python scripts/delayed_reward_experiment.py --report runs/ablation/X/results.json \\
+        runs/more/X/results.json --pool-seeds --out runs/pooled/X
 """
 
 from __future__ import annotations
@@ -35,9 +38,10 @@ def cell(path: Path, mode: str, variant: str) -> list[dict[str, Any]]:
 
 
 def change_of(path: Path) -> str:
-    """What the results file's command changed, from its recorded command line."""
+    """What the results file's command changed, from its recorded settings (a training command's, or
+    those a ``--report --pool-seeds`` of several chunks carries)."""
     meta = json.loads(path.read_text()).get("meta", {})
-    cli = meta.get("cli", {})
+    cli = exp.learner_settings(meta) or {}
     parts = [f"{k}={v}" for k, v in cli.get("set", [])]
     if cli.get("episode_s", 120.0) != 120.0:
         parts.append(f"episode_s={cli['episode_s']:g}")
