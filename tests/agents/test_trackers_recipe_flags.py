@@ -49,3 +49,15 @@ def test_every_srcw_preset_reaches_the_learner_and_an_unknown_one_is_refused() -
         assert args.srcw == name and tuner is not None and tuner.ranges == PRESETS[name].ranges
     with pytest.raises(ValueError, match="paper-entropy-0"):
         trackers.TrackerOptions(srcw="table-1")
+
+
+def test_no_obs_norm_holds_the_normaliser_from_scratch_and_round_trips() -> None:
+    from agents.rl.a3c import Args
+
+    opts = trackers.parse(["--mode", "a3c", "--from-scratch", "--no-obs-norm"])
+    assert opts.no_obs_norm and trackers.parse(trackers.command(opts).split()[3:]) == opts
+    assert trackers.a3c_args(opts, Args(mode="a3c"), None).freeze_obs_norm
+    running = trackers.parse(["--mode", "a3c", "--from-scratch"])
+    assert not running.no_obs_norm and not trackers.a3c_args(running, Args(mode="a3c"), None).freeze_obs_norm
+    # a warm start holds the clone's statistics either way
+    assert trackers.a3c_args(running, Args(mode="a3c"), "bc.pt").freeze_obs_norm

@@ -264,6 +264,7 @@ def test_train_help_shows_the_recipes_real_defaults() -> None:
     assert f"Asynchronous workers. [default: {A3CArgs.workers};" in trackers
     assert f"Args.learning_rate, {A3CArgs.learning_rate:g}" in trackers
     assert "--log-std-max FLOAT Keep the policy's log-std <= this" in trackers
+    assert "--no-obs-norm Hold the observation normaliser at mean 0, variance 1" in trackers
 
 
 def test_train_target_tiny_budget_writes_a_checkpoint_and_a_policy(tmp_path: Path) -> None:

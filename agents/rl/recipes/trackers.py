@@ -238,7 +238,7 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
     lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else algo["learning_rate"])
     hyper = replace(base.hyper, entropy_coefficient=algo["entropy_coef"],
                     gradient_clipping_norm=algo["grad_clip"])
-    return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm,
+    return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm or cli.no_obs_norm,
                    reward_scale=algo["reward_scale"], actor_lr_scale=actor_scale,
                    critic_warmup_updates=warmup,
                    mode=mode, srcw=base.srcw if preset == "off" else preset, gae_lambda=algo["gae_lambda"],
@@ -327,6 +327,10 @@ class TrackerOptions:
     """``Args.action_bound_coef``; None: the configuration's (1 with ``from_scratch``, else 0)."""
     log_std_max: float | None = None
     """``Args.log_std_max``, the bound on the policy's log-std (a departure from the paper); None: none."""
+    no_obs_norm: bool = False
+    """Hold the network's observation normaliser at mean 0, variance 1 (``Args.freeze_obs_norm``): the
+    network sees the env's own scaling (positions / 200 m, velocities / 20 m/s). Default: running
+    statistics from scratch; a warm start always holds the clone's."""
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
     srcw: str | None = None
@@ -409,8 +413,8 @@ _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
     "critic_warmup", "from_scratch", "gae_lambda", "t_max", "entropy_coef", "grad_clip", "return_norm",
-    "log_std_init", "action_bound_coef", "log_std_max", "srcw", "target_policy", "eval_episodes", "run_dir",
-    "resume", "out", "ship", "backend", "ray_address")}
+    "log_std_init", "action_bound_coef", "log_std_max", "no_obs_norm", "srcw", "target_policy",
+    "eval_episodes", "run_dir", "resume", "out", "ship", "backend", "ray_address")}
 
 
 def command(opts: TrackerOptions) -> str:
@@ -471,6 +475,9 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--log-std-max", type=float, default=None,
                    help="keep the policy's log-std <= this after every update (a departure from the paper; "
                         "default: unbounded)")
+    p.add_argument("--no-obs-norm", action="store_true",
+                   help="hold the observation normaliser at mean 0, variance 1: the env's own scaling "
+                        "(default: running statistics)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
     p.add_argument("--srcw", default=None, choices=list(PRESET_CHOICES),
