@@ -37,7 +37,7 @@ and Markdown tables on stdout.
         --out runs/report_bounded
     # one configuration run in chunks into several folders: pool each cell's seeds across the
     # files (--pool-seeds; refused if the files' recorded learner settings differ)
-    python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \
+    python scripts/delayed_reward_experiment.py --report runs/delayed_reward/results.json \\
         runs/more_seeds/results.json --pool-seeds --out runs/report
     # one ingredient of the from-scratch learner changed (--set ARGS_FIELD=VALUE, hyper.NAME for
     # Table 1's fixed values), e.g. A3C's n-step returns instead of GAE, against dense plain A3C
@@ -470,9 +470,7 @@ def learner_settings(meta: dict[str, Any]) -> dict[str, Any] | None:
     if "cli" not in meta:
         return None
     defaults = vars(parse([]))
-    cli = meta["cli"]
-    return {k: (list(map(list, cli[k])) if k == "set" and k in cli else cli.get(k, defaults[k]))
-            for k in LEARNER_SETTINGS}
+    return {k: meta["cli"].get(k, defaults[k]) for k in LEARNER_SETTINGS}
 
 
 def common_settings(docs: list[tuple[str, dict[str, Any]]]) -> dict[str, Any] | None:

@@ -108,8 +108,7 @@ def test_report_pools_results_files_a_later_cell_replacing_an_earlier_one_and_tr
 
 def _results(path: Path, runs: list[dict[str, object]], *argv: str) -> Path:
     """A results file as a training command with these options would have recorded it."""
-    cli = {k: v for k, v in vars(exp.parse(list(argv))).items()}
-    path.write_text(json.dumps({"meta": {"cli": cli}, "runs": runs}))
+    path.write_text(json.dumps({"meta": {"cli": vars(exp.parse(list(argv)))}, "runs": runs}))
     return path
 
 
