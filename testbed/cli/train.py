@@ -190,6 +190,9 @@ def _lr_shown() -> str:
 @click.option("--no-obs-norm", is_flag=True,
               help="Hold the observation normaliser at mean 0, variance 1 (Args.freeze_obs_norm): the "
                    "network sees the env's own scaling. Default: running statistics.")
+@click.option("--lr-anneal", is_flag=True,
+              help="Decay the actor-critic's learning rate linearly to 0 over the budget (Args.lr_anneal). "
+                   "Default: constant.")
 @click.option("--target-policy", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
               help="Target policy file (e.g. agents/policies/target_a2c.pt; default: scripted autopilot).")
 @_opt("--eval-episodes", recipe="trackers", pick=lambda o: o.eval_episodes, type=click.IntRange(min=1),
@@ -208,7 +211,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
                        workers: int,
                        reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
                        from_scratch: bool, log_std_max: float | None, no_obs_norm: bool,
-                       target_policy: Path | None,
+                       lr_anneal: bool, target_policy: Path | None,
                        eval_episodes: int, out: Path | None,
                        ship: bool, backend: str,
                        ray_address: str | None) -> None:
@@ -232,6 +235,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
         srcw=srcw, workers=workers, reward_mode=reward_mode, episode_s=episode_s,
         warm_start_steps=warm_start_steps,
         learning_rate=learning_rate, from_scratch=from_scratch, log_std_max=log_std_max,
-        no_obs_norm=no_obs_norm, target_policy=None if target_policy is None else str(target_policy),
+        no_obs_norm=no_obs_norm, lr_anneal=lr_anneal,
+        target_policy=None if target_policy is None else str(target_policy),
         eval_episodes=eval_episodes, out=None if out is None else str(out),
         ship=ship, backend=backend, ray_address=ray_address))

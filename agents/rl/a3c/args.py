@@ -43,6 +43,10 @@ class Args:
     """Weight of the critic loss 0.5 * (R - V)^2."""
     learning_rate: float = 3e-4
     """Actor-critic learning rate. The references use 1e-4 with 16-20 workers; with 2 we take 3e-4."""
+    lr_anneal: bool = False
+    """Decay the actor-critic's learning rate linearly to 0 over the budget (``policy_learning_rate``):
+    the last updates of a run only polish the policy it ends with. Off: constant, the A3C of the paper.
+    The ICM's two learning rates are Table 1's (SRCW's when it tunes) either way."""
     optimiser: Literal["adam", "rmsprop"] = "adam"
     """Shared optimiser for the actor-critic (the ICM always uses shared Adam)."""
     hidden: tuple[int, ...] = (64, 64)
@@ -119,6 +123,16 @@ class Args:
     tensorboard: bool = True
     """Write TensorBoard events (off in the unit tests to save a second)."""
 
+    def policy_learning_rate(self, env_steps: int, elapsed_s: float) -> float:
+        """The actor-critic's learning rate for an update made after ``env_steps`` environment steps
+        (all workers) and ``elapsed_s`` seconds of the run: ``learning_rate``, or with ``lr_anneal``
+        ``learning_rate * (1 - progress)``, progress the larger of ``env_steps / total_env_steps``
+        and ``elapsed_s / max_seconds`` (whichever budget ends the run), kept in [0, 1]."""
+        if not self.lr_anneal:
+            return self.learning_rate
+        progress = max(env_steps / self.total_env_steps, elapsed_s / self.max_seconds)
+        return self.learning_rate * (1.0 - min(max(progress, 0.0), 1.0))
+
     def __post_init__(self) -> None:
         if self.workers < 1 or self.t_max < 1:
             raise ValueError("Args: workers and t_max must be >= 1")
@@ -128,6 +142,9 @@ class Args:
             raise ValueError(f"Args.action_bound_coef must be >= 0, got {self.action_bound_coef}")
         if self.log_std_max is not None and not math.isfinite(self.log_std_max):
             raise ValueError(f"Args.log_std_max must be finite or None, got {self.log_std_max}")
+        if self.lr_anneal and not (self.total_env_steps > 0 and self.max_seconds > 0.0):
+            raise ValueError("Args.lr_anneal needs total_env_steps > 0 and max_seconds > 0 to anneal over, "
+                             f"got {self.total_env_steps} and {self.max_seconds}")
         if self.progress_every_s < 0.0:
             raise ValueError(f"Args.progress_every_s must be >= 0, got {self.progress_every_s}")
         if self.mode not in MODES:

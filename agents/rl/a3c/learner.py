@@ -190,6 +190,8 @@ class Learner:
         hp = self.g.hyper.read()
         hyper = (f"entropy {hp.entropy_coefficient:.3g} clip {hp.gradient_clipping_norm:.3g} "
                  f"rollout {hp.rollout_length}")
+        if self.args.lr_anneal:
+            hyper += f" lr {self.args.policy_learning_rate(steps, elapsed_s):.2g}"
         if self.args.mode != "a3c":
             hyper += f" icm_beta {hp.icm_beta:.3g} icm_lr {hp.icm_learning_rate:.2g}"
         if self.srcw is not None:

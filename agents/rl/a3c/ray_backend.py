@@ -108,6 +108,9 @@ class RayLearner(Learner):
     """``Learner`` whose workers are Ray actors (see the module docstring)."""
 
     def __init__(self, args: Args, env_factory: EnvFactory, options: RayOptions | None = None) -> None:
+        if args.lr_anneal:
+            raise ValueError("Args.lr_anneal is not supported by the Ray backend (its learner applies the "
+                             "constant learning_rate); anneal with the embedded backend")
         super().__init__(args, env_factory)
         self.options = options or RayOptions()
         self.tallies = {i: WorkerTally(i, "") for i in range(args.workers)}

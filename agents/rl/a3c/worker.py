@@ -10,6 +10,7 @@ gradients with ``agents.rl.a3c.losses`` and hands the clipped gradients to the s
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,6 +73,7 @@ class Worker:
         self.storage = RolloutStorage(first, view.n, (view.obs_dim,), (view.act_dim,))
         self.episode = 0
         self.local_steps = 0
+        self._t_run = time.monotonic()  # Args.lr_anneal's clock; run() restarts it
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
         self.tally = EpisodeTally(view.n)
         self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
@@ -95,6 +97,7 @@ class Worker:
 
     def run(self) -> None:
         """Collect, learn, repeat."""
+        self._t_run = time.monotonic()  # Args.lr_anneal's clock: from this worker's first rollout
         while not self.g.stop.is_set() and self.g.env_steps.value < self.args.total_env_steps:
             self._sync()
             hp = self.g.hyper.read()
@@ -192,16 +195,17 @@ class Worker:
         a = self.args
         applied = math.isfinite(grad_norm)
         warming = self.g.policy_opt.steps < a.critic_warmup_updates  # the actor got no gradient
+        lr = a.policy_learning_rate(int(self.g.env_steps.value), time.monotonic() - self._t_run)
         if applied:
-            self.g.policy_opt.apply([p.grad for p in self._policy_params])
+            self.g.policy_opt.apply([p.grad for p in self._policy_params], lr=lr)
             bound_log_std_(self.g.policy, a.log_std_max)
         icm_applied = intrinsic.loss is not None and math.isfinite(icm_norm)
         if icm_applied:
             self.g.icm_opt.apply([p.grad for p in self._icm_head_params], lr=hp.icm_learning_rate)
             self.g.curiosity_opt.apply([p.grad for p in self._icm_encoder_params],
                                        lr=hp.curiosity_learning_rate)
-        rates = [("actor", a.learning_rate * a.actor_lr_scale if applied and not warming else 0.0),
-                 ("critic", a.learning_rate if applied else 0.0)]
+        rates = [("actor", lr * a.actor_lr_scale if applied and not warming else 0.0),
+                 ("critic", lr if applied else 0.0)]
         if self.local_icm is not None:
             rates += [("icm", hp.icm_learning_rate if icm_applied else 0.0),
                       ("curiosity", hp.curiosity_learning_rate if icm_applied else 0.0)]

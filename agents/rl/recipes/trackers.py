@@ -238,7 +238,8 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
     lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else algo["learning_rate"])
     hyper = replace(base.hyper, entropy_coefficient=algo["entropy_coef"],
                     gradient_clipping_norm=algo["grad_clip"])
-    return replace(base, init_policy=bc_path, learning_rate=lr, freeze_obs_norm=warm or cli.no_obs_norm,
+    return replace(base, init_policy=bc_path, learning_rate=lr, lr_anneal=cli.lr_anneal,
+                   freeze_obs_norm=warm or cli.no_obs_norm,
                    reward_scale=algo["reward_scale"], actor_lr_scale=actor_scale,
                    critic_warmup_updates=warmup,
                    mode=mode, srcw=base.srcw if preset == "off" else preset, gae_lambda=algo["gae_lambda"],
@@ -331,6 +332,9 @@ class TrackerOptions:
     """Hold the network's observation normaliser at mean 0, variance 1 (``Args.freeze_obs_norm``): the
     network sees the env's own scaling (positions / 200 m, velocities / 20 m/s). Default: running
     statistics from scratch; a warm start always holds the clone's."""
+    lr_anneal: bool = False
+    """``Args.lr_anneal``: the actor-critic's learning rate decays linearly to 0 over the A3C budget.
+    Default: constant."""
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
     srcw: str | None = None
@@ -413,7 +417,7 @@ _FLAGS = {f: "--" + f.replace("_", "-") for f in (
     "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
     "critic_warmup", "from_scratch", "gae_lambda", "t_max", "entropy_coef", "grad_clip", "return_norm",
-    "log_std_init", "action_bound_coef", "log_std_max", "no_obs_norm", "srcw", "target_policy",
+    "log_std_init", "action_bound_coef", "log_std_max", "no_obs_norm", "lr_anneal", "srcw", "target_policy",
     "eval_episodes", "run_dir", "resume", "out", "ship", "backend", "ray_address")}
 
 
@@ -478,6 +482,9 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--no-obs-norm", action="store_true",
                    help="hold the observation normaliser at mean 0, variance 1: the env's own scaling "
                         "(default: running statistics)")
+    p.add_argument("--lr-anneal", action="store_true",
+                   help="decay the actor-critic's learning rate linearly to 0 over the budget "
+                        "(default: constant)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
     p.add_argument("--srcw", default=None, choices=list(PRESET_CHOICES),

@@ -50,6 +50,7 @@ ONLINE_REFUSED = {
     "init_policy": "the online learner's start is OnlineConfig.init (--init, testbed up --learn-from)",
     "return_normalization": "the online trackers keep no shared return statistics",
     "progress_every_s": "the online learner logs per update, not on a timer",
+    "lr_anneal": "the online learner has no budget to anneal over: it runs until the run stops",
 }
 """``Args`` fields that mean nothing online: a value other than the default is refused, with the reason."""
 
