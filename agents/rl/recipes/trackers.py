@@ -548,7 +548,7 @@ def run(opts: TrackerOptions) -> int:
                         if k in ("learning_rate", "actor_lr_scale", "reward_scale", "critic_warmup_updates",
                                  "srcw", "mode", "freeze_obs_norm", "t_max", "gamma", "max_seconds",
                                  "gae_lambda", "log_std_init", "return_normalization", "action_bound_coef",
-                                 "log_std_max", "hyper")}
+                                 "log_std_max", "lr_anneal", "hyper")}
     factory = functools.partial(make_swarm_env, spec=spec)
     if opts.backend == "ray":
         from agents.rl.a3c.ray_backend import RayLearner, RayOptions
