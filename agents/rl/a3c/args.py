@@ -46,7 +46,8 @@ class Args:
     lr_anneal: bool = False
     """Decay the actor-critic's learning rate linearly to 0 over the budget (``policy_learning_rate``):
     the last updates of a run only polish the policy it ends with. Off: constant, the A3C of the paper.
-    The ICM's two learning rates are Table 1's (SRCW's when it tunes) either way."""
+    The ICM's two learning rates are Table 1's (SRCW's when it tunes) either way. A resumed run counts
+    the steps already taken against ``total_env_steps`` and its own time against ``max_seconds``."""
     optimiser: Literal["adam", "rmsprop"] = "adam"
     """Shared optimiser for the actor-critic (the ICM always uses shared Adam)."""
     hidden: tuple[int, ...] = (64, 64)
