@@ -222,7 +222,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
 
     \b
     Examples:
-      testbed train trackers --budget-s 3600 --mode a3c --from-scratch --episode-s 120 \\
+      testbed train trackers --budget-s 3600 --mode a3c --from-scratch --episode-s 120 --lr-anneal \\
           --target-policy agents/policies/target_a2c.pt
       testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship   # behaviour-cloning warm start
       testbed train trackers --budget-s 300 --mode a3c --reward-mode sparse --run-dir runs/sparse
