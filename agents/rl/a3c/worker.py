@@ -73,7 +73,7 @@ class Worker:
         self.storage = RolloutStorage(first, view.n, (view.obs_dim,), (view.act_dim,))
         self.episode = 0
         self.local_steps = 0
-        self._t_run = time.monotonic()  # Args.lr_anneal's clock; run() restarts it
+        self._t_run = time.monotonic()  # Args.lr_anneal's clock: from this worker's start
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
         self.tally = EpisodeTally(view.n)
         self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
@@ -97,7 +97,6 @@ class Worker:
 
     def run(self) -> None:
         """Collect, learn, repeat."""
-        self._t_run = time.monotonic()  # Args.lr_anneal's clock: from this worker's first rollout
         while not self.g.stop.is_set() and self.g.env_steps.value < self.args.total_env_steps:
             self._sync()
             hp = self.g.hyper.read()
