@@ -62,7 +62,8 @@ workers restarted by Ray on a 2-core machine that is busy with other work come b
 
 def _args(run_dir: Path, total: int, resume: bool = False) -> Args:
     return Args(mode="a3c-icm-srcw", workers=2, t_max=10, hidden=(32,), total_env_steps=total,
-                run_dir=str(run_dir), resume=resume, checkpoint_every_s=5.0, max_seconds=2 * FAULT_WAIT_S)
+                run_dir=str(run_dir), resume=resume, checkpoint_every_s=5.0, max_seconds=2 * FAULT_WAIT_S,
+                lr_anneal=True)
 
 
 def _children(pid: int) -> list[int]:
@@ -125,6 +126,11 @@ def test_workers_on_both_nodes_survive_kills_and_the_run_resumes(cluster: list[s
     scalars = read_scalars(tmp_path / "tb")
     assert "train/policy_loss" in scalars and "workers/0/restarts" in scalars  # the embedded tags, and more
     assert max(v for _, v in scalars["workers/0/restarts"]) >= 1
+    from agents.rl.tensorboard import learning_rate_tag
+
+    # lr_anneal on Ray: the learner applied the decaying rates its workers reported, restarts and all
+    rates = [v for _, v in sorted(scalars[learning_rate_tag("critic")])]
+    assert max(rates) < Args.learning_rate and rates[-1] < rates[0]
 
     resumed = RayLearner(_args(tmp_path, result.env_steps + 40, resume=True), SWARM).run()
     assert resumed.env_steps >= result.env_steps + 40

@@ -1,6 +1,7 @@
 """``Args.lr_anneal``: the actor-critic's learning rate decays linearly to 0 over whichever budget ends
-the run; the embedded workers apply (and report) the decayed rate; the learners that cannot honour
-it refuse it by name; the tracker recipe and ``testbed train trackers`` carry it through."""
+the run; the embedded workers apply (and report) the decayed rate; the Ray backend's workers anneal
+on the learner's clock; the online learner, which has no budget, refuses it by name; the tracker
+recipe and ``testbed train trackers`` carry it through."""
 
 from __future__ import annotations
 
@@ -10,10 +11,13 @@ import pytest
 import torch
 
 from agents.rl.a3c import Args, Learner
+from agents.rl.a3c.gradient_worker import GradientWorker, apply_packet, make_task
 from agents.rl.a3c.messages import UpdateReport
 from agents.rl.a3c.online.model import GlobalModel, OnlineConfig
+from agents.rl.a3c.shared import build_shared
 from agents.rl.recipes import trackers
 from tests.agents.test_a3c import point_env
+from tests.agents.test_a3c_gradient_worker import two_points
 
 
 def test_the_rate_is_constant_unless_annealed_and_follows_the_budget_that_binds() -> None:
@@ -78,14 +82,34 @@ def test_the_applied_rate_moves_the_weights_less_late_in_an_annealed_run(tmp_pat
     assert any(not torch.equal(b, p.detach()) for b, p in zip(before, opt.params, strict=True))
 
 
-def test_the_online_learner_and_the_ray_backend_refuse_it_by_name(tmp_path: Path) -> None:
+def test_the_online_learner_refuses_it_by_name(tmp_path: Path) -> None:
     args = Args(mode="a3c", hidden=(8,), t_max=5, run_dir=str(tmp_path), tensorboard=False, lr_anneal=True)
     with pytest.raises(ValueError, match="lr_anneal=True: the online learner has no budget"):
         GlobalModel(OnlineConfig(learn_dir=tmp_path, obs_dim=3, act_dim=2), args)
-    from agents.rl.a3c.ray_backend import RayLearner  # the test extras install Ray
 
-    with pytest.raises(ValueError, match="lr_anneal is not supported by the Ray backend"):
-        RayLearner(args, point_env)
+
+@pytest.mark.parametrize("elapsed_s", [0.0, 60.0])
+def test_the_ray_workers_anneal_on_the_learners_clock_and_the_learner_applies_their_rate(
+        elapsed_s: float) -> None:
+    """The Ray backend's worker half computes the rate from the task's step count and the learner's
+    clock (a worker restarted late in the run starts at the run's rate, not the configured one); the
+    learner applies the rate the worker reported."""
+    args = Args(mode="a3c", workers=1, t_max=6, hidden=(16,), seed=5, tensorboard=False, learning_rate=1e-2,
+                lr_anneal=True, total_env_steps=10**6, max_seconds=100.0)
+    g = build_shared(args, 2, 1, args.hyper)
+    start = [p.detach().clone() for p in g.policy_opt.params]
+    for attempt in range(2):  # a fresh worker each time: the restart case
+        packet = GradientWorker(0, args, two_points).compute(make_task(g, elapsed_s))
+        assert packet.policy_lr is not None
+        # the time budget binds (6 steps of 10**6); the rollout itself takes milliseconds
+        assert packet.policy_lr == pytest.approx(1e-2 * (1 - elapsed_s / 100.0), abs=1e-5), attempt
+        (report,) = [m for m in apply_packet(g, packet, args.freeze_obs_norm) if isinstance(m, UpdateReport)]
+        assert dict(report.learning_rates)["critic"] == packet.policy_lr
+    moved = max(float((p.detach() - b).abs().max()) for p, b in zip(g.policy_opt.params, start, strict=True))
+    # each of Adam's first steps moves a weight by about the rate (by exactly it, the first): two steps
+    # at the reported rate, not at the configured 1e-2 (at 60 s that would be 5x the rate)
+    rate = 1e-2 * (1 - elapsed_s / 100.0)
+    assert 0.99 * rate <= moved <= 2.5 * rate
 
 
 def test_the_recipe_carries_it_and_its_command_round_trips() -> None:

@@ -29,6 +29,7 @@ import contextlib
 import dataclasses
 import os
 import threading
+import time
 import uuid
 import weakref
 from collections.abc import Sequence
@@ -154,6 +155,9 @@ class Task:
     """The global optimiser's step count (the critic warm-up reads it)."""
     env_steps: int
     """Global environment steps when the task was sent (episode reports count on from it)."""
+    elapsed_s: float = 0.0
+    """The learner's run clock when the task was sent: ``Args.lr_anneal``'s time budget reads it, so
+    a restarted worker anneals on from where the run is, not from its own start."""
 
 
 @dataclass(frozen=True)
@@ -179,6 +183,9 @@ class GradientPacket:
     for the global normaliser to fold in (None when it is frozen)."""
     messages: list[WorkerMessage] = field(default_factory=list)
     """The ``UpdateReport`` of this update and any ``EpisodeReport``s, in order."""
+    policy_lr: float | None = None
+    """The actor-critic's learning rate the worker computed for this update
+    (``Args.policy_learning_rate``) and reported; the learner applies this one."""
 
     @property
     def nbytes(self) -> int:
@@ -284,6 +291,7 @@ class GradientWorker:
             if sink is not None:
                 sink.grads, sink.lr = None, None
         g.env_steps.value = task.env_steps
+        w._t_run = time.monotonic() - task.elapsed_s  # Args.lr_anneal's clock: the learner's
         steps_before = w.local_steps
         w._sync()
         roll = w._collect(task.hyper.rollout_length)
@@ -298,7 +306,8 @@ class GradientWorker:
             policy_sink.grads, icm_sink.grads if icm_sink is not None else None,
             icm_sink.lr if icm_sink is not None else None,
             curiosity_sink.grads if curiosity_sink is not None else None,
-            curiosity_sink.lr if curiosity_sink is not None else None, moments, self.out.drain())
+            curiosity_sink.lr if curiosity_sink is not None else None, moments, self.out.drain(),
+            policy_lr=policy_sink.lr)
 
     def close(self) -> None:
         """Close the environment (and its servers)."""
@@ -307,11 +316,11 @@ class GradientWorker:
 
 def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool,
                  log_std_max: float | None = None) -> list[WorkerMessage]:
-    """Apply ``p`` to the global state as the embedded worker would (``log_std_max``:
-    ``Args.log_std_max``); count its steps; return its messages with the ``UpdateReport`` stamped with
-    the global update number and step count."""
+    """Apply ``p`` to the global state as the embedded worker would (at the rate it computed;
+    ``log_std_max``: ``Args.log_std_max``); count its steps; return its messages with the
+    ``UpdateReport`` stamped with the global update number and step count."""
     if p.policy_grads is not None:
-        g.policy_opt.apply(p.policy_grads.for_optimiser(g.policy_opt.params), lr=None)
+        g.policy_opt.apply(p.policy_grads.for_optimiser(g.policy_opt.params), lr=p.policy_lr)
         bound_log_std_(g.policy, log_std_max)
     if g.icm_opt is not None and p.icm_grads is not None:
         g.icm_opt.apply(p.icm_grads.for_optimiser(g.icm_opt.params), lr=p.icm_lr)
@@ -330,10 +339,11 @@ def apply_packet(g: Shared, p: GradientPacket, freeze_obs_norm: bool,
     return stamped
 
 
-def make_task(g: Shared) -> Task:
-    """The task a worker gets next: the global networks now, the live hyperparameters, counters."""
+def make_task(g: Shared, elapsed_s: float = 0.0) -> Task:
+    """The task a worker gets next: the global networks now, the live hyperparameters, counters and
+    the run's clock (``elapsed_s``, seconds since the learner started)."""
     return Task(packer(g.policy).pack(), packer(g.icm).pack() if g.icm is not None else None,
-                g.hyper.read(), g.policy_opt.steps, int(g.env_steps.value))
+                g.hyper.read(), g.policy_opt.steps, int(g.env_steps.value), elapsed_s)
 
 
 __all__ = ["FlatGrads", "FlatState", "GradientPacket", "GradientSink", "GradientWorker", "StatePacker",

@@ -108,9 +108,6 @@ class RayLearner(Learner):
     """``Learner`` whose workers are Ray actors (see the module docstring)."""
 
     def __init__(self, args: Args, env_factory: EnvFactory, options: RayOptions | None = None) -> None:
-        if args.lr_anneal:
-            raise ValueError("Args.lr_anneal is not supported by the Ray backend (its learner applies the "
-                             "constant learning_rate); anneal with the embedded backend")
         super().__init__(args, env_factory)
         self.options = options or RayOptions()
         self.tallies = {i: WorkerTally(i, "") for i in range(args.workers)}
@@ -210,7 +207,7 @@ class RayLearner(Learner):
         pending: dict[Any, tuple[int, str]] = {}
 
         def submit(i: int) -> None:
-            pending[self._actors[i].compute.remote(make_task(self.g))] = (i, "compute")
+            pending[self._actors[i].compute.remote(make_task(self.g, time.monotonic() - t0))] = (i, "compute")
 
         def ask_hello(i: int) -> None:
             pending[self._actors[i].hello.remote()] = (i, "hello")
