@@ -168,10 +168,11 @@ def run_one(mode: str, variant: str, seed: int, cli: argparse.Namespace) -> dict
     spec = SwarmSpec(n_trackers=cli.trackers, reward_mode=mode, episode_s=cli.episode_s,
                      delay_steps=cli.delay_steps, shaping_weight=cli.shaping, shaping_gamma=Args.gamma,
                      curriculum=cli.curriculum, target_policy=cli.target_policy)
-    # the tracker recipe's learner settings (FROM_SCRATCH unless --classic); a3c-icm-srcw runs the
-    # --srcw preset (paper by default), whose draws replace the entropy, clip and rollout length;
+    # the tracker recipe's learner settings (FROM_SCRATCH unless --classic) at a constant learning
+    # rate, as every experiment in docs/results.md ran (--set lr_anneal=true anneals); a3c-icm-srcw runs
+    # the --srcw preset (paper by default), whose draws replace the entropy, clip and rollout length;
     # a3c-icm keeps them fixed
-    opts = TrackerOptions(mode=variant, from_scratch=not cli.classic,  # type: ignore[arg-type]
+    opts = TrackerOptions(mode=variant, from_scratch=not cli.classic, lr_anneal=False,  # type: ignore[arg-type]
                           reward_scale=cli.reward_scale, reward_mode=mode, delay_steps=cli.delay_steps,
                           workers=cli.workers, log_std_max=cli.log_std_max, srcw=cli.srcw)
     base = Args(mode=variant, seed=seed, workers=cli.workers)  # type: ignore[arg-type]
@@ -374,7 +375,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
                    help="Args.reward_scale (default: the recipe's, 1 from scratch, 0.05 with --classic)")
     p.add_argument("--classic", action="store_true",
                    help="the recipe's settings without --from-scratch (A3C n-step returns over 20 steps, "
-                        "Table 1's entropy and clip, rewards x 0.05); default: its FROM_SCRATCH settings")
+                        "Table 1's entropy and clip, rewards x 0.05); default: its FROM_SCRATCH settings at "
+                        "a constant learning rate")
     p.add_argument("--log-std-max", type=float, default=None,
                    help="keep the policy's log-std <= this (Args.log_std_max, a departure from the paper)")
     p.add_argument("--srcw", default="paper", choices=["paper", "paper-entropy-0"],

@@ -183,16 +183,16 @@ def _lr_shown() -> str:
 @click.option("--from-scratch", is_flag=True,
               help="The recipe's from-scratch settings (agents.rl.recipes.trackers.FROM_SCRATCH): GAE 0.95, "
                    "rollouts of 32, rewards divided by the running std of the return, entropy 0, clip 0.5, "
-                   "lr 7e-4, log-std -1.0, the action-bound loss.")
+                   "lr 7e-4 annealed to 0, log-std -1.0, the action-bound loss.")
 @click.option("--log-std-max", type=float, default=None,
               help="Keep the policy's log-std <= this after every update (Args.log_std_max; a departure "
                    "from the paper; default: unbounded).")
 @click.option("--no-obs-norm", is_flag=True,
               help="Hold the observation normaliser at mean 0, variance 1 (Args.freeze_obs_norm): the "
                    "network sees the env's own scaling. Default: running statistics.")
-@click.option("--lr-anneal", is_flag=True,
+@click.option("--lr-anneal/--no-lr-anneal", default=None,
               help="Decay the actor-critic's learning rate linearly to 0 over the budget (Args.lr_anneal). "
-                   "Default: constant.")
+                   "Default: on with --from-scratch, else constant.")
 @click.option("--target-policy", type=click.Path(path_type=Path, dir_okay=False, exists=True), default=None,
               help="Target policy file (e.g. agents/policies/target_a2c.pt; default: scripted autopilot).")
 @_opt("--eval-episodes", recipe="trackers", pick=lambda o: o.eval_episodes, type=click.IntRange(min=1),
@@ -211,7 +211,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
                        workers: int,
                        reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
                        from_scratch: bool, log_std_max: float | None, no_obs_norm: bool,
-                       lr_anneal: bool, target_policy: Path | None,
+                       lr_anneal: bool | None, target_policy: Path | None,
                        eval_episodes: int, out: Path | None,
                        ship: bool, backend: str,
                        ray_address: str | None) -> None:
@@ -222,7 +222,7 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
 
     \b
     Examples:
-      testbed train trackers --budget-s 3600 --mode a3c --from-scratch --episode-s 120 --lr-anneal \\
+      testbed train trackers --budget-s 3600 --mode a3c --from-scratch --episode-s 120 \\
           --target-policy agents/policies/target_a2c.pt
       testbed train trackers --budget-s 1800 --warm-start-steps 6000 --ship   # behaviour-cloning warm start
       testbed train trackers --budget-s 300 --mode a3c --reward-mode sparse --run-dir runs/sparse

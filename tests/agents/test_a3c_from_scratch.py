@@ -151,14 +151,16 @@ def test_the_recipe_from_scratch_settings_reach_args_and_each_flag_overrides_the
     assert (args.gae_lambda, args.t_max, args.return_normalization, args.reward_scale) == (
         0.95, 48, True, 1.0)
     assert (args.hyper.entropy_coefficient, args.hyper.gradient_clipping_norm) == (0.0, 0.5)
-    assert (args.learning_rate, args.log_std_init, args.action_bound_coef) == (7e-4, -1.0, 1.0)
+    assert (args.learning_rate, args.log_std_init, args.action_bound_coef, args.lr_anneal) == (
+        7e-4, -1.0, 1.0, True)
     own = trackers.a3c_args(trackers.parse(["--from-scratch", "--learning-rate", "1e-3",
                                             "--action-bound-coef", "0"]), Args(mode="a3c"), None)
     assert (own.learning_rate, own.action_bound_coef) == (1e-3, 0.0)
     classic = trackers.a3c_args(trackers.parse([]), Args(), None)
     assert (classic.gae_lambda, classic.t_max, classic.return_normalization, classic.reward_scale) == (
         1.0, 20, False, 0.05)
-    assert (classic.learning_rate, classic.action_bound_coef) == (Args.learning_rate, 0.0)
+    assert (classic.learning_rate, classic.action_bound_coef, classic.lr_anneal) == (Args.learning_rate, 0.0,
+                                                                                      False)
     assert classic.hyper == Args().hyper
     with pytest.raises(ValueError, match="longer than the rollout"):
         trackers.TrackerOptions(reward_mode="delayed", delay_steps=60, t_max=64)

@@ -112,10 +112,15 @@ def test_the_ray_workers_anneal_on_the_learners_clock_and_the_learner_applies_th
     assert 0.99 * rate <= moved <= 2.5 * rate
 
 
-def test_the_recipe_carries_it_and_its_command_round_trips() -> None:
-    opts = trackers.parse(["--mode", "a3c", "--from-scratch", "--lr-anneal"])
-    assert opts.lr_anneal and "--lr-anneal" in trackers.command(opts)
-    assert trackers.parse(trackers.command(opts).split()[3:]) == opts
-    assert trackers.a3c_args(opts, Args(mode="a3c"), None).lr_anneal
-    plain = trackers.parse(["--mode", "a3c", "--from-scratch"])
-    assert not plain.lr_anneal and not trackers.a3c_args(plain, Args(mode="a3c"), None).lr_anneal
+def test_the_recipe_anneals_from_scratch_unless_told_not_to_and_its_commands_round_trip() -> None:
+    def anneals(argv: list[str]) -> bool:
+        opts = trackers.parse(argv)
+        assert trackers.parse(trackers.command(opts).split()[3:]) == opts
+        return trackers.a3c_args(opts, Args(mode="a3c"), None).lr_anneal
+
+    assert anneals(["--mode", "a3c", "--from-scratch"])  # part of FROM_SCRATCH
+    assert not anneals(["--mode", "a3c", "--from-scratch", "--no-lr-anneal"])
+    assert "--no-lr-anneal" in trackers.command(trackers.parse(["--from-scratch", "--no-lr-anneal"]))
+    assert not anneals(["--mode", "a3c"])  # CLASSIC: constant
+    assert anneals(["--mode", "a3c", "--lr-anneal"])
+    assert anneals(["--mode", "a3c", "--from-scratch", "--lr-anneal"])  # the shipped card's command

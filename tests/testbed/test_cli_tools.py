@@ -265,7 +265,7 @@ def test_train_help_shows_the_recipes_real_defaults() -> None:
     assert f"Args.learning_rate, {A3CArgs.learning_rate:g}" in trackers
     assert "--log-std-max FLOAT Keep the policy's log-std <= this" in trackers
     assert "--no-obs-norm Hold the observation normaliser at mean 0, variance 1" in trackers
-    assert "--lr-anneal Decay the actor-critic's learning rate linearly to 0 over the budget" in trackers
+    assert "--lr-anneal / --no-lr-anneal Decay the actor-critic's learning rate linearly to 0" in trackers
 
 
 def test_train_target_tiny_budget_writes_a_checkpoint_and_a_policy(tmp_path: Path) -> None:

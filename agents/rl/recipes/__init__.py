@@ -22,7 +22,8 @@ from typing import Any
 
 def command_argv(options: Any, flags: Mapping[str, str]) -> list[str]:
     """The arguments that ``parse`` turns back into ``options``: every field that differs from its
-    default, under its flag in ``flags`` (``True`` booleans as bare flags, sequences as several values).
+    default, under its flag in ``flags`` (booleans as bare flags, ``--no-`` ones for a ``False`` that is
+    not the default; sequences as several values).
     Fields not in ``flags`` must be given there by the caller."""
     argv: list[str] = []
     default = type(options)()
@@ -32,7 +33,7 @@ def command_argv(options: Any, flags: Mapping[str, str]) -> list[str]:
             continue
         flag = flags[f.name]
         if isinstance(value, bool):
-            argv += [flag] if value else []
+            argv += [flag if value else "--no-" + flag.removeprefix("--")]
         elif isinstance(value, tuple | list):
             argv += [flag, *(str(v) for v in value)]
         else:

@@ -238,7 +238,7 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
     lr = cli.learning_rate if cli.learning_rate is not None else (1e-4 if warm else algo["learning_rate"])
     hyper = replace(base.hyper, entropy_coefficient=algo["entropy_coef"],
                     gradient_clipping_norm=algo["grad_clip"])
-    return replace(base, init_policy=bc_path, learning_rate=lr, lr_anneal=cli.lr_anneal,
+    return replace(base, init_policy=bc_path, learning_rate=lr, lr_anneal=bool(algo["lr_anneal"]),
                    freeze_obs_norm=warm or cli.no_obs_norm,
                    reward_scale=algo["reward_scale"], actor_lr_scale=actor_scale,
                    critic_warmup_updates=warmup,
@@ -250,15 +250,16 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
 
 FROM_SCRATCH: dict[str, float] = {"gae_lambda": 0.95, "t_max": 32, "entropy_coef": 0.0, "grad_clip": 0.5,
                                   "return_norm": True, "reward_scale": 1.0, "log_std_init": -1.0,
-                                  "learning_rate": 7e-4, "action_bound_coef": 1.0}
+                                  "learning_rate": 7e-4, "action_bound_coef": 1.0, "lr_anneal": 1.0}
 """``--from-scratch``: the settings of SB3's PPO recipe that learns this task from scratch, carried over
 to A3C where A3C has them -- GAE with lambda 0.95, rewards divided by the running spread of the
 discounted return (``Args.return_normalization``, VecNormalize's ``norm_reward``) instead of a fixed
 scale, no entropy bonus, a global gradient clip of 0.5 -- and rollouts of 32 steps (64 tracker-steps
 per update with 2 trackers) instead of A3C's 20; then what this recipe's own runs chose (docs/results.md,
-"Trackers from scratch"): learning rate 7e-4, initial log-std -1.0 (std 0.37) and the action-bound
-loss (``Args.action_bound_coef``: keeps the policy's means inside the action box the env clips to,
-where the policy gradient can still move them). Each value can be overridden by its own flag. They are the
+"Trackers from scratch"): learning rate 7e-4, decaying linearly to 0 over the budget
+(``Args.lr_anneal``), initial log-std -1.0 (std 0.37) and the action-bound loss
+(``Args.action_bound_coef``: keeps the policy's means inside the action box the env clips to, where
+the policy gradient can still move them). Each value can be overridden by its own flag. They are the
 fixed hyperparameters of modes a3c and a3c-icm; mode a3c-icm-srcw's draws replace the entropy, clip
 and rollout length."""
 
@@ -266,9 +267,10 @@ CLASSIC: dict[str, float] = {"gae_lambda": Args.gae_lambda, "t_max": Args.t_max,
                              "entropy_coef": Hyperparams().entropy_coefficient,
                              "grad_clip": Hyperparams().gradient_clipping_norm, "return_norm": False,
                              "reward_scale": 0.05, "log_std_init": Args.log_std_init,
-                             "learning_rate": Args.learning_rate, "action_bound_coef": 0.0}
+                             "learning_rate": Args.learning_rate, "action_bound_coef": 0.0, "lr_anneal": 0.0}
 """The settings without ``--from-scratch``: A3C's n-step returns (lambda 1) over 20 steps, Table 1's
-fixed entropy 0.01 and clip 40, rewards x 0.05 (dense returns ~100 -> ~5), the A3C loss alone."""
+fixed entropy 0.01 and clip 40, rewards x 0.05 (dense returns ~100 -> ~5), the A3C loss alone, a
+constant learning rate."""
 
 
 # -- options, run, main ---------------------------------------------------------------------------------
@@ -332,9 +334,9 @@ class TrackerOptions:
     """Hold the network's observation normaliser at mean 0, variance 1 (``Args.freeze_obs_norm``): the
     network sees the env's own scaling (positions / 200 m, velocities / 20 m/s). Default: running
     statistics from scratch; a warm start always holds the clone's."""
-    lr_anneal: bool = False
-    """``Args.lr_anneal``: the actor-critic's learning rate decays linearly to 0 over the A3C budget.
-    Default: constant."""
+    lr_anneal: bool | None = None
+    """``Args.lr_anneal``: the actor-critic's learning rate decays linearly to 0 over the A3C budget;
+    None: the configuration's (on with ``from_scratch``, else a constant rate)."""
     critic_warmup: int | None = None
     """Updates with the actor frozen; None: 500 after a warm start, else 0."""
     srcw: str | None = None
@@ -380,7 +382,7 @@ class TrackerOptions:
         """The learner's settings: ``FROM_SCRATCH`` or ``CLASSIC``, each overridden by its own option."""
         out = dict(FROM_SCRATCH if self.from_scratch else CLASSIC)
         for key in ("gae_lambda", "t_max", "entropy_coef", "grad_clip", "reward_scale", "log_std_init",
-                    "learning_rate", "action_bound_coef"):
+                    "learning_rate", "action_bound_coef", "lr_anneal"):
             if getattr(self, key) is not None:
                 out[key] = getattr(self, key)
         out["return_norm"] = bool(out["return_norm"]) or self.return_norm
@@ -462,8 +464,8 @@ def parse(argv: list[str] | None) -> TrackerOptions:
                    help="Args.reward_scale (default 0.05: dense returns ~100 -> ~5; 1 with --from-scratch)")
     p.add_argument("--from-scratch", action="store_true",
                    help="the from-scratch settings (FROM_SCRATCH): GAE lambda 0.95, rollouts of 32, rewards "
-                        "divided by the running std of the return, entropy 0, gradient clip 0.5, lr 7e-4, "
-                        "log-std -1.0, action-bound loss 1 (each flag overrides its own)")
+                        "divided by the running std of the return, entropy 0, gradient clip 0.5, lr 7e-4 "
+                        "annealed to 0, log-std -1.0, action-bound loss 1 (each flag overrides its own)")
     p.add_argument("--gae-lambda", type=float, default=None, help="GAE lambda (1 = n-step returns)")
     p.add_argument("--t-max", type=int, default=None, help="rollout length, steps")
     p.add_argument("--entropy-coef", type=float, default=None,
@@ -482,9 +484,9 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--no-obs-norm", action="store_true",
                    help="hold the observation normaliser at mean 0, variance 1: the env's own scaling "
                         "(default: running statistics)")
-    p.add_argument("--lr-anneal", action="store_true",
+    p.add_argument("--lr-anneal", action=argparse.BooleanOptionalAction, default=None,
                    help="decay the actor-critic's learning rate linearly to 0 over the budget "
-                        "(default: constant)")
+                        "(default: on with --from-scratch, else constant)")
     p.add_argument("--critic-warmup", type=int, default=None,
                    help="updates with the actor frozen (default 500 after a warm start, else 0)")
     p.add_argument("--srcw", default=None, choices=list(PRESET_CHOICES),
