@@ -250,7 +250,7 @@ def a3c_args(cli: TrackerOptions, base: Args, bc_path: str | None) -> Args:
 
 FROM_SCRATCH: dict[str, float] = {"gae_lambda": 0.95, "t_max": 32, "entropy_coef": 0.0, "grad_clip": 0.5,
                                   "return_norm": True, "reward_scale": 1.0, "log_std_init": -1.0,
-                                  "learning_rate": 7e-4, "action_bound_coef": 1.0, "lr_anneal": 1.0}
+                                  "learning_rate": 7e-4, "action_bound_coef": 1.0, "lr_anneal": True}
 """``--from-scratch``: the settings of SB3's PPO recipe that learns this task from scratch, carried over
 to A3C where A3C has them -- GAE with lambda 0.95, rewards divided by the running spread of the
 discounted return (``Args.return_normalization``, VecNormalize's ``norm_reward``) instead of a fixed
@@ -267,7 +267,8 @@ CLASSIC: dict[str, float] = {"gae_lambda": Args.gae_lambda, "t_max": Args.t_max,
                              "entropy_coef": Hyperparams().entropy_coefficient,
                              "grad_clip": Hyperparams().gradient_clipping_norm, "return_norm": False,
                              "reward_scale": 0.05, "log_std_init": Args.log_std_init,
-                             "learning_rate": Args.learning_rate, "action_bound_coef": 0.0, "lr_anneal": 0.0}
+                             "learning_rate": Args.learning_rate, "action_bound_coef": 0.0,
+                             "lr_anneal": False}
 """The settings without ``--from-scratch``: A3C's n-step returns (lambda 1) over 20 steps, Table 1's
 fixed entropy 0.01 and clip 40, rewards x 0.05 (dense returns ~100 -> ~5), the A3C loss alone, a
 constant learning rate."""
