@@ -1,7 +1,8 @@
 """Several seeds of one tracker recipe side by side: the evaluation each policy card records, the
 mean over seeds with a 95 % Student-t interval, and the scripted law on the same courses.
 
-Each ``CARD`` is the JSON card the recipe writes beside its policy (``RUN_DIR/tracker_a3c.json``).
+Each ``CARD`` is the JSON card the recipe writes beside its policy (``RUN_DIR/tracker_a3c.json``; the
+policy file's own path names the same card).
 The recipe's own evaluation (``card["evaluation"]``, courses 900000-...) is summarised; with
 ``--more`` the card's ``evaluation_more`` block of that name instead (the shipped card carries
 ``seeds_901000_901009``). Every card must have been evaluated on the same courses, or the averages
@@ -18,12 +19,13 @@ and says where the recipe's mean lies, not where one more run will land.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import sys
 from pathlib import Path
 from typing import Any
+
+from agents.policies import PolicyFileError, policy_card
 
 METRICS = (
     ("mean_slot_distance_m", "mean slot distance, m", 1.0),
@@ -73,8 +75,8 @@ def summary(paths: list[Path], more: str | None) -> str:
     rows, law, courses = [], None, None
     for path in paths:
         try:
-            card = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
+            card = policy_card(path)
+        except PolicyFileError as e:
             raise SystemExit(f"{path}: not a readable policy card ({e})") from None
         got, policy, scripted = evaluation_of(card, path, more)
         if courses is None:
