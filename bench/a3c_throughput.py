@@ -47,13 +47,15 @@ def jsbgym_env(worker_id: int, seed: int) -> Any:
     return gym.make(JSBGYM_ENV)
 
 
-def a3c_steps_per_s(steps: int, seed: int, factory: Callable[[int, int], Any]) -> float:
-    """Our A3C-ICM with 2 workers: env steps/s once every worker is ready."""
+def a3c_steps_per_s(steps: int, seed: int, factory: Callable[[int, int], Any],
+                    envs_per_worker: int = 1) -> float:
+    """Our A3C-ICM with 2 workers (each stepping ``envs_per_worker`` environments): env steps/s once
+    every worker is ready."""
     from agents.rl.a3c import Args, train
 
     with tempfile.TemporaryDirectory(prefix="a3c-bench-") as run_dir:
-        args = Args(mode="a3c-icm", seed=seed, workers=2, total_env_steps=steps, run_dir=run_dir,
-                    tensorboard=False, checkpoint_every_s=1e9)
+        args = Args(mode="a3c-icm", seed=seed, workers=2, envs_per_worker=envs_per_worker,
+                    total_env_steps=steps, run_dir=run_dir, tensorboard=False, checkpoint_every_s=1e9)
         return train(args, factory).env_steps_per_s
 
 

@@ -15,6 +15,9 @@ allow if nothing but JSBSim ran? Rows, in swarm steps per second (one step moves
 * the last two again with each swarm's 3 aircraft served by one fdm_server process
   (``--aircraft-count 3``, ``SwarmSpec.aircraft_per_server``): the same flight bit for bit, one
   process wake-up per step instead of three.
+* those two again with two swarms per process (``Args.envs_per_worker``, ``SwarmsView``): both
+  swarms' controls go out before either's states are read, so one swarm's server integrates while
+  the process works on the other's states.
 
 Each row's ratio is against the ceiling; rows interleave over ``--repeats`` runs and the medians
 are reported. Goal: A3C at >= 0.6 of the ceiling (``GOAL_RATIO``).
@@ -71,28 +74,29 @@ def _ceiling_process(steps: int, start: Any, out: Any) -> None:
     out.put(steps / (time.perf_counter() - t0))
 
 
-def _swarm_env_process(steps: int, seed: int, per_server: int, start: Any, out: Any) -> None:
-    """One worker's share of the env row: a ``SwarmEnv`` stepped with random actions."""
+def _swarm_env_process(steps: int, seed: int, per_server: int, n_envs: int, start: Any, out: Any) -> None:
+    """One worker's share of the env row: ``n_envs`` ``SwarmEnv`` stepped with random actions through
+    a worker's view (``agents.rl.a3c.agents_view.worker_view``), as an A3C worker steps them."""
     os.environ["OMP_NUM_THREADS"] = "1"
     import numpy as np
 
     from agents.rl.a3c import SwarmSpec, make_swarm_env
+    from agents.rl.a3c.agents_view import worker_view
 
     spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=per_server)
-    env = make_swarm_env(0, seed, spec=spec)
+    view = worker_view(functools.partial(make_swarm_env, spec=spec), 0, seed, n_envs)
     rng = np.random.default_rng(seed)
     try:
-        env.reset(seed=seed)
+        view.reset(seed=seed)
         start.wait()
         t0 = time.perf_counter()
-        for _ in range(steps):
-            acts = {a: rng.uniform(-1, 1, 4).astype(np.float32) for a in env.agents}
-            env.step(acts)
-            if not env.agents:
-                env.reset()
-        out.put(steps / (time.perf_counter() - t0))
+        for _ in range(steps // n_envs):
+            res = view.step(rng.uniform(-1, 1, (view.n, view.act_dim)).astype(np.float32))
+            for group in res.ended:
+                view.reset_group(group)
+        out.put(steps // n_envs * n_envs / (time.perf_counter() - t0))
     finally:
-        env.close()
+        view.close()
 
 
 def _two_processes(target: Callable[..., None], *args: Any) -> float:
@@ -118,18 +122,18 @@ def ceiling_steps_per_s(steps: int) -> float:
     return _two_processes(_ceiling_process, steps)
 
 
-def swarm_env_steps_per_s(steps: int, seed: int, per_server: int) -> float:
-    """Two processes stepping a ``SwarmEnv`` each (no learning)."""
-    return _two_processes(_swarm_env_process, steps // WORKERS, seed, per_server)
+def swarm_env_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 1) -> float:
+    """Two processes stepping ``n_envs`` ``SwarmEnv`` each (no learning)."""
+    return _two_processes(_swarm_env_process, steps // WORKERS, seed, per_server, n_envs)
 
 
-def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int) -> float:
-    """A3C-ICM, 2 workers, on ``SwarmEnv`` (``bench.a3c_throughput``)."""
+def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 1) -> float:
+    """A3C-ICM, 2 workers, each on ``n_envs`` ``SwarmEnv`` (``bench.a3c_throughput``)."""
     from agents.rl.a3c import SwarmSpec, make_swarm_env
     from bench.a3c_throughput import a3c_steps_per_s
 
     spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=per_server)
-    return a3c_steps_per_s(steps, seed, functools.partial(make_swarm_env, spec=spec))
+    return a3c_steps_per_s(steps, seed, functools.partial(make_swarm_env, spec=spec), n_envs)
 
 
 def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
@@ -142,6 +146,8 @@ def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, A
         "A3C-ICM on the swarm": lambda s: a3c_swarm_steps_per_s(steps, s, 1),
         "swarm env, 3 aircraft/server": lambda s: swarm_env_steps_per_s(steps, s, N_AIRCRAFT),
         "A3C-ICM, 3 aircraft/server": lambda s: a3c_swarm_steps_per_s(steps, s, N_AIRCRAFT),
+        "swarm env, 2 swarms/process": lambda s: swarm_env_steps_per_s(steps, s, N_AIRCRAFT, 2),
+        "A3C-ICM, 2 swarms/worker": lambda s: a3c_swarm_steps_per_s(steps, s, N_AIRCRAFT, 2),
     }
     return interleaved_rows(cases, repeats, seed, "swarm_steps/s")
 

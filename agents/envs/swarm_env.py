@@ -7,7 +7,9 @@ returning ``TargetEnv``'s action, e.g. a trained A2C policy). Each tracker is an
 ``observations.tracker_observation`` (own heading frame, padded for ``max_trackers``), its reward
 ``rewards.TrackerReward`` in the configured mode. A tracker missing from the actions dict (its
 agent died, or it is not learning) is flown by ``FormationGuidance``, as is a tracker after its
-agent's episode ended. Every step sends all controls first, then gathers all states.
+agent's episode ended. Every step sends all controls first, then gathers all states; the two halves
+are ``step_async`` and ``step_wait``, so one process can keep several swarms' servers busy at once
+(``agents.rl.a3c.agents_view.SwarmsView``).
 
 Termination of a tracker: below ``min_agl_m``, slower than ``min_airspeed_mps``, or farther than
 ``max_slot_distance_m`` from its slot (lost); all trackers terminate if the target crashes.
@@ -194,6 +196,7 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         self._rng = np.random.default_rng()
         self._course: Course | None = None
         self._states: list[AircraftState] = []
+        self._pending: list[str] | None = None  # the live agents of a step_async not yet collected
         self._t0 = 0.0
 
     def observation_space(self, agent: str) -> gym.spaces.Box:
@@ -237,6 +240,9 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
         """New course, target and trackers at their starts; a seed reproduces the episode exactly."""
+        if self._pending is not None:  # a step sent and never collected: its replies are drained
+            self._pending = None
+            self._require_fleet().receive()
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         cfg = self.config
@@ -286,9 +292,18 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
     ) -> tuple[
         dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]]
     ]:
-        """One decision for everyone: all controls out, then all states in."""
+        """One decision for everyone: all controls out, then all states in (``step_async`` then
+        ``step_wait``)."""
+        self.step_async(actions)
+        return self.step_wait()
+
+    def step_async(self, actions: dict[str, np.ndarray]) -> None:
+        """The first half of ``step``: every aircraft's controls sent, its server integrating. Another
+        env's step can run while this one's servers work; collect with ``step_wait``."""
         if not self.agents:
             raise RuntimeError("the episode is over; call reset()")
+        if self._pending is not None:
+            raise RuntimeError("step_async() twice without step_wait()")
         cfg, dt = self.config, self.config.link.dt_s
         live = list(self.agents)
         controls = [self._target_controls()]
@@ -302,7 +317,21 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
                         action, cfg.action_mode, own, self._stabilisers[i], dt, cfg.action_scales
                     )
                 )
-        self._states = self._require_fleet().step(controls)
+        self._require_fleet().send(controls)
+        self._pending = live
+
+    def step_wait(
+        self,
+    ) -> tuple[
+        dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool], dict[str, dict[str, Any]]
+    ]:
+        """The second half of ``step``: gather every state the last ``step_async`` asked for; returns
+        what ``step`` returns."""
+        if self._pending is None:
+            raise RuntimeError("step_wait() without step_async()")
+        cfg, live = self.config, self._pending
+        self._pending = None
+        self._states = self._require_fleet().receive()
 
         truncated = self.elapsed_s() >= cfg.episode_s - 1e-9
         target_down = self.target_state.agl_m < cfg.min_agl_m

@@ -90,6 +90,6 @@ class ReturnTracker:
         self.returns[np.asarray(done, bool)] = 0.0
         return seen
 
-    def reset(self) -> None:
-        """Every agent starts a new episode."""
-        self.returns[:] = 0.0
+    def reset(self, rows: slice = slice(None)) -> None:
+        """The agents of ``rows`` (default: every agent) start a new episode."""
+        self.returns[rows] = 0.0

@@ -140,8 +140,8 @@ def test_offline_worker_and_online_tracker_compute_the_same_gradients(tmp_path: 
 
 
 # -- every Args field online: honoured or refused ------------------------------------------------------
-NON_DEFAULT = {"workers": 4, "total_env_steps": 5, "max_seconds": 5.0, "checkpoint_every_s": 5.0,
-               "stop_grace_s": 1.0, "resume": True, "init_policy": "somewhere.pt",
+NON_DEFAULT = {"workers": 4, "envs_per_worker": 2, "total_env_steps": 5, "max_seconds": 5.0,
+               "checkpoint_every_s": 5.0, "stop_grace_s": 1.0, "resume": True, "init_policy": "somewhere.pt",
                "return_normalization": True, "progress_every_s": 5.0, "lr_anneal": True}
 
 

@@ -194,7 +194,8 @@ def test_bench_swarm_throughput_rows_are_against_the_in_process_ceiling() -> Non
     rows = json.loads(result.stdout)
     assert [r["name"] for r in rows] == ["ceiling: JSBSim in-process", "swarm env, 2 processes",
                                          "A3C-ICM on the swarm", "swarm env, 3 aircraft/server",
-                                         "A3C-ICM, 3 aircraft/server"]
+                                         "A3C-ICM, 3 aircraft/server", "swarm env, 2 swarms/process",
+                                         "A3C-ICM, 2 swarms/worker"]
     for row in rows:
         assert BENCH_KEYS <= set(row) and row["bench"] == "swarm_throughput", row
         assert row["unit"] == "swarm_steps/s" and row["value"] > 0

@@ -32,6 +32,11 @@ class Args:
     """Seeds torch in the learner and ``seed * 1000 + worker_id`` in each worker and its env."""
     workers: int = 2
     """Asynchronous worker processes (more workers than CPU cores only interleave)."""
+    envs_per_worker: int = 1
+    """Environments each worker steps together (``agents_view.SwarmsView``): all are sent their
+    actions before any is collected, so one swarm's servers integrate while the worker reads
+    another's; their agents are rows of the same rollout, and one rollout step is this many
+    environment steps of ``total_env_steps``."""
     t_max: int = 20
     """Rollout length per update, steps of the worker's environment (A3C and noreward-rl: 20). Table 1's
     ``rollout_length``: with SRCW the tuner's draw replaces it."""
@@ -135,8 +140,9 @@ class Args:
         return self.learning_rate * (1.0 - min(max(progress, 0.0), 1.0))
 
     def __post_init__(self) -> None:
-        if self.workers < 1 or self.t_max < 1:
-            raise ValueError("Args: workers and t_max must be >= 1")
+        if self.workers < 1 or self.t_max < 1 or self.envs_per_worker < 1:
+            raise ValueError("Args: workers, envs_per_worker and t_max must be >= 1, got "
+                             f"{self.workers}, {self.envs_per_worker}, {self.t_max}")
         if not (self.reward_scale > 0.0 and self.actor_lr_scale > 0.0) or self.critic_warmup_updates < 0:
             raise ValueError("Args: reward_scale and actor_lr_scale must be > 0, critic_warmup_updates >= 0")
         if not self.action_bound_coef >= 0.0:

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents.rl.a3c.agents_view import AgentsView, EnvFactory
+from agents.rl.a3c.agents_view import EnvFactory, worker_view
 from agents.rl.a3c.args import Args, icm_config
 from agents.rl.a3c.messages import UpdateReport, WorkerMessage
 from agents.rl.a3c.shared import Shared
@@ -261,7 +261,7 @@ class GradientWorker:
         torch.manual_seed(seed)  # as the embedded backend's worker_main does
         self.id, self.args, self.node_id = worker_id, args, node_id
         self.incarnation = uuid.uuid4().hex
-        self.view = AgentsView(env_factory(worker_id, seed))
+        self.view = worker_view(env_factory, worker_id, seed, args.envs_per_worker)
         cfg = NetworkConfig(self.view.obs_dim, self.view.act_dim, tuple(args.hidden), args.log_std_init)
         icm_shape = icm if icm is not None else icm_config(args, args.hyper)
         icm_net = None if args.mode == "a3c" else ICM(self.view.obs_dim, self.view.act_dim, icm_shape)

@@ -22,7 +22,7 @@ from typing import Any
 import torch
 
 from agents.link.process_lifetime import die_with_parent
-from agents.rl.a3c.agents_view import AgentsView, EnvFactory
+from agents.rl.a3c.agents_view import AgentsView, EnvFactory, SwarmsView, worker_view
 from agents.rl.a3c.args import Args
 from agents.rl.a3c.messages import WorkerFailed, WorkerFinished, WorkerMessage, WorkerStarted
 from agents.rl.a3c.shared import Shared
@@ -40,10 +40,10 @@ def worker_main(worker_id: int, args: Args, env_factory: EnvFactory, shared: Sha
     os.environ["OMP_NUM_THREADS"] = "1"
     torch.set_num_threads(1)
     torch.manual_seed(args.seed * 1000 + worker_id)
-    view: AgentsView | None = None
+    view: AgentsView | SwarmsView | None = None
     worker: Worker | None = None
     try:
-        view = AgentsView(env_factory(worker_id, args.seed * 1000 + worker_id))
+        view = worker_view(env_factory, worker_id, args.seed * 1000 + worker_id, args.envs_per_worker)
         worker = Worker(worker_id, args, view, shared, out)
         out.put(WorkerStarted(worker_id, os.getpid(), view.n))
         while not (shared.go.wait(timeout=0.5) or shared.stop.is_set()):

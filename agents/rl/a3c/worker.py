@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from agents.rl.a3c.agents_view import AgentsView, EpisodeTally, StepResult
+from agents.rl.a3c.agents_view import AgentsView, EpisodeTally, StepResult, SwarmsView
 from agents.rl.a3c.args import Args
 from agents.rl.a3c.losses import (
     ActorCriticLoss,
@@ -53,7 +53,7 @@ class Rollout:
 class Worker:
     """One asynchronous actor-learner. ``run`` loops until the stop event or the step budget."""
 
-    def __init__(self, worker_id: int, args: Args, view: AgentsView, shared: Shared,
+    def __init__(self, worker_id: int, args: Args, view: AgentsView | SwarmsView, shared: Shared,
                  out: Any) -> None:
         self.id, self.args, self.view, self.g, self.out = worker_id, args, view, shared, out
         self.local = ActorCritic(shared.policy.config)
@@ -75,7 +75,8 @@ class Worker:
         self.local_steps = 0
         self._t_run = time.monotonic()  # Args.lr_anneal's clock: from this worker's start
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
-        self.tally = EpisodeTally(view.n)
+        self.tallies = [EpisodeTally(rows.stop - rows.start) for rows in view.groups]
+        self.n_envs = len(view.groups)  # environment steps per view step
         self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
         self._policy_params = [p for p in self.local.parameters() if p.requires_grad]
         # the ICM's two Table 1 learning-rate groups: forward and inverse models, then the encoder
@@ -134,25 +135,29 @@ class Worker:
             next_obs[t], active[t] = res.obs, res.active
             self._count_step(res)
             self.obs = res.obs
-            if res.episode_over:
-                self._end_episode()
+            for group in res.ended:
+                self._end_episode(group)
         return Rollout(st, next_obs, active, self.obs.copy())
 
     def _count_step(self, res: StepResult) -> None:
-        self.local_steps += 1
+        self.local_steps += self.n_envs
         with self.g.env_steps.get_lock():
-            self.g.env_steps.value += 1
-        self.tally.add(res)
+            self.g.env_steps.value += self.n_envs
+        for tally, rows in zip(self.tallies, self.view.groups, strict=True):
+            tally.add(res, rows)
 
-    def _end_episode(self) -> None:
-        mean_d, within = self.tally.slot_stats()
-        t = self.tally
+    def _end_episode(self, group: int = 0) -> None:
+        """Report environment ``group``'s episode and start its next one (the other environments of a
+        ``SwarmsView`` fly on)."""
+        t, rows = self.tallies[group], self.view.groups[group]
+        mean_d, within = t.slot_stats()
         self.out.put(EpisodeReport(self.id, self.episode, int(self.g.env_steps.value), t.length,
                                    float(t.ext.mean()), float(t.int_.mean()), mean_d, within))
         self.episode += 1
-        self.tally = EpisodeTally(self.view.n)
-        self.returns.reset()
-        self.obs = self.view.reset()
+        self.tallies[group] = EpisodeTally(rows.stop - rows.start)
+        self.returns.reset(rows)
+        self.obs = self.obs.copy()  # the step's array is the rollout's next_obs row too
+        self.obs[rows] = self.view.reset_group(group)
 
     def gradients(self, roll: Rollout, hp: Hyperparams) -> tuple[ActorCriticLoss, Intrinsic, float, float]:
         """The update of ``roll`` on the local networks (``agents.rl.a3c.losses``): their ``.grad`` are
@@ -189,7 +194,9 @@ class Worker:
 
     def _learn(self, roll: Rollout, hp: Hyperparams) -> None:
         ac, intrinsic, grad_norm, icm_norm = self.gradients(roll, hp)
-        self.tally.int_ += intrinsic.reward.sum(0)
+        per_row = intrinsic.reward.sum(0)
+        for tally, rows in zip(self.tallies, self.view.groups, strict=True):
+            tally.int_ += per_row[rows]
         # a non-finite gradient is reported (SRCW reacts), never applied
         a = self.args
         applied = math.isfinite(grad_norm)

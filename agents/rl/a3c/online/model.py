@@ -40,6 +40,7 @@ ONLINE_HONOURED = {
 
 ONLINE_REFUSED = {
     "workers": "the workers of --learn are the scenario's tracker agents; set the trackers in the scenario",
+    "envs_per_worker": "each online tracker agent flies its one aircraft in the scenario's swarm",
     "total_env_steps": "the online learner runs until the run stops (testbed up --duration)",
     "max_seconds": "the online learner runs until the run stops (testbed up --duration)",
     "checkpoint_every_s": "the online learner checkpoints every N updates (OnlineConfig.checkpoint_every, "
