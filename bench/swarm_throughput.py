@@ -15,9 +15,9 @@ allow if nothing but JSBSim ran? Rows, in swarm steps per second (one step moves
 * the last two again with each swarm's 3 aircraft served by one fdm_server process
   (``--aircraft-count 3``, ``SwarmSpec.aircraft_per_server``): the same flight bit for bit, one
   process wake-up per step instead of three.
-* those two again with two swarms per process (``Args.envs_per_worker``, ``SwarmsView``): both
-  swarms' controls go out before either's states are read, so one swarm's server integrates while
-  the process works on the other's states.
+* those two again with two swarms per process (``Args.envs_per_worker``, ``SwarmsView``): each
+  swarm is sent its next controls as soon as its states are in, so one swarm's server integrates
+  while the process works on the other's states and actions.
 
 Each row's ratio is against the ceiling; rows interleave over ``--repeats`` runs and the medians
 are reported. Goal: A3C at >= 0.6 of the ceiling (``GOAL_RATIO``).
@@ -90,11 +90,19 @@ def _swarm_env_process(steps: int, seed: int, per_server: int, n_envs: int, star
         view.reset(seed=seed)
         start.wait()
         t0 = time.perf_counter()
+        # the worker's schedule (agents.rl.a3c.worker.Worker._collect): each swarm is sent its next
+        # actions as soon as its states are in, before the next swarm's are read
+        for part in view.parts:
+            part.step_async(rng.uniform(-1, 1, (part.n, part.act_dim)).astype(np.float32))
         for _ in range(steps // n_envs):
-            res = view.step(rng.uniform(-1, 1, (view.n, view.act_dim)).astype(np.float32))
-            for group in res.ended:
-                view.reset_group(group)
-        out.put(steps // n_envs * n_envs / (time.perf_counter() - t0))
+            for part in view.parts:
+                if part.step_wait().episode_over:
+                    part.reset()
+                part.step_async(rng.uniform(-1, 1, (part.n, part.act_dim)).astype(np.float32))
+        elapsed = time.perf_counter() - t0
+        for part in view.parts:
+            part.step_wait()
+        out.put(steps // n_envs * n_envs / elapsed)
     finally:
         view.close()
 

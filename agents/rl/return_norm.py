@@ -81,13 +81,16 @@ class ReturnTracker:
         self.gamma = gamma
         self.returns = np.zeros(n, np.float64)
 
-    def step(self, rewards: np.ndarray, active: np.ndarray, done: np.ndarray) -> np.ndarray:
+    def step(self, rewards: np.ndarray, active: np.ndarray, done: np.ndarray,
+             rows: slice = slice(None)) -> np.ndarray:
         """Fold one step's rewards in; returns the returns of the ``active`` agents (to feed
-        ``ReturnStats.fold``) and then restarts the agents whose episode ended (``done``)."""
+        ``ReturnStats.fold``) and then restarts the agents whose episode ended (``done``). ``rows``:
+        the agents the arguments are of (default: all)."""
+        mine = self.returns[rows]  # a view: writes land in self.returns
         act = np.asarray(active, bool)
-        self.returns[act] = self.gamma * self.returns[act] + np.asarray(rewards, np.float64)[act]
-        seen: np.ndarray = self.returns[act].copy()
-        self.returns[np.asarray(done, bool)] = 0.0
+        mine[act] = self.gamma * mine[act] + np.asarray(rewards, np.float64)[act]
+        seen: np.ndarray = mine[act].copy()
+        mine[np.asarray(done, bool)] = 0.0
         return seen
 
     def reset(self, rows: slice = slice(None)) -> None:

@@ -2,8 +2,10 @@
 
 A worker's environment may be a PettingZoo ``ParallelEnv`` (one target and N trackers) or a
 Gymnasium env (the one-agent case). ``AgentsView`` puts both behind one array interface with a
-leading agent axis, so every tracker's transitions become rows of the same rollout; ``EpisodeTally``
-sums each agent's episode for the worker's ``EpisodeReport``.
+leading agent axis, so every tracker's transitions become rows of the same rollout; ``SwarmsView``
+puts several environments of one worker (``Args.envs_per_worker``) behind the same interface, each
+keeping its own episodes; ``worker_view`` builds either. ``EpisodeTally`` sums each agent's episode
+for the worker's ``EpisodeReport``.
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ class AgentsView:
         self.n = len(self.agents)
         self.groups: tuple[slice, ...] = (slice(0, self.n),)
         """The rows of each environment: one here, all of them."""
+        self.parts: tuple[AgentsView, ...] = (self,)
+        """The view of each environment (``groups``' order): this one."""
         self._obs = np.zeros((self.n, self.obs_dim), dtype=np.float32)
         self._active = np.ones(self.n, dtype=bool)
         self._sent: np.ndarray | None = None  # the active mask of a step_async not yet collected
@@ -147,11 +151,14 @@ class AgentsView:
 class SwarmsView:
     """``K`` environments of one worker as one view: their agents' rows one after another.
 
-    Every ``step`` sends all ``K`` environments their actions (``AgentsView.step_async``) before it
-    collects any, so the servers of one swarm integrate while the worker reads another's states.
-    Each environment's episodes are its own: ``StepResult.ended`` names the ones that ended, and
-    ``reset_group(k)`` starts environment ``k`` again while the others fly on. One step of the view
-    is ``K`` environment steps (``n_envs``).
+    ``parts`` are the environments' own ``AgentsView`` (rows ``groups``): the A3C worker steps them
+    one by one in a pipeline, each sent its next actions (``AgentsView.step_async``) as soon as its
+    states are in, so one swarm's servers integrate while the worker reads another's states and acts
+    for it (``Worker._collect``). ``step`` is the plain form: every environment sent its actions,
+    then every one collected. Each environment's episodes are its own: ``StepResult.ended`` names the
+    ones that ended, and ``reset_group(k)`` starts environment ``k`` again while the others fly on.
+    One step of the view is ``K`` environment steps (``n_envs``). The single-agent counterpart for
+    the target's A2C is ``agents.rl.a2c.EnvSet``.
     """
 
     def __init__(self, views: list[AgentsView]) -> None:
@@ -168,6 +175,7 @@ class SwarmsView:
         self.n = len(self.agents)
         starts = np.cumsum([0] + [v.n for v in views])
         self.groups = tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True))
+        self.parts = tuple(views)
 
     @property
     def n_envs(self) -> int:
@@ -245,13 +253,11 @@ class EpisodeTally:
         self.ext, self.int_, self.length = np.zeros(n), np.zeros(n), 0
         self.dist: list[np.ndarray] = []
 
-    def add(self, res: StepResult, rows: slice = slice(None)) -> None:
-        """Count one step: extrinsic reward and slot distance of the agents that acted (of ``rows``:
-        one environment's rows of a ``SwarmsView``)."""
-        active = res.active[rows]
-        self.ext += np.where(active, res.rewards[rows], 0.0)
+    def add(self, res: StepResult) -> None:
+        """Count one step: extrinsic reward and slot distance of the agents that acted."""
+        self.ext += np.where(res.active, res.rewards, 0.0)
         self.length += 1
-        self.dist.append(np.where(active, res.slot_distance_m[rows], np.nan))
+        self.dist.append(np.where(res.active, res.slot_distance_m, np.nan))
 
     def slot_stats(self) -> tuple[float, float]:
         """(mean slot distance in metres, fraction of agent-steps within 150 m); nan if none reported."""

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from agents.rl.a3c.agents_view import AgentsView, EpisodeTally, StepResult, SwarmsView
+from agents.rl.a3c.agents_view import AgentsView, EpisodeTally, SwarmsView
 from agents.rl.a3c.args import Args
 from agents.rl.a3c.losses import (
     ActorCriticLoss,
@@ -112,7 +112,12 @@ class Worker:
                 mine.copy_(theirs)
 
     def _collect(self, length: int) -> Rollout:
-        """``length`` steps (Table 1's rollout_length, live: SRCW's optional adjustment may change it)."""
+        """``length`` steps (Table 1's rollout_length, live: SRCW's optional adjustment may change it).
+
+        Each environment of the view (``view.parts``, rows ``view.groups``) is sent its next actions
+        as soon as its states are in, before the next environment's are read: with several
+        environments, one's servers integrate while the worker handles another's states and acts
+        for it. With one environment this is step, read, act, as in any A3C worker."""
         v = self.view
         if self.storage.num_steps != length:
             self.storage = RolloutStorage(length, v.n, (v.obs_dim,), (v.act_dim,))
@@ -120,35 +125,53 @@ class Worker:
         st.reset()
         next_obs = np.zeros((length, v.n, v.obs_dim), np.float32)
         active = np.zeros((length, v.n), bool)
+        parts = list(zip(v.parts, v.groups, strict=True))
+        obs = self.obs
+        action, logp, value = self.actor.act(obs)
+        for part, rows in parts:
+            part.step_async(np.clip(action[rows], -1.0, 1.0))
         for t in range(length):
-            action, logp, value = self.actor.act(self.obs)
-            res = v.step(np.clip(action, -1.0, 1.0))
-            final = None
-            if res.truncated.any():  # bootstrap a time-limit cut from the pre-reset observation
-                final = self.actor.value(res.obs)
-            rewards = np.where(res.active, res.rewards, 0.0)
-            dead = ~res.active  # inactive slots: a terminal no-op row, masked out of every loss
-            if self.return_stats is not None:
-                self._seen_returns.append(self.returns.step(rewards, res.active,
-                                                            res.terminated | res.truncated | dead))
-            st.add(self.obs, action, logp, value, rewards, res.terminated | dead, res.truncated, final)
-            next_obs[t], active[t] = res.obs, res.active
-            self._count_step(res)
-            self.obs = res.obs
-            for group in res.ended:
-                self._end_episode(group)
-        return Rollout(st, next_obs, active, self.obs.copy())
+            more = t + 1 < length
+            self._count_steps()
+            stepped, after = np.empty_like(obs), np.empty_like(obs)
+            rewards, term, trunc = np.zeros(v.n), np.zeros(v.n, bool), np.zeros(v.n, bool)
+            final: np.ndarray | None = None
+            nxt = (np.empty_like(action), np.empty_like(logp), np.empty_like(value)) if more else None
+            for g, (part, rows) in enumerate(parts):
+                res = part.step_wait()
+                if res.truncated.any():  # bootstrap a time-limit cut from the pre-reset observation
+                    final = np.zeros(v.n, np.float32) if final is None else final
+                    final[rows] = self.actor.value(res.obs)
+                rewards[rows] = np.where(res.active, res.rewards, 0.0)
+                dead = ~res.active  # inactive slots: a terminal no-op row, masked out of every loss
+                term[rows], trunc[rows] = res.terminated | dead, res.truncated
+                stepped[rows], active[t, rows] = res.obs, res.active
+                if self.return_stats is not None:
+                    self._seen_returns.append(self.returns.step(rewards[rows], res.active,
+                                                                term[rows] | trunc[rows], rows))
+                self.tallies[g].add(res)
+                after[rows] = self._end_episode(g) if res.episode_over else res.obs
+                if nxt is not None:
+                    a, lp, val = self.actor.act(after[rows])
+                    part.step_async(np.clip(a, -1.0, 1.0))
+                    nxt[0][rows], nxt[1][rows], nxt[2][rows] = a, lp, val
+            st.add(obs, action, logp, value, rewards, term, trunc, final)
+            next_obs[t] = stepped
+            obs = after
+            if nxt is not None:
+                action, logp, value = nxt
+        self.obs = obs
+        return Rollout(st, next_obs, active, obs.copy())
 
-    def _count_step(self, res: StepResult) -> None:
+    def _count_steps(self) -> None:
+        """One step of every environment of the view."""
         self.local_steps += self.n_envs
         with self.g.env_steps.get_lock():
             self.g.env_steps.value += self.n_envs
-        for tally, rows in zip(self.tallies, self.view.groups, strict=True):
-            tally.add(res, rows)
 
-    def _end_episode(self, group: int = 0) -> None:
+    def _end_episode(self, group: int = 0) -> np.ndarray:
         """Report environment ``group``'s episode and start its next one (the other environments of a
-        ``SwarmsView`` fly on)."""
+        ``SwarmsView`` fly on); returns its rows' first observations."""
         t, rows = self.tallies[group], self.view.groups[group]
         mean_d, within = t.slot_stats()
         self.out.put(EpisodeReport(self.id, self.episode, int(self.g.env_steps.value), t.length,
@@ -156,8 +179,7 @@ class Worker:
         self.episode += 1
         self.tallies[group] = EpisodeTally(rows.stop - rows.start)
         self.returns.reset(rows)
-        self.obs = self.obs.copy()  # the step's array is the rollout's next_obs row too
-        self.obs[rows] = self.view.reset_group(group)
+        return self.view.parts[group].reset()
 
     def gradients(self, roll: Rollout, hp: Hyperparams) -> tuple[ActorCriticLoss, Intrinsic, float, float]:
         """The update of ``roll`` on the local networks (``agents.rl.a3c.losses``): their ``.grad`` are
