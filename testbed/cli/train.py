@@ -172,6 +172,9 @@ def _lr_shown() -> str:
                    "project's, not the paper's; off = mode a3c-icm.")
 @_opt("--workers", recipe="trackers", pick=lambda o: o.workers, type=click.IntRange(min=1),
       help="Asynchronous workers.")
+@_opt("--envs-per-worker", recipe="trackers", pick=lambda o: o.envs_per_worker, type=click.IntRange(min=1),
+      help="Swarms each worker steps together: one swarm's servers integrate while the worker reads "
+           "another's states.")
 @_opt("--reward-mode", recipe="trackers", pick=lambda o: o.reward_mode,
       type=click.Choice(["dense", "delayed", "sparse"]), help="Tracker reward.")
 @_opt("--episode-s", recipe="trackers", pick=lambda o: o.episode_s, type=_positive,
@@ -208,7 +211,7 @@ def _lr_shown() -> str:
               help="With --backend ray: auto (the cluster `ray start` made here) or the head's HOST:PORT; "
                    "default: a private Ray on this machine.")
 def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, mode: str, srcw: str | None,
-                       workers: int,
+                       workers: int, envs_per_worker: int,
                        reward_mode: str, episode_s: float, warm_start_steps: int, learning_rate: float | None,
                        from_scratch: bool, log_std_max: float | None, no_obs_norm: bool,
                        lr_anneal: bool | None, target_policy: Path | None,
@@ -232,7 +235,8 @@ def train_trackers_cmd(budget_s: float, run_dir: Path, resume: bool, seed: int, 
 
     _run("trackers", lambda: TrackerOptions(
         budget_s=budget_s, run_dir=str(run_dir), resume=resume, seed=seed, mode=mode,  # type: ignore[arg-type]
-        srcw=srcw, workers=workers, reward_mode=reward_mode, episode_s=episode_s,
+        srcw=srcw, workers=workers, envs_per_worker=envs_per_worker, reward_mode=reward_mode,
+        episode_s=episode_s,
         warm_start_steps=warm_start_steps,
         learning_rate=learning_rate, from_scratch=from_scratch, log_std_max=log_std_max,
         no_obs_norm=no_obs_norm, lr_anneal=lr_anneal,

@@ -61,3 +61,12 @@ def test_no_obs_norm_holds_the_normaliser_from_scratch_and_round_trips() -> None
     assert not running.no_obs_norm and not trackers.a3c_args(running, Args(mode="a3c"), None).freeze_obs_norm
     # a warm start holds the clone's statistics either way
     assert trackers.a3c_args(running, Args(mode="a3c"), "bc.pt").freeze_obs_norm
+
+
+def test_envs_per_worker_round_trips_and_a_zero_is_refused() -> None:
+    opts = trackers.parse(["--minutes", "3", "--envs-per-worker", "2"])
+    assert opts.envs_per_worker == 2 and "--envs-per-worker 2" in trackers.command(opts)
+    assert trackers.parse(trackers.command(opts).split()[3:]) == opts
+    assert trackers.TrackerOptions().envs_per_worker == 1
+    with pytest.raises(ValueError, match="envs_per_worker must be >= 1"):
+        trackers.TrackerOptions(envs_per_worker=0)

@@ -288,6 +288,8 @@ class TrackerOptions:
     seed: int = Args.seed
     mode: Mode = Args.mode
     workers: int = Args.workers
+    envs_per_worker: int = Args.envs_per_worker
+    """Swarms each worker steps together (``Args.envs_per_worker``)."""
     reward_mode: str = "dense"
     episode_s: float = 60.0
     """Training episode length, simulated seconds."""
@@ -370,8 +372,8 @@ class TrackerOptions:
         if self.shaping < 0.0:
             raise ValueError(f"shaping must be >= 0, got {self.shaping}")
         check_delay_options(self.reward_mode, self.delay_steps, int(self.algorithm()["t_max"]))
-        if self.eval_episodes < 1 or self.workers < 1 or self.warm_start_steps < 0:
-            raise ValueError("eval_episodes and workers must be >= 1, warm_start_steps >= 0")
+        if min(self.eval_episodes, self.workers, self.envs_per_worker) < 1 or self.warm_start_steps < 0:
+            raise ValueError("eval_episodes, workers and envs_per_worker must be >= 1, warm_start_steps >= 0")
         if self.ship and self.out is not None:
             raise ValueError("give ship or out, not both")
         if self.srcw is not None and self.srcw not in PRESET_CHOICES:
@@ -416,7 +418,8 @@ def shipped_policy() -> Path:
 
 
 _FLAGS = {f: "--" + f.replace("_", "-") for f in (
-    "seed", "mode", "workers", "reward_mode", "episode_s", "delay_steps", "shaping", "curriculum",
+    "seed", "mode", "workers", "envs_per_worker", "reward_mode", "episode_s", "delay_steps", "shaping",
+    "curriculum",
     "warm_start_steps", "warm_start_noise", "dagger",
     "warm_start_from", "warm_start_seconds", "learning_rate", "actor_lr_scale", "reward_scale",
     "critic_warmup", "from_scratch", "gae_lambda", "t_max", "entropy_coef", "grad_clip", "return_norm",
@@ -439,6 +442,8 @@ def parse(argv: list[str] | None) -> TrackerOptions:
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--mode", default=d.mode, choices=list(MODES))
     p.add_argument("--workers", type=int, default=d.workers)
+    p.add_argument("--envs-per-worker", type=int, default=d.envs_per_worker,
+                   help="swarms each worker steps together (one's servers integrate while it reads another)")
     p.add_argument("--reward-mode", default=d.reward_mode, choices=["dense", "delayed", "sparse"])
     p.add_argument("--episode-s", type=float, default=d.episode_s, help="training episode length")
     p.add_argument("--delay-steps", type=int, default=d.delay_steps,
@@ -530,8 +535,8 @@ def run(opts: TrackerOptions) -> int:
                      shaping_weight=opts.shaping, shaping_gamma=Args.gamma, curriculum=opts.curriculum)
     run_dir = Path(opts.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    base = Args(mode=opts.mode, seed=opts.seed, workers=opts.workers, run_dir=str(run_dir),
-                resume=opts.resume, total_env_steps=10**9)
+    base = Args(mode=opts.mode, seed=opts.seed, workers=opts.workers, envs_per_worker=opts.envs_per_worker,
+                run_dir=str(run_dir), resume=opts.resume, total_env_steps=10**9)
     card: dict[str, Any] = {"command": command(opts), "seed": opts.seed,
                             "machine": f"{platform.node()}, {platform.machine()}, {os.cpu_count()} CPUs",
                             "spec": json_safe(asdict(opts)) | {"swarm": asdict(spec)}}
