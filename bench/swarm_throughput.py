@@ -23,6 +23,7 @@ Each row's ratio is against the ceiling; rows interleave over ``--repeats`` runs
 are reported. Goal: A3C at >= 0.6 of the ceiling (``GOAL_RATIO``).
 
     python -m bench.swarm_throughput [--steps 12000] [--repeats 3] [--json]
+    python -m bench.swarm_throughput --cpu-split [--repeats 2]   # where a swarm step's CPU goes
 
 Runs much shorter than 12000 steps understate A3C (see ``bench.a3c_throughput``).
 """
@@ -78,33 +79,83 @@ def _swarm_env_process(steps: int, seed: int, per_server: int, n_envs: int, star
     """One worker's share of the env row: ``n_envs`` ``SwarmEnv`` stepped with random actions through
     a worker's view (``agents.rl.a3c.agents_view.worker_view``), as an A3C worker steps them."""
     os.environ["OMP_NUM_THREADS"] = "1"
-    import numpy as np
-
     from agents.rl.a3c import SwarmSpec, make_swarm_env
     from agents.rl.a3c.agents_view import worker_view
 
     spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=per_server)
     view = worker_view(functools.partial(make_swarm_env, spec=spec), 0, seed, n_envs)
-    rng = np.random.default_rng(seed)
+    stepper = _RandomPipeline(view, seed)
     try:
-        view.reset(seed=seed)
         start.wait()
         t0 = time.perf_counter()
-        # the worker's schedule (agents.rl.a3c.worker.Worker._collect): each swarm is sent its next
-        # actions as soon as its states are in, before the next swarm's are read
+        done = stepper.run(steps)
+        out.put(done / (time.perf_counter() - t0))
+    finally:
+        stepper.close()
+
+
+class _RandomPipeline:
+    """Random actions on a worker's view in the worker's schedule (``Worker._collect``): each swarm
+    is sent its next actions as soon as its states are in, before the next swarm's are read."""
+
+    def __init__(self, view: Any, seed: int) -> None:
+        import numpy as np
+
+        self.view, self.rng = view, np.random.default_rng(seed)
+        view.reset(seed=seed)
         for part in view.parts:
-            part.step_async(rng.uniform(-1, 1, (part.n, part.act_dim)).astype(np.float32))
-        for _ in range(steps // n_envs):
-            for part in view.parts:
+            part.step_async(self._actions(part))
+
+    def _actions(self, part: Any) -> Any:
+        import numpy as np
+
+        return self.rng.uniform(-1, 1, (part.n, part.act_dim)).astype(np.float32)
+
+    def run(self, steps: int) -> int:
+        """About ``steps`` swarm steps (a whole number per swarm); returns how many were taken."""
+        n = len(self.view.parts)
+        for _ in range(steps // n):
+            for part in self.view.parts:
                 if part.step_wait().episode_over:
                     part.reset()
-                part.step_async(rng.uniform(-1, 1, (part.n, part.act_dim)).astype(np.float32))
-        elapsed = time.perf_counter() - t0
-        for part in view.parts:
+                part.step_async(self._actions(part))
+        return steps // n * n
+
+    def close(self) -> None:
+        for part in self.view.parts:
             part.step_wait()
-        out.put(steps // n_envs * n_envs / elapsed)
+        self.view.close()
+
+
+def _children_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of ``pid``'s child processes (its fdm_servers), from /proc."""
+    total, tick = 0.0, os.sysconf("SC_CLK_TCK")
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        children = (task / "children").read_text().split()
+        for child in children:
+            fields = Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+def cpu_split(steps: int, n_envs: int, seed: int = 0) -> dict[str, float]:
+    """CPU per swarm step (us) of one process stepping ``n_envs`` swarms (3 aircraft on one
+    fdm_server each, random actions) and of its servers, and the wall time per swarm step."""
+    from agents.rl.a3c import SwarmSpec, make_swarm_env
+    from agents.rl.a3c.agents_view import worker_view
+
+    spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=N_AIRCRAFT)
+    view = worker_view(functools.partial(make_swarm_env, spec=spec), 0, seed, n_envs)
+    stepper = _RandomPipeline(view, seed)
+    try:
+        stepper.run(300)  # past start-up
+        c0, s0, w0 = time.process_time(), _children_cpu_s(os.getpid()), time.perf_counter()
+        done = stepper.run(steps)
+        c1, s1, w1 = time.process_time(), _children_cpu_s(os.getpid()), time.perf_counter()
     finally:
-        view.close()
+        stepper.close()
+    return {"swarms": n_envs, "process_us": (c1 - c0) / done * 1e6, "servers_us": (s1 - s0) / done * 1e6,
+            "wall_us": (w1 - w0) / done * 1e6}
 
 
 def _two_processes(target: Callable[..., None], *args: Any) -> float:
@@ -167,7 +218,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; the median is reported")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="one JSON document instead of a table")
+    parser.add_argument("--cpu-split", action="store_true",
+                        help="instead: CPU per swarm step of one process stepping 1 and 2 swarms and of "
+                             "its fdm_servers (3000 steps each, --repeats times)")
     opts = parser.parse_args(argv)
+    if opts.cpu_split:
+        print(f"{'swarms':>6} {'process us':>11} {'servers us':>11} {'wall us':>8}   per swarm step")
+        for _ in range(opts.repeats):
+            for n_envs in (1, 2):
+                r = cpu_split(3000, n_envs, opts.seed)
+                print(f"{n_envs:>6} {r['process_us']:>11.0f} {r['servers_us']:>11.0f} {r['wall_us']:>8.0f}")
+        print(f"cpus={os.cpu_count()}, load avg {os.getloadavg()[0]:.1f}")
+        return 0
     rows = run(opts.steps, opts.repeats, opts.seed)
     if opts.json:
         print(json.dumps(rows, indent=2))

@@ -203,6 +203,15 @@ def test_bench_swarm_throughput_rows_are_against_the_in_process_ceiling() -> Non
     assert rows[0]["ratio"] == 1.0
 
 
+def test_bench_swarm_throughput_cpu_split_counts_the_process_and_its_servers() -> None:
+    from bench.swarm_throughput import cpu_split
+
+    split = cpu_split(200, 2)
+    assert split["swarms"] == 2
+    # JSBSim runs in the servers, not in the stepping process: both spend CPU on every step
+    assert split["process_us"] > 0 and split["servers_us"] > 0 and split["wall_us"] > 0
+
+
 def test_bench_unknown_name_is_a_usage_error() -> None:
     result = invoke("bench", "nosuch")
     assert result.exit_code == 2
