@@ -15,7 +15,8 @@ Module boundaries:
                       workers, log, tune with SRCW, checkpoint, stop).
 * ``procs``        -- the spawned worker process: entry point, silent deaths, shutdown.
 * ``shared``       -- ``Shared``, the global state every worker receives, and its checkpoints.
-* ``agents_view``  -- one worker's environment as N parameter-shared agents (PettingZoo or Gymnasium).
+* ``agents_view``  -- one worker's environment as N parameter-shared agents (PettingZoo or Gymnasium);
+                      several environments of one worker as one view (``Args.envs_per_worker``).
 * ``envs``         -- ``SwarmSpec`` and ``make_swarm_env``: the trackers' ``SwarmEnv`` per worker.
 * ``messages``     -- typed messages from the workers to the learner; ``WorkerError``.
 * ``metrics``      -- TensorBoard scalars and the per-episode metrics SRCW judges.
