@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,3 +204,26 @@ def slot_velocity_ned_mps(target: AircraftState, slot: Slot) -> np.ndarray:
     spin: np.ndarray = omega * np.array([-offset[1], offset[0], 0.0])
     moving: np.ndarray = velocity_ned_mps(target) + spin
     return moving
+
+
+@dataclass(frozen=True, slots=True)
+class SlotGeometry:
+    """What a tracker's observation and its reward both need of one step, computed once (NED axes
+    of the target's local frame)."""
+
+    to_slot_ned_m: np.ndarray
+    """From the tracker to its slot (``slot_relative_ned_m``)."""
+    slot_relative_velocity_ned_mps: np.ndarray
+    """The slot's velocity minus the tracker's."""
+    to_others_ned_m: tuple[np.ndarray | None, ...]
+    """From the tracker to each other tracker (``relative_ned_m``); None for one that is not flying."""
+
+
+def slot_geometry(target: AircraftState, own: AircraftState, slot: Slot,
+                  others: Sequence[AircraftState | None] = ()) -> SlotGeometry:
+    """Tracker ``own``'s ``SlotGeometry`` holding ``slot`` behind ``target``, ``others`` beside it."""
+    return SlotGeometry(
+        slot_relative_ned_m(target, own, slot),
+        slot_velocity_ned_mps(target, slot) - velocity_ned_mps(own),
+        tuple(None if other is None else relative_ned_m(own, other) for other in others),
+    )

@@ -24,11 +24,9 @@ from agents.envs.course import Setpoint
 from agents.envs.geometry import (
     GRAVITY_MPS2,
     Slot,
+    SlotGeometry,
     ned_to_heading_frame,
-    relative_ned_m,
-    slot_relative_ned_m,
-    slot_velocity_ned_mps,
-    velocity_ned_mps,
+    slot_geometry,
     wrap_pi,
 )
 from agents.envs.stabiliser import AttitudeCommand, Stabiliser
@@ -98,19 +96,22 @@ def tracker_observation(
     slot: Slot,
     others: Sequence[AircraftState | None],
     max_trackers: int,
+    geometry: SlotGeometry | None = None,
 ) -> np.ndarray:
     """One tracker's view, in its own heading frame (forward, right, down).
 
     Own terms (11); the slot's relative position (/200 m) and velocity (/20 m/s) (6); the target's
     heading relative to ours (sin, cos) and its bank (3); then for each of ``max_trackers - 1``
     other trackers its relative position (/200 m) and a 1 marking a present entry (4 each; zeros
-    pad absent ones; ``None`` marks a tracker that is not flying).
+    pad absent ones; ``None`` marks a tracker that is not flying). ``geometry``: this step's
+    ``slot_geometry`` of the same arguments, when the caller has it already (the reward's).
     """
     if len(others) > max_trackers - 1:
         raise ValueError(f"{len(others)} other trackers do not fit max_trackers={max_trackers}")
+    g = geometry if geometry is not None else slot_geometry(target, own, slot, others)
     h = own.heading_rad
-    rel_pos = ned_to_heading_frame(slot_relative_ned_m(target, own, slot), h) / POSITION_SCALE_M
-    rel_vel = ned_to_heading_frame(slot_velocity_ned_mps(target, slot) - velocity_ned_mps(own), h)
+    rel_pos = ned_to_heading_frame(g.to_slot_ned_m, h) / POSITION_SCALE_M
+    rel_vel = ned_to_heading_frame(g.slot_relative_velocity_ned_mps, h)
     d_heading = wrap_pi(target.heading_rad - h)
     values = [
         *_own_terms(own),
@@ -120,11 +121,11 @@ def tracker_observation(
         math.cos(d_heading),
         target.roll_rad,
     ]
-    for other in others:
-        if other is None:
+    for to_other in g.to_others_ned_m:
+        if to_other is None:
             values += [0.0, 0.0, 0.0, 0.0]
         else:
-            values += [*(ned_to_heading_frame(relative_ned_m(own, other), h) / POSITION_SCALE_M), 1.0]
+            values += [*(ned_to_heading_frame(to_other, h) / POSITION_SCALE_M), 1.0]
     values += [0.0] * (4 * (max_trackers - 1 - len(others)))
     return _pack(values)
 

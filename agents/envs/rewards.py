@@ -39,14 +39,7 @@ from typing import Literal
 
 import numpy as np
 
-from agents.envs.geometry import (
-    Slot,
-    relative_ned_m,
-    slot_relative_ned_m,
-    slot_velocity_ned_mps,
-    velocity_ned_mps,
-    wrap_pi,
-)
+from agents.envs.geometry import Slot, SlotGeometry, slot_geometry, wrap_pi
 from agents.link.aircraft_state import AircraftState
 
 RewardMode = Literal["dense", "delayed", "sparse"]
@@ -165,19 +158,21 @@ class TrackerRewardInputs:
 
 
 def measure(
-    target: AircraftState, own: AircraftState, slot: Slot, others: Sequence[AircraftState] = ()
+    target: AircraftState, own: AircraftState, slot: Slot, others: Sequence[AircraftState] = (),
+    geometry: SlotGeometry | None = None,
 ) -> TrackerRewardInputs:
-    """The reward inputs of tracker ``own`` holding ``slot`` behind ``target``."""
-    to_slot = slot_relative_ned_m(target, own, slot)
+    """The reward inputs of tracker ``own`` holding ``slot`` behind ``target``; ``geometry``: this
+    step's ``slot_geometry`` of the same arguments, when the caller has it already."""
+    g = geometry if geometry is not None else slot_geometry(target, own, slot, others)
+    to_slot, relative_v = g.to_slot_ned_m, g.slot_relative_velocity_ned_mps
     distance = float(np.linalg.norm(to_slot))
-    relative_v = slot_velocity_ned_mps(target, slot) - velocity_ned_mps(own)
     # d(distance)/dt = (to_slot . relative_v) / distance; closing is its negative.
     closing = -float(np.dot(to_slot, relative_v)) / distance if distance > 1e-6 else 0.0
     return TrackerRewardInputs(
         slot_distance_m=distance,
         closing_mps=closing,
         heading_error_rad=wrap_pi(own.heading_rad - target.heading_rad),
-        separations_m=tuple(float(np.linalg.norm(relative_ned_m(own, o))) for o in others),
+        separations_m=tuple(float(np.linalg.norm(d)) for d in g.to_others_ned_m if d is not None),
         agl_m=own.agl_m,
         airspeed_mps=own.airspeed_mps,
     )

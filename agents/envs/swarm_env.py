@@ -43,10 +43,11 @@ from agents.envs.curriculum import CurriculumConfig, OffsetCurriculum
 from agents.envs.fleet import FleetOwner, LinkConfig, StartState
 from agents.envs.geometry import (
     Slot,
+    SlotGeometry,
     default_slots,
     heading_frame_to_ned,
     relative_ned_m,
-    slot_distance_m,
+    slot_geometry,
     slot_offset_ned_m,
     velocity_ned_mps,
 )
@@ -72,7 +73,7 @@ from agents.envs.render import (
     aircraft_mark,
     check_render_mode,
 )
-from agents.envs.rewards import TrackerReward, TrackerRewardConfig, measure
+from agents.envs.rewards import TrackerReward, TrackerRewardConfig, TrackerRewardInputs, measure
 from agents.envs.stabiliser import Stabiliser
 from agents.link.aircraft_state import AircraftState, Controls
 from agents.pilots.guidance import Autopilot, AutopilotGains, FormationGuidance, GuidanceGains
@@ -261,14 +262,16 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         for i in range(cfg.n_trackers):
             self._stabilisers[i].reset()
             self._guidance[i].reset()
-            self._rewards[i].reset(measure(self.target_state, self.tracker_states[i], self.slots[i],
-                                           self._others(i)))
+        obs, infos = {}, {}
+        for i, agent in enumerate(self.possible_agents):
+            g = self._geometry(i)
+            x = measure(self.target_state, self.tracker_states[i], self.slots[i], self._others(i), g)
+            self._rewards[i].reset(x)
+            obs[agent], infos[agent] = self._observe(i, g), self._info(x)
         self.agents = list(self.possible_agents)
         if self.render_mode == "human":
             self.render()
-        return {a: self._observe(i) for i, a in enumerate(self.possible_agents)}, {
-            a: self._info(i) for i, a in enumerate(self.possible_agents)
-        }
+        return obs, infos
 
     @property
     def start_offset_m(self) -> float:
@@ -339,7 +342,8 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         for agent in live:
             i = self.possible_agents.index(agent)
             own = self.tracker_states[i]
-            x = measure(self.target_state, own, self.slots[i], self._others(i))
+            g = self._geometry(i)
+            x = measure(self.target_state, own, self.slots[i], self._others(i), g)
             terminated = (
                 target_down
                 or own.agl_m < cfg.min_agl_m
@@ -353,7 +357,7 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
                 self._tracker_steps += 1
                 self._within += x.slot_distance_m <= self.curriculum.config.success_radius_m
             terms[agent], truncs[agent] = bool(terminated), bool(truncated and not terminated)
-            obs[agent], infos[agent] = self._observe(i), self._info(i)
+            obs[agent], infos[agent] = self._observe(i, g), self._info(x)
         self.agents = [a for a in live if not (terms[a] or truncs[a])]
         if self.render_mode == "human":
             self.render()
@@ -411,12 +415,14 @@ class SwarmEnv(FleetOwner, ParallelEnv[str, np.ndarray, np.ndarray]):  # type: i
         """Every tracker's last state but tracker ``i``'s."""
         return [s for j, s in enumerate(self.tracker_states) if j != i]
 
-    def _observe(self, i: int) -> np.ndarray:
-        own, others = self.tracker_states[i], self._others(i)
-        return tracker_observation(own, self.target_state, self.slots[i], others, self.config.max_trackers)
+    def _geometry(self, i: int) -> SlotGeometry:
+        """Tracker ``i``'s slot geometry this step, which its reward and its observation share."""
+        return slot_geometry(self.target_state, self.tracker_states[i], self.slots[i], self._others(i))
 
-    def _info(self, i: int) -> dict[str, Any]:
-        return {
-            "slot_distance_m": slot_distance_m(self.target_state, self.tracker_states[i], self.slots[i]),
-            "time_s": self.elapsed_s(),
-        }
+    def _observe(self, i: int, geometry: SlotGeometry) -> np.ndarray:
+        own, others = self.tracker_states[i], self._others(i)
+        return tracker_observation(own, self.target_state, self.slots[i], others, self.config.max_trackers,
+                                   geometry)
+
+    def _info(self, x: TrackerRewardInputs) -> dict[str, Any]:
+        return {"slot_distance_m": x.slot_distance_m, "time_s": self.elapsed_s()}

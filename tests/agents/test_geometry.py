@@ -128,3 +128,27 @@ def test_wrap_pi() -> None:
     assert wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert wrap_pi(-3 * math.pi / 2) == pytest.approx(math.pi / 2)
     assert wrap_pi(0.25) == pytest.approx(0.25)
+
+
+def test_slot_geometry_is_what_the_observation_and_the_reward_each_compute_alone() -> None:
+    """SwarmEnv hands one ``slot_geometry`` to both; either with it or without it gives the same bits."""
+    from agents.envs.geometry import slot_geometry, velocity_ned_mps
+    from agents.envs.observations import tracker_observation
+    from agents.envs.rewards import measure
+
+    target = at_ned(0.0, 0.0, 0.0, heading_rad=0.4, roll_rad=0.3, v_east_mps=12.0)
+    own = at_ned(-80.0, 35.0, -6.0, heading_rad=0.2, v_north_mps=47.0)
+    peer = at_ned(-70.0, -60.0, 3.0)
+    slot = Slot(aft_m=60.0, right_m=60.0)
+    g = slot_geometry(target, own, slot, [peer, None])
+    np.testing.assert_array_equal(g.to_slot_ned_m, slot_relative_ned_m(target, own, slot))
+    np.testing.assert_array_equal(g.slot_relative_velocity_ned_mps,
+                                  slot_velocity_ned_mps(target, slot) - velocity_ned_mps(own))
+    assert g.to_others_ned_m[1] is None
+    np.testing.assert_array_equal(g.to_others_ned_m[0], relative_ned_m(own, peer))
+    alone = tracker_observation(own, target, slot, [peer, None], 3)
+    shared = tracker_observation(own, target, slot, [peer, None], 3, g)
+    assert alone.tobytes() == shared.tobytes() and alone[-4:].tolist() == [0.0, 0.0, 0.0, 0.0]
+    with_g = measure(target, own, slot, [peer], slot_geometry(target, own, slot, [peer]))
+    assert measure(target, own, slot, [peer]) == with_g
+    assert with_g.slot_distance_m == slot_distance_m(target, own, slot)

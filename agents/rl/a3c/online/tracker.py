@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.envs.geometry import Slot
+from agents.envs.geometry import Slot, SlotGeometry, slot_geometry
 from agents.link.aircraft_state import AircraftState, Controls
 from agents.pilots.live import Peers, ScriptedTracker
 from agents.rl.a3c.online import wire as wire
@@ -275,21 +275,22 @@ class LearningTracker:
         if self.net is None:
             return self.fallback.command(own, target, dt_s, peers)
         others = list(peers)[: self.max_trackers - 1]
-        obs = tracker_observation(own, target, self.slot, others, self.max_trackers)
+        geometry = slot_geometry(target, own, self.slot, others)  # the observation's and the reward's
+        obs = tracker_observation(own, target, self.slot, others, self.max_trackers, geometry)
         if self._pending is not None:
-            self._record(obs, own, target, [p for p in others if p is not None])
+            self._record(obs, own, target, [p for p in others if p is not None], geometry)
         action, logp, value = self.net.act(self.torch.from_numpy(obs))
         self._pending = (obs, action.numpy(), float(logp), float(value))
         return action_to_controls(clip_action(action).numpy(), self.config["action_mode"],  # type: ignore[index]
                                   own, self.stabiliser, dt_s)
 
     def _record(self, obs: np.ndarray, own: AircraftState, target: AircraftState,
-                others: list[AircraftState]) -> None:
+                others: list[AircraftState], geometry: SlotGeometry) -> None:
         from agents.envs.rewards import measure
 
         assert self._pending is not None
         prev_obs, action, logp, value = self._pending
-        x = measure(target, own, self.slot, others)
+        x = measure(target, own, self.slot, others, geometry)
         r = self.reward.step(x)
         t = self.storage.step
         self.storage.add(prev_obs[None], action[None], [logp], [value], [r], [False], [False])
