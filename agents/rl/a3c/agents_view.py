@@ -36,8 +36,9 @@ class StepResult:
     active: np.ndarray  # (N,) bool: the agent acted in this step
     slot_distance_m: np.ndarray  # (N,), nan where not reported
     ended: tuple[int, ...]
-    """The view's environments (``groups`` indices) whose episode this step ended; the worker resets
-    each with ``reset_group``."""
+    """The view's environments (``groups`` indices) whose episode this step ended; a caller of
+    ``step`` restarts each with ``reset_group`` (the worker, stepping ``parts`` itself, with the
+    part's ``reset``)."""
 
     @property
     def episode_over(self) -> bool:
