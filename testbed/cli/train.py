@@ -174,7 +174,8 @@ def _lr_shown() -> str:
       help="Asynchronous workers.")
 @_opt("--envs-per-worker", recipe="trackers", pick=lambda o: o.envs_per_worker, type=click.IntRange(min=1),
       help="Swarms each worker steps together: one swarm's servers integrate while the worker reads "
-           "another's states.")
+           "another's states. Each update then holds every swarm's rows; on the 2-core machine of "
+           "docs/results.md 2 learned slower than 1.")
 @_opt("--reward-mode", recipe="trackers", pick=lambda o: o.reward_mode,
       type=click.Choice(["dense", "delayed", "sparse"]), help="Tracker reward.")
 @_opt("--episode-s", recipe="trackers", pick=lambda o: o.episode_s, type=_positive,
