@@ -65,6 +65,8 @@ from typing import Any
 if __package__ in (None, ""):  # run as a script: make the checkout importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench._proc import cpu_s  # noqa: E402 -- after the checkout is importable
+
 GOAL_RATIO = 0.8
 JSBGYM_STEPS_PER_S = 7800.0  # jsbgym's c172p env on the project's 2-core KVM guest (recorded, not re-run)
 
@@ -241,21 +243,14 @@ def _step_after_wait(sock: Any, steps: int) -> tuple[float, float]:
     return statistics.median(hot) * 1e6, statistics.median(woken) * 1e6
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` (Linux /proc)."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _cpu_per_step(client: Any, server_pid: int, steps: int) -> tuple[float, float, float]:
     """CPU microseconds per step: (in-process, server over UDP, client over UDP)."""
     start = time.process_time()
     _in_process(steps)
     in_process = time.process_time() - start
-    server0, client0 = _cpu_s(server_pid), time.process_time()
+    server0, client0 = cpu_s(server_pid), time.process_time()
     _over_udp(client, steps)
-    server = _cpu_s(server_pid) - server0
+    server = cpu_s(server_pid) - server0
     client_cpu = time.process_time() - client0
     return in_process / steps * 1e6, server / steps * 1e6, client_cpu / steps * 1e6
 

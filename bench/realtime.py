@@ -52,6 +52,8 @@ from typing import Any
 if __package__ in (None, ""):  # run as a script: make the checkout importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench._proc import cpu_s  # noqa: E402 -- after the checkout is importable
+
 PHYSICS_HZ = 120.0
 LATENCY_GOAL_MS = 1000.0 / PHYSICS_HZ + 1.0
 CAPACITY_GOAL = 50
@@ -87,13 +89,6 @@ def measure_latency(samples: int = 300) -> tuple[float, float]:
                     state = client.wait_state(1.0)
                 latencies.append((time.perf_counter() - sent) * 1e3)
     return _percentile(latencies, 0.5), _percentile(latencies, 0.99)
-
-
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` (Linux /proc)."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def measure_sleep_floor(seconds: float = 5.0) -> float:
@@ -202,14 +197,14 @@ def _capacity_round(servers: list[Any], mgmts: list[Any], sink: socket.socket, w
         time.sleep(0.05)
     for m in mgmts:
         m.request("counters", {"reset": True})
-    cpu0 = sum(_cpu_s(srv.pid) for srv in servers)
+    cpu0 = sum(cpu_s(srv.pid) for srv in servers)
     start = time.monotonic()
     while time.monotonic() < start + window_s:
         _drain(sink)
         time.sleep(0.05)
     counters = [m.request("counters", {}) for m in mgmts]
     elapsed = time.monotonic() - start  # the reads are spread over this tail; small against window
-    cpu_pct = (sum(_cpu_s(srv.pid) for srv in servers) - cpu0) / (elapsed * len(servers)) * 100.0
+    cpu_pct = (sum(cpu_s(srv.pid) for srv in servers) - cpu0) / (elapsed * len(servers)) * 100.0
     p99 = [c["lateness"]["p99_ms"] for c in counters]
     speed = [c["frames"] / (PHYSICS_HZ * elapsed) for c in counters]
     skipped = sum(c["frames_skipped"] for c in counters)

@@ -127,31 +127,21 @@ class _RandomPipeline:
         self.view.close()
 
 
-def _children_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of ``pid``'s child processes (its fdm_servers), from /proc."""
-    total, tick = 0.0, os.sysconf("SC_CLK_TCK")
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        children = (task / "children").read_text().split()
-        for child in children:
-            fields = Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()
-            total += (int(fields[11]) + int(fields[12])) / tick
-    return total
-
-
 def cpu_split(steps: int, n_envs: int, seed: int = 0) -> dict[str, float]:
     """CPU per swarm step (us) of one process stepping ``n_envs`` swarms (3 aircraft on one
     fdm_server each, random actions) and of its servers, and the wall time per swarm step."""
     from agents.rl.a3c import SwarmSpec, make_swarm_env
     from agents.rl.a3c.agents_view import worker_view
+    from bench._proc import children_cpu_s
 
     spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=N_AIRCRAFT)
     view = worker_view(functools.partial(make_swarm_env, spec=spec), 0, seed, n_envs)
     stepper = _RandomPipeline(view, seed)
     try:
         stepper.run(300)  # past start-up
-        c0, s0, w0 = time.process_time(), _children_cpu_s(os.getpid()), time.perf_counter()
+        c0, s0, w0 = time.process_time(), children_cpu_s(os.getpid()), time.perf_counter()
         done = stepper.run(steps)
-        c1, s1, w1 = time.process_time(), _children_cpu_s(os.getpid()), time.perf_counter()
+        c1, s1, w1 = time.process_time(), children_cpu_s(os.getpid()), time.perf_counter()
     finally:
         stepper.close()
     return {"swarms": n_envs, "process_us": (c1 - c0) / done * 1e6, "servers_us": (s1 - s0) / done * 1e6,

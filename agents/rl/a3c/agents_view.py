@@ -170,34 +170,33 @@ class SwarmsView:
             if (v.obs_dim, v.act_dim) != (first.obs_dim, first.act_dim):
                 raise ValueError("SwarmsView: every environment needs the same observation and action sizes, "
                                  f"got {(first.obs_dim, first.act_dim)} and {(v.obs_dim, v.act_dim)}")
-        self.views = views
+        self.parts = tuple(views)
         self.obs_dim, self.act_dim = first.obs_dim, first.act_dim
         self.agents = [f"env{k}/{a}" for k, v in enumerate(views) for a in v.agents]
         self.n = len(self.agents)
         starts = np.cumsum([0] + [v.n for v in views])
         self.groups = tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True))
-        self.parts = tuple(views)
 
     @property
     def n_envs(self) -> int:
         """Environments stepped by each ``step``."""
-        return len(self.views)
+        return len(self.parts)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         """Start every environment's episode; environment ``k`` takes ``seed + k * SEED_STRIDE``
         (``k = 0`` the seed itself, so one environment reproduces ``AgentsView``)."""
         return np.concatenate([v.reset(seed=None if seed is None else seed + k * SEED_STRIDE)
-                               for k, v in enumerate(self.views)])
+                               for k, v in enumerate(self.parts)])
 
     def reset_group(self, group: int) -> np.ndarray:
         """Start a new episode in environment ``group``; returns its rows' observations."""
-        return self.views[group].reset()
+        return self.parts[group].reset()
 
     def step(self, actions: np.ndarray) -> StepResult:
         """Apply (N, act_dim) actions: every environment's sent first, then every one collected."""
-        for v, rows in zip(self.views, self.groups, strict=True):
+        for v, rows in zip(self.parts, self.groups, strict=True):
             v.step_async(actions[rows])
-        parts = [v.step_wait() for v in self.views]
+        parts = [v.step_wait() for v in self.parts]
         return StepResult(
             np.concatenate([p.obs for p in parts]), np.concatenate([p.rewards for p in parts]),
             np.concatenate([p.terminated for p in parts]), np.concatenate([p.truncated for p in parts]),
@@ -207,7 +206,7 @@ class SwarmsView:
     def close(self) -> None:
         """Close every environment; the first failure is raised after all were tried."""
         errors = []
-        for v in self.views:
+        for v in self.parts:
             try:
                 v.close()
             except Exception as exc:  # noqa: BLE001 -- the rest still close

@@ -76,7 +76,7 @@ class Worker:
         self._t_run = time.monotonic()  # Args.lr_anneal's clock: from this worker's start
         self.obs = view.reset(seed=args.seed * 1000 + worker_id)
         self.tallies = [EpisodeTally(rows.stop - rows.start) for rows in view.groups]
-        self.n_envs = len(view.groups)  # environment steps per view step
+        self.n_envs = len(view.parts)  # environment steps per view step
         self.actor = FastActor(self.local, seed=args.seed * 1000 + worker_id)  # numpy views of local
         self._policy_params = [p for p in self.local.parameters() if p.requires_grad]
         # the ICM's two Table 1 learning-rate groups: forward and inverse models, then the encoder

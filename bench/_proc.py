@@ -1,0 +1,19 @@
+"""CPU time of other processes, from Linux /proc (the benchmarks that split a step's CPU by process)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid``."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def children_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of ``pid``'s child processes (e.g. the fdm_servers it started)."""
+    children = (int(c) for task in Path(f"/proc/{pid}/task").iterdir()
+                for c in (task / "children").read_text().split())
+    return sum(cpu_s(child) for child in children)
