@@ -12,8 +12,12 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def children(pid: int) -> list[int]:
+    """The process ids of ``pid``'s child processes."""
+    return [int(c) for task in Path(f"/proc/{pid}/task").iterdir()
+            for c in (task / "children").read_text().split()]
+
+
 def children_cpu_s(pid: int) -> float:
     """User + system CPU seconds of ``pid``'s child processes (e.g. the fdm_servers it started)."""
-    children = (int(c) for task in Path(f"/proc/{pid}/task").iterdir()
-                for c in (task / "children").read_text().split())
-    return sum(cpu_s(child) for child in children)
+    return sum(cpu_s(child) for child in children(pid))

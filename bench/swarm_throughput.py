@@ -31,10 +31,12 @@ Runs much shorter than 12000 steps understate A3C (see ``bench.a3c_throughput``)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import json
 import multiprocessing as mp
 import os
+import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -51,7 +53,7 @@ WORKERS = 2
 
 
 def _ceiling_process(steps: int, start: Any, out: Any) -> None:
-    """One worker's share of the ceiling: step the swarm's aircraft in-process, report steps/s."""
+    """One worker's share of the ceiling: step the swarm's aircraft in-process (``_report``)."""
     os.environ["OMP_NUM_THREADS"] = "1"
     from bench._rows import quiet_stdout
     from bench.lockstep import _state_keys
@@ -65,14 +67,20 @@ def _ceiling_process(steps: int, start: Any, out: Any) -> None:
             sim.select_state(_state_keys())
             controls.append(dict(sim.reset(InitialConditions(), 0).controls))
     start.wait()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for i in range(steps):
         for sim, c in zip(sims, controls, strict=True):
             c["/controls/flight/aileron"] = 0.01 * (i % 7)
             sim.apply_controls(c)
             sim.step(FRAMES_PER_STEP)
             sim.read_state()
-    out.put(steps / (time.perf_counter() - t0))
+    out.put(_report(steps, t0, c0, 0.0))
+
+
+def _report(steps: int, t0: float, c0: float, servers_s: float) -> dict[str, float]:
+    """A process's share of a row: its swarm steps/s and its and its servers' CPU per swarm step."""
+    return {"steps_per_s": steps / (time.perf_counter() - t0),
+            "process_us": (time.process_time() - c0) / steps * 1e6, "servers_us": servers_s / steps * 1e6}
 
 
 def _swarm_env_process(steps: int, seed: int, per_server: int, n_envs: int, start: Any, out: Any) -> None:
@@ -83,13 +91,15 @@ def _swarm_env_process(steps: int, seed: int, per_server: int, n_envs: int, star
     from agents.rl.a3c.agents_view import worker_view
 
     spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=per_server)
+    from bench._proc import children_cpu_s
+
     view = worker_view(functools.partial(make_swarm_env, spec=spec), 0, seed, n_envs)
     stepper = _RandomPipeline(view, seed)
     try:
         start.wait()
-        t0 = time.perf_counter()
+        t0, c0, s0 = time.perf_counter(), time.process_time(), children_cpu_s(os.getpid())
         done = stepper.run(steps)
-        out.put(done / (time.perf_counter() - t0))
+        out.put(_report(done, t0, c0, children_cpu_s(os.getpid()) - s0))
     finally:
         stepper.close()
 
@@ -148,32 +158,32 @@ def cpu_split(steps: int, n_envs: int, seed: int = 0) -> dict[str, float]:
             "wall_us": (w1 - w0) / done * 1e6}
 
 
-def _two_processes(target: Callable[..., None], *args: Any) -> float:
-    """Run ``target(*args, start, out)`` in ``WORKERS`` spawned processes started together; sum of
-    their steps/s."""
+def _two_processes(target: Callable[..., None], *args: Any) -> list[dict[str, float]]:
+    """Run ``target(*args, start, out)`` in ``WORKERS`` spawned processes started together; their
+    reports (``_report``)."""
     ctx = mp.get_context("spawn")
     start, out = ctx.Barrier(WORKERS), ctx.Queue()
     procs = [ctx.Process(target=target, args=(*args, start, out)) for _ in range(WORKERS)]
     for p in procs:
         p.start()
     try:
-        rates = [float(out.get(timeout=600)) for _ in procs]
+        return [dict(out.get(timeout=600)) for _ in procs]
     finally:
         for p in procs:
             p.join(timeout=30)
             if p.is_alive():
                 p.kill()
-    return sum(rates)
 
 
 def ceiling_steps_per_s(steps: int) -> float:
     """The in-process ceiling: two processes stepping 3 aircraft each."""
-    return _two_processes(_ceiling_process, steps)
+    return sum(r["steps_per_s"] for r in _two_processes(_ceiling_process, steps))
 
 
 def swarm_env_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 1) -> float:
     """Two processes stepping ``n_envs`` ``SwarmEnv`` each (no learning)."""
-    return _two_processes(_swarm_env_process, steps // WORKERS, seed, per_server, n_envs)
+    reports = _two_processes(_swarm_env_process, steps // WORKERS, seed, per_server, n_envs)
+    return sum(r["steps_per_s"] for r in reports)
 
 
 def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 1) -> float:
@@ -183,6 +193,84 @@ def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 
 
     spec = SwarmSpec(n_trackers=2, episode_s=60.0, aircraft_per_server=per_server)
     return a3c_steps_per_s(steps, seed, functools.partial(make_swarm_env, spec=spec), n_envs)
+
+
+def _tree_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds of ``pid`` itself, of its child processes and of their children."""
+    from bench._proc import children, cpu_s
+
+    def alive_cpu_s(p: int) -> float:
+        try:
+            return cpu_s(p)
+        except (FileNotFoundError, ProcessLookupError):  # exited since it was listed
+            return 0.0
+
+    kids = children(pid)
+    grandchildren = []
+    for kid in kids:
+        with contextlib.suppress(FileNotFoundError, ProcessLookupError):
+            grandchildren += children(kid)
+    return {"parent": cpu_s(pid), "children": sum(map(alive_cpu_s, kids)),
+            "grandchildren": sum(map(alive_cpu_s, grandchildren))}
+
+
+def a3c_cpu_split(steps: int, seed: int = 0, window: tuple[float, float] = (0.25, 0.85)) -> dict[str, float]:
+    """CPU per swarm step of an A3C-ICM run (2 workers, one fdm_server per swarm): its worker processes
+    (acting, learning and their env's Python), their servers, and the parent (the learner's loop),
+    between ``window[0]`` and ``window[1]`` of the step budget (past start-up, before shutdown)."""
+    import tempfile
+    import threading
+
+    from agents.rl.a3c import Args, Learner, SwarmSpec, make_swarm_env
+
+    factory = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
+    marks: list[tuple[float, dict[str, float]]] = []
+    finished = threading.Event()
+    with tempfile.TemporaryDirectory(prefix="a3c-split-") as run_dir:
+        args = Args(mode="a3c-icm", seed=seed, workers=WORKERS, total_env_steps=steps, run_dir=run_dir,
+                    tensorboard=False, checkpoint_every_s=1e9, progress_every_s=0.0)
+        learner = Learner(args, factory)
+        counter = learner.g.env_steps
+
+        def watch() -> None:
+            for fraction in window:
+                while counter.value < fraction * steps:
+                    if finished.wait(0.02):
+                        return
+                marks.append((float(counter.value), _tree_cpu_s(os.getpid())))
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        try:
+            learner.run()
+        finally:
+            finished.set()
+            watcher.join()
+    if len(marks) < 2:
+        raise RuntimeError(f"the A3C run ended before {window[1]:.0%} of its {steps} steps")
+    (n0, a), (n1, b) = marks
+    per_step = {k: (b[k] - a[k]) / (n1 - n0) * 1e6 for k in a}
+    return {"workers_us": per_step["children"], "servers_us": per_step["grandchildren"],
+            "parent_us": per_step["parent"]}
+
+
+def training_cpu_split(steps: int, seed: int = 0) -> dict[str, float]:
+    """Where a swarm step's CPU goes under the training load (two processes on two cores), in us
+    per swarm step: JSBSim alone (the ceiling's processes), ``SwarmEnv`` with random actions (the
+    processes, their servers) and A3C-ICM (``a3c_cpu_split``). ``learning_us`` is the A3C workers'
+    CPU beyond the random-action processes' (acting, the ICM, the updates); ``bound`` is the
+    fraction of the ceiling A3C would reach if its env and servers cost nothing beyond JSBSim."""
+    ceiling = _two_processes(_ceiling_process, steps // WORKERS)
+    env = _two_processes(_swarm_env_process, steps // WORKERS, seed, N_AIRCRAFT, 1)
+    a3c = a3c_cpu_split(steps, seed)
+
+    def mean(rows: list[dict[str, float]], key: str) -> float:
+        return sum(r[key] for r in rows) / len(rows)
+
+    jsbsim, learning = mean(ceiling, "process_us"), a3c["workers_us"] - mean(env, "process_us")
+    return {"jsbsim_us": jsbsim, "env_process_us": mean(env, "process_us"),
+            "env_servers_us": mean(env, "servers_us"), **{f"a3c_{k}": v for k, v in a3c.items()},
+            "learning_us": learning, "bound": jsbsim / (jsbsim + learning)}
 
 
 def run(steps: int = 12000, repeats: int = 3, seed: int = 0) -> list[dict[str, Any]]:
@@ -211,7 +299,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cpu-split", action="store_true",
                         help="instead: CPU per swarm step of one process stepping 1 and 2 swarms and of "
                              "its fdm_servers (3000 steps each, --repeats times)")
+    parser.add_argument("--training-split", action="store_true",
+                        help="instead: CPU per swarm step under the training load (2 processes): JSBSim "
+                             "alone, the random-action env and its servers, A3C-ICM's workers and servers, "
+                             "and the ratio A3C could reach if the env cost nothing beyond JSBSim")
     opts = parser.parse_args(argv)
+    if opts.training_split:
+        return _print_training_split(opts.steps, opts.repeats, opts.seed)
     if opts.cpu_split:
         print(f"{'swarms':>6} {'process us':>11} {'servers us':>11} {'wall us':>8}   per swarm step")
         for _ in range(opts.repeats):
@@ -231,6 +325,24 @@ def main(argv: list[str] | None = None) -> int:
     print(f"goal: A3C >= {GOAL_RATIO:.1f} of the ceiling: {'met' if a3c >= GOAL_RATIO else 'not met'} "
           f"(best {a3c:.2f}); {opts.steps} steps x {opts.repeats} runs per row, cpus={os.cpu_count()}, "
           f"load avg {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+def _print_training_split(steps: int, repeats: int, seed: int) -> int:
+    columns = ("jsbsim_us", "env_process_us", "env_servers_us", "a3c_workers_us", "a3c_servers_us",
+               "a3c_parent_us", "learning_us", "bound")
+    print("CPU per swarm step, us, 2 processes on 2 cores (bound: the fraction of the ceiling A3C would "
+          "reach if its env and servers cost only JSBSim's CPU)")
+    print(" ".join(f"{c.removesuffix('_us'):>14}" for c in columns))
+    runs = [training_cpu_split(steps, seed + r) for r in range(repeats)]
+
+    def line(r: dict[str, float]) -> str:
+        return " ".join(f"{r[c]:>14.0f}" if c != "bound" else f"{r[c]:>14.2f}" for c in columns)
+
+    for r in runs:
+        print(line(r))
+    print(line({c: statistics.median(r[c] for r in runs) for c in columns}), " median")
+    print(f"{steps} swarm steps per run, cpus={os.cpu_count()}, load avg {os.getloadavg()[0]:.1f}")
     return 0
 
 

@@ -212,6 +212,19 @@ def test_bench_swarm_throughput_cpu_split_counts_the_process_and_its_servers() -
     assert split["process_us"] > 0 and split["servers_us"] > 0 and split["wall_us"] > 0
 
 
+def test_bench_swarm_throughput_training_split_accounts_for_every_process() -> None:
+    from bench.swarm_throughput import training_cpu_split
+
+    split = training_cpu_split(1600)
+    # the ceiling's JSBSim, the random-action env and its servers, A3C's workers, servers and parent
+    for key in ("jsbsim_us", "env_process_us", "env_servers_us", "a3c_workers_us", "a3c_servers_us",
+                "a3c_parent_us"):
+        assert split[key] > 0, (key, split)
+    # an A3C worker steps the same env and acts and learns besides
+    assert split["learning_us"] == split["a3c_workers_us"] - split["env_process_us"] > 0, split
+    assert 0 < split["bound"] < 1
+
+
 def test_bench_unknown_name_is_a_usage_error() -> None:
     result = invoke("bench", "nosuch")
     assert result.exit_code == 2
