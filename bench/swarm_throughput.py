@@ -23,7 +23,11 @@ Each row's ratio is against the ceiling; rows interleave over ``--repeats`` runs
 are reported. Goal: A3C at >= 0.6 of the ceiling (``GOAL_RATIO``).
 
     python -m bench.swarm_throughput [--steps 12000] [--repeats 3] [--json]
-    python -m bench.swarm_throughput --cpu-split [--repeats 2]   # where a swarm step's CPU goes
+    python -m bench.swarm_throughput --cpu-split [--repeats 2]   # one process, a core to spare
+    python -m bench.swarm_throughput --training-split [--repeats 5]   # every process, training load
+
+``--training-split`` gives the CPU per swarm step of every process under the training load and the
+``bound``: the ratio A3C would reach if its env and servers cost nothing beyond JSBSim's CPU.
 
 Runs much shorter than 12000 steps understate A3C (see ``bench.a3c_throughput``).
 """
