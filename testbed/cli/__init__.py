@@ -18,7 +18,7 @@ def main() -> None:
 @click.option("--scenario", "scenario_path", type=click.Path(path_type=Path), default=None,
               help="Scenario file (TOML). Default: the built-in one (target + 2 trackers over KSFO).")
 @click.option("--trackers", type=click.IntRange(min=0, max=64), default=None,
-              help="Fly N trackers in a V behind the target instead of the scenario's.")
+              help="Fly N trackers in two columns behind the target instead of the scenario's.")
 @click.option("--duration", "duration_s", type=click.FloatRange(min=0.0, min_open=True), default=None,
               help="Stop after SECONDS (default: run until Ctrl-C / SIGTERM).")
 @click.option("--run-dir", type=click.Path(path_type=Path), default=None,

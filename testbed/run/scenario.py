@@ -3,7 +3,7 @@
 A scenario names the aircraft (callsign, role, model, initial conditions, formation slot, policy,
 server), the rates, the ports and the target's course. ``load(path)`` / ``loads(text, source)``
 parse and validate; every problem raises ``ScenarioError("FILE: KEY: problem")`` on one line.
-``with_trackers(scenario, n)`` rebuilds the swarm with n trackers in a V behind the target.
+``with_trackers(scenario, n)`` rebuilds the swarm with n trackers in two columns behind the target.
 """
 
 from __future__ import annotations
@@ -132,7 +132,7 @@ class LearnSpec:
     episode_s: float = 30.0
     """Flight time that counts as one episode for SRCW and the episode curves."""
     srcw: str = "paper"
-    """SRCW preset of the online learner (``agents.rl.srcw``): paper, multiplicative or warm-start."""
+    """SRCW preset of the online learner (``agents.rl.srcw``): one of ``ONLINE_SRCW_PRESETS``."""
 
 
 @dataclass(frozen=True)
@@ -213,7 +213,7 @@ def with_cockpit(scenario: Scenario, callsign: str | None) -> Scenario:
 
 
 def with_trackers(scenario: Scenario, count: int) -> Scenario:
-    """The same scenario with ``count`` trackers in V slots behind the target."""
+    """The same scenario with ``count`` trackers in two columns behind the target (``tracker_slot``)."""
     if count < 0:
         raise ScenarioError(f"{scenario.source}: --trackers: must be >= 0, got {count}")
     if count + 1 > MAX_AIRCRAFT:
@@ -225,8 +225,9 @@ def with_trackers(scenario: Scenario, count: int) -> Scenario:
     return replace(scenario, aircraft=(target, *trackers))
 
 
-def v_slot(k: int, spacing_aft_m: float = 60.0, spacing_right_m: float = 40.0) -> SlotSpec:
-    """Slot of the k-th tracker (k >= 1) in a V, as ``agents.envs.geometry.default_slots`` lays them out."""
+def tracker_slot(k: int, spacing_aft_m: float = 60.0, spacing_right_m: float = 40.0) -> SlotSpec:
+    """Slot of the k-th tracker (k >= 1): two columns behind the target, as
+    ``agents.envs.geometry.default_slots`` lays them out."""
     from agents.envs.geometry import default_slots
 
     slot = default_slots(k, spacing_m=spacing_right_m, aft_m=spacing_aft_m)[k - 1]
@@ -247,7 +248,7 @@ def offset_position(target: InitialConditions, slot: SlotSpec, extra_aft_m: floa
 
 
 def _v_tracker(target: AircraftSpec, template: AircraftSpec | None, k: int) -> AircraftSpec:
-    slot = v_slot(k)
+    slot = tracker_slot(k)
     # Start each tracker well off its slot (further aft and outboard) so the run shows it closing in.
     side = 1.0 if slot.right_m >= 0 else -1.0
     initial = offset_position(target.initial, slot, extra_aft_m=150.0, extra_right_m=side * 60.0)

@@ -24,9 +24,11 @@ From scratch (``--from-scratch``: ``FROM_SCRATCH``'s settings; no warm start, no
     python -m agents.rl.recipes.trackers --minutes 60 --mode a3c --from-scratch --episode-s 120 \
         --target-policy agents/policies/target_a2c.pt
 
-With the behaviour-cloning warm start (the shipped policy's procedure; not from scratch):
+With the behaviour-cloning warm start (how ``agents/policies/tracker_bc_a3c.pt`` was made; not from
+scratch):
 
-    python -m agents.rl.recipes.trackers --minutes 30 --seed 1 --warm-start-steps 6000 --ship
+    python -m agents.rl.recipes.trackers --minutes 30 --seed 1 --warm-start-steps 6000 --dagger 2 \
+        --run-dir runs/trackers_bc
 """
 
 from __future__ import annotations
