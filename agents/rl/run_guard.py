@@ -1,7 +1,7 @@
 """What a training run owes its user however it ends: a clean stop, one-line errors, a JSON last line.
 
 * ``stop_requested()`` / ``stop_signal()``: SIGINT and SIGTERM, once ``watch_stop_signals`` has
-  installed its handlers, no longer kill the process mid-update: they are noted, the learner's loop
+  installed its handlers, do not kill the process mid-update: they are noted, the learner's loop
   sees them at its next check, writes a final checkpoint and returns.
 * ``guarded(prog)``: wraps a recipe's entry point (``run(opts) -> int``): installs those handlers, turns a
   ``CheckpointError`` (a bad or missing checkpoint) into ``prog: error: ...`` on stderr and exit

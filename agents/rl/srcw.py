@@ -53,7 +53,7 @@ weights and ``feature_dim`` are drawn once and held (no rule of the paper moves 
 
 The ``paper-entropy-0`` preset is the paper's rules over ``ENTROPY_TO_ZERO_RANGES``: Table 1 with the
 entropy coefficient's range starting at 0 instead of 0.005, so that the rules can remove the bonus.
-The ``multiplicative`` preset keeps this project's own earlier rules (scale by x0.8 / x1.25, decay
+The ``multiplicative`` preset keeps this project's own multiplicative rules (scale by x0.8 / x1.25, decay
 ``icm_beta`` while improving, a curiosity-dominance rule the paper does not have) over
 ``WIDE_RANGES``; ``warm-start`` is the same rules over ``WARM_START_RANGES``, for fine-tuning a
 behaviour-cloned policy. None of the three is the paper's (README, "Where we depart from the paper").
@@ -482,7 +482,7 @@ class SRCW:
             made += self._set("entropy_coefficient", cur.entropy_coefficient * STEADY_DECAY, why)
         return made
 
-    # -- this project's earlier, multiplicative rules (not the paper's) -----------------------------
+    # -- this project's multiplicative rules (not the paper's) ---------------------------------------
     def _multiplicative_rules(self, ev: Evaluation, m: EpisodeMetrics) -> list[Change]:
         th = self.th
         made: list[Change] = []
