@@ -5,6 +5,7 @@ recipe and ``testbed train trackers`` carry it through."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
@@ -99,10 +100,14 @@ def test_the_ray_workers_anneal_on_the_learners_clock_and_the_learner_applies_th
     g = build_shared(args, 2, 1, args.hyper)
     start = [p.detach().clone() for p in g.policy_opt.params]
     for attempt in range(2):  # a fresh worker each time: the restart case
-        packet = GradientWorker(0, args, two_points).compute(make_task(g, elapsed_s))
+        worker, task = GradientWorker(0, args, two_points), make_task(g, elapsed_s)
+        t0 = time.monotonic()
+        packet = worker.compute(task)
+        took_s = time.monotonic() - t0
         assert packet.policy_lr is not None
-        # the time budget binds (6 steps of 10**6); the rollout itself takes milliseconds
-        assert packet.policy_lr == pytest.approx(1e-2 * (1 - elapsed_s / 100.0), abs=1e-5), attempt
+        # the time budget binds (6 steps of 10**6): the rate is the learner's clock's, read during compute
+        latest, earliest = 1e-2 * (1 - (elapsed_s + took_s) / 100.0), 1e-2 * (1 - elapsed_s / 100.0)
+        assert latest <= packet.policy_lr <= earliest, (attempt, took_s)
         (report,) = [m for m in apply_packet(g, packet, args.freeze_obs_norm) if isinstance(m, UpdateReport)]
         assert dict(report.learning_rates)["critic"] == packet.policy_lr
     moved = max(float((p.detach() - b).abs().max()) for p, b in zip(g.policy_opt.params, start, strict=True))

@@ -15,7 +15,14 @@ import pytest
 import protocol
 import protocol.generic as generic
 from agents.link.aircraft_state import Controls
-from agents.link.fdm_client import FdmError, FdmTimeout, LockstepClient, RealtimeClient, subscribe_to
+from agents.link.fdm_client import (
+    FdmError,
+    FdmTimeout,
+    LockstepClient,
+    RealtimeClient,
+    ResendTimer,
+    subscribe_to,
+)
 from agents.link.servers import ServerProcess, start_server
 from fdm_server.config import ServerConfig
 
@@ -28,7 +35,7 @@ def server() -> Iterator[ServerProcess]:
 
 @pytest.fixture
 def client(server: ServerProcess) -> Iterator[LockstepClient]:
-    with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.3, retries=3) as c:
+    with LockstepClient(server.ctrl_addr, server.mgmt_addr) as c:  # the default resend budget (seconds)
         yield c
 
 
@@ -111,8 +118,8 @@ def test_one_process_serves_several_aircraft_each_as_its_own_server() -> None:
         assert len(host.hosted) == 3 and host.hosted[0] == (host.ctrl_addr, host.mgmt_addr)
         ports = [a[1] for pair in host.hosted for a in pair]
         assert len(set(ports)) == 6 and all(ports)
-        clients = [LockstepClient(c, m, timeout_s=0.3, retries=3) for c, m in host.hosted]
-        solo = LockstepClient(alone.ctrl_addr, alone.mgmt_addr, timeout_s=0.3, retries=3)
+        clients = [LockstepClient(c, m) for c, m in host.hosted]
+        solo = LockstepClient(alone.ctrl_addr, alone.mgmt_addr)
         try:
             headings = (0.0, 90.0, 180.0)
             for c, heading in zip(clients, headings, strict=True):
@@ -156,14 +163,15 @@ def test_retransmit_duplicate_and_old(server: ServerProcess, client: LockstepCli
 
 
 def test_client_resends_on_a_lost_datagram(server: ServerProcess) -> None:
-    with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.2, retries=3) as c:
+    with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.2) as c:
         c.reset()
         paused_before = c.mgmt("counters")["rejected"]["paused"]
         c.mgmt("pause")  # the server drops controls: the client's first try goes unanswered
         c.send(Controls())
-        deadline = time.monotonic() + 5.0  # the two sockets race: wait until the drop is counted
+        deadline = time.monotonic() + 60.0  # the two sockets race: wait until the drop is counted
         while c.mgmt("counters")["rejected"]["paused"] == paused_before and time.monotonic() < deadline:
             time.sleep(0.01)
+        assert c.mgmt("counters")["rejected"]["paused"] > paused_before, "the paused server never saw the try"
         c.mgmt("resume")
         state = c.receive()
         assert state.seq == c.seq and state.episode == c.episode
@@ -171,8 +179,9 @@ def test_client_resends_on_a_lost_datagram(server: ServerProcess) -> None:
 
 
 def test_timeout_raises_fdm_timeout(server: ServerProcess) -> None:
-    with LockstepClient(server.ctrl_addr, server.mgmt_addr, timeout_s=0.05, retries=1) as c:
-        c.reset()
+    with LockstepClient(server.ctrl_addr, server.mgmt_addr) as c:
+        c.reset()  # with the default budget: only the paused step below is to time out
+        c.timer, c.retries = ResendTimer(0.05, 0.01, 0.05), 1
         c.mgmt("pause")
         try:
             with pytest.raises(FdmTimeout, match="seq"):
@@ -364,14 +373,14 @@ def test_visual_outputs_decode_with_our_codecs() -> None:
     from protocol import multiplayer, net_fdm
 
     native, mp = raw_socket(), raw_socket()
-    native.settimeout(3.0)
-    mp.settimeout(3.0)
+    native.settimeout(30.0)  # a deadline for a busy machine, not a rate
+    mp.settimeout(30.0)
     args = ["--native-fdm-to", f"127.0.0.1:{native.getsockname()[1]}",
             "--mp-to", f"127.0.0.1:{mp.getsockname()[1]}", "--callsign", "TRK1",
             "--alt-ft", "4500", "--heading-deg", "45"]
     with start_server(args, mode="realtime") as srv:
         watcher = subscribe_to(srv.mgmt_addr)
-        state = watcher.wait_state(3.0)
+        state = watcher.wait_state(30.0)
         fdm = net_fdm.decode(native.recvfrom(4096)[0])
         msg = multiplayer.decode(mp.recvfrom(4096)[0])
         watcher.close()

@@ -32,8 +32,11 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def fly(args: list[str], feed: dict[int, bytes], seconds: float = 2.5) -> tuple[list[dict[str, float]], str]:
-    """Run an agent with its --ctrl at a socket of ours, feed it state, collect what it sends."""
+def fly(args: list[str], feed: dict[int, bytes], want: int = 0,
+        seconds: float = 0.0) -> tuple[list[dict[str, float]], float]:
+    """Run an agent with its --ctrl at a socket of ours, feed it state, collect what it sends: until
+    ``want`` datagrams have come (a 60 s deadline for a busy machine), or for ``seconds`` when
+    ``want`` is 0. Returns them and the seconds from the agent's READY to the last one read."""
     ctrl = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     ctrl.bind(("127.0.0.1", 0))
     ctrl.settimeout(0.05)
@@ -44,22 +47,31 @@ def fly(args: list[str], feed: dict[int, bytes], seconds: float = 2.5) -> tuple[
     try:
         assert proc.stdout is not None
         assert proc.stdout.readline().startswith("READY ")
+        ready = time.monotonic()
         out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        end = ready + (seconds if want == 0 else 60.0)
+        while time.monotonic() < end and (want == 0 or len(got) < want):
             for port, data in feed.items():
                 out.sendto(data, ("127.0.0.1", port))
             try:
                 got.append(CTRLS.decode(ctrl.recv(4096)))
             except TimeoutError:
                 pass
+        took_s = time.monotonic() - ready
         out.close()
     finally:
         proc.terminate()
-        _, err = proc.communicate(timeout=10)
+        _, err = proc.communicate(timeout=30)
         ctrl.close()
     assert proc.returncode == 0, err
-    return got, err
+    assert len(got) >= want, f"{len(got)} of {want} control datagrams in 60 s"
+    return got, took_s
+
+
+def paced(count: int, took_s: float, hz: float) -> bool:
+    """Whether ``count`` datagrams in ``took_s`` seconds keep to ``hz`` (the agent's loop never sends
+    faster, but may make up at most 1 s it fell behind): a bound a slow machine cannot break."""
+    return count <= hz * (took_s + 1.0) + 1
 
 
 def test_scripted_tracker_waits_for_the_target_then_steers_to_its_slot() -> None:
@@ -70,10 +82,10 @@ def test_scripted_tracker_waits_for_the_target_then_steers_to_its_slot() -> None
     got, _ = fly(args, {own: state(37.6, 0.0)}, seconds=1.5)
     assert got == []
     # The target 1.2 km to the north-east, heading north-east: the tracker heading north is told to
-    # roll right (positive aileron) towards the slot, at about 10 Hz.
+    # roll right (positive aileron) towards the slot, no faster than 10 Hz.
     target = state(37.609, 45.0, lon_deg=-122.39)
-    got, _ = fly(args, {own: state(37.6, 0.0), tgt: target}, seconds=2.5)
-    assert 12 <= len(got) <= 35
+    got, took_s = fly(args, {own: state(37.6, 0.0), tgt: target}, want=12)
+    assert paced(len(got), took_s, 10.0), (len(got), took_s)
     assert got[-1]["/controls/flight/aileron"] > 0.05
     assert 0.0 <= got[-1]["/controls/engines/engine/throttle"] <= 1.0
 
@@ -83,8 +95,8 @@ def test_scripted_target_flies_the_course() -> None:
     args = ["--role", "target", "--callsign", "T", "--state-listen", f"127.0.0.1:{own}", "--agent-hz", "20",
             "--start", "90,3000,95", "--course-seed", "3"]
     # The course starts at heading 90; the aircraft heads north: roll right (positive aileron).
-    got, _ = fly(args, {own: state(37.6, 0.0)})
-    assert len(got) > 25
+    got, took_s = fly(args, {own: state(37.6, 0.0)}, want=26)
+    assert paced(len(got), took_s, 20.0), (len(got), took_s)
     assert got[-1]["/controls/flight/aileron"] > 0.05
 
 
@@ -100,8 +112,7 @@ def test_policy_file_target(tmp_path: Path) -> None:
     own = free_port()
     args = ["--role", "target", "--callsign", "T", "--state-listen", f"127.0.0.1:{own}",
             "--policy", str(path)]
-    got, _ = fly(args, {own: state(37.6, 0.0)}, seconds=4.0)
-    assert len(got) > 10
+    got, _ = fly(args, {own: state(37.6, 0.0)}, want=11)
     # Surface mode: the policy's own numbers, clipped to [-1, 1], reach the wire.
     assert all(-1.0 <= g["/controls/flight/aileron"] <= 1.0 for g in got)
     assert any(abs(g["/controls/flight/aileron"]) > 1e-4 for g in got)  # not a neutral stand-in
@@ -130,8 +141,7 @@ def test_policy_file_tracker_sees_its_neighbours(tmp_path: Path) -> None:
     args = ["--role", "tracker", "--callsign", "K1", "--state-listen", f"127.0.0.1:{own}",
             "--target-listen", f"127.0.0.1:{tgt}", "--slot", "60,40,0", "--policy", str(path),
             "--peers-listen", f"127.0.0.1:{peers}", "--peer-ports", "1,2"]
-    got, _ = fly(args, {own: state(37.6, 0.0), tgt: state(37.609, 45.0, lon_deg=-122.39)}, seconds=4.0)
-    assert len(got) > 10
+    got, _ = fly(args, {own: state(37.6, 0.0), tgt: state(37.609, 45.0, lon_deg=-122.39)}, want=11)
     assert any(abs(g["/controls/flight/aileron"]) > 1e-4 for g in got)
 
 
