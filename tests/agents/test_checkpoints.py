@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -135,17 +136,32 @@ WRITER = textwrap.dedent("""
             model.weight.fill_(step)
             model.bias.fill_(step)
         save_checkpoint(sys.argv[1], model=model, optimizer=None, step=step, config={"step": step})
+        print("saved", step, flush=True)
 """)
+
+
+def _wait_for_line(proc: subprocess.Popen[bytes], line: bytes, deadline_s: float = 120.0,
+                   prefix: bool = False) -> None:
+    """Read ``proc``'s (unbuffered) stdout until ``line``, or a line starting with it with ``prefix``
+    (a deadline for a busy machine, not a rate)."""
+    assert proc.stdout is not None
+    end = time.monotonic() + deadline_s
+    while time.monotonic() < end and proc.poll() is None:
+        ready, _, _ = select.select([proc.stdout], [], [], max(0.0, end - time.monotonic()))
+        got = proc.stdout.readline().strip() if ready else b""
+        if got == line or (prefix and got.startswith(line)):
+            return
+    raise AssertionError(f"no {line!r} from the writer in {deadline_s} s")
 
 
 def test_sigkill_mid_write_never_leaves_a_torn_checkpoint(tmp_path: Path) -> None:
     path = tmp_path / "ckpt.pt"
     steps = []
-    for delay_s in (0.3, 0.45, 0.6, 0.75, 0.9):
+    for delay_s in (0.0, 0.005, 0.01, 0.02, 0.04):  # after its second save: into its third
         proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE,
-                                cwd=Path(__file__).resolve().parents[2])
+                                cwd=Path(__file__).resolve().parents[2], bufsize=0)  # select sees every line
         try:
-            assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
+            _wait_for_line(proc, b"saved 2")
             time.sleep(delay_s)
             os.kill(proc.pid, signal.SIGKILL)
         finally:
@@ -156,7 +172,7 @@ def test_sigkill_mid_write_never_leaves_a_torn_checkpoint(tmp_path: Path) -> Non
         assert torch.all(weight == ckpt.step) and torch.all(ckpt.model_state["bias"] == ckpt.step)
         json.loads(config_path(path).read_text())  # the JSON beside is whole too
         steps.append(ckpt.step)
-    assert steps[-1] > 1, "the writer never got past its first checkpoint"
+    assert min(steps) >= 2, "a kill after the second save must leave the second checkpoint or a later one"
     # A later save clears temp files a killed writer left behind.
     save_checkpoint(path, model=torch.nn.Linear(1, 1), optimizer=None, step=0, config={})
     assert not list(tmp_path.glob(".*.tmp"))
@@ -274,18 +290,16 @@ def test_a_stop_signal_writes_a_final_checkpoint_and_a_json_last_line(tmp_path: 
     script.write_text(TRAINER.format(tests=str(Path(__file__).parent), run_dir=str(tmp_path / "run")))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parents[2]), *sys.path])}
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+                            env=env, bufsize=0)
     ckpt = tmp_path / "run" / "checkpoint.pt"
     try:
-        # The run checkpoints only at its end (checkpoint_every_s is huge): stop it once it is training.
-        deadline = time.monotonic() + 120
-        while not (tmp_path / "run" / "tb").exists():
-            assert time.monotonic() < deadline and proc.poll() is None
-            time.sleep(0.1)
-        time.sleep(1.0)
+        # The run checkpoints only at its end (checkpoint_every_s is huge): stop it once it has made
+        # updates (its first log line, every log_every updates).
+        _wait_for_line(proc, b"update", prefix=True)
         assert not ckpt.exists()
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=60)
+        out_b, err_b = proc.communicate(timeout=60)
+        out, err = out_b.decode(), err_b.decode()
     finally:
         proc.kill()
     assert proc.returncode == 128 + sig, err
