@@ -66,17 +66,31 @@ def assert_nothing_left(run_dir: Path) -> None:
     assert [p for p in pids if alive(p)] == []
 
 
+FLOWN_S = 20.0
+"""Simulated seconds every aircraft of the default-scenario run flies before it is stopped."""
+
+
 def test_up_flies_the_default_scenario_and_cleans_up(tmp_path: Path) -> None:
+    # As the README's first command runs it (until Ctrl-C / SIGTERM), stopped once every aircraft
+    # has flown FLOWN_S of sim time: what is checked is flight, not what a loaded machine's wall
+    # clock allowed (--duration has its own tests below).
     run_dir = tmp_path / "run"
-    proc = up(run_dir, "--duration", "20", "--quiet")
-    out, err = proc.communicate(timeout=120)
+    proc = up(run_dir, "--quiet")
+    try:
+        logs = [run_dir / "flight" / f"{cs}.csv" for cs in ("TGT", "TRK1", "TRK2")]
+        wait_for(lambda: all(max(sim_times(p), default=0.0) >= FLOWN_S for p in logs), 300)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
     assert proc.returncode == 0, err
     lines = out.splitlines()
     assert len(lines) == 1  # quiet: one line, naming the summary
     assert json.loads(lines[0]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
 
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["flown_s"] >= 20.0 and summary["duration_s"] >= summary["flown_s"]
+    assert summary["stop_reason"] == "signal SIGTERM"
+    assert summary["flown_s"] > 0.0 and summary["duration_s"] >= summary["flown_s"]
     assert {a["callsign"] for a in summary["aircraft"]} == {"TGT", "TRK1", "TRK2"}
     assert [t["callsign"] for t in summary["trackers"]] == ["TRK1", "TRK2"]
     assert all(CONTRACT_TRACKER_KEYS <= set(t) for t in summary["trackers"])
@@ -85,15 +99,16 @@ def test_up_flies_the_default_scenario_and_cleans_up(tmp_path: Path) -> None:
     for a in summary["aircraft"]:
         rows = runfolder.read_flight_log(run_dir / a["flight_log"])
         sim = [float(r["sim_time_s"]) for r in rows]
-        assert max(sim) > 10.0  # the server flew (sim time, whatever the machine's load did to rates)
-        assert metres(rows[0], rows[-1]) > 500.0  # it flew (~50 m/s)
+        assert max(sim) >= FLOWN_S  # the server flew (sim time, whatever the load did to rates)
+        assert metres(rows[0], rows[-1]) > 25.0 * FLOWN_S  # it flew (~50 m/s)
         assert float(rows[-1]["alt_m"]) > 500.0  # and stayed in the air
     for t in summary["trackers"]:
         rows = runfolder.read_flight_log(run_dir / "flight" / f"{t['callsign']}.csv")
         d = [float(r["slot_distance_m"]) for r in rows if r["slot_distance_m"]]
         first, last = sum(d[:30]) / 30, sum(d[-30:]) / 30
         # Ended nearer the slot than it started. The margin is modest on purpose: the shipped
-        # A3C trackers close ~30-110 m in these 20 s depending on machine load and the course.
+        # A3C trackers close ~30-110 m in these 20 s depending on the course (and on how promptly a
+        # loaded machine runs their decisions).
         assert last < first - 10.0, (t["callsign"], first, last)
         assert 0.0 <= t["time_within_150m_frac"] <= 1.0
         assert t["p95_slot_distance_m"] >= t["mean_slot_distance_m"] * 0.9
