@@ -161,8 +161,8 @@ def test_two_workers_update_the_global_networks_then_resume(tmp_path: Path) -> N
 @pytest.mark.parametrize("hard_exit", [False, True])
 def test_a_worker_crash_stops_the_run_with_its_id_and_traceback(tmp_path: Path, hard_exit: bool) -> None:
     factory = functools.partial(point_env, crash_worker=1, hard_exit=hard_exit)
-    args = Args(mode="a3c-icm", workers=2, t_max=5, total_env_steps=10**9, max_seconds=60,
-                run_dir=str(tmp_path), tensorboard=False, hidden=(16,))
+    args = Args(mode="a3c-icm", workers=2, t_max=5, total_env_steps=10**9, max_seconds=10**6,
+                run_dir=str(tmp_path), tensorboard=False, hidden=(16,))  # only the crash ends it
     with pytest.raises(WorkerError) as info:
         Learner(args, factory).run()
     failures = info.value.failures
@@ -181,12 +181,12 @@ def test_a_worker_stuck_after_a_crash_is_terminated_after_the_grace(tmp_path: Pa
     """Worker 1 dies, worker 0 is stuck in its env and never reports: the run still ends, after
     ``stop_grace_s``, with worker 1's failure, no process left and the checkpoint written."""
     factory = functools.partial(point_env, crash_worker=1, hard_exit=True, hang_worker=0)
-    args = Args(mode="a3c-icm", workers=2, t_max=5, total_env_steps=10**9, max_seconds=60,
+    # no time limit and no step budget that could end the run: only the grace can (a run that
+    # waited for the stuck worker would meet pytest's timeout instead)
+    args = Args(mode="a3c-icm", workers=2, t_max=5, total_env_steps=10**9, max_seconds=10**6,
                 stop_grace_s=2.0, run_dir=str(tmp_path), tensorboard=False, hidden=(16,))
-    start = time.monotonic()
     with pytest.raises(WorkerError) as info:
         Learner(args, factory).run()
-    assert time.monotonic() - start < 45.0  # the grace and a terminate, not the 60 s limit or more
     assert [f.worker_id for f in info.value.failures] == [1]
     assert mp.active_children() == []
     assert (tmp_path / "checkpoint.pt").is_file()

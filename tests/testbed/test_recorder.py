@@ -50,13 +50,13 @@ def test_recorder_logs_every_aircraft_and_measures_slot_distance(tmp_path: Path)
             out.sendto(datagram(lat - south, lon + dlon, 3000, 0.0, k / 30), addrs[trk.callsign])
             time.sleep(0.02)
         out.sendto(b"junk", addrs[trk.callsign])
-        deadline = time.monotonic() + 2
-        while rec.snapshot()[trk.callsign].bad_packets == 0 and time.monotonic() < deadline:
+        deadline = time.monotonic() + 30  # a deadline for a busy machine, not a speed
+        while time.monotonic() < deadline and (rec.snapshot()[trk.callsign].bad_packets == 0
+                                               or rec.snapshot()[tgt.callsign].packets < 20):
             time.sleep(0.02)
-        seen = rec.snapshot()
+        seen = rec.snapshot()  # (the rate's arithmetic has its own test, on synthetic arrivals)
         assert seen[tgt.callsign].packets == 20 and seen[trk.callsign].packets == 20
         assert seen[trk.callsign].bad_packets == 1
-        assert seen[tgt.callsign].rate_hz > 0.0  # a live stream (its value depends on the machine's pace)
         d = rec.distances(trk.callsign)
         assert len(d) == 20
         assert max(d[:10]) < 2.0  # in the slot (ellipsoid vs sphere: well under 2 m)

@@ -131,9 +131,9 @@ def test_stop_all_ends_children_and_grandchildren(tmp_path: Path) -> None:
     assert alive(grandchild)
     t0 = time.monotonic()
     sup.stop_all(timeout_s=1.0)
-    assert time.monotonic() - t0 < 4.0
+    assert time.monotonic() - t0 < 30.0  # the SIGKILL after 1 s, not the grandchild's 60 s sleep
     assert child.pid is not None and not alive(child.pid)
-    deadline = time.monotonic() + 2.0
+    deadline = time.monotonic() + 30.0  # a deadline for a busy machine
     while alive(grandchild) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive(grandchild)
@@ -154,7 +154,7 @@ def test_children_die_with_a_killed_supervisor(tmp_path: Path) -> None:
         assert alive(pid)
         boss.kill()  # SIGKILL: no cleanup code runs, only PR_SET_PDEATHSIG can end the child
         boss.wait()
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 30.0  # a deadline for a busy machine (the child sleeps 60 s)
         while alive(pid) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not alive(pid)

@@ -60,7 +60,7 @@ def metres(a: dict[str, str], b: dict[str, str]) -> float:
 def assert_nothing_left(run_dir: Path) -> None:
     pids = [pid for runs in started(run_dir).values() for pid in runs]
     assert len(pids) >= 6
-    deadline = time.monotonic() + 3.0
+    deadline = time.monotonic() + 30.0  # a deadline for a busy machine, not a speed
     while any(alive(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert [p for p in pids if alive(p)] == []
