@@ -206,6 +206,12 @@ def _wait_until_stepping(proc: subprocess.Popen[str]) -> None:
             return
 
 
+def _workers_of(pid: int) -> list[int]:
+    """The A3C worker processes (spawned interpreters) that are children of ``pid``."""
+    return [int(p) for p in os.listdir("/proc") if p.isdigit() and child_of(int(p), pid)
+            and "spawn_main" in Path(f"/proc/{p}/cmdline").read_text(errors="replace")]
+
+
 @pytest.mark.process
 def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
@@ -214,6 +220,8 @@ def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> Non
     try:
         _wait_until_stepping(proc)
         assert not ckpt.exists()  # checkpoints only at the end (checkpoint_every_s is huge)
+        workers = _workers_of(proc.pid)  # before the stop: once the learner is reaped they are orphans
+        assert len(workers) == 2
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=90)
     finally:
@@ -225,9 +233,9 @@ def test_sigterm_stops_an_a3c_run_with_a_final_checkpoint(tmp_path: Path) -> Non
     assert ck.step == last["step"] > 0
     assert float(ck.model_state["return_stats.count"]) > 0
     assert "Traceback" not in err
-    deadline = time.monotonic() + 10
-    while any(p for p in os.listdir("/proc") if p.isdigit() and child_of(int(p), proc.pid)):
-        assert time.monotonic() < deadline, "a worker outlived its learner"
+    deadline = time.monotonic() + 30  # a deadline for a busy machine
+    while survivors := [w for w in workers if alive(w)]:
+        assert time.monotonic() < deadline, f"workers {survivors} outlived their stopped learner"
         time.sleep(0.1)
 
 
@@ -236,8 +244,7 @@ def test_workers_die_with_a_learner_killed_without_warning(tmp_path: Path) -> No
     proc = _start_trainer(tmp_path, tmp_path / "run", stderr=subprocess.DEVNULL)
     try:
         _wait_until_stepping(proc)
-        workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and child_of(int(p), proc.pid)
-                   and "spawn_main" in Path(f"/proc/{p}/cmdline").read_text(errors="replace")]
+        workers = _workers_of(proc.pid)
         assert len(workers) == 2
         proc.kill()  # SIGKILL: the learner runs no shutdown code at all
         proc.wait(timeout=10)
