@@ -47,15 +47,17 @@ class UdpSink:
         self.sock.close()
 
 
-def collect(sinks: list[UdpSink], seconds: float) -> None:
-    """Drain all sinks for ``seconds`` of wall time."""
-    deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline:
+def collect(sinks: list[UdpSink], seconds: float, at_least: int = 3, deadline_s: float = 60.0) -> None:
+    """Drain all sinks for ``seconds`` of wall time and on until each holds ``at_least`` datagrams
+    (a FlightGear stalled by a busy machine sends late, not never), ``deadline_s`` at most."""
+    start = time.monotonic()
+    while True:
         for sink in sinks:
             sink.drain()
+        waited = time.monotonic() - start
+        if waited >= deadline_s or (waited >= seconds and all(len(s.datagrams) >= at_least for s in sinks)):
+            return
         time.sleep(0.01)
-    for sink in sinks:
-        sink.drain()
 
 
 def fg_package_version() -> str:

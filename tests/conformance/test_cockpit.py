@@ -108,13 +108,12 @@ def test_the_servers_fgnetfdm_places_flightgears_aircraft(cockpit: Cockpit) -> N
                 break
             first, state = state, client.wait_state(5.0)
         assert state.time_s == first.time_s, "the paused server's state kept moving"
-        seen, deadline = fg.get_float("/position/latitude-deg"), time.monotonic() + 20.0
-        while time.monotonic() < deadline:  # until FlightGear's aircraft holds still as well
-            time.sleep(0.3)
-            now = fg.get_float("/position/latitude-deg")
-            if now == seen:
-                break
-            seen = now
+        deadline = time.monotonic() + 30.0  # until FlightGear has placed its aircraft at the state
+        def lat_gap() -> float:
+            return abs(fg.get_float("/position/latitude-deg") - state.lat_deg)
+
+        while time.monotonic() < deadline and lat_gap() > 1e-5:
+            time.sleep(0.1)
         deg = math.degrees
         assert fg.get_float("/position/latitude-deg") == pytest.approx(state.lat_deg, abs=1e-5)
         assert fg.get_float("/position/longitude-deg") == pytest.approx(state.lon_deg, abs=1e-5)
