@@ -75,8 +75,8 @@ def test_a_cockpit_flies_one_aircraft_of_a_running_swarm(tmp_path: Path) -> None
     run = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=os.getcwd())
     proc = subprocess.Popen([sys.executable, "-m", "testbed.cli", "up", "--trackers", "1",
-                             "--cockpit", "TRK1", "--base-port", "0", "--duration", "12",
-                             "--run-dir", str(run), "--quiet"],
+                             "--cockpit", "TRK1", "--base-port", "0",
+                             "--run-dir", str(run), "--quiet"],  # flies until the SIGTERM below
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     try:
         command_file = run / "cockpit-fgfs.txt"
@@ -94,8 +94,8 @@ def test_a_cockpit_flies_one_aircraft_of_a_running_swarm(tmp_path: Path) -> None
         fdm_sock.bind(("127.0.0.1", fdm_port))
         mp_sock.bind(("127.0.0.1", mp_in))
         ctrl_sock.bind(("127.0.0.1", 0))
-        fdm_sock.settimeout(10.0)
-        mp_sock.settimeout(10.0)
+        fdm_sock.settimeout(60.0)  # deadlines for a busy machine, not rates
+        mp_sock.settimeout(60.0)
         stick = native_ctrls.encode({"/controls/flight/aileron": 0.6,
                                      "/controls/engines/engine/throttle": 0.8,
                                      "/controls/engines/engine/mixture": 1.0})
@@ -109,6 +109,7 @@ def test_a_cockpit_flies_one_aircraft_of_a_running_swarm(tmp_path: Path) -> None
                 break
         for sock in (fdm_sock, mp_sock, ctrl_sock):
             sock.close()
+        proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=240)
     finally:
         if proc.poll() is None:
