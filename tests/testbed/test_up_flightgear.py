@@ -30,10 +30,10 @@ from testbed.fg import server as fg_server
 from testbed.run import runfolder, scenario, wiring
 from testbed.run.codecs import state_decoder
 from testbed.run.recorder import Recorder
-from tests.testbed.test_up_e2e import _low_port_socket, alive, metres, started
+from tests.testbed.test_up_e2e import _low_port_socket, alive, metres, sim_times, started
 
-DURATION_S = 400  # a ceiling: --duration counts FlightGear's start (20-90 s here, 2 min more when cold)
-FLY_S = 60.0  # the test stops the run (SIGTERM) this long after FlightGear is READY: 60 s of flight
+DURATION_S = 400  # a ceiling only: the tests stop their runs themselves (SIGTERM) on what they see
+FLY_S = 60.0  # simulated seconds of FlightGear's flight in TGT's log before the test stops the run
 
 SCENARIO = """
 name = "fg-target"
@@ -94,9 +94,16 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     callsigns: set[str] = set()
     log, flying_since = run_dir / "logs" / "fdm-TGT.log", None
+    tgt_log = run_dir / "flight" / "TGT.csv"
+
+    def flown_s() -> float:
+        t = sim_times(tgt_log)
+        return t[-1] - t[0] if t else 0.0
+
     try:
-        # Fly FLY_S seconds from FlightGear's READY (its start takes 20-90 s here), then SIGTERM.
-        while proc.poll() is None and (flying_since is None or time.monotonic() - flying_since < FLY_S):
+        # Fly until TGT's log holds FLY_S of FlightGear's sim time (its start takes 20-90 s here,
+        # and a loaded machine slows its clock), then SIGTERM.
+        while proc.poll() is None and (flying_since is None or flown_s() < FLY_S):
             if flying_since is None and log.exists() and "\nREADY " in "\n" + log.read_text():
                 flying_since = time.monotonic()
             try:
@@ -136,7 +143,7 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     path_m = sum(metres(a, b) for a, b in zip(rows, rows[1:], strict=False))
     assert path_m > 2000.0, path_m  # ~50 m/s for 60 s of flight
     sim = [float(r["sim_time_s"]) for r in rows]
-    assert sim[-1] > sim[0] + 50.0, (sim[0], sim[-1])
+    assert sim[-1] >= sim[0] + FLY_S, (sim[0], sim[-1])
     for r in rows:
         assert 700.0 < float(r["alt_m"]) < 1200.0, r  # 3000 ft = 914 m start; the course stays near it
         # ~50 m/s (95 kt) cruise; the floor is 1.2x the c172p's clean stall (48 kt, 24.7 m/s). A
@@ -157,7 +164,7 @@ def test_up_flies_a_flightgear_target_with_an_fdm_tracker(tmp_path: Path, nav_ca
     first, last = sum(d[:20]) / 20, sum(d[-20:]) / 20
     assert last < first - 50.0, (first, last)  # it followed FlightGear's aircraft (~200 m -> ~10 m)
 
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 30.0  # a deadline for a busy machine
     while _run_processes(run_dir) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert _run_processes(run_dir) == []
