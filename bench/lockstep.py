@@ -103,7 +103,8 @@ def _state_record_size() -> int:
     return direction.record_size
 
 
-def _in_process(steps: int) -> float:
+def _in_process(steps: int, cpu_s_out: list[float] | None = None) -> float:
+    """Steps/s of the in-process loop; its CPU seconds (the loop's only) appended to ``cpu_s_out``."""
     from fdm_server.config import InitialConditions
     from fdm_server.sim import Sim
 
@@ -111,13 +112,16 @@ def _in_process(steps: int) -> float:
         sim = Sim("c172p", 1.0 / 120.0)
         sim.select_state(_state_keys())  # read what the server reads: the state file's properties
         controls = dict(sim.reset(InitialConditions(), 0).controls)
-    start = time.perf_counter()
+    start, cpu0 = time.perf_counter(), time.process_time()
     for i in range(steps):
         controls["/controls/flight/aileron"] = 0.01 * (i % 7)
         sim.apply_controls(controls)
         sim.step(12)
         sim.read_state()
-    return steps / (time.perf_counter() - start)
+    rate = steps / (time.perf_counter() - start)
+    if cpu_s_out is not None:
+        cpu_s_out.append(time.process_time() - cpu0)
+    return rate
 
 
 def _jsbgym_env() -> Any | None:
@@ -150,16 +154,23 @@ def _jsbgym(env: Any, steps: int) -> float:
     return steps / spent
 
 
-def _over_udp(client: Any, steps: int) -> float:
+def _over_udp(client: Any, steps: int, server_pid: int | None = None,
+              cpu_s_out: list[tuple[float, float]] | None = None) -> float:
+    """Steps/s over UDP; with ``server_pid``, the loop's (server, client) CPU seconds appended to
+    ``cpu_s_out`` (the reset before it left out)."""
     from dataclasses import replace
 
     base = client.trim_controls
     variants = [replace(base, aileron=0.01 * k) for k in range(7)]
     client.reset()
-    start = time.perf_counter()
+    server0 = cpu_s(server_pid) if server_pid is not None else 0.0
+    start, cpu0 = time.perf_counter(), time.process_time()
     for i in range(steps):
         client.step(variants[i % 7])
-    return steps / (time.perf_counter() - start)
+    rate = steps / (time.perf_counter() - start)
+    if server_pid is not None and cpu_s_out is not None:
+        cpu_s_out.append((cpu_s(server_pid) - server0, time.process_time() - cpu0))
+    return rate
 
 
 _ECHO_PEER = """
@@ -244,15 +255,14 @@ def _step_after_wait(sock: Any, steps: int) -> tuple[float, float]:
 
 
 def _cpu_per_step(client: Any, server_pid: int, steps: int) -> tuple[float, float, float]:
-    """CPU microseconds per step: (in-process, server over UDP, client over UDP)."""
-    start = time.process_time()
-    _in_process(steps)
-    in_process = time.process_time() - start
-    server0, client0 = cpu_s(server_pid), time.process_time()
-    _over_udp(client, steps)
-    server = cpu_s(server_pid) - server0
-    client_cpu = time.process_time() - client0
-    return in_process / steps * 1e6, server / steps * 1e6, client_cpu / steps * 1e6
+    """CPU microseconds per step of the stepping loops alone (no model load, reset or trim):
+    (in-process, server over UDP, client over UDP)."""
+    loop: list[float] = []
+    udp: list[tuple[float, float]] = []
+    _in_process(steps, loop)
+    _over_udp(client, steps, server_pid, udp)
+    (server, client_cpu), = udp
+    return loop[0] / steps * 1e6, server / steps * 1e6, client_cpu / steps * 1e6
 
 
 def _fleet_over_udp(clients: list[Any], steps: int) -> float:
@@ -362,7 +372,10 @@ def _table(rows: list[dict[str, Any]]) -> str:
             lines.append(f"  CPU us/step: in-process {cpu['in_process']:.0f}, server {cpu['server']:.0f}, "
                          f"client {cpu['client']:.0f}")
     gym = next((r for r in rows if r["name"].startswith("jsbgym")), None)
-    lockstep = [r for r in rows if r["name"].startswith("lockstep over UDP")]
+    # one aircraft over UDP against one in-process: the fleet row is 4 aircraft's aggregate on 2 cores
+    # against one loop on one core, so it is shown but neither judged nor set against jsbgym
+    lockstep = [r for r in rows
+                if r["name"].startswith("lockstep over UDP") and "servers together" not in r["name"]]
     if gym is not None:
         label = {"lockstep over UDP (12 frames/step)": "blocking"}
         lines.append("lockstep against jsbgym's env in the same run: " + ", ".join(
