@@ -105,6 +105,38 @@ def point_env(worker_id: int, seed: int, crash_worker: int | None = None,
     return PointEnv()
 
 
+class NotingClose(PointEnv):
+    """Writes its process and the time when it is closed (a worker closes its env as it shuts down)."""
+
+    def __init__(self, log: str) -> None:
+        super().__init__()
+        self.log = log
+
+    def close(self) -> None:
+        with open(self.log, "a") as f:
+            f.write(f"{os.getpid()} {time.monotonic()}\n")
+
+
+def noting_close_env(worker_id: int, seed: int, log: str) -> PointEnv:
+    return NotingClose(log)
+
+
+def test_the_throughput_counts_to_the_budget_not_through_the_shutdown(tmp_path: Path) -> None:
+    log = tmp_path / "closed.txt"
+    args = Args(mode="a3c", workers=2, t_max=5, total_env_steps=400, run_dir=str(tmp_path),
+                tensorboard=False, hidden=(16,))
+    learner = Learner(args, functools.partial(noting_close_env, log=str(log)))
+    result = learner.run()
+    closes = [line.split() for line in log.read_text().splitlines()]
+    by_workers = [float(t) for pid, t in closes if int(pid) != os.getpid()]  # not the parent's probe
+    assert len(by_workers) == 2
+    # collecting ended (budget reached) before either worker began to shut down, and the rate is
+    # the steps to that moment over the time from every worker ready to it
+    assert learner._t_go < learner._t_end <= min(by_workers)
+    assert 400 <= learner._steps_end <= result.env_steps
+    assert result.env_steps_per_s == learner._steps_end / (learner._t_end - learner._t_go)
+
+
 def test_agents_view_shares_one_policy_across_a_parallel_env_and_masks_finished_agents() -> None:
     env = TwoPoints()
     view = AgentsView(env)

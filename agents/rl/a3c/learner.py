@@ -85,7 +85,8 @@ class Learner:
         self._window: list[UpdateReport] = []
         self._failures: list[WorkerFailed] = []
         self._started: set[int] = set()
-        self._t_go = math.nan  # when every worker was ready: throughput is measured from here
+        self._t_go = math.nan  # when every worker was ready: throughput is measured from here ...
+        self._t_end, self._steps_end = math.nan, 0  # ... to when the budget was reached or the stop began
         self._tb: Any = None
         self._metrics = A3CMetrics(None)
         self._start_steps = 0
@@ -127,9 +128,7 @@ class Learner:
             self.result.env_steps = int(self.g.env_steps.value)
             self.result.updates = self.g.policy_opt.steps
             self.result.hyper = self.g.hyper.read()
-            done = self.result.env_steps - self._start_steps
-            collecting_s = time.monotonic() - self._t_go  # nan if the workers never all started
-            self.result.env_steps_per_s = done / collecting_s if collecting_s > 0 else math.nan
+            self.result.env_steps_per_s = self._collection_rate()
             self.checkpoint()
             write_summary(self.run_dir, summary("local", list(self.tallies.values()), self.result.env_steps,
                                                 self.result.updates, self.result.wall_s,
@@ -149,8 +148,7 @@ class Learner:
         last_ckpt = last_progress = time.monotonic()
         stopping_since: float | None = None
         while len(finished) < len(procs):
-            if stop_requested():  # SIGINT/SIGTERM (agents.rl.run_guard): the clean stop, final checkpoint
-                self.g.stop.set()
+            self._check_stop()
             if self.g.stop.is_set():
                 stopping_since = stopping_since or time.monotonic()
                 if time.monotonic() - stopping_since > self.args.stop_grace_s:
@@ -177,6 +175,29 @@ class Learner:
                 print(self.progress_line(time.monotonic() - t0), flush=True)
                 last_progress = time.monotonic()
         return False
+
+    def _check_stop(self) -> None:
+        """SIGINT/SIGTERM (``agents.rl.run_guard``) start the clean stop (final checkpoint); a stop or
+        the step budget reached ends the collecting the throughput counts."""
+        if stop_requested():
+            self.g.stop.set()
+        if self.g.stop.is_set() or self.g.env_steps.value >= self.args.total_env_steps:
+            self._collection_ended()
+
+    def _collection_ended(self) -> None:
+        """Note (once) that collecting is over: the step budget reached, or the stop begun. The
+        throughput counts up to here, so the workers' shutdown (closing their servers) is left out
+        as their start-up is."""
+        if math.isnan(self._t_end):
+            self._t_end, self._steps_end = time.monotonic(), int(self.g.env_steps.value)
+
+    def _collection_rate(self) -> float:
+        """Env steps per second from every worker ready to ``_collection_ended`` (to now if it was
+        never noted); nan if the workers never all started."""
+        end, steps = (self._t_end, self._steps_end) if not math.isnan(self._t_end) \
+            else (time.monotonic(), int(self.g.env_steps.value))
+        collecting_s = end - self._t_go
+        return (steps - self._start_steps) / collecting_s if collecting_s > 0 else math.nan
 
     def progress_line(self, elapsed_s: float, recent: int = 10) -> str:
         """One line of progress: env steps and their rate, episodes, the mean slot distance and time

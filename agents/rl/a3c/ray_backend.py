@@ -179,9 +179,7 @@ class RayLearner(Learner):
             self.result.env_steps = int(self.g.env_steps.value)
             self.result.updates = self.g.policy_opt.steps
             self.result.hyper = self.g.hyper.read()
-            collecting_s = time.monotonic() - self._t_go
-            done = self.result.env_steps - self._start_steps
-            self.result.env_steps_per_s = done / collecting_s if collecting_s > 0 else math.nan
+            self.result.env_steps_per_s = self._collection_rate()
             self.checkpoint()
             write_summary(self.run_dir, summary("ray", list(self.tallies.values()), self.result.env_steps,
                                                 self.result.updates, self.result.wall_s,
@@ -219,6 +217,7 @@ class RayLearner(Learner):
         while pending:
             if stopping_since is None and self._done(t0):
                 stopping_since = time.monotonic()
+                self._collection_ended()
             if stopping_since is not None and time.monotonic() - stopping_since > self.args.stop_grace_s:
                 log.warning("workers %s did not return within %.0f s of the stop; ending the run",
                             sorted(i for i, _ in pending.values()), self.args.stop_grace_s)
