@@ -7,7 +7,7 @@ allow if nothing but JSBSim ran? Rows, in swarm steps per second (one step moves
 * ``ceiling: JSBSim in-process``: the baseline. Two processes (one per worker), each stepping the
   swarm's 3 aircraft in-process with ``fdm_server.sim.Sim`` (c172p, 120 Hz, 12 frames a step: set
   controls, step, read the state file's properties), no sockets, no learning. Both start together;
-  the row is the sum of their rates.
+  the row is all their steps over the span from the first start to the last end.
 * ``swarm env, 2 processes``: two processes each stepping a ``SwarmEnv`` with random actions (its
   servers, the UDP link, observations and rewards, no learning): the price of the process boundary.
 * ``A3C-ICM on the swarm``: ``agents.rl.a3c.train`` (mode ``a3c-icm``, 2 workers) on the same
@@ -40,6 +40,7 @@ import functools
 import json
 import multiprocessing as mp
 import os
+import queue
 import statistics
 import sys
 import time
@@ -82,9 +83,17 @@ def _ceiling_process(steps: int, start: Any, out: Any) -> None:
 
 
 def _report(steps: int, t0: float, c0: float, servers_s: float) -> dict[str, float]:
-    """A process's share of a row: its swarm steps/s and its and its servers' CPU per swarm step."""
-    return {"steps_per_s": steps / (time.perf_counter() - t0),
+    """A process's share of a row: its swarm steps, when it started and ended them (the system-wide
+    monotonic clock, comparable across processes), and its and its servers' CPU per swarm step."""
+    return {"steps": float(steps), "t0": t0, "t1": time.perf_counter(),
             "process_us": (time.process_time() - c0) / steps * 1e6, "servers_us": servers_s / steps * 1e6}
+
+
+def _combined_rate(reports: list[dict[str, float]]) -> float:
+    """Swarm steps/s of processes that ran together: all their steps over the span from the first
+    start to the last end (a process that ends early does not make the others' time count twice)."""
+    span = max(r["t1"] for r in reports) - min(r["t0"] for r in reports)
+    return sum(r["steps"] for r in reports) / span
 
 
 def _swarm_env_process(steps: int, seed: int, per_server: int, n_envs: int, start: Any, out: Any) -> None:
@@ -136,9 +145,13 @@ class _RandomPipeline:
         return steps // n * n
 
     def close(self) -> None:
-        for part in self.view.parts:
-            part.step_wait()
-        self.view.close()
+        """Collect the steps in flight, then close the view and its servers (even if collecting
+        fails: that error then follows the one that ended the run, which stays in its context)."""
+        try:
+            for part in self.view.parts:
+                part.step_wait()
+        finally:
+            self.view.close()
 
 
 def cpu_split(steps: int, n_envs: int, seed: int = 0) -> dict[str, float]:
@@ -171,7 +184,19 @@ def _two_processes(target: Callable[..., None], *args: Any) -> list[dict[str, fl
     for p in procs:
         p.start()
     try:
-        return [dict(out.get(timeout=600)) for _ in procs]
+        reports: list[dict[str, float]] = []
+        deadline = time.monotonic() + 600.0
+        while len(reports) < len(procs):
+            try:
+                reports.append(dict(out.get(timeout=1.0)))
+            except queue.Empty:
+                failed = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
+                if failed:  # its sibling would wait at the barrier for ever
+                    raise RuntimeError(f"a bench process exited with code {failed[0]} before reporting") \
+                        from None
+                if time.monotonic() > deadline:
+                    raise TimeoutError("the bench processes did not report within 600 s") from None
+        return reports
     finally:
         for p in procs:
             p.join(timeout=30)
@@ -181,13 +206,13 @@ def _two_processes(target: Callable[..., None], *args: Any) -> list[dict[str, fl
 
 def ceiling_steps_per_s(steps: int) -> float:
     """The in-process ceiling: two processes stepping 3 aircraft each."""
-    return sum(r["steps_per_s"] for r in _two_processes(_ceiling_process, steps))
+    return _combined_rate(_two_processes(_ceiling_process, steps))
 
 
 def swarm_env_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 1) -> float:
     """Two processes stepping ``n_envs`` ``SwarmEnv`` each (no learning)."""
     reports = _two_processes(_swarm_env_process, steps // WORKERS, seed, per_server, n_envs)
-    return sum(r["steps_per_s"] for r in reports)
+    return _combined_rate(reports)
 
 
 def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 1) -> float:
