@@ -8,8 +8,9 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, 4 envs, one t
 * ``a2c_jsbgym``: our A2C (``agents.rl.a2c.train``, default ``Args``: n_steps 5 as SB3, 64-64 MLPs as
   SB3's ``MlpPolicy``) on the same jsbgym env: the learner's own overhead, like for like.
 * ``a2c_target_env``: our A2C on ``TargetEnv`` (each env its own fdm_server over UDP, lockstep;
-  ``EnvSet`` sends every env's controls, then collects every state, so the servers integrate at
-  once): the testbed as it trains.
+  ``Args.pipeline``, the default: the learner acts for one half of the envs and sends their
+  controls, then reads the other half's states, so each half's servers integrate while it works on
+  the other): the testbed as it trains.
 * ``a2c_target_env_threads``: the same with each env stepped whole in its own worker thread (how
   ``EnvSet`` stepped TargetEnvs before the split step), for comparison.
 
@@ -42,7 +43,9 @@ def _jsbgym_factory() -> Callable[[], Any]:
 
 
 def sb3_steps_per_s(steps: int, n_steps: int, seed: int) -> float:
-    """SB3 A2C ``learn`` throughput on jsbgym (construction excluded)."""
+    """SB3 A2C ``learn`` throughput on jsbgym (construction and the first reset excluded, as for ours:
+    ``agents.rl.a2c.train`` starts its clock after resetting its envs)."""
+    import numpy as np
     import torch
     from stable_baselines3 import A2C
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -50,8 +53,12 @@ def sb3_steps_per_s(steps: int, n_steps: int, seed: int) -> float:
     torch.set_num_threads(1)
     venv = DummyVecEnv([_jsbgym_factory()] * NUM_ENVS)
     model = A2C("MlpPolicy", venv, n_steps=n_steps, seed=seed, device="cpu", verbose=0)
+    # the reset learn() would do (a jsbgym reset reloads the model), done before the clock; learn()
+    # keeps an observation it is given when told not to reset
+    model._last_obs = venv.reset()  # type: ignore[assignment]  # (as SB3 itself assigns it)
+    model._last_episode_starts = np.ones((NUM_ENVS,), dtype=bool)
     start = time.perf_counter()
-    model.learn(total_timesteps=steps)
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
     elapsed = time.perf_counter() - start
     venv.close()
     return float(model.num_timesteps) / elapsed

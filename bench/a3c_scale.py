@@ -5,7 +5,7 @@ Rows (medians of ``--repeats`` runs of ``--steps`` env steps each, the backends 
 * ``local_<N>w`` / ``ray_<N>w``: training throughput (env steps/s from the moment every worker is
   ready) of ``agents.rl.a3c.learner`` (torch.multiprocessing) and ``agents.rl.a3c.ray_backend``
   (Ray actors, a Ray instance on this machine) with N workers, each on its own ``SwarmEnv``
-  (1 target + 2 trackers, three fdm_servers over UDP). ``ray_<N>w``'s ratio is against
+  (1 target + 2 trackers on one fdm_server over UDP, ``SwarmSpec``'s default). ``ray_<N>w``'s ratio is against
   ``local_<N>w`` (goal: >= 0.9); ``local_<N>w``'s against ``local_1w`` (scaling).
 * ``learner_applications_per_s``: gradient packets of the trackers' network shapes (synthetic,
   random, read-only arrays as Ray delivers them) that one learner applies per second, each followed

@@ -64,9 +64,11 @@ def record(steps: int, mode: str, seed: int) -> tuple[np.ndarray, np.ndarray, np
 
 
 def auc(novel: np.ndarray, familiar: np.ndarray) -> float:
-    """P(novel > familiar) by ranks (Mann-Whitney U / (n1 n2))."""
-    allv = np.concatenate([novel, familiar])
-    ranks = allv.argsort().argsort().astype(np.float64) + 1.0
+    """P(novel > familiar) + P(tie) / 2 by mid-ranks (Mann-Whitney U / (n1 n2)); 0.5 when the two
+    cannot be told apart."""
+    from agents.rl.rank_stats import midranks
+
+    ranks = midranks(np.concatenate([novel, familiar]))
     r1 = ranks[: len(novel)].sum()
     return float((r1 - len(novel) * (len(novel) + 1) / 2) / (len(novel) * len(familiar)))
 

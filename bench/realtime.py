@@ -12,7 +12,7 @@ Rows:
   blocked in ``recv``, a datagram with the send time; p99 of send-to-wake-up. No timer is involved
   on either side: what waking any blocked process costs here, a realtime server's included.
 * ``scheduler floor``: p99 lateness of a bare Python loop sleeping to a 120 Hz grid in this process,
-  measured first: on a shared machine this, not the server, often sets the lateness.
+  measured before the server rows: on a shared machine this, not the server, often sets the lateness.
 * ``control-to-state latency p50`` / ``p99``: one realtime server (c172p, 120 Hz physics, state at
   120 Hz so a state can follow every frame) and this process as its client. Each sample sends a
   control datagram with a new sequence number at a random phase of the frame clock and times the
@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import socket
@@ -62,8 +63,9 @@ _GOAL = "goal: 1 frame + 1 ms"
 
 
 def _percentile(values: list[float], q: float) -> float:
+    """Nearest-rank percentile: the smallest value at least ``q`` of the samples are at or below."""
     ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+    return ordered[max(0, min(len(ordered) - 1, math.ceil(q * len(ordered)) - 1))]
 
 
 def measure_latency(samples: int = 300) -> tuple[float, float]:

@@ -58,6 +58,7 @@ import platform
 import sys
 import time
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -85,16 +86,19 @@ def steps_to_threshold(steps: list[int], dist_m: list[float], threshold_m: float
 
 
 def best_smoothed(dist_m: list[float], smooth: int) -> float:
-    """Lowest trailing mean over ``smooth`` episodes (nan if there were fewer episodes)."""
+    """Lowest trailing mean over ``smooth`` episodes, over the windows whose episodes all have a
+    distance (nan if no window has: fewer episodes, or none without a gap)."""
     d = np.asarray(dist_m, dtype=float)
     if len(d) < smooth:
         return math.nan
-    return float(np.convolve(d, np.ones(smooth) / smooth, mode="valid").min())
+    means = np.convolve(d, np.ones(smooth) / smooth, mode="valid")
+    finite = means[np.isfinite(means)]
+    return float(finite.min()) if len(finite) else math.nan
 
 
-def censored(scores: list[int | None]) -> np.ndarray:
-    """Steps to threshold with "not reached" as +inf (slower than any run that reached it)."""
-    return np.asarray([math.inf if s is None else float(s) for s in scores])
+def censored(scores: Sequence[float | None]) -> np.ndarray:
+    """Scores with "not reached" (None) and "no score" (nan) as +inf: worse than any run with one."""
+    return np.asarray([math.inf if s is None or s != s else float(s) for s in scores])
 
 
 def bootstrap_median(scores: list[int | None], resamples: int, seed: int = 0,
@@ -123,7 +127,7 @@ def _median_sorted(rows: np.ndarray) -> np.ndarray:
         return np.where(np.isinf(b), b, (a + b) / 2)
 
 
-def mann_whitney(a: list[int | None], b: list[int | None], seed: int = 0,
+def mann_whitney(a: Sequence[float | None], b: Sequence[float | None], seed: int = 0,
                  permutations: int = 20_000) -> tuple[float, float]:
     """Two-sided Mann-Whitney test on censored scores: (U of ``a``, p-value).
 
@@ -147,8 +151,13 @@ def mann_whitney(a: list[int | None], b: list[int | None], seed: int = 0,
     else:
         rng = np.random.default_rng(seed)
         groups = np.argsort(rng.random((permutations, n + m)), axis=1)[:, :n]
-    p = float(np.mean(dev(groups) >= observed - 1e-9))
-    u = float(sum((xi < yj) + 0.5 * (xi == yj) for xi in x for yj in y))
+    as_extreme = int(np.sum(dev(groups) >= observed - 1e-9))
+    if math.comb(n + m, n) <= EXACT_LIMIT:  # every assignment, the observed one among them
+        p = as_extreme / len(groups)
+    else:  # random assignments: count the observed one too, so p is never 0
+        p = (as_extreme + 1) / (len(groups) + 1)
+    # pairs where a is lower, ties half: n*m minus the Mann-Whitney U of a's rank sum
+    u = float(n * m - (ranks[:n].sum() - n * (n + 1) / 2.0))
     return u, p
 
 
@@ -461,7 +470,9 @@ def main(argv: list[str] | None = None) -> int:
 
 LEARNER_SETTINGS = ("budget_steps", "workers", "trackers", "episode_s", "delay_steps", "shaping",
                     "curriculum", "reward_scale", "classic", "log_std_max", "srcw", "set", "target_policy")
-"""The command-line settings that change what a run learns (``--pool-seeds`` pools only equal ones)."""
+"""The command-line settings that change what a run learns (``--pool-seeds`` pools only equal ones).
+``--minutes`` is not among them: it is a wall-clock cap beside the step budget, and a run it ended
+first shows as one with fewer env steps than ``budget_steps`` in its results."""
 
 
 def learner_settings(meta: dict[str, Any]) -> dict[str, Any] | None:

@@ -25,12 +25,14 @@ from agents.envs import SwarmEnv, SwarmEnvConfig
 
 
 def fly(env: SwarmEnv, seed: int) -> tuple[np.ndarray, list[float], list[float]]:
-    """One episode; slot distances (steps x trackers), target heading and altitude errors."""
+    """One episode; slot distances (steps x trackers; nan once a tracker has ended: lost), target
+    heading and altitude errors."""
     env.reset(seed=seed)
     distances, heading_err, alt_err = [], [], []
     while env.agents:
         _, _, _, _, infos = env.step({})
-        distances.append([infos[a]["slot_distance_m"] for a in env.possible_agents])
+        distances.append([infos[a]["slot_distance_m"] if a in infos else math.nan
+                          for a in env.possible_agents])
         sp, t = env.setpoint(), env.target_state
         heading_err.append(abs(math.degrees(math.remainder(sp.heading_rad - t.heading_rad, 2 * math.pi))))
         alt_err.append(abs(sp.alt_m - t.alt_m))
@@ -62,10 +64,13 @@ def main(argv: list[str] | None = None) -> int:
                         "seed": seed,
                         "tracker": agent,
                         "steps": int(d.shape[0]),
-                        "mean_slot_distance_m": float(d[:, i].mean()),
-                        "p95_slot_distance_m": float(np.percentile(d[:, i], 95)),
+                        # over the steps it flew; a lost tracker's remaining time counts as outside 150 m
+                        "lost": bool(np.isnan(d[:, i]).any()),
+                        "mean_slot_distance_m": float(np.nanmean(d[:, i])),
+                        "p95_slot_distance_m": float(np.nanpercentile(d[:, i], 95)),
                         "time_within_150m_frac": float((d[:, i] <= 150.0).mean()),
-                        "mean_after_capture_m": float(after[:, i].mean()) if len(after) else float("nan"),
+                        "mean_after_capture_m": float(np.nanmean(after[:, i]))
+                        if np.isfinite(after[:, i]).any() else float("nan"),
                         "target_heading_error_deg": float(np.mean(herr)),
                         "target_alt_error_m": float(np.mean(aerr)),
                     }

@@ -43,12 +43,15 @@ def main(argv: list[str] | None = None) -> int:
         for seed in cli.seeds:
             obs, _ = env.reset(seed=seed)
             while env.agents:
-                acts = {} if policy is None else {a: policy(obs[a]) for a in env.agents}
+                flying = list(env.agents)  # this step's states are these trackers' actions
+                acts = {} if policy is None else {a: policy(obs[a]) for a in flying}
                 obs, _, _, _, _ = env.step(acts)
                 if env.elapsed_s() < cli.from_s:
                     continue
                 t = env.target_state
                 for i, s in enumerate(env.tracker_states):
+                    if env.possible_agents[i] not in flying:
+                        continue  # ended (lost) earlier: the env's scripted law flies it, not the policy
                     to_slot = slot_relative_ned_m(t, s, env.slots[i])
                     offsets.append(ned_to_heading_frame(to_slot, t.heading_rad))
                     speed_gap.append(s.airspeed_mps - t.airspeed_mps)
