@@ -132,9 +132,10 @@ def test_the_throughput_counts_to_the_budget_not_through_the_shutdown(tmp_path: 
     assert len(by_workers) == 2
     # collecting ended (budget reached) before either worker began to shut down, and the rate is
     # the steps to that moment over the time from every worker ready to it
-    assert learner._t_go < learner._t_end <= min(by_workers)
-    assert 400 <= learner._steps_end <= result.env_steps
-    assert result.env_steps_per_s == learner._steps_end / (learner._t_end - learner._t_go)
+    end, steps = learner.collection_end()
+    assert learner._t_go < end <= min(by_workers)
+    assert 400 <= steps <= result.env_steps
+    assert result.env_steps_per_s == steps / (end - learner._t_go)
 
 
 def test_agents_view_shares_one_policy_across_a_parallel_env_and_masks_finished_agents() -> None:

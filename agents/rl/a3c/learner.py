@@ -86,7 +86,7 @@ class Learner:
         self._failures: list[WorkerFailed] = []
         self._started: set[int] = set()
         self._t_go = math.nan  # when every worker was ready: throughput is measured from here ...
-        self._t_end, self._steps_end = math.nan, 0  # ... to when the budget was reached or the stop began
+        self._t_end, self._steps_end = math.nan, 0  # ... to the budget reached or the stop (collection_end)
         self._tb: Any = None
         self._metrics = A3CMetrics(None)
         self._start_steps = 0
@@ -177,25 +177,37 @@ class Learner:
         return False
 
     def _check_stop(self) -> None:
-        """SIGINT/SIGTERM (``agents.rl.run_guard``) start the clean stop (final checkpoint); a stop or
-        the step budget reached ends the collecting the throughput counts."""
+        """SIGINT/SIGTERM (``agents.rl.run_guard``) start the clean stop (final checkpoint); a stop
+        ends the collecting the throughput counts (the budget's end is stamped by the workers)."""
         if stop_requested():
             self.g.stop.set()
-        if self.g.stop.is_set() or self.g.env_steps.value >= self.args.total_env_steps:
+        if self.g.stop.is_set():
             self._collection_ended()
 
     def _collection_ended(self) -> None:
-        """Note (once) that collecting is over: the step budget reached, or the stop begun. The
-        throughput counts up to here, so the workers' shutdown (closing their servers) is left out
-        as their start-up is."""
+        """Note (once) that collecting is over here: the stop begun, or (the Ray backend, which counts
+        steps as it applies them) the step budget reached."""
         if math.isnan(self._t_end):
             self._t_end, self._steps_end = time.monotonic(), int(self.g.env_steps.value)
 
+    def collection_end(self) -> tuple[float, int]:
+        """When collecting ended and the env steps then: the earlier of the budget reached (stamped
+        by the worker that counted the step, ``Shared.budget_reached``) and ``_collection_ended``;
+        now and the count now if neither happened. The throughput counts up to here, so the
+        workers' shutdown (closing their servers) is left out as their start-up is."""
+        ends = [(self._t_end, self._steps_end)] if not math.isnan(self._t_end) else []
+        reached = self.g.budget_reached
+        if reached is not None:
+            with self.g.env_steps.get_lock():  # the lock its stamp was written under: both numbers or none
+                at, steps = float(reached[0]), float(reached[1])
+            if not math.isnan(at):
+                ends.append((at, int(steps)))
+        return min(ends) if ends else (time.monotonic(), int(self.g.env_steps.value))
+
     def _collection_rate(self) -> float:
-        """Env steps per second from every worker ready to ``_collection_ended`` (to now if it was
-        never noted); nan if the workers never all started."""
-        end, steps = (self._t_end, self._steps_end) if not math.isnan(self._t_end) \
-            else (time.monotonic(), int(self.g.env_steps.value))
+        """Env steps per second from every worker ready to ``collection_end``; nan if the workers
+        never all started."""
+        end, steps = self.collection_end()
         collecting_s = end - self._t_go
         return (steps - self._start_steps) / collecting_s if collecting_s > 0 else math.nan
 

@@ -10,6 +10,7 @@ SRCW state, step count); ``warm_start`` loads a policy file written by ``save_wa
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,6 +54,10 @@ class Shared:
     go: Any  # mp.Event: every worker is ready; nobody spends the step budget before the others start
     return_stats: ReturnStats | None = None
     """Running spread of the discounted returns (``Args.return_normalization``; None: off)."""
+    budget_reached: Any = None
+    """mp.Array('d', 2): when (monotonic s) the step that reached ``Args.total_env_steps`` was counted,
+    and the count then; nan until then. Stamped by the worker that counted it, under ``env_steps``'s
+    lock, so it precedes every worker's shutdown (the throughput counts up to here)."""
 
 
 @dataclass
@@ -106,7 +111,8 @@ def build_shared(args: Args, obs_dim: int, act_dim: int, initial: Hyperparams) -
         return_stats = ReturnStats()
         return_stats.share_memory()
     return Shared(policy, icm, policy_opt, icm_opt, curiosity_opt, SharedHyperparams(initial),
-                  ctx.Value("q", 0), ctx.Event(), ctx.Event(), return_stats)
+                  ctx.Value("q", 0), ctx.Event(), ctx.Event(), return_stats,
+                  ctx.Array("d", [math.nan, math.nan], lock=False))
 
 
 def actor_lr_scales(policy: ActorCritic, actor_scale: float) -> list[float]:

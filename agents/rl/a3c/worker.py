@@ -164,10 +164,14 @@ class Worker:
         return Rollout(st, next_obs, active, obs.copy())
 
     def _count_steps(self) -> None:
-        """One step of every environment of the view."""
+        """One step of every environment of the view; the step that reaches the budget is stamped
+        (``Shared.budget_reached``)."""
         self.local_steps += self.n_envs
-        with self.g.env_steps.get_lock():
-            self.g.env_steps.value += self.n_envs
+        counter, reached = self.g.env_steps, self.g.budget_reached
+        with counter.get_lock():
+            counter.value += self.n_envs
+            if reached is not None and counter.value >= self.args.total_env_steps and math.isnan(reached[0]):
+                reached[0], reached[1] = time.monotonic(), float(counter.value)
 
     def _end_episode(self, group: int = 0) -> np.ndarray:
         """Report environment ``group``'s episode and start its next one (the other environments of a
