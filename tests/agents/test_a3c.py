@@ -105,6 +105,30 @@ def point_env(worker_id: int, seed: int, crash_worker: int | None = None,
     return PointEnv()
 
 
+class MeetingPoint(PointEnv):
+    """A PointEnv whose step ``at_step`` waits until every worker's env has reached it (files in
+    ``root``, a 120 s deadline): each worker has then done whatever comes before that step, however
+    late the scheduler ran it, before any goes on and spends the shared budget."""
+
+    def __init__(self, worker_id: int, workers: int, root: str, at_step: int) -> None:
+        super().__init__()
+        self.worker_id, self.workers, self.root, self.at_step = worker_id, workers, Path(root), at_step
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self.steps + 1 == self.at_step:
+            (self.root / f"w{self.worker_id}").touch()
+            deadline = time.monotonic() + 120.0
+            while len(list(self.root.glob("w*"))) < self.workers:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"worker {self.worker_id}: the rest never reached step {self.at_step}")
+                time.sleep(0.01)
+        return super().step(action)
+
+
+def meeting_env(worker_id: int, seed: int, workers: int, root: str, at_step: int) -> PointEnv:
+    return MeetingPoint(worker_id, workers, root, at_step)
+
+
 class NotingClose(PointEnv):
     """Writes its process and the time when it is closed (a worker closes its env as it shuts down)."""
 
@@ -164,9 +188,12 @@ def _params(module: torch.nn.Module) -> list[torch.Tensor]:
 
 
 def test_two_workers_update_the_global_networks_then_resume(tmp_path: Path) -> None:
-    args = Args(mode="a3c-icm-srcw", workers=2, t_max=5, total_env_steps=300, run_dir=str(tmp_path),
+    args = Args(mode="a3c-icm-srcw", workers=2, t_max=5, total_env_steps=300, run_dir=str(tmp_path / "run"),
                 tensorboard=False, hidden=(16,), seed=3)
-    learner = Learner(args, point_env)
+    meet = tmp_path / "meet"
+    meet.mkdir()
+    # each worker ends its first 25-step episode before either flies on: both report one
+    learner = Learner(args, functools.partial(meeting_env, workers=2, root=str(meet), at_step=26))
     before, before_icm = _params(learner.g.policy), _params(learner.g.icm)  # type: ignore[arg-type]
     result = learner.run()
     assert result.env_steps >= 300
@@ -179,7 +206,7 @@ def test_two_workers_update_the_global_networks_then_resume(tmp_path: Path) -> N
     assert all(moved)
     assert any(not torch.equal(a, b) for a, b in zip(before_icm, learner.g.icm.parameters(), strict=True))  # type: ignore[union-attr]
     assert float(learner.g.policy.obs_norm.count) > 0  # the shared observation statistics were updated
-    assert (tmp_path / "checkpoint.pt").is_file() and (tmp_path / "checkpoint.json").is_file()
+    assert (tmp_path / "run" / "checkpoint.pt").is_file() and (tmp_path / "run" / "checkpoint.json").is_file()
     assert mp.active_children() == []
 
     resumed = Learner(Args(**{**args.__dict__, "resume": True, "total_env_steps": 450}), point_env)

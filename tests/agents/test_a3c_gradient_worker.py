@@ -109,13 +109,17 @@ def test_the_ray_backend_without_ray_says_how_to_get_it(monkeypatch: pytest.Monk
 
 
 def test_the_embedded_backend_writes_the_same_summary(tmp_path: Path) -> None:
-    from agents.rl.a3c.learner import Learner
-    from tests.agents.test_a3c import point_env
+    import functools
 
-    args = Args(mode="a3c", workers=2, t_max=5, hidden=(8,), total_env_steps=100, run_dir=str(tmp_path),
+    from agents.rl.a3c.learner import Learner
+    from tests.agents.test_a3c import meeting_env
+
+    run = tmp_path / "run"
+    args = Args(mode="a3c", workers=2, t_max=5, hidden=(8,), total_env_steps=100, run_dir=str(run),
                 tensorboard=False)
-    result = Learner(args, point_env).run()
-    doc = json.loads((tmp_path / "summary.json").read_text())
+    # each worker makes its first update (after 5 steps) before either flies on and spends the budget
+    result = Learner(args, functools.partial(meeting_env, workers=2, root=str(tmp_path), at_step=6)).run()
+    doc = json.loads((run / "summary.json").read_text())
     assert doc["backend"] == "local" and doc["nodes"] == [local_node_id()]
     assert [w["id"] for w in doc["workers"]] == [0, 1]
     assert all(w["updates"] > 0 and w["restarts"] == 0 for w in doc["workers"])
