@@ -146,7 +146,7 @@ def test_a_stopped_agent_dies_with_its_killed_parent() -> None:
         os.kill(agent, signal.SIGSTOP)
         parent.kill()
         parent.wait()
-        deadline = time.monotonic() + 5.0  # generous: the point is that it goes
+        deadline = time.monotonic() + 30.0  # a deadline for a busy machine: the point is that it goes
         while _alive(agent) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not _alive(agent)

@@ -127,7 +127,7 @@ def _start_learner(learn_dir: Path, *extra: str) -> tuple[subprocess.Popen[str],
     raise AssertionError("learner not ready in 60 s")
 
 
-def _frames_until(sock: socket.socket, kind: wire.Kind, timeout_s: float = 10.0) -> list[wire.Message]:
+def _frames_until(sock: socket.socket, kind: wire.Kind, timeout_s: float = 60.0) -> list[wire.Message]:
     reader, got = wire.FrameReader(), []
     deadline = time.monotonic() + timeout_s
     while not any(m.kind == kind for m in got):
@@ -170,7 +170,7 @@ def test_learner_applies_gradients_rejects_junk_and_checkpoints(tmp_path: Path) 
         link = LearnLink(addr, "TRK1").start()
         pilot = LearningTracker(Slot(60.0, 40.0), link, agent_hz=10.0, callsign="TRK1")
         target = _state(0.0)
-        step, deadline = 0, time.monotonic() + 20.0
+        step, deadline = 0, time.monotonic() + 120.0  # a deadline for a busy machine
 
         def fly() -> None:
             nonlocal step
@@ -221,15 +221,36 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     from agents.rl.tensorboard import read_scalars
     from testbed.run import scenario
 
-    # Short rollouts (0.5 s at 10 Hz): many updates within the 20 s of flight.
+    # Short rollouts (0.5 s at 10 Hz), a checkpoint (and status.json) every 5 updates; the run is
+    # stopped (SIGTERM, as Ctrl-C would) once the learner's status shows both trackers' gradients,
+    # not after a wall-clock duration a loaded machine might spend starting up.
     toml = tmp_path / "learn.toml"
     toml.write_text(scenario.default_path().read_text() + "\n[learn]\nt_max = 5\ncheckpoint_every = 5\n")
     run_dir = tmp_path / "run"
-    argv = [sys.executable, "-m", "testbed.cli", "up", "--learn", "--duration", "20", "--quiet",
+    argv = [sys.executable, "-m", "testbed.cli", "up", "--learn", "--quiet",
             "--base-port", "0", "--run-dir", str(run_dir), "--scenario", str(toml)]
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout.splitlines()[-1]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
+    status_path = run_dir / "learn" / "status.json"
+
+    def both_trackers_learned() -> bool:
+        try:
+            per_tracker = json.loads(status_path.read_text()).get("per_tracker", {})
+        except (OSError, ValueError):  # not written yet
+            return False
+        return all(per_tracker.get(cs, 0) >= 1 for cs in ("TRK1", "TRK2"))
+
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240.0
+        while not both_trackers_learned():
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "the learner never had both trackers' gradients"
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert json.loads(out.splitlines()[-1]) == {"summary": str(run_dir / "summary.json"), "exit": 0}
     summary = json.loads((run_dir / "summary.json").read_text())
     learn = summary["learn"]
     assert learn["updates"] > 0 and learn["rejected"] == 0, learn
@@ -244,8 +265,7 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
                 "srcw/icm_beta", "srcw/gradient_clipping_norm", "srcw/curiosity_learning_rate",
                 "tracking/slot_distance_m"):
         assert scalars.get(tag), tag
-    # Both trackers reached the learner (how many gradients each got in depends on the machine's
-    # load: start-up counts against the 20 s); together they made the updates.
+    # Both trackers reached the learner; together they made the updates.
     learner_log = (run_dir / "logs" / "learner.log").read_text()
     assert "agent TRK1@" in learner_log and "agent TRK2@" in learner_log
     sent = 0
@@ -257,7 +277,7 @@ def test_up_learn_writes_a_checkpoint_and_cleans_up(tmp_path: Path) -> None:
     pids = [int(line.split()[4]) for line in (run_dir / "events.log").read_text().splitlines()
             if line.split()[2] == "started"]
     assert len(pids) == 7  # 3 servers, 3 agents, the learner
-    deadline = time.monotonic() + 3.0
+    deadline = time.monotonic() + 30.0  # a deadline for a busy machine
     while any(_alive(p) for p in pids) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert [p for p in pids if _alive(p)] == []

@@ -204,7 +204,7 @@ def test_kill_9_of_up_leaves_no_process_even_a_stopped_one(tmp_path: Path) -> No
         os.kill(by_name["fdm-TRK2"][0], signal.SIGSTOP)
         proc.kill()
         proc.wait(10)
-        deadline = time.monotonic() + 5.0  # generous: the point is that they go, not how fast
+        deadline = time.monotonic() + 30.0  # a deadline for a busy machine: the point is that they go
         while any(alive(p) for p in pids) and time.monotonic() < deadline:
             time.sleep(0.05)
         left = [p for p in pids if alive(p)]
@@ -224,29 +224,35 @@ def test_stalls_are_logged_counted_and_the_stand_in_covers_a_stalled_agent(tmp_p
         wait_for(lambda: released(run_dir), 120)
         pids = started(run_dir)
         server, agent = pids["fdm-TRK1"][0], pids["agent-TRK2"][0]
+        def count(process: str, kind: str) -> int:  # a loaded machine may stall a process on its own too
+            return events(run_dir).count((process, kind))
+
+        stalled, resumed = count("fdm-TRK1", "stalled"), count("fdm-TRK1", "resumed")
         os.kill(server, signal.SIGSTOP)
         try:
-            wait_for(lambda: ("fdm-TRK1", "stalled") in events(run_dir), 30)
+            wait_for(lambda: count("fdm-TRK1", "stalled") > stalled, 30)
         finally:
             time.sleep(0.5)
             os.kill(server, signal.SIGCONT)
-        wait_for(lambda: ("fdm-TRK1", "resumed") in events(run_dir), 30)
+        wait_for(lambda: count("fdm-TRK1", "resumed") > resumed, 30)
+        stalled, resumed = count("agent-TRK2", "stalled"), count("agent-TRK2", "resumed")
         os.kill(agent, signal.SIGSTOP)
         try:
-            wait_for(lambda: ("agent-TRK2", "stalled") in events(run_dir), 30)
+            wait_for(lambda: count("agent-TRK2", "stalled") > stalled, 30)
             stand_in_rows = run_dir / "flight" / "TRK2.csv"
             before = len(sim_times(stand_in_rows))
             wait_for(lambda: len(sim_times(stand_in_rows)) > before + 30, 30)  # it kept flying
         finally:
             os.kill(agent, signal.SIGCONT)
-        wait_for(lambda: ("agent-TRK2", "resumed") in events(run_dir), 30)
+        wait_for(lambda: count("agent-TRK2", "resumed") > resumed, 30)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
     finally:
         proc.kill()
     assert proc.returncode == 0, err
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["stalls"]["fdm-TRK1"] == 1 and summary["stalls"]["agent-TRK2"] == 1
+    for process in ("fdm-TRK1", "agent-TRK2"):  # counted as logged: ours, and any the load caused
+        assert summary["stalls"][process] == events(run_dir).count((process, "stalled")) >= 1
     assert summary["restarts"] == dict.fromkeys(summary["restarts"], 0)  # a stall is not a death
     trk2 = next(a for a in summary["aircraft"] if a["callsign"] == "TRK2")
     assert trk2["stand_in_datagrams"] > 0  # the stand-in flew TRK2 while its agent was stopped

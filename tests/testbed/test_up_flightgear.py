@@ -292,7 +292,7 @@ def test_kill_9_of_up_takes_the_flightgear_tree_with_it(tmp_path: Path, nav_cach
         proc.wait(10)
         killed = time.monotonic()
         gone_after = None
-        while time.monotonic() < killed + 10.0:  # generous: the point is that they go
+        while time.monotonic() < killed + 60.0:  # a deadline for a busy machine: the point is that they go
             if not _run_processes(run_dir):
                 gone_after = time.monotonic() - killed
                 break
@@ -302,7 +302,7 @@ def test_kill_9_of_up_takes_the_flightgear_tree_with_it(tmp_path: Path, nav_cach
         for p in _run_processes(run_dir):
             with contextlib.suppress(ProcessLookupError):
                 os.kill(p, signal.SIGKILL)
-    assert gone_after is not None, f"still running 10 s after kill -9: {_run_processes(run_dir)}"
+    assert gone_after is not None, f"still running 60 s after kill -9: {_run_processes(run_dir)}"
     print(f"the FlightGear tree ({len(tree)} processes) was gone {gone_after:.2f} s after kill -9")
     homes = Path(tempfile.gettempdir()).glob("testbed-fg-TGT-*")
     assert [p for p in homes if p.stat().st_mtime >= t_start] == []
