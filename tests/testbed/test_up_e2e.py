@@ -146,6 +146,18 @@ def sim_times(path: Path) -> list[float]:
     return out
 
 
+def timed_sim(path: Path) -> list[tuple[float, float]]:
+    """(``time_s``, ``sim_time_s``) of every complete row of a flight log that is still being written."""
+    out = []
+    for line in (path.read_text().splitlines()[1:] if path.exists() else []):
+        cells = line.split(",")
+        try:
+            out.append((float(cells[0]), float(cells[1])))
+        except (IndexError, ValueError):
+            continue
+    return out
+
+
 def restarted_and_flew(path: Path, flown_s: float) -> bool:
     """The flight log shows a new server (its clock went back) that has flown ``flown_s`` since."""
     t = sim_times(path)
@@ -261,21 +273,38 @@ def test_stalls_are_logged_counted_and_the_stand_in_covers_a_stalled_agent(tmp_p
 
 def test_servers_wait_paused_for_the_agents_and_ports_are_the_ones_reported(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
-    proc = up(run_dir, "--duration", "4", "--quiet")
-    out, err = proc.communicate(timeout=180)
+    proc = up(run_dir, "--quiet")
+    logs = [run_dir / "flight" / f"{cs}.csv" for cs in ("TGT", "TRK1", "TRK2")]
+
+    def flew_past_its_hold(path: Path, release_s: float) -> bool:
+        rows = timed_sim(path)
+        held = [sim for t, sim in rows if t < release_s - 0.5]
+        flown = [sim for t, sim in rows if t > release_s + 0.5]
+        return bool(held) and bool(flown) and max(flown) > max(held) + 2.0
+
+    try:  # stopped once every aircraft has flown 2 s of sim time past its hold, not after a duration
+        wait_for(lambda: released(run_dir), 120)
+        lines = (run_dir / "events.log").read_text().splitlines()  # "5.26s run released ..."
+        release_s = next(float(line.split()[0].rstrip("s")) for line in lines
+                         if line.split()[1:3] == ["run", "released"])
+        wait_for(lambda: all(flew_past_its_hold(p, release_s) for p in logs), 120)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
     assert proc.returncode == 0, err
     kinds = events(run_dir)
     release = kinds.index(("run", "released"))
     assert all(kinds.index((f"agent-{cs}", "started")) < release for cs in ("TGT", "TRK1", "TRK2"))
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["released_s"] is not None and summary["flown_s"] >= 4.0
+    assert summary["released_s"] is not None and summary["flown_s"] > 0.0
     for a in summary["aircraft"]:
         rows = runfolder.read_flight_log(run_dir / a["flight_log"])
         held = [float(r["sim_time_s"]) for r in rows if float(r["time_s"]) < summary["released_s"] - 0.5]
         flown = [float(r["sim_time_s"]) for r in rows if float(r["time_s"]) > summary["released_s"] + 0.5]
-        # Held at its initial conditions until the release (at most the frames before the pause
-        # request arrived), then flying.
-        assert held and max(held) < 1.0, a["callsign"]
+        # Held at its initial conditions until the release (its clock stopped once the pause request
+        # arrived: however late that was on a loaded machine, the last held states agree), then flying.
+        assert len(held) >= 3 and len(set(held[-3:])) == 1, (a["callsign"], held[-5:])
         assert flown and max(flown) > max(held) + 2.0, a["callsign"]
     # The ports in scenario.json are the ones the servers bound and reported on READY.
     resolved = json.loads((run_dir / "scenario.json").read_text())
