@@ -4,6 +4,8 @@ the live workers (they report the learning rate they applied) and is logged with
 
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -21,11 +23,29 @@ def test_a_short_a3c_run_logs_every_fig_7_8_metric_and_srcw_changes_reach_the_wo
     # grad_spike 0: every episode after the first window counts as "unstable", so rule 3 halves the
     # curiosity learning rate at each episode down to Table 1's floor
     th = SRCWThresholds(window=2, grad_spike=0.0)
-    args = Args(mode="a3c-icm-srcw", workers=2, t_max=5, total_env_steps=600, run_dir=str(tmp_path),
-                tensorboard=True, hidden=(16,), seed=3, srcw_thresholds=th)
+    # no step budget: the run stops once SRCW has changed the curiosity rate and ten more updates
+    # have been applied (every one begun after the change reads it), however the scheduler shared
+    # the two cores between the workers and the parent that runs SRCW
+    args = Args(mode="a3c-icm-srcw", workers=2, t_max=5, total_env_steps=10**9, max_seconds=600.0,
+                run_dir=str(tmp_path), tensorboard=True, hidden=(16,), seed=3, srcw_thresholds=th)
     start = make_srcw("paper", 3, th)
     assert start is not None
-    result = Learner(args, point_env).run()
+    learner = Learner(args, point_env)
+
+    def stop_once_a_change_was_applied() -> None:
+        mark = None
+        while not learner.g.stop.is_set():
+            changed = any(c["name"] == "curiosity_learning_rate" for c in learner.result.srcw_changes)
+            if mark is None and changed:
+                mark = learner.g.policy_opt.steps
+            if mark is not None and learner.g.policy_opt.steps >= mark + 10:
+                learner.g.stop.set()
+            time.sleep(0.05)
+
+    watcher = threading.Thread(target=stop_once_a_change_was_applied, daemon=True)
+    watcher.start()
+    result = learner.run()
+    watcher.join(timeout=30)
     assert mp.active_children() == []
     scalars = tb.read_scalars(tmp_path / "tb")
 
