@@ -35,7 +35,6 @@ Runs much shorter than 12000 steps understate A3C (see ``bench.a3c_throughput``)
 from __future__ import annotations
 
 import argparse
-import contextlib
 import functools
 import json
 import multiprocessing as mp
@@ -224,25 +223,6 @@ def a3c_swarm_steps_per_s(steps: int, seed: int, per_server: int, n_envs: int = 
     return a3c_steps_per_s(steps, seed, functools.partial(make_swarm_env, spec=spec), n_envs)
 
 
-def _tree_cpu_s(pid: int) -> dict[str, float]:
-    """CPU seconds of ``pid`` itself, of its child processes and of their children."""
-    from bench._proc import children, cpu_s
-
-    def alive_cpu_s(p: int) -> float:
-        try:
-            return cpu_s(p)
-        except (FileNotFoundError, ProcessLookupError):  # exited since it was listed
-            return 0.0
-
-    kids = children(pid)
-    grandchildren = []
-    for kid in kids:
-        with contextlib.suppress(FileNotFoundError, ProcessLookupError):
-            grandchildren += children(kid)
-    return {"parent": cpu_s(pid), "children": sum(map(alive_cpu_s, kids)),
-            "grandchildren": sum(map(alive_cpu_s, grandchildren))}
-
-
 def a3c_cpu_split(steps: int, seed: int = 0, window: tuple[float, float] = (0.25, 0.85)) -> dict[str, float]:
     """CPU per swarm step of an A3C-ICM run (2 workers, one fdm_server per swarm): its worker processes
     (acting, learning and their env's Python), their servers, and the parent (the learner's loop),
@@ -251,6 +231,7 @@ def a3c_cpu_split(steps: int, seed: int = 0, window: tuple[float, float] = (0.25
     import threading
 
     from agents.rl.a3c import Args, Learner, SwarmSpec, make_swarm_env
+    from bench._proc import tree_cpu_s
 
     factory = functools.partial(make_swarm_env, spec=SwarmSpec(n_trackers=2, episode_s=60.0))
     marks: list[tuple[float, dict[str, float]]] = []
@@ -266,7 +247,7 @@ def a3c_cpu_split(steps: int, seed: int = 0, window: tuple[float, float] = (0.25
                 while counter.value < fraction * steps:
                     if finished.wait(0.02):
                         return
-                marks.append((float(counter.value), _tree_cpu_s(os.getpid())))
+                marks.append((float(counter.value), tree_cpu_s(os.getpid())))
 
         watcher = threading.Thread(target=watch, daemon=True)
         watcher.start()

@@ -136,14 +136,7 @@ def released(run_dir: Path) -> bool:
 
 def sim_times(path: Path) -> list[float]:
     """``sim_time_s`` of every complete row of a flight log that is still being written."""
-    out = []
-    for line in (path.read_text().splitlines()[1:] if path.exists() else []):
-        cells = line.split(",")
-        try:
-            out.append(float(cells[1]))
-        except (IndexError, ValueError):
-            continue
-    return out
+    return [sim for _, sim in timed_sim(path)]
 
 
 def timed_sim(path: Path) -> list[tuple[float, float]]:
